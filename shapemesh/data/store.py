@@ -1,0 +1,259 @@
+"""The HDF5 dataset schema: the one place that knows its names.
+
+A dataset file holds
+
+* ``vertices`` (N, V, 3) float64 and ``faces`` (F, 4) int32;
+* ``split/train`` and ``split/val``: index arrays into the meshes;
+* after featurize: ``features`` (N, D) float32 with ``layout/pairs`` (P, 2) and
+  ``layout/hinges`` (H, 4) int32 (see :mod:`shapemesh.geometry.features`);
+* attributes ``schema_version``, ``size`` (grid size n, 0 for a mesh that is
+  not a grid) and ``settings`` (the generator's settings, a JSON string).
+
+Every write goes to a temporary file that is renamed into place.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from shapemesh.errors import ShapemeshError
+from shapemesh.fileio import atomic_path, existing_file
+from shapemesh.geometry.features import FeatureLayout
+
+SCHEMA_VERSION = 1
+CHUNK_MESHES = 1024  # meshes per HDF5 chunk and per streamed block
+
+
+class Dataset:
+    """Read access to a dataset file; open with :func:`open_dataset`.
+
+    Use as a context manager, or call :meth:`close`.
+    """
+
+    def __init__(self, path: Path, h5: h5py.File):
+        self.path = path
+        self.h5 = h5
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self):
+        self.h5.close()
+
+    @property
+    def count(self) -> int:
+        return int(self.h5["vertices"].shape[0])
+
+    @property
+    def n_vertices(self) -> int:
+        return int(self.h5["vertices"].shape[1])
+
+    @property
+    def size(self) -> int:
+        return int(self.h5.attrs["size"])
+
+    @property
+    def faces(self) -> np.ndarray:
+        return self.h5["faces"][()].astype(np.int64)
+
+    @property
+    def settings(self) -> dict:
+        return json.loads(self.h5.attrs.get("settings", "{}"))
+
+    @property
+    def has_features(self) -> bool:
+        return "features" in self.h5
+
+    def split(self, name: str) -> np.ndarray:
+        """Indices of split ``name`` ('train', 'val' or 'all')."""
+        if name == "all":
+            return np.arange(self.count)
+        if f"split/{name}" not in self.h5:
+            raise ShapemeshError(f"{self.path} has no split {name!r} (it has: "
+                                 f"{', '.join(sorted(self.h5.get('split', {}).keys())) or 'none'})")
+        return self.h5[f"split/{name}"][()].astype(np.int64)
+
+    def vertices(self, idx=None) -> np.ndarray:
+        """(k, V, 3) float64 vertices of meshes ``idx`` (all when None)."""
+        return _read_rows(self.h5["vertices"], idx).astype(np.float64)
+
+    def layout(self) -> FeatureLayout:
+        self._need_features()
+        return FeatureLayout(self.h5["layout/pairs"][()].astype(np.int32),
+                             self.h5["layout/hinges"][()].astype(np.int32))
+
+    def features(self, idx=None) -> np.ndarray:
+        """(k, D) float32 features of meshes ``idx`` (all when None)."""
+        self._need_features()
+        return _read_rows(self.h5["features"], idx)
+
+    def _need_features(self):
+        if not self.has_features:
+            raise ShapemeshError(f"{self.path} has no features yet: run 'shapemesh featurize {self.path}' first")
+
+
+def _read_rows(dset, idx):
+    if idx is None:
+        return dset[()]
+    idx = np.asarray(idx, dtype=np.int64)
+    if idx.size == 0:
+        return np.empty((0,) + dset.shape[1:], dset.dtype)
+    if idx.min() < 0 or idx.max() >= dset.shape[0]:
+        raise ShapemeshError(f"mesh index out of range: the file holds {dset.shape[0]} meshes")
+    # h5py wants increasing indices; read sorted unique rows, then undo the order.
+    uniq, inverse = np.unique(idx, return_inverse=True)
+    return dset[uniq][inverse]
+
+
+def open_dataset(path: str | os.PathLike) -> Dataset:
+    """Open and validate a dataset file.
+
+    Raises
+    ------
+    ShapemeshError
+        Missing file, not HDF5, truncated, another schema version, or missing
+        the datasets every file has.
+    """
+    path = existing_file(path, "dataset file")
+    if not h5py.is_hdf5(path):
+        raise ShapemeshError(f"{path} is not an HDF5 file")
+    try:
+        h5 = h5py.File(path, "r")
+    except OSError as e:
+        raise ShapemeshError(f"{path} cannot be opened as HDF5 (truncated or damaged?): {e}") from None
+    try:
+        version = h5.attrs.get("schema_version")
+        if version is None:
+            raise ShapemeshError(f"{path} is not a shapemesh dataset (no schema_version attribute)")
+        if int(version) != SCHEMA_VERSION:
+            raise ShapemeshError(f"{path} has schema version {int(version)}; this shapemesh reads "
+                                 f"version {SCHEMA_VERSION}: regenerate it with 'shapemesh gen'")
+        for name in ("vertices", "faces"):
+            if name not in h5:
+                raise ShapemeshError(f"{path} is not a shapemesh dataset (no '{name}')")
+        V, F = h5["vertices"], h5["faces"]
+        if V.ndim != 3 or V.shape[2] != 3 or F.ndim != 2 or F.shape[1] != 4:
+            raise ShapemeshError(f"{path}: 'vertices' must be (N, V, 3) and 'faces' (F, 4)")
+        if "features" in h5 and ("layout/pairs" not in h5 or "layout/hinges" not in h5):
+            raise ShapemeshError(f"{path} has features but no layout: run 'shapemesh featurize' again")
+        # Touch the last chunk so a truncated file fails here, not halfway through a job.
+        if V.shape[0]:
+            V[V.shape[0] - 1]
+    except ShapemeshError:
+        h5.close()
+        raise
+    except (OSError, KeyError, ValueError) as e:
+        h5.close()
+        raise ShapemeshError(f"{path} is damaged or truncated: {e}") from None
+    return Dataset(path, h5)
+
+
+class DatasetWriter:
+    """Stream meshes into a new dataset file, atomically.
+
+    >>> with DatasetWriter(path, count, faces, size=n, settings={...}) as w:  # doctest: +SKIP
+    ...     w.write(start, V_block)
+    ...     w.set_split(train_idx, val_idx)
+
+    The file appears at ``path`` only when the block exits without error.
+    """
+
+    def __init__(self, path, count: int, faces: np.ndarray, *, size: int, settings: dict):
+        self.path = Path(path)
+        self.count = count
+        self.faces = np.asarray(faces, dtype=np.int32)
+        self.size = size
+        self.settings = settings
+        self._ctx = None
+
+    def __enter__(self):
+        self._ctx = atomic_path(self.path)
+        tmp = self._ctx.__enter__()
+        try:
+            self.h5 = h5py.File(tmp, "w")
+            self.h5.attrs["schema_version"] = SCHEMA_VERSION
+            self.h5.attrs["size"] = self.size
+            self.h5.attrs["settings"] = json.dumps(self.settings, sort_keys=True)
+            self.h5["faces"] = self.faces
+            nv = int(self.faces.max()) + 1
+            self.vertices = self.h5.create_dataset(
+                "vertices", (self.count, nv, 3), dtype="f8",
+                chunks=(min(CHUNK_MESHES, max(self.count, 1)), nv, 3))
+        except BaseException:
+            self._ctx.__exit__(*sys.exc_info())
+            raise
+        return self
+
+    def write(self, start: int, V: np.ndarray) -> None:
+        """Write meshes ``start .. start + len(V) - 1``: ``V`` (k, nv, 3)."""
+        self.vertices[start:start + len(V)] = V
+
+    def set_split(self, train: np.ndarray, val: np.ndarray) -> None:
+        self.h5["split/train"] = np.asarray(train, dtype=np.int64)
+        self.h5["split/val"] = np.asarray(val, dtype=np.int64)
+
+    def __exit__(self, *exc):
+        self.h5.close()
+        return self._ctx.__exit__(*exc)
+
+
+def write_features(src, dst, layout: FeatureLayout, blocks) -> None:
+    """Add (or replace) features in a dataset, writing ``dst`` atomically.
+
+    Parameters
+    ----------
+    src, dst : paths
+        ``dst`` may equal ``src`` (in place: a copy is featurized, then renamed).
+    layout : FeatureLayout
+    blocks : iterable of (start, (k, D) array)
+        Feature blocks covering every mesh once, streamed so the whole feature
+        matrix never has to be in memory.
+    """
+    with open_dataset(src) as ds:
+        count = ds.count
+    with atomic_path(dst) as tmp:
+        shutil.copyfile(src, tmp)
+        with h5py.File(tmp, "r+") as h5:
+            for name in ("features", "layout"):
+                if name in h5:
+                    del h5[name]
+            h5["layout/pairs"] = layout.pairs.astype(np.int32)
+            h5["layout/hinges"] = layout.hinges.astype(np.int32)
+            dset = h5.create_dataset("features", (count, layout.dim), dtype="f4",
+                                     chunks=(min(CHUNK_MESHES, max(count, 1)), layout.dim))
+            written = 0
+            for start, X in blocks:
+                dset[start:start + len(X)] = X
+                written += len(X)
+            if written != count:
+                raise RuntimeError(f"wrote features for {written} of {count} meshes")
+
+
+def write_meshes(path, V: np.ndarray, faces: np.ndarray, *, size: int = 0, settings: dict | None = None,
+                 extra: dict | None = None) -> None:
+    """Write a small batch of meshes (e.g. integration results) as a dataset file.
+
+    Parameters
+    ----------
+    V : (N, nv, 3) array
+    faces : (F, 4) int array
+    extra : dict of name -> array, optional
+        Further per-mesh arrays (e.g. ``residual``), stored beside ``vertices``.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    with DatasetWriter(path, len(V), faces, size=size, settings=settings or {}) as w:
+        w.write(0, V)
+        w.set_split(np.arange(len(V)), np.arange(0))
+        for name, arr in (extra or {}).items():
+            w.h5[name] = np.asarray(arr)
+

@@ -1,0 +1,193 @@
+"""Edge lengths and dihedral angles: the one home of the feature layout.
+
+A *virtual quad* is every face, and every pair of faces sharing an edge: faces
+``abcd`` and ``cdef`` sharing ``cd`` give the virtual quad ``a-b-f-e``. Its
+four sides and two diagonals are *pairs*; each diagonal splits it into two
+triangles whose dihedral angle is a *hinge*.
+
+The feature vector of a mesh is ``lengths (P,)`` then ``angles (H,)``, with
+
+* ``pairs (P, 2)``: unique vertex pairs ``a < b``, sorted;
+* ``hinges (H, 4)``: ``(i, j, k, l)``, diagonal ``i-j`` first, then the two
+  wing vertices. Triangle ``(i, k, j)`` has normal ``N1 = (x_k - x_i) x (x_j -
+  x_i)`` and triangle ``(i, j, l)`` has ``N2 = (x_j - x_i) x (x_l - x_i)``;
+  both point the same way as the faces' winding, so a flat mesh has all angles
+  zero. ``theta = atan2(e . (N1 x N2), N1 . N2)`` with ``e`` the unit diagonal.
+
+The same functions take numpy arrays (batched, vectorised) or torch tensors
+(differentiable); nothing here loops over vertices or meshes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from shapemesh.mesh.topology import interior_edge_faces, orient_faces
+
+
+@dataclass(frozen=True)
+class FeatureLayout:
+    """Which vertex pairs and hinges make up a mesh's feature vector.
+
+    Attributes
+    ----------
+    pairs : (P, 2) int32 array
+        Vertex pairs whose distances are the lengths.
+    hinges : (H, 4) int32 array
+        ``(i, j, k, l)``: diagonal ``i-j``, wings ``k`` and ``l``.
+    """
+
+    pairs: np.ndarray
+    hinges: np.ndarray
+
+    @property
+    def n_lengths(self) -> int:
+        return len(self.pairs)
+
+    @property
+    def n_angles(self) -> int:
+        return len(self.hinges)
+
+    @property
+    def dim(self) -> int:
+        return self.n_lengths + self.n_angles
+
+    def split(self, features):
+        """``(..., D)`` features -> ``(lengths (..., P), angles (..., H))``."""
+        return features[..., : self.n_lengths], features[..., self.n_lengths:]
+
+    def equals(self, other: "FeatureLayout") -> bool:
+        return (self.pairs.shape == other.pairs.shape and self.hinges.shape == other.hinges.shape
+                and bool(np.array_equal(self.pairs, other.pairs))
+                and bool(np.array_equal(self.hinges, other.hinges)))
+
+
+def virtual_quads(F: np.ndarray) -> np.ndarray:
+    """Every face, then every pair of faces across an interior edge.
+
+    Parameters
+    ----------
+    F : (m, 4) int array
+        Consistently oriented quads.
+
+    Returns
+    -------
+    Q : (m + e, 4) int64 array
+        Virtual quads, wound like the faces; ``e`` is the number of interior
+        edges, in the order of :func:`interior_edge_faces`.
+    """
+    F = np.asarray(F, dtype=np.int64)
+    f1, k1, f2, k2 = interior_edge_faces(F)
+    # Face 1 read from its shared edge: c = F[k1], d = F[k1+1], then a, b.
+    a = F[f1, (k1 + 2) % 4]
+    b = F[f1, (k1 + 3) % 4]
+    # Face 2 traverses the shared edge as d -> c, then f (next to c), e (next to d).
+    f = F[f2, (k2 + 2) % 4]
+    e = F[f2, (k2 + 3) % 4]
+    return np.concatenate([F, np.stack([a, b, f, e], axis=1)], axis=0)
+
+
+def feature_layout(F: np.ndarray) -> FeatureLayout:
+    """The feature layout of a manifold quad mesh.
+
+    Parameters
+    ----------
+    F : (m, 4) int array
+        Quads; re-oriented consistently first (a winding flip of the whole mesh
+        is kept as given, so the angle signs follow the user's winding).
+
+    Returns
+    -------
+    FeatureLayout
+        On an n x n grid: ``2n(n+1) + 2n^2 + 2(n-1)(n+1) + 4n(n-1)`` pairs and
+        ``2n^2 + 4n(n-1)`` hinges.
+    """
+    Q = virtual_quads(orient_faces(F))
+    sides = np.concatenate([Q[:, [0, 1]], Q[:, [1, 2]], Q[:, [2, 3]], Q[:, [3, 0]],
+                            Q[:, [0, 2]], Q[:, [1, 3]]], axis=0)
+    pairs = np.unique(np.sort(sides, axis=1), axis=0)
+    # Two hinges per virtual quad, one per diagonal, interleaved so the hinges of
+    # one virtual quad sit side by side.
+    hinges = np.stack([Q[:, [0, 2, 1, 3]], Q[:, [1, 3, 2, 0]]], axis=1).reshape(-1, 4)
+    return FeatureLayout(pairs.astype(np.int32), hinges.astype(np.int32))
+
+
+def _xp(X):
+    """numpy or torch, whichever ``X`` belongs to (torch imported only if used)."""
+    if type(X).__module__.startswith("torch"):
+        import torch
+
+        return torch
+    return np
+
+
+def _cross(a, b, xp):
+    # Written out so numpy and torch share one expression.
+    return xp.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], -1)
+
+
+def edge_lengths(V, pairs):
+    """Distances of vertex pairs.
+
+    Parameters
+    ----------
+    V : (..., nv, 3) array or tensor
+    pairs : (P, 2) int array
+
+    Returns
+    -------
+    L : (..., P) array or tensor
+    """
+    xp = _xp(V)
+    d = V[..., pairs[:, 1], :] - V[..., pairs[:, 0], :]
+    return xp.sqrt((d * d).sum(-1))
+
+
+def dihedral_angles(V, hinges):
+    """Signed dihedral angles at hinges (see the module docstring).
+
+    Parameters
+    ----------
+    V : (..., nv, 3) array or tensor
+    hinges : (H, 4) int array
+
+    Returns
+    -------
+    theta : (..., H) array or tensor, in (-pi, pi]
+    """
+    xp = _xp(V)
+    xi = V[..., hinges[:, 0], :]
+    dj = V[..., hinges[:, 1], :] - xi
+    dk = V[..., hinges[:, 2], :] - xi
+    dl = V[..., hinges[:, 3], :] - xi
+    n1 = _cross(dk, dj, xp)
+    n2 = _cross(dj, dl, xp)
+    e = dj / xp.sqrt((dj * dj).sum(-1, keepdims=True))
+    return xp.atan2((e * _cross(n1, n2, xp)).sum(-1), (n1 * n2).sum(-1))
+
+
+def compute_features(V, layout: FeatureLayout):
+    """Feature vectors: lengths then angles.
+
+    Parameters
+    ----------
+    V : (..., nv, 3) array or tensor
+    layout : FeatureLayout
+
+    Returns
+    -------
+    X : (..., P + H) array or tensor, same library and dtype as ``V``
+    """
+    xp = _xp(V)
+    return xp.concatenate([edge_lengths(V, layout.pairs), dihedral_angles(V, layout.hinges)], -1) \
+        if xp is np else xp.cat([edge_lengths(V, layout.pairs), dihedral_angles(V, layout.hinges)], -1)
+
+
+def wrap_angle(a):
+    """Angles or angle differences wrapped into (-pi, pi]."""
+    xp = _xp(a)
+    return xp.atan2(xp.sin(a), xp.cos(a))

@@ -1,0 +1,836 @@
+"""Figures: shaded quad meshes, film strips, comparisons and loss curves.
+
+Everything here draws on a bare :class:`matplotlib.figure.Figure` with the Agg
+canvas, never through ``pyplot``: no window opens, no global figure state leaks
+between calls, and the module works on a headless server or inside a test run.
+
+The look is shared by every figure so that panels from different commands can
+sit side by side in a paper: an orthographic (axonometric) view at elev 30,
+azim -60, equal scale on all three axes, axes hidden, faces shaded by a light
+fixed to the camera and coloured through one soft blue ramp, thin dark edges.
+
+Every writer saves through :func:`shapemesh.fileio.atomic_path`, so a failed
+call (bad input, full disk, Ctrl-C) never leaves a half-written or empty PNG
+and never destroys an existing one. Inputs are checked before any drawing.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import LinearSegmentedColormap, to_rgb
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+from shapemesh.errors import ShapemeshError
+from shapemesh.fileio import atomic_path
+
+__all__ = [
+    "RenderInputError",
+    "draw_mesh",
+    "render_mesh",
+    "render_grid",
+    "render_strip",
+    "render_comparison",
+    "plot_losses",
+    "vertex_mse",
+]
+
+DEFAULT_VIEW = (30.0, -60.0)
+BASE_COLOR = "#86a9cf"       # soft steel blue: reads as a material, prints well in grey
+EDGE_COLOR = "#1e2a38"
+TARGET_COLOR = "#2ca02c"     # thesis convention: targets green ...
+POINT_COLOR = "#d62728"      # ... achieved positions red
+PLANE_COLOR = "#2ca02c"
+_FORMATS = {".png": "png", ".pdf": "pdf", ".svg": "svg"}
+# Fraction of the widest side below which an axis is padded out, so a flat
+# mesh still gets a (thin) box instead of a degenerate zero-height one.
+_MIN_SPAN = 1e-2
+
+
+class RenderInputError(ShapemeshError, ValueError):
+    """Arrays or options a figure cannot be drawn from.
+
+    A :class:`ShapemeshError` so the CLI reports it in one line, and a
+    :class:`ValueError` so library callers can catch it the usual way.
+    """
+
+
+# --------------------------------------------------------------------------
+# input checks
+# --------------------------------------------------------------------------
+
+def _check_faces(F, nv: int | None = None) -> np.ndarray:
+    F = np.asarray(F)
+    if F.ndim != 2 or F.shape[1] not in (3, 4) or F.shape[0] == 0:
+        raise RenderInputError(f"faces must be an (nf, 4) integer array, got shape {F.shape}")
+    if not np.issubdtype(F.dtype, np.integer):
+        raise RenderInputError(f"faces must be integers, got dtype {F.dtype}")
+    if nv is not None and (F.min() < 0 or F.max() >= nv):
+        raise RenderInputError(
+            f"face indices must lie in 0..{nv - 1}, got {F.min()}..{F.max()}")
+    return F.astype(np.int64, copy=False)
+
+
+def _check_vertices(V, what: str = "vertices") -> np.ndarray:
+    try:
+        V = np.asarray(V, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise RenderInputError(f"{what} must be an (nv, 3) float array: {exc}") from None
+    if V.ndim != 2 or V.shape[1] != 3 or V.shape[0] == 0:
+        raise RenderInputError(f"{what} must be an (nv, 3) array, got shape {V.shape}")
+    if not np.isfinite(V).all():
+        raise RenderInputError(f"{what} contain NaN or infinite values")
+    return V
+
+
+def _check_mesh(V, F) -> tuple[np.ndarray, np.ndarray]:
+    V = _check_vertices(V)
+    return V, _check_faces(F, len(V))
+
+
+def _check_batch(meshes, F, what: str = "meshes") -> tuple[np.ndarray, np.ndarray]:
+    """A list of (nv,3) arrays or an (N,nv,3) array -> (N,nv,3) float array."""
+    try:
+        Vs = np.asarray(meshes, dtype=float)
+    except (TypeError, ValueError):
+        raise RenderInputError(
+            f"{what} must share one vertex count (a list of (nv, 3) arrays "
+            "or an (N, nv, 3) array)") from None
+    if Vs.ndim == 2:  # one mesh given where several were expected: be kind
+        Vs = Vs[None]
+    if Vs.ndim != 3 or Vs.shape[2] != 3 or Vs.shape[0] == 0 or Vs.shape[1] == 0:
+        raise RenderInputError(f"{what} must be an (N, nv, 3) array, got shape {Vs.shape}")
+    if not np.isfinite(Vs).all():
+        raise RenderInputError(f"{what} contain NaN or infinite values")
+    return Vs, _check_faces(F, Vs.shape[1])
+
+
+def _check_points(P, what: str) -> np.ndarray | None:
+    if P is None:
+        return None
+    P = np.asarray(P, dtype=float)
+    if P.ndim == 1 and P.shape == (3,):
+        P = P[None]
+    if P.ndim != 2 or P.shape[1] != 3:
+        raise RenderInputError(f"{what} must be a (k, 3) array, got shape {P.shape}")
+    if not np.isfinite(P).all():
+        raise RenderInputError(f"{what} contain NaN or infinite values")
+    return P
+
+
+def _check_titles(titles, n: int, what: str = "titles") -> list[str | None]:
+    if titles is None:
+        return [None] * n
+    titles = list(titles)
+    if len(titles) != n:
+        raise RenderInputError(f"{what}: expected {n}, got {len(titles)}")
+    return titles
+
+
+def _check_view(view) -> tuple[float, float]:
+    try:
+        elev, azim = (float(a) for a in view)
+    except (TypeError, ValueError):
+        raise RenderInputError(f"view must be (elev, azim) in degrees, got {view!r}") from None
+    return elev, azim
+
+
+def _check_format(path) -> str:
+    suffix = Path(path).suffix.lower()
+    if suffix not in _FORMATS:
+        raise RenderInputError(
+            f"cannot write {path}: expected a .png (or .pdf, .svg) file name")
+    return _FORMATS[suffix]
+
+
+def _check_size(size, dpi) -> tuple[tuple[float, float], float]:
+    try:
+        w, h = (float(s) for s in size)
+        dpi = float(dpi)
+    except (TypeError, ValueError):
+        raise RenderInputError(f"size must be (width, height) in inches, got {size!r}") from None
+    if not (w > 0 and h > 0 and dpi > 0):
+        raise RenderInputError(f"size and dpi must be positive, got {size!r} at {dpi}")
+    return (w, h), dpi
+
+
+# --------------------------------------------------------------------------
+# drawing primitives
+# --------------------------------------------------------------------------
+
+def _shade_ramp(color) -> LinearSegmentedColormap:
+    """Dark-to-light ramp through ``color``: what a lit matte surface of it shows."""
+    c = np.array(to_rgb(color))
+    dark = 0.42 * c + 0.58 * np.array(to_rgb("#1b2636"))
+    light = 0.35 * c + 0.65 * np.ones(3)
+    return LinearSegmentedColormap.from_list("shade", [dark, c, light])
+
+
+def face_normals(V, F) -> np.ndarray:
+    """Unit normals of polygonal faces by Newell's method.
+
+    Newell's sum is the vector area of the polygon, so it is well defined for
+    non-planar quads (the usual case here) and does not depend on which corner
+    a cross product would start from.
+
+    Parameters
+    ----------
+    V : (nv,3) float array
+    F : (nf,k) int array
+
+    Returns
+    -------
+    N : (nf,3) float array
+        Unit normals; zero rows for degenerate faces.
+    """
+    P = V[F]                                   # (nf, k, 3)
+    N = np.cross(P, np.roll(P, -1, axis=1)).sum(axis=1)
+    norm = np.linalg.norm(N, axis=1, keepdims=True)
+    return np.divide(N, norm, out=np.zeros_like(N), where=norm > 0)
+
+
+def _light_direction(elev: float, azim: float) -> np.ndarray:
+    """A key light above and to the left of the camera, in world coordinates.
+
+    Tied to the camera rather than the world so every view of every mesh is lit
+    the same way on the page.
+    """
+    e, a = np.radians(elev), np.radians(azim)
+    eye = np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+    right = np.array([-np.sin(a), np.cos(a), 0.0])
+    up = np.cross(eye, right)
+    L = eye + 0.8 * up - 0.6 * right
+    return L / np.linalg.norm(L)
+
+
+def draw_mesh(ax, V, F, *, color=None, alpha: float = 1.0, edgecolor=EDGE_COLOR,
+              shade: bool = True, linewidth: float | None = None) -> Poly3DCollection:
+    """Draw a quad mesh into an existing 3D axes.
+
+    Set the axes' view (``ax.view_init``) first: the light follows the camera.
+    Limits and aspect are left to the caller.
+
+    Parameters
+    ----------
+    ax : mpl_toolkits.mplot3d.Axes3D
+        Target axes.
+    V : (nv,3) float array
+        Vertex positions.
+    F : (nf,4) int array
+        Quad indices into V (triangles, (nf,3), are accepted too).
+    color : matplotlib colour, optional
+        Base face colour; the default is the package's soft blue.
+    alpha : float
+        Face opacity.
+    edgecolor : matplotlib colour or None
+        Edge colour; None draws no edges.
+    shade : bool
+        Lambertian shading by face normal; False paints one flat colour.
+    linewidth : float, optional
+        Edge width in points; by default thinner for denser meshes so a 16x16
+        grid does not turn into a black net.
+
+    Returns
+    -------
+    coll : Poly3DCollection
+        The added collection.
+    """
+    V, F = _check_mesh(V, F)
+    base = BASE_COLOR if color is None else color
+    if shade:
+        N = face_normals(V, F)
+        L = _light_direction(getattr(ax, "elev", DEFAULT_VIEW[0]),
+                             getattr(ax, "azim", DEFAULT_VIEW[1]))
+        # Two-sided: a grid has no inside, and its underside shows in many views.
+        lambert = np.abs(N @ L)
+        intensity = 0.12 + 0.88 * lambert
+        facecolors = _shade_ramp(base)(intensity)
+        facecolors[:, 3] = alpha
+    else:
+        facecolors = np.tile((*to_rgb(base), alpha), (len(F), 1))
+    if linewidth is None:
+        linewidth = 0.6 if len(F) <= 64 else 0.4 if len(F) <= 256 else 0.25
+    coll = Poly3DCollection(V[F], facecolors=facecolors,
+                            edgecolors=edgecolor if edgecolor is not None else "none",
+                            linewidths=linewidth if edgecolor is not None else 0.0)
+    ax.add_collection3d(coll)
+    return coll
+
+
+def _bounds(*arrays) -> tuple[np.ndarray, np.ndarray]:
+    """Box around every given (..., 3) array (None entries skipped)."""
+    pts = np.concatenate([np.asarray(a, float).reshape(-1, 3) for a in arrays if a is not None])
+    return pts.min(axis=0), pts.max(axis=0)
+
+
+def _fit(ax, lo, hi, *, zoom: float = 1.0) -> None:
+    """Equal scale on x, y and z: limits from the box, box aspect from its sides."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    span = hi - lo
+    widest = span.max() if span.max() > 0 else 1.0
+    span = np.maximum(span, _MIN_SPAN * widest)
+    centre = (lo + hi) / 2
+    pad = 0.02 * widest      # keeps edge lines from touching the clip box
+    lo, hi = centre - span / 2 - pad, centre + span / 2 + pad
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_zlim(lo[2], hi[2])
+    ax.set_box_aspect(hi - lo, zoom=zoom)
+
+
+def _new_axes(fig, rect_or_spec, view, axes: bool):
+    kwargs = dict(projection="3d", proj_type="ortho", computed_zorder=False)
+    if isinstance(rect_or_spec, (list, tuple)):
+        ax = fig.add_axes(rect_or_spec, **kwargs)
+    else:
+        ax = fig.add_subplot(rect_or_spec, **kwargs)
+    ax.view_init(elev=view[0], azim=view[1])
+    if axes:
+        ax.tick_params(labelsize=6, pad=0)
+        for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+            axis.set_pane_color((1, 1, 1, 0))
+        ax.set_xlabel("x", fontsize=7, labelpad=-6)
+        ax.set_ylabel("y", fontsize=7, labelpad=-6)
+        ax.set_zlabel("z", fontsize=7, labelpad=-6)
+    else:
+        ax.set_axis_off()
+    return ax
+
+
+def _figure(size, dpi) -> Figure:
+    fig = Figure(figsize=size, dpi=dpi, facecolor="white")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, path, fmt: str, dpi: float) -> Path:
+    path = Path(path)
+    # A user's matplotlibrc with savefig.bbox: tight would change the pixel size.
+    with matplotlib.rc_context({"savefig.bbox": "standard"}), atomic_path(path) as tmp:
+        fig.savefig(tmp, format=fmt, dpi=dpi, facecolor="white")
+    return path
+
+
+def _panel_px(panel, dpi):
+    """Panel size rounded to whole pixels, so grids come out at exact sizes."""
+    return tuple(round(p * dpi) / dpi for p in panel)
+
+
+def _title(ax, text, fontsize=9):
+    if text:
+        ax.set_title(text, fontsize=fontsize, pad=0, y=0.97, color="#222222")
+
+
+# --------------------------------------------------------------------------
+# figures
+# --------------------------------------------------------------------------
+
+def _plane_quad(axis: str, value: float, lo, hi) -> np.ndarray:
+    """(4,3) rectangle of the plane ``axis = value`` across the box lo..hi."""
+    k = "xyz".index(axis)
+    u, w = [i for i in range(3) if i != k]
+    Q = np.zeros((4, 3))
+    Q[:, k] = value
+    Q[:, u] = [lo[u], hi[u], hi[u], lo[u]]
+    Q[:, w] = [lo[w], lo[w], hi[w], hi[w]]
+    return Q
+
+
+def _check_planes(planes) -> list[tuple[str, float]]:
+    out = []
+    for plane in planes or []:
+        try:
+            axis, value = plane
+            axis, value = str(axis).lower(), float(value)
+        except (TypeError, ValueError):
+            raise RenderInputError(f"a plane is (axis, value), got {plane!r}") from None
+        if axis not in ("x", "y", "z") or not math.isfinite(value):
+            raise RenderInputError(f"a plane is ('x'|'y'|'z', finite value), got {plane!r}")
+        out.append((axis, value))
+    return out
+
+
+def render_mesh(V, F, path, *, title: str | None = None, points=None, targets=None,
+                planes=None, view=DEFAULT_VIEW, size=(6, 5), dpi: float = 150,
+                color=None, axes: bool = False) -> Path:
+    """Render one mesh, optionally with constraint markers and planes, to a PNG.
+
+    Parameters
+    ----------
+    V : (nv,3) float array
+        Vertex positions.
+    F : (nf,4) int array
+        Quad indices into V.
+    path : str or os.PathLike
+        Output file (.png; .pdf and .svg also work). Written atomically.
+    title : str, optional
+        Figure title.
+    points : (k,3) float array, optional
+        Achieved positions of constrained vertices, drawn red.
+    targets : (k,3) float array, optional
+        Target positions, drawn green. When ``points`` has the same k, a
+        dashed line joins each point to its target so the miss is visible.
+    planes : list of (axis, value), optional
+        Planes ``axis = value`` (axis 'x', 'y' or 'z') drawn as translucent
+        green rectangles across the mesh's bounding box.
+    view : (elev, azim)
+        Camera angles in degrees.
+    size : (width, height)
+        Figure size in inches; the PNG is ``size * dpi`` pixels.
+    dpi : float
+        Pixels per inch.
+    color : matplotlib colour, optional
+        Base face colour.
+    axes : bool
+        Show axes, ticks and labels (hidden by default).
+
+    Returns
+    -------
+    path : Path
+        The written file.
+    """
+    V, F = _check_mesh(V, F)
+    points = _check_points(points, "points")
+    targets = _check_points(targets, "targets")
+    planes = _check_planes(planes)
+    view = _check_view(view)
+    size, dpi = _check_size(size, dpi)
+    fmt = _check_format(path)
+
+    fig = _figure(size, dpi)
+    top = 0.93 if title else 1.0
+    ax = _new_axes(fig, [0.0, 0.0, 1.0, top], view, axes)
+    draw_mesh(ax, V, F, color=color)
+
+    lo, hi = _bounds(V, points, targets)
+    if planes:
+        # The plane spans the mesh's box, a little wider, and the box grows to
+        # hold a plane that lies outside the mesh.
+        margin = 0.06 * (hi - lo).max()
+        plo, phi = lo - margin, hi + margin
+        quads = []
+        for axis, value in planes:
+            q = _plane_quad(axis, value, plo, phi)
+            quads.append(q)
+        lo, hi = _bounds(V, points, targets, *quads)
+        ax.add_collection3d(Poly3DCollection(
+            quads, facecolors=(*to_rgb(PLANE_COLOR), 0.16),
+            edgecolors=(*to_rgb(PLANE_COLOR), 0.7), linewidths=0.8, zorder=2))
+
+    handles = []
+    if points is not None and targets is not None and len(points) == len(targets):
+        for p, t in zip(points, targets):
+            ax.plot(*np.stack([p, t]).T, color="#555555", lw=0.7, ls=(0, (2, 1.5)), zorder=3)
+    marker = dict(s=30, depthshade=False, edgecolors="white", linewidths=0.6, zorder=4)
+    if targets is not None:
+        ax.scatter(*targets.T, c=TARGET_COLOR, marker="o", **marker)
+        handles.append(Line2D([], [], ls="", marker="o", color=TARGET_COLOR,
+                              markeredgecolor="white", label="target"))
+    if points is not None:
+        ax.scatter(*points.T, c=POINT_COLOR, marker="o", **marker)
+        handles.append(Line2D([], [], ls="", marker="o", color=POINT_COLOR,
+                              markeredgecolor="white", label="achieved"))
+    if planes:
+        handles.append(Line2D([], [], ls="", marker="s", markersize=8,
+                              color=(*to_rgb(PLANE_COLOR), 0.3), label="plane"))
+    if handles:
+        fig.legend(handles=handles, loc="lower right", fontsize=8, frameon=False,
+                   borderaxespad=0.8, handletextpad=0.3)
+
+    _fit(ax, lo, hi, zoom=1.2)
+    if title:
+        fig.suptitle(title, fontsize=11, y=0.975, color="#222222")
+    return _save(fig, path, fmt, dpi)
+
+
+def _panel_grid(fig, nrows, ncols, *, left=0.0, top_pad=0.0):
+    """Axes rectangles for an nrows x ncols grid, in figure fractions."""
+    w = (1.0 - left) / ncols
+    h = (1.0 - top_pad) / nrows
+    return [[[left + c * w, 1.0 - top_pad - (r + 1) * h, w, h] for c in range(ncols)]
+            for r in range(nrows)]
+
+
+def render_grid(meshes, F, path, *, titles=None, ncols: int = 4, view=DEFAULT_VIEW,
+                same_limits: bool = True, size=None, panel=(2.6, 2.4), dpi: float = 150,
+                title: str | None = None, color=None) -> Path:
+    """Render several meshes of one connectivity as a grid of panels.
+
+    Parameters
+    ----------
+    meshes : (N,nv,3) float array or list of N (nv,3) arrays
+        Vertex positions; all share ``F``.
+    F : (nf,4) int array
+        Quad indices.
+    path : str or os.PathLike
+        Output file, written atomically.
+    titles : list of N str, optional
+        Panel titles.
+    ncols : int
+        Panels per row (fewer if N is smaller).
+    view : (elev, azim)
+        Camera angles in degrees, shared by all panels.
+    same_limits : bool
+        One box for all panels, so sizes compare across panels; False fits
+        each mesh to its own panel.
+    size : (width, height), optional
+        Figure size in inches; by default ``panel`` times the grid shape.
+    panel : (width, height)
+        Inches per panel when ``size`` is not given.
+    dpi : float
+        Pixels per inch.
+    title : str, optional
+        Figure title above the grid.
+    color : matplotlib colour, optional
+        Base face colour.
+
+    Returns
+    -------
+    path : Path
+    """
+    Vs, F = _check_batch(meshes, F)
+    N = len(Vs)
+    titles = _check_titles(titles, N)
+    view = _check_view(view)
+    if int(ncols) < 1:
+        raise RenderInputError(f"ncols must be at least 1, got {ncols}")
+    ncols = min(int(ncols), N)
+    nrows = math.ceil(N / ncols)
+    head = 0.35 if title else 0.0
+    if size is None:
+        pw, ph = _panel_px(panel, dpi)
+        size = (pw * ncols, ph * nrows + head)
+    size, dpi = _check_size(size, dpi)
+    fmt = _check_format(path)
+
+    fig = _figure(size, dpi)
+    rects = _panel_grid(fig, nrows, ncols, top_pad=head / size[1])
+    shared = _bounds(Vs)
+    for k, V in enumerate(Vs):
+        ax = _new_axes(fig, rects[k // ncols][k % ncols], view, False)
+        draw_mesh(ax, V, F, color=color)
+        _fit(ax, *(shared if same_limits else _bounds(V)), zoom=1.25)
+        _title(ax, titles[k])
+    if title:
+        fig.suptitle(title, fontsize=11, y=1 - 0.5 * head / size[1], va="center")
+    return _save(fig, path, fmt, dpi)
+
+
+def render_strip(meshes, F, path, *, titles=None, rows=None, row_labels=None,
+                 view=DEFAULT_VIEW, size=None, panel=(2.0, 1.9), dpi: float = 150,
+                 title: str | None = None, color=None) -> Path:
+    """Render a film strip: sequences of meshes side by side, one view, one box.
+
+    Parameters
+    ----------
+    meshes : (K,nv,3) float array or list of K (nv,3) arrays, or None
+        One sequence (an interpolation, say), drawn as one row. None when
+        ``rows`` is given.
+    F : (nf,4) int array
+        Quad indices shared by every mesh.
+    path : str or os.PathLike
+        Output file, written atomically.
+    titles : list of K str, optional
+        Column titles (for example the interpolation parameter).
+    rows : list of R sequences of (nv,3) arrays, optional
+        Several sequences as stacked rows (feature-space interpolation above
+        vertex-space interpolation); they may differ in length.
+    row_labels : list of R str, optional
+        Labels written to the left of the rows.
+    view : (elev, azim)
+        Camera angles in degrees.
+    size : (width, height), optional
+        Figure size in inches; by default from ``panel`` and the strip shape.
+    panel : (width, height)
+        Inches per frame when ``size`` is not given.
+    dpi : float
+        Pixels per inch.
+    title : str, optional
+        Figure title.
+    color : matplotlib colour, optional
+        Base face colour.
+
+    Returns
+    -------
+    path : Path
+    """
+    if rows is None:
+        if meshes is None:
+            raise RenderInputError("render_strip needs meshes or rows")
+        rows = [meshes]
+    elif meshes is not None:
+        raise RenderInputError("render_strip takes meshes or rows, not both")
+    if len(rows) == 0:
+        raise RenderInputError("render_strip needs at least one row")
+    checked = [_check_batch(r, F, f"row {i}") for i, r in enumerate(rows)]
+    seqs, F = [c[0] for c in checked], checked[0][1]
+    if len({s.shape[1] for s in seqs}) != 1:
+        raise RenderInputError("all rows must have the same vertex count")
+    K = max(len(s) for s in seqs)
+    R = len(seqs)
+    titles = _check_titles(titles, K)
+    labels = _check_titles(row_labels, R, "row_labels")
+    view = _check_view(view)
+    head = 0.35 if title else 0.0
+    label_w = 0.35 if any(labels) else 0.0
+    if size is None:
+        pw, ph = _panel_px(panel, dpi)
+        size = (pw * K + label_w, ph * R + head)
+    size, dpi = _check_size(size, dpi)
+    fmt = _check_format(path)
+
+    fig = _figure(size, dpi)
+    rects = _panel_grid(fig, R, K, left=label_w / size[0], top_pad=head / size[1])
+    shared = _bounds(*seqs)   # one box for the whole strip: shapes and sizes compare
+    for r, seq in enumerate(seqs):
+        for k, V in enumerate(seq):
+            ax = _new_axes(fig, rects[r][k], view, False)
+            draw_mesh(ax, V, F, color=color)
+            _fit(ax, *shared, zoom=1.3)
+            if r == 0:
+                _title(ax, titles[k], fontsize=8)
+        if labels[r]:
+            x, y, w, h = rects[r][0]
+            fig.text(0.5 * label_w / size[0], y + h / 2, labels[r], rotation=90,
+                     ha="center", va="center", fontsize=9, color="#222222")
+    if title:
+        fig.suptitle(title, fontsize=11, y=1 - 0.5 * head / size[1], va="center")
+    return _save(fig, path, fmt, dpi)
+
+
+def vertex_mse(V, T) -> np.ndarray:
+    """Per-mesh vertex mean squared error, as the thesis reports it.
+
+    The mean over all coordinates of the squared difference, what PyTorch's
+    ``MSELoss`` gives on an (nv,3) pair; no alignment is applied.
+
+    Parameters
+    ----------
+    V, T : (..., nv, 3) float arrays
+
+    Returns
+    -------
+    mse : (...) float array
+    """
+    V, T = np.asarray(V, float), np.asarray(T, float)
+    return ((V - T) ** 2).mean(axis=(-2, -1))
+
+
+def render_comparison(truth, others: Mapping[str, object], F, path, *,
+                      view=DEFAULT_VIEW, size=None, panel=(2.6, 2.5), dpi: float = 150,
+                      title: str | None = None, truth_label: str = "ground truth",
+                      row_labels=None) -> Path:
+    """Ground truth beside its reconstructions, each titled with its vertex MSE.
+
+    Parameters
+    ----------
+    truth : (nv,3) float array, or (N,nv,3) for N examples as N rows
+        Ground-truth vertex positions.
+    others : dict of str -> array shaped like ``truth``
+        Reconstructions by method name, in column order.
+    F : (nf,4) int array
+        Quad indices shared by all meshes.
+    path : str or os.PathLike
+        Output file, written atomically.
+    view : (elev, azim)
+        Camera angles in degrees.
+    size : (width, height), optional
+        Figure size in inches; by default from ``panel``.
+    panel : (width, height)
+        Inches per panel when ``size`` is not given.
+    dpi : float
+        Pixels per inch.
+    title : str, optional
+        Figure title.
+    truth_label : str
+        Title of the ground-truth column.
+    row_labels : list of N str, optional
+        Labels for the examples.
+
+    Returns
+    -------
+    path : Path
+    """
+    single = np.ndim(truth) == 2
+    T, F = _check_batch(truth, F, "truth")
+    if not isinstance(others, Mapping) or not others:
+        raise RenderInputError("others must be a non-empty dict of name -> vertices")
+    recon = {}
+    for name, V in others.items():
+        Vb, _ = _check_batch(V, F, f"reconstruction {name!r}")
+        if Vb.shape != T.shape:
+            raise RenderInputError(
+                f"reconstruction {name!r} has shape {Vb.shape[1:] if single else Vb.shape}, "
+                f"truth has {T.shape[1:] if single else T.shape}")
+        recon[str(name)] = Vb
+    N, C = len(T), 1 + len(recon)
+    labels = _check_titles(row_labels, N, "row_labels")
+    view = _check_view(view)
+    head = 0.35 if title else 0.0
+    label_w = 0.35 if any(labels) else 0.0
+    if size is None:
+        pw, ph = _panel_px(panel, dpi)
+        size = (pw * C + label_w, ph * N + head)
+    size, dpi = _check_size(size, dpi)
+    fmt = _check_format(path)
+
+    fig = _figure(size, dpi)
+    rects = _panel_grid(fig, N, C, left=label_w / size[0], top_pad=head / size[1])
+    for i in range(N):
+        # One box per example across its row: a reconstruction that drifts or
+        # shrinks shows as such instead of being re-fitted to fill its panel.
+        box = _bounds(T[i], *(V[i] for V in recon.values()))
+        panels = [(truth_label, T[i], None)]
+        panels += [(name, V[i], float(vertex_mse(V[i], T[i]))) for name, V in recon.items()]
+        for c, (name, V, mse) in enumerate(panels):
+            ax = _new_axes(fig, rects[i][c], view, False)
+            draw_mesh(ax, V, F, color=BASE_COLOR if mse is None else "#b7a3c9")
+            _fit(ax, *box, zoom=1.25)
+            _title(ax, name if mse is None else f"{name}\nMSE {mse:.3g}")
+        if labels[i]:
+            x, y, w, h = rects[i][0]
+            fig.text(0.5 * label_w / size[0], y + h / 2, labels[i], rotation=90,
+                     ha="center", va="center", fontsize=9, color="#222222")
+    if title:
+        fig.suptitle(title, fontsize=11, y=1 - 0.5 * head / size[1], va="center")
+    return _save(fig, path, fmt, dpi)
+
+
+# --------------------------------------------------------------------------
+# loss curves
+# --------------------------------------------------------------------------
+
+def _read_loss_csv(path) -> dict[str, np.ndarray]:
+    path = Path(path)
+    if not path.is_file():
+        raise RenderInputError(f"loss file not found: {path}")
+    with open(path, newline="") as f:
+        reader = csv.reader(f)
+        try:
+            header = [h.strip() for h in next(reader)]
+        except StopIteration:
+            raise RenderInputError(f"{path}: empty loss file") from None
+        if "train_loss" not in header:
+            raise RenderInputError(
+                f"{path}: expected a header epoch,train_loss,val_loss, got {','.join(header)}")
+        cols: dict[str, list[float]] = {h: [] for h in header}
+        for lineno, row in enumerate(reader, start=2):
+            if not row:
+                continue
+            if len(row) != len(header):
+                raise RenderInputError(
+                    f"{path}:{lineno}: {len(row)} fields, header has {len(header)}")
+            for h, cell in zip(header, row):
+                try:
+                    cols[h].append(float(cell) if cell.strip() else math.nan)
+                except ValueError:
+                    raise RenderInputError(f"{path}:{lineno}: not a number in {h}: {cell!r}") from None
+    return {h: np.asarray(v) for h, v in cols.items()}
+
+
+def _curve(spec, name: str):
+    """One run as (epochs, train, val-or-None) float arrays."""
+    if isinstance(spec, (str, os.PathLike)):
+        spec = _read_loss_csv(spec)
+    if isinstance(spec, Mapping):
+        if "train_loss" not in spec:
+            raise RenderInputError(f"{name}: a loss dict needs 'train_loss' (and 'val_loss')")
+        train = np.asarray(spec["train_loss"], float)
+        val = spec.get("val_loss")
+        epochs = spec.get("epoch", np.arange(1, len(train) + 1))
+    elif isinstance(spec, Sequence) and len(spec) in (2, 3):
+        epochs, train = spec[0], np.asarray(spec[1], float)
+        val = spec[2] if len(spec) == 3 else None
+    else:
+        raise RenderInputError(f"{name}: expected a CSV path, a dict of lists or (epochs, train, val)")
+    epochs = np.asarray(epochs, float)
+    val = None if val is None else np.asarray(val, float)
+    for label, arr in (("train", train), ("val", val)):
+        if arr is not None and (arr.ndim != 1 or len(arr) != len(epochs)):
+            raise RenderInputError(
+                f"{name}: {label} losses have shape {arr.shape}, epochs {epochs.shape}")
+    if len(epochs) == 0:
+        raise RenderInputError(f"{name}: no epochs")
+    return epochs, train, val
+
+
+def plot_losses(csv_or_dict, path, *, title: str | None = None, size=(6, 4),
+                dpi: float = 150, logy: bool = True, ylabel: str = "MSE loss") -> Path:
+    """Training and validation loss curves, log y axis.
+
+    Parameters
+    ----------
+    csv_or_dict : path, dict or dict of runs
+        One run as a CSV file with header ``epoch,train_loss,val_loss[,...]``
+        (empty cells are gaps) or a dict of lists with those keys (``epoch``
+        optional); or several runs as a dict name -> run, each run a CSV path,
+        such a dict, or a tuple (epochs, train, val).
+    path : str or os.PathLike
+        Output file, written atomically.
+    title : str, optional
+        Axes title.
+    size : (width, height)
+        Figure size in inches.
+    dpi : float
+        Pixels per inch.
+    logy : bool
+        Logarithmic loss axis (non-positive values are left out).
+    ylabel : str
+        Label of the loss axis.
+
+    Returns
+    -------
+    path : Path
+    """
+    if isinstance(csv_or_dict, Mapping) and "train_loss" not in csv_or_dict:
+        if not csv_or_dict:
+            raise RenderInputError("no loss curves given")
+        runs = {str(k): _curve(v, str(k)) for k, v in csv_or_dict.items()}
+    else:
+        runs = {"": _curve(csv_or_dict, "losses")}
+    size, dpi = _check_size(size, dpi)
+    fmt = _check_format(path)
+
+    fig = _figure(size, dpi)
+    ax = fig.add_subplot()
+    palette = matplotlib.colormaps["tab10"].colors
+    for k, (name, (epochs, train, val)) in enumerate(runs.items()):
+        c = palette[k % len(palette)]
+        if logy:
+            train = np.where(train > 0, train, np.nan)
+            val = None if val is None else np.where(val > 0, val, np.nan)
+        ax.plot(epochs, train, color=c, lw=1.4, label=name or "train")
+        if val is not None:
+            ax.plot(epochs, val, color=c, lw=1.2, ls="--",
+                    label="validation" if not name else None)
+    multi = len(runs) > 1 or next(iter(runs)) != ""
+    if multi:
+        # Colour names the run, line style names the split: one legend for both.
+        handles = [Line2D([], [], color=palette[k % len(palette)], lw=1.6, label=n)
+                   for k, n in enumerate(runs)]
+        handles += [Line2D([], [], color="#555555", lw=1.4, label="train"),
+                    Line2D([], [], color="#555555", lw=1.2, ls="--", label="validation")]
+        ax.legend(handles=handles, fontsize=8, frameon=False, ncols=2)
+    else:
+        ax.legend(fontsize=8, frameon=False)
+    if logy and any(np.isfinite(np.where(t > 0, t, np.nan)).any() for _, t, _ in runs.values()):
+        ax.set_yscale("log")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, which="major", color="#dddddd", lw=0.6)
+    ax.grid(True, which="minor", axis="y", color="#eeeeee", lw=0.4)
+    for side in ("top", "right"):
+        ax.spines[side].set_visible(False)
+    if title:
+        ax.set_title(title, fontsize=11)
+    fig.tight_layout()
+    return _save(fig, path, fmt, dpi)
