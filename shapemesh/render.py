@@ -28,6 +28,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import LinearSegmentedColormap, to_rgb
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.ticker import MaxNLocator
+from mpl_toolkits.mplot3d import proj3d
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from shapemesh.errors import ShapemeshError
@@ -36,6 +38,7 @@ from shapemesh.fileio import atomic_path
 __all__ = [
     "RenderInputError",
     "draw_mesh",
+    "face_normals",
     "render_mesh",
     "render_grid",
     "render_strip",
@@ -199,17 +202,16 @@ def face_normals(V, F) -> np.ndarray:
 
 
 def _light_direction(elev: float, azim: float) -> np.ndarray:
-    """A key light above and to the left of the camera, in world coordinates.
+    """A key light up and to the left of the camera, in world coordinates.
 
     Tied to the camera rather than the world so every view of every mesh is lit
-    the same way on the page.
+    the same way on the page. It is fairly low (15 degrees above the camera,
+    45 to its left): a light from overhead or from the eye meets every face of
+    a gently curved shell at nearly the same angle and flattens it.
     """
-    e, a = np.radians(elev), np.radians(azim)
-    eye = np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
-    right = np.array([-np.sin(a), np.cos(a), 0.0])
-    up = np.cross(eye, right)
-    L = eye + 0.8 * up - 0.6 * right
-    return L / np.linalg.norm(L)
+    e = np.radians(np.clip(elev + 15.0, -80.0, 80.0))
+    a = np.radians(azim - 45.0)
+    return np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
 
 
 def draw_mesh(ax, V, F, *, color=None, alpha: float = 1.0, edgecolor=EDGE_COLOR,
@@ -252,7 +254,11 @@ def draw_mesh(ax, V, F, *, color=None, alpha: float = 1.0, edgecolor=EDGE_COLOR,
                              getattr(ax, "azim", DEFAULT_VIEW[1]))
         # Two-sided: a grid has no inside, and its underside shows in many views.
         lambert = np.abs(N @ L)
-        intensity = 0.12 + 0.88 * lambert
+        # A fixed S-curve, steepest around the value a flat face gets (about
+        # 0.7), so the mild curvature of a shell reads without a per-mesh
+        # stretch that would make panels incomparable; steep faces still use
+        # the whole ramp.
+        intensity = 0.5 + 0.5 * np.tanh(3.0 * (lambert - 0.65))
         facecolors = _shade_ramp(base)(intensity)
         facecolors[:, 3] = alpha
     else:
@@ -268,42 +274,146 @@ def draw_mesh(ax, V, F, *, color=None, alpha: float = 1.0, edgecolor=EDGE_COLOR,
 
 def _bounds(*arrays) -> tuple[np.ndarray, np.ndarray]:
     """Box around every given (..., 3) array (None entries skipped)."""
-    pts = np.concatenate([np.asarray(a, float).reshape(-1, 3) for a in arrays if a is not None])
+    pts = _stack(*arrays)
     return pts.min(axis=0), pts.max(axis=0)
 
 
-def _fit(ax, lo, hi, *, zoom: float = 1.0) -> None:
-    """Equal scale on x, y and z: limits from the box, box aspect from its sides."""
+def _stack(*arrays) -> np.ndarray:
+    """All given (..., 3) arrays (None entries skipped) as one (k,3) array."""
+    return np.concatenate([np.asarray(a, float).reshape(-1, 3) for a in arrays if a is not None])
+
+
+def _set_box(ax, lo, hi) -> np.ndarray:
+    """Equal scale on x, y and z: limits from the box, box aspect from its sides.
+
+    Returns
+    -------
+    centre : (3,) float array
+        Centre of the box, the point the view is built around.
+    """
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     span = hi - lo
     widest = span.max() if span.max() > 0 else 1.0
     span = np.maximum(span, _MIN_SPAN * widest)
     centre = (lo + hi) / 2
-    pad = 0.02 * widest      # keeps edge lines from touching the clip box
-    lo, hi = centre - span / 2 - pad, centre + span / 2 + pad
+    lo, hi = centre - span / 2, centre + span / 2
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_zlim(lo[2], hi[2])
-    ax.set_box_aspect(hi - lo, zoom=zoom)
+    ax.set_box_aspect(hi - lo)
+    return centre
 
 
-def _new_axes(fig, rect_or_spec, view, axes: bool):
-    kwargs = dict(projection="3d", proj_type="ortho", computed_zorder=False)
-    if isinstance(rect_or_spec, (list, tuple)):
-        ax = fig.add_axes(rect_or_spec, **kwargs)
-    else:
-        ax = fig.add_subplot(rect_or_spec, **kwargs)
-    ax.view_init(elev=view[0], azim=view[1])
-    if axes:
-        ax.tick_params(labelsize=6, pad=0)
-        for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
-            axis.set_pane_color((1, 1, 1, 0))
-        ax.set_xlabel("x", fontsize=7, labelpad=-6)
-        ax.set_ylabel("y", fontsize=7, labelpad=-6)
-        ax.set_zlabel("z", fontsize=7, labelpad=-6)
-    else:
-        ax.set_axis_off()
-    return ax
+def _project(ax, P) -> np.ndarray:
+    """(k,3) world points -> (k,2) figure pixels, with the axes' current view."""
+    ax.apply_aspect()
+    xs, ys, _ = proj3d.proj_transform(*np.asarray(P, float).T, ax.get_proj())
+    return ax.transData.transform(np.column_stack([xs, ys]))
+
+
+class _Panel:
+    """One 3D view: a rectangle of the figure and the axes that draws into it.
+
+    matplotlib squeezes a 3D axes into a square and sizes its box so that any
+    rotation fits, which leaves a flat mesh small in a wide panel. So the axes
+    is made larger than its panel and, once the content is known, zoomed and
+    moved until the projected content fills the panel (:func:`_fit_panels`).
+    """
+
+    def __init__(self, fig: Figure, rect, view, *, title=None, title_size=9.0,
+                 axes: bool = False):
+        W, H = fig.bbox.width, fig.bbox.height
+        x, y, w, h = rect
+        band = 0.0
+        if title:
+            lines = str(title).count("\n") + 1
+            band = (lines * 1.25 + 0.5) * title_size * fig.dpi / 72
+            fig.text(x + w / 2, y + h - 0.3 * title_size * fig.dpi / 72 / H, title,
+                     ha="center", va="top", fontsize=title_size, color="#222222",
+                     linespacing=1.15)
+        self.fig = fig
+        self.inner = np.array([x * W, y * H, w * W, max(h * H - band, 1.0)])
+        self.axes = axes
+        # Room to move the axes while its clip square still covers the panel.
+        side = 2.0 * max(self.inner[2], self.inner[3])
+        cx, cy = self.inner[0] + self.inner[2] / 2, self.inner[1] + self.inner[3] / 2
+        self.ax = fig.add_axes(self._square(cx, cy, side), projection="3d",
+                               proj_type="ortho", computed_zorder=False)
+        self.side = side
+        # The oversized axes overlap their neighbours: an opaque background
+        # would paint over the panel drawn before.
+        self.ax.patch.set_visible(False)
+        self.ax.view_init(elev=view[0], azim=view[1])
+        if axes:
+            self.ax.tick_params(labelsize=6, pad=0)
+            for axis, bins in ((self.ax.xaxis, 4), (self.ax.yaxis, 4), (self.ax.zaxis, 2)):
+                # Few ticks: with equal scale the z axis of a shell is short.
+                axis.set_major_locator(MaxNLocator(bins))
+                axis.set_pane_color((1, 1, 1, 0))
+            for name in "xyz":
+                getattr(self.ax, f"set_{name}label")(name, fontsize=7, labelpad=2)
+        else:
+            self.ax.set_axis_off()
+
+    def _square(self, cx, cy, side):
+        W, H = self.fig.bbox.width, self.fig.bbox.height
+        return [(cx - side / 2) / W, (cy - side / 2) / H, side / W, side / H]
+
+
+def _fit_panels(panels, boxes, contents, *, shared: bool, margin: float = 0.06) -> None:
+    """Zoom and move each panel's axes so its projected content fills the panel.
+
+    Parameters
+    ----------
+    panels : list of _Panel
+    boxes : list of ((3,), (3,)) float arrays
+        Per panel, the box that sets limits and aspect.
+    contents : list of (k,3) float arrays
+        Per panel, the points that must be visible.
+    shared : bool
+        One zoom and one offset for all panels (their boxes must be equal), so
+        sizes and positions compare across panels.
+    margin : float
+        Free border, as a fraction of the panel side.
+    """
+    rel, offsets = [], []
+    W, H = panels[0].fig.bbox.width, panels[0].fig.bbox.height
+    for panel, (lo, hi), pts in zip(panels, boxes, contents):
+        centre = _set_box(panel.ax, lo, hi)
+        if panel.axes:   # ticks and labels hang off the box: keep its corners in view
+            corners = np.array([[a, b, c] for a in panel.ax.get_xlim3d()
+                                for b in panel.ax.get_ylim3d() for c in panel.ax.get_zlim3d()])
+            pts = np.vstack([pts, corners])
+        px = _project(panel.ax, np.vstack([centre, pts]))
+        # Zoom scales the picture about the projected box centre, which sits
+        # at a fixed offset from the axes centre: measure both at zoom 1.
+        rel.append(px[1:] - px[0])
+        x, y, w, h = panel.ax.get_position().bounds
+        offsets.append(px[0] - [(x + w / 2) * W, (y + h / 2) * H])
+    if shared:
+        rel = [np.vstack(rel)] * len(panels)
+    fits = []
+    for panel, r in zip(panels, rel):
+        lo, hi = r.min(axis=0), r.max(axis=0)
+        room = 1 - 2 * (margin + (0.08 if panel.axes else 0.0))
+        zoom = min(room * panel.inner[2] / max(hi[0] - lo[0], 1e-9),
+                   room * panel.inner[3] / max(hi[1] - lo[1], 1e-9))
+        fits.append((zoom, (lo + hi) / 2))
+    if shared:
+        zoom = min(f[0] for f in fits)
+        fits = [(zoom, mid) for _, mid in fits]
+    for panel, (zoom, mid), offset in zip(panels, fits, offsets):
+        # Put the middle of the zoomed content on the middle of the panel.
+        target = panel.inner[:2] + panel.inner[2:] / 2 - zoom * mid
+        cx, cy = target - offset
+        _rezoom(panel.ax, zoom)
+        panel.ax.set_position(panel._square(cx, cy, panel.side))
+
+
+def _rezoom(ax, zoom: float) -> None:
+    """Box aspect from the current limits, at ``zoom``."""
+    spans = [np.ptp(ax.get_xlim3d()), np.ptp(ax.get_ylim3d()), np.ptp(ax.get_zlim3d())]
+    ax.set_box_aspect(spans, zoom=zoom)
 
 
 def _figure(size, dpi) -> Figure:
@@ -323,11 +433,6 @@ def _save(fig: Figure, path, fmt: str, dpi: float) -> Path:
 def _panel_px(panel, dpi):
     """Panel size rounded to whole pixels, so grids come out at exact sizes."""
     return tuple(round(p * dpi) / dpi for p in panel)
-
-
-def _title(ax, text, fontsize=9):
-    if text:
-        ax.set_title(text, fontsize=fontsize, pad=0, y=0.97, color="#222222")
 
 
 # --------------------------------------------------------------------------
@@ -407,20 +512,18 @@ def render_mesh(V, F, path, *, title: str | None = None, points=None, targets=No
     fmt = _check_format(path)
 
     fig = _figure(size, dpi)
-    top = 0.93 if title else 1.0
-    ax = _new_axes(fig, [0.0, 0.0, 1.0, top], view, axes)
+    panel = _Panel(fig, [0.0, 0.0, 1.0, 1.0], view, title=title, title_size=11, axes=axes)
+    ax = panel.ax
     draw_mesh(ax, V, F, color=color)
 
     lo, hi = _bounds(V, points, targets)
+    quads = []
     if planes:
         # The plane spans the mesh's box, a little wider, and the box grows to
         # hold a plane that lies outside the mesh.
         margin = 0.06 * (hi - lo).max()
         plo, phi = lo - margin, hi + margin
-        quads = []
-        for axis, value in planes:
-            q = _plane_quad(axis, value, plo, phi)
-            quads.append(q)
+        quads = [_plane_quad(axis, value, plo, phi) for axis, value in planes]
         lo, hi = _bounds(V, points, targets, *quads)
         ax.add_collection3d(Poly3DCollection(
             quads, facecolors=(*to_rgb(PLANE_COLOR), 0.16),
@@ -446,14 +549,28 @@ def render_mesh(V, F, path, *, title: str | None = None, points=None, targets=No
         fig.legend(handles=handles, loc="lower right", fontsize=8, frameon=False,
                    borderaxespad=0.8, handletextpad=0.3)
 
-    _fit(ax, lo, hi, zoom=1.2)
-    if title:
-        fig.suptitle(title, fontsize=11, y=0.975, color="#222222")
+    content = _stack(V, points, targets, *quads)
+    _fit_panels([panel], [(lo, hi)], [content], shared=False)
     return _save(fig, path, fmt, dpi)
 
 
-def _panel_grid(fig, nrows, ncols, *, left=0.0, top_pad=0.0):
-    """Axes rectangles for an nrows x ncols grid, in figure fractions."""
+def _suptitle(fig: Figure, title, head: float) -> None:
+    """Figure title centred in the top band of ``head`` inches."""
+    if title:
+        fig.text(0.5, 1 - 0.5 * head / fig.get_figheight(), title, ha="center",
+                 va="center", fontsize=11, color="#222222")
+
+
+def _row_label(fig: Figure, rect, label, label_w: float) -> None:
+    """Row label, rotated, centred in the ``label_w`` inch band left of ``rect``."""
+    if label:
+        x, y, w, h = rect
+        fig.text(0.5 * label_w / fig.get_figwidth(), y + h / 2, label, rotation=90,
+                 ha="center", va="center", fontsize=9, color="#222222")
+
+
+def _panel_grid(nrows, ncols, *, left=0.0, top_pad=0.0):
+    """Panel rectangles (x, y, w, h) for an nrows x ncols grid, in figure fractions."""
     w = (1.0 - left) / ncols
     h = (1.0 - top_pad) / nrows
     return [[[left + c * w, 1.0 - top_pad - (r + 1) * h, w, h] for c in range(ncols)]
@@ -461,7 +578,7 @@ def _panel_grid(fig, nrows, ncols, *, left=0.0, top_pad=0.0):
 
 
 def render_grid(meshes, F, path, *, titles=None, ncols: int = 4, view=DEFAULT_VIEW,
-                same_limits: bool = True, size=None, panel=(2.6, 2.4), dpi: float = 150,
+                same_limits: bool = True, size=None, panel=(2.6, 2.2), dpi: float = 150,
                 title: str | None = None, color=None) -> Path:
     """Render several meshes of one connectivity as a grid of panels.
 
@@ -513,20 +630,20 @@ def render_grid(meshes, F, path, *, titles=None, ncols: int = 4, view=DEFAULT_VI
     fmt = _check_format(path)
 
     fig = _figure(size, dpi)
-    rects = _panel_grid(fig, nrows, ncols, top_pad=head / size[1])
-    shared = _bounds(Vs)
+    rects = _panel_grid(nrows, ncols, top_pad=head / size[1])
+    panels = []
     for k, V in enumerate(Vs):
-        ax = _new_axes(fig, rects[k // ncols][k % ncols], view, False)
-        draw_mesh(ax, V, F, color=color)
-        _fit(ax, *(shared if same_limits else _bounds(V)), zoom=1.25)
-        _title(ax, titles[k])
-    if title:
-        fig.suptitle(title, fontsize=11, y=1 - 0.5 * head / size[1], va="center")
+        panels.append(_Panel(fig, rects[k // ncols][k % ncols], view, title=titles[k]))
+        draw_mesh(panels[-1].ax, V, F, color=color)
+    shared = _bounds(Vs)
+    _fit_panels(panels, [shared if same_limits else _bounds(V) for V in Vs], list(Vs),
+                shared=same_limits)
+    _suptitle(fig, title, head)
     return _save(fig, path, fmt, dpi)
 
 
 def render_strip(meshes, F, path, *, titles=None, rows=None, row_labels=None,
-                 view=DEFAULT_VIEW, size=None, panel=(2.0, 1.9), dpi: float = 150,
+                 view=DEFAULT_VIEW, size=None, panel=(2.0, 1.5), dpi: float = 150,
                  title: str | None = None, color=None) -> Path:
     """Render a film strip: sequences of meshes side by side, one view, one box.
 
@@ -589,21 +706,21 @@ def render_strip(meshes, F, path, *, titles=None, rows=None, row_labels=None,
     fmt = _check_format(path)
 
     fig = _figure(size, dpi)
-    rects = _panel_grid(fig, R, K, left=label_w / size[0], top_pad=head / size[1])
-    shared = _bounds(*seqs)   # one box for the whole strip: shapes and sizes compare
+    rects = _panel_grid(R, K, left=label_w / size[0], top_pad=head / size[1])
+    panels, contents = [], []
     for r, seq in enumerate(seqs):
         for k, V in enumerate(seq):
-            ax = _new_axes(fig, rects[r][k], view, False)
-            draw_mesh(ax, V, F, color=color)
-            _fit(ax, *shared, zoom=1.3)
-            if r == 0:
-                _title(ax, titles[k], fontsize=8)
-        if labels[r]:
-            x, y, w, h = rects[r][0]
-            fig.text(0.5 * label_w / size[0], y + h / 2, labels[r], rotation=90,
-                     ha="center", va="center", fontsize=9, color="#222222")
-    if title:
-        fig.suptitle(title, fontsize=11, y=1 - 0.5 * head / size[1], va="center")
+            # Every row keeps a title band when there are titles, so all
+            # frames have the same height and one zoom fits them all.
+            text = titles[k] if r == 0 else (" " if titles[k] else None)
+            panels.append(_Panel(fig, rects[r][k], view, title=text, title_size=8))
+            draw_mesh(panels[-1].ax, V, F, color=color)
+            contents.append(V)
+        _row_label(fig, rects[r][0], labels[r], label_w)
+    # One box, zoom and offset for the whole strip: shapes, sizes and drift compare.
+    shared = _bounds(*seqs)
+    _fit_panels(panels, [shared] * len(panels), contents, shared=True)
+    _suptitle(fig, title, head)
     return _save(fig, path, fmt, dpi)
 
 
@@ -684,24 +801,21 @@ def render_comparison(truth, others: Mapping[str, object], F, path, *,
     fmt = _check_format(path)
 
     fig = _figure(size, dpi)
-    rects = _panel_grid(fig, N, C, left=label_w / size[0], top_pad=head / size[1])
+    rects = _panel_grid(N, C, left=label_w / size[0], top_pad=head / size[1])
     for i in range(N):
+        cells = [(truth_label + "\n ", T[i])]   # blank line: bands match the MSE titles
+        cells += [(f"{name}\nMSE {float(vertex_mse(V[i], T[i])):.3g}", V[i])
+                  for name, V in recon.items()]
+        panels = []
+        for c, (text, V) in enumerate(cells):
+            panels.append(_Panel(fig, rects[i][c], view, title=text))
+            draw_mesh(panels[-1].ax, V, F)
         # One box per example across its row: a reconstruction that drifts or
         # shrinks shows as such instead of being re-fitted to fill its panel.
-        box = _bounds(T[i], *(V[i] for V in recon.values()))
-        panels = [(truth_label, T[i], None)]
-        panels += [(name, V[i], float(vertex_mse(V[i], T[i]))) for name, V in recon.items()]
-        for c, (name, V, mse) in enumerate(panels):
-            ax = _new_axes(fig, rects[i][c], view, False)
-            draw_mesh(ax, V, F, color=BASE_COLOR if mse is None else "#b7a3c9")
-            _fit(ax, *box, zoom=1.25)
-            _title(ax, name if mse is None else f"{name}\nMSE {mse:.3g}")
-        if labels[i]:
-            x, y, w, h = rects[i][0]
-            fig.text(0.5 * label_w / size[0], y + h / 2, labels[i], rotation=90,
-                     ha="center", va="center", fontsize=9, color="#222222")
-    if title:
-        fig.suptitle(title, fontsize=11, y=1 - 0.5 * head / size[1], va="center")
+        box = _bounds(*(V for _, V in cells))
+        _fit_panels(panels, [box] * C, [V for _, V in cells], shared=True)
+        _row_label(fig, rects[i][0], labels[i], label_w)
+    _suptitle(fig, title, head)
     return _save(fig, path, fmt, dpi)
 
 

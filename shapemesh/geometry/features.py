@@ -123,11 +123,28 @@ def _xp(X):
     return np
 
 
-def _cross(a, b, xp):
-    # Written out so numpy and torch share one expression.
-    return xp.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], -1)
+def _components(V, xp):
+    """(..., nv, 3) -> three contiguous (..., nv) coordinate arrays.
+
+    Gathering vertices along the last axis of contiguous per-coordinate arrays
+    is several times faster than fancy-indexing the middle axis of (N, nv, 3).
+    """
+    if xp is np:
+        return [np.ascontiguousarray(V[..., c]) for c in range(3)]
+    return [V[..., c] for c in range(3)]
+
+
+def _diff(C, a, b):
+    """Per-coordinate differences C[b] - C[a] for index arrays a, b."""
+    return [c[..., b] - c[..., a] for c in C]
+
+
+def _cross(a, b):
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
 def edge_lengths(V, pairs):
@@ -143,8 +160,8 @@ def edge_lengths(V, pairs):
     L : (..., P) array or tensor
     """
     xp = _xp(V)
-    d = V[..., pairs[:, 1], :] - V[..., pairs[:, 0], :]
-    return xp.sqrt((d * d).sum(-1))
+    d = _diff(_components(V, xp), pairs[:, 0], pairs[:, 1])
+    return xp.sqrt(_dot(d, d))
 
 
 def dihedral_angles(V, hinges):
@@ -160,14 +177,13 @@ def dihedral_angles(V, hinges):
     theta : (..., H) array or tensor, in (-pi, pi]
     """
     xp = _xp(V)
-    xi = V[..., hinges[:, 0], :]
-    dj = V[..., hinges[:, 1], :] - xi
-    dk = V[..., hinges[:, 2], :] - xi
-    dl = V[..., hinges[:, 3], :] - xi
-    n1 = _cross(dk, dj, xp)
-    n2 = _cross(dj, dl, xp)
-    e = dj / xp.sqrt((dj * dj).sum(-1, keepdims=True))
-    return xp.atan2((e * _cross(n1, n2, xp)).sum(-1), (n1 * n2).sum(-1))
+    C = _components(V, xp)
+    i = hinges[:, 0]
+    dj, dk, dl = (_diff(C, i, hinges[:, c]) for c in (1, 2, 3))
+    n1 = _cross(dk, dj)
+    n2 = _cross(dj, dl)
+    # e . (n1 x n2) with e = dj / |dj|
+    return xp.atan2(_dot(dj, _cross(n1, n2)) / xp.sqrt(_dot(dj, dj)), _dot(n1, n2))
 
 
 def compute_features(V, layout: FeatureLayout):

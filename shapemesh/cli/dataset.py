@@ -1,0 +1,183 @@
+"""Commands over meshes and datasets: gen, featurize, info, render."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import typer
+
+from shapemesh.cli import app
+from shapemesh.cli.common import check_output, command, progress_bar, say
+from shapemesh.errors import ShapemeshError
+
+
+@command(app)
+def gen(
+    size: int = typer.Option(..., "--size", help="Grid size n: n x n quads, (n+1)^2 vertices."),
+    count: int = typer.Option(..., "-n", "--count", help="Number of meshes."),
+    out: Path = typer.Option(..., "-o", "--out", help="Output dataset (.h5)."),
+    val: int = typer.Option(None, "--val", help="Validation meshes [default: 200, or a fifth when -n < 1000]."),
+    seed: int = typer.Option(0, "--seed", help="Seeds the coefficients and the split."),
+    align: str = typer.Option("grid", "--align", help="Canonical frame: 'grid' (best rigid fit to the start "
+                              "grid) or 'pca' (the thesis's principal axes)."),
+    modes: int = typer.Option(100, "--modes", help="Smoothest eigenmodes used (capped at (n+1)^2 - 1)."),
+    amplitude: float = typer.Option(0.8, "--amplitude", help="Std of the smoothest mode's z coefficient (grid side 2)."),
+    inplane: float = typer.Option(0.25, "--inplane", help="In-plane (x, y) amplitude relative to z."),
+    decay: float = typer.Option(2.0, "--decay", help="sigma_k = amplitude * (lambda_1/lambda_k)^decay."),
+    lam: float = typer.Option(2.0, "--lam", help="Lambda of the Alexa-Wardetzky Laplacian."),
+):
+    """Generate a dataset of n x n grids deformed by smooth Laplacian eigenmodes."""
+    from shapemesh.data.generate import GenSettings, write_dataset
+
+    check_output(out, force_suffix=(".h5", ".hdf5"))
+    settings = GenSettings(size=size, count=count, val=val, seed=seed, modes=modes, amplitude=amplitude,
+                           inplane=inplane, decay=decay, lam=lam, align=align).check()
+    with progress_bar(count, f"gen {size}x{size}") as advance:
+        write_dataset(out, settings, progress=advance)
+    say(f"wrote {out}: {count} meshes of {size}x{size} quads ({count - settings.val} train, {settings.val} val)")
+
+
+@command(app)
+def featurize(
+    src: Path = typer.Argument(..., help="A dataset (.h5) or a quad mesh (.obj)."),
+    out: Path = typer.Option(None, "-o", "--out", help="Output .h5 [default: the dataset itself, in place; "
+                             "for an OBJ, the same name with .h5]."),
+):
+    """Edge lengths and dihedral angles of every mesh (lengths first, then angles)."""
+    from shapemesh.data.featurize import featurize_dataset, featurize_obj
+
+    kind = _kind(src)
+    if kind == "h5":
+        from shapemesh.data.store import open_dataset
+
+        with open_dataset(src) as ds:
+            count = ds.count
+        dst = out or src
+        check_output(dst, force_suffix=(".h5", ".hdf5"))
+        with progress_bar(count, "featurize") as advance:
+            layout = featurize_dataset(src, dst, progress=advance)
+        say(f"wrote {dst}: {count} x {layout.dim} features ({layout.n_lengths} lengths, {layout.n_angles} angles)")
+    elif kind == "obj":
+        m = featurize_obj(src)
+        dst = out or src.with_suffix(".h5")
+        check_output(dst, src, force_suffix=(".h5", ".hdf5"))
+        _write_obj_features(dst, m, src)
+        grid = f"a {m.grid.n}x{m.grid.n} grid" if m.grid else "not a grid"
+        say(f"wrote {dst}: {m.layout.dim} features ({m.layout.n_lengths} lengths, {m.layout.n_angles} angles) "
+            f"of {src.name} ({len(m.V)} vertices, {len(m.F)} quads, {grid})")
+
+
+def _write_obj_features(dst, m, src):
+    from shapemesh.data.store import write_features, write_meshes
+    from shapemesh.fileio import atomic_path
+
+    extra = {"grid/perm": m.grid.perm} if m.grid else {}
+    with atomic_path(dst) as tmp:
+        tmp_h5 = tmp.with_name(tmp.name + ".h5")
+        try:
+            write_meshes(tmp_h5, m.V[None], m.F, size=m.grid.n if m.grid else 0,
+                         settings={"source": str(src)}, extra=extra)
+            write_features(tmp_h5, tmp, m.layout, [(0, m.features[None].astype(np.float32))])
+        finally:
+            tmp_h5.unlink(missing_ok=True)
+
+
+def _kind(path: Path) -> str:
+    from shapemesh.fileio import existing_file
+
+    existing_file(path)
+    suffix = path.suffix.lower()
+    if suffix in (".h5", ".hdf5"):
+        return "h5"
+    if suffix == ".obj":
+        return "obj"
+    if suffix == ".pt":
+        return "pt"
+    raise ShapemeshError(f"{path}: unknown file type {suffix or '(none)'}; expected .h5, .obj or .pt")
+
+
+@command(app)
+def info(file: Path = typer.Argument(..., help="A .h5 dataset, .pt model or .obj mesh.")):
+    """What a file holds; for an OBJ its grid size and which vertices form row 0 and column 0."""
+    from rich.table import Table
+
+    from shapemesh.cli.common import out_console
+
+    kind = _kind(file)
+    t = Table(show_header=False, title=str(file), title_justify="left")
+    if kind == "h5":
+        from shapemesh.data.store import SCHEMA_VERSION, open_dataset
+
+        with open_dataset(file) as ds:
+            t.add_row("kind", "shapemesh dataset (schema version %d)" % SCHEMA_VERSION)
+            t.add_row("meshes", str(ds.count))
+            t.add_row("grid", f"{ds.size}x{ds.size} quads" if ds.size else "not a grid")
+            t.add_row("vertices / faces", f"{ds.n_vertices} / {len(ds.faces)}")
+            t.add_row("split", ", ".join(f"{k} {len(ds.h5['split'][k])}" for k in ds.h5.get("split", {})))
+            if ds.has_features:
+                L = ds.layout()
+                t.add_row("features", f"{L.dim} ({L.n_lengths} lengths, {L.n_angles} angles)")
+            else:
+                t.add_row("features", "none (run shapemesh featurize)")
+            for k, v in ds.settings.items():
+                t.add_row(f"  {k}", str(v))
+            extra = sorted(set(ds.h5.keys()) - {"vertices", "faces", "split", "features", "layout"})
+            if extra:
+                t.add_row("also", ", ".join(extra))
+    elif kind == "obj":
+        from shapemesh.mesh.obj import read_obj
+        from shapemesh.mesh.topology import recognise_grid
+
+        mesh = read_obj(file)
+        sizes = np.bincount([len(f) for f in mesh.faces])
+        t.add_row("vertices", str(len(mesh.V)))
+        t.add_row("faces", ", ".join(f"{c} with {k} vertices" for k, c in enumerate(sizes) if c))
+        lo, hi = mesh.V.min(0), mesh.V.max(0)
+        t.add_row("bounding box", f"{np.array2string(lo, precision=4)} .. {np.array2string(hi, precision=4)}")
+        try:
+            g = recognise_grid(mesh.quads(), len(mesh.V))
+            t.add_row("grid", f"{g.n}x{g.n} quads")
+            t.add_row("row 0 (input indices)", " ".join(map(str, g.row(0))))
+            t.add_row("column 0 (input indices)", " ".join(map(str, g.column(0))))
+        except ShapemeshError as e:
+            t.add_row("grid", f"no: {e}")
+    else:
+        from shapemesh.nn.checkpoint import describe_model
+
+        for k, v in describe_model(file).items():
+            t.add_row(k, str(v))
+    out_console.print(t)
+
+
+@command(app)
+def render(
+    file: Path = typer.Argument(..., help="A .obj mesh or a .h5 dataset."),
+    out: Path = typer.Option(..., "-o", "--out", help="Output PNG."),
+    index: list[int] = typer.Option(None, "--index", help="Dataset meshes to draw (repeatable) [default: the first --count]."),
+    count: int = typer.Option(8, "--count", help="How many dataset meshes to draw when no --index is given."),
+    title: str = typer.Option(None, "--title", help="Figure title."),
+):
+    """Draw a mesh, or samples of a dataset, to a PNG."""
+    from shapemesh import render as R
+
+    check_output(out, file, force_suffix=(".png",))
+    kind = _kind(file)
+    if kind == "obj":
+        from shapemesh.mesh.obj import read_obj
+
+        mesh = read_obj(file)
+        R.render_mesh(mesh.V, mesh.quads(), out, title=title or file.name)
+    elif kind == "h5":
+        from shapemesh.data.store import open_dataset
+
+        if count < 1:
+            raise ShapemeshError(f"--count must be at least 1 (got {count})")
+        with open_dataset(file) as ds:
+            idx = list(index) if index else list(range(min(count, ds.count)))
+            V = ds.vertices(idx)
+            F = ds.faces
+        R.render_grid(V, F, out, titles=[f"mesh {i}" for i in idx], ncols=min(4, len(idx)))
+    else:
+        raise ShapemeshError(f"{file}: render draws .obj meshes and .h5 datasets")
+    say(f"wrote {out}")

@@ -1,0 +1,94 @@
+"""Features of whole datasets and of single OBJ meshes."""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from shapemesh.data.store import CHUNK_MESHES, open_dataset, write_features
+from shapemesh.errors import ShapemeshError
+from shapemesh.geometry.features import FeatureLayout, compute_features, feature_layout
+from shapemesh.mesh.obj import ObjMesh, read_obj
+from shapemesh.mesh.topology import GridMap, check_quad_mesh, recognise_grid
+
+
+def featurize_dataset(src, dst=None, *, progress=None) -> FeatureLayout:
+    """Compute features for every mesh of a dataset file, block by block.
+
+    Parameters
+    ----------
+    src : path
+        A dataset written by ``gen`` (or any file of the schema).
+    dst : path, optional
+        Output; ``src`` itself (in place, atomically) when None.
+    progress : callable(k), optional
+        Called with the number of meshes done per block.
+
+    Returns
+    -------
+    FeatureLayout
+    """
+    with open_dataset(src) as ds:
+        layout = feature_layout(ds.faces)
+        count = ds.count
+
+    def compute(V):
+        return compute_features(V, layout).astype(np.float32)
+
+    def blocks():
+        # Sub-blocks of 256 meshes stay in cache; two threads use both cores
+        # (numpy releases the GIL in the arithmetic).
+        with open_dataset(src) as ds, ThreadPoolExecutor(2) as pool:
+            for start in range(0, count, CHUNK_MESHES):
+                V = ds.h5["vertices"][start:start + CHUNK_MESHES]
+                bad = ~np.isfinite(V).all(axis=(1, 2))
+                if bad.any():
+                    raise ShapemeshError(f"{src}: mesh {start + np.flatnonzero(bad)[0]} has NaN or infinite vertices")
+                parts = np.array_split(V, max(1, len(V) // 256))
+                yield start, np.concatenate(list(pool.map(compute, parts)))
+                if progress:
+                    progress(len(V))
+
+    write_features(src, dst or src, layout, blocks())
+    return layout
+
+
+@dataclass
+class MeshFeatures:
+    """A quad mesh from a file, with its features.
+
+    Attributes
+    ----------
+    V : (nv, 3) float64 array, in the file's numbering
+    F : (m, 4) int64 array, the file's faces
+    layout : FeatureLayout over the file's numbering
+    features : (D,) float64 array
+    grid : GridMap or None
+        Set when the mesh is an n x n grid.
+    """
+
+    V: np.ndarray
+    F: np.ndarray
+    layout: FeatureLayout
+    features: np.ndarray
+    grid: GridMap | None
+
+
+def load_quad_mesh(path) -> tuple[ObjMesh, np.ndarray]:
+    """Read an OBJ and check it is a manifold quad mesh: ``(mesh, F (m, 4))``."""
+    mesh = read_obj(path)
+    F = check_quad_mesh(mesh.quads(), len(mesh.V))
+    return mesh, F
+
+
+def featurize_obj(path) -> MeshFeatures:
+    """Features of an OBJ quad mesh (any manifold quad mesh, not only grids)."""
+    mesh, F = load_quad_mesh(path)
+    try:
+        grid = recognise_grid(F, len(mesh.V))
+    except ShapemeshError:
+        grid = None
+    layout = feature_layout(F)
+    return MeshFeatures(mesh.V, F, layout, compute_features(mesh.V, layout), grid)

@@ -1,0 +1,34 @@
+"""Which torch device a command runs on."""
+
+from __future__ import annotations
+
+import torch
+
+from shapemesh.errors import ShapemeshError
+
+DEVICE_CHOICES = ("auto", "cpu", "cuda")
+
+
+def resolve_device(name: str = "auto") -> torch.device:
+    """``'auto'`` (CUDA when present, else CPU), ``'cpu'``, ``'cuda'`` or ``'cuda:K'``.
+
+    Raises
+    ------
+    ShapemeshError
+        CUDA asked for and not available, or an unknown name.
+    """
+    name = str(name).strip().lower()
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cpu":
+        return torch.device("cpu")
+    if name == "cuda" or name.startswith("cuda:"):
+        if not torch.cuda.is_available():
+            raise ShapemeshError(f"--device {name}: CUDA is not available on this machine "
+                                 f"(torch {torch.__version__}, built with CUDA {torch.version.cuda or 'no'}); "
+                                 "use --device cpu or auto")
+        index = name.partition(":")[2]
+        if index and (not index.isdigit() or int(index) >= torch.cuda.device_count()):
+            raise ShapemeshError(f"--device {name}: this machine has {torch.cuda.device_count()} CUDA device(s)")
+        return torch.device(name)
+    raise ShapemeshError(f"unknown device {name!r}; choose one of {', '.join(DEVICE_CHOICES)}")

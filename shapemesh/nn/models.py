@@ -1,0 +1,165 @@
+"""The networks: the integration network (thesis 4.3) and the feature autoencoder (4.4).
+
+Both carry their normalisation statistics as buffers, so a model's
+``state_dict`` is everything needed to apply it to raw features: no side
+files, and the statistics cannot drift apart from the weights they were
+trained with. The statistics come from the training split (see
+:mod:`shapemesh.nn.train`); a freshly built module normalises nothing
+(mean 0, scale 1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+ACTIVATIONS = {"elu": nn.ELU, "relu": nn.ReLU, "gelu": nn.GELU, "silu": nn.SiLU, "tanh": nn.Tanh}
+
+
+@dataclass
+class IntegratorConfig:
+    """Shape of an integration network.
+
+    Attributes
+    ----------
+    n_in : int
+        Feature dimension D (lengths then angles).
+    n_vertices : int
+        Vertices per mesh; the network outputs ``3 * n_vertices`` numbers.
+    hidden, layers : int
+        Width and number of hidden layers (thesis: 8 of 128).
+    activation : str
+        One of :data:`ACTIVATIONS` (thesis: ELU).
+    residual : bool
+        Hidden layers as pre-LayerNorm residual blocks instead of a plain
+        stack (same count and width of linear layers).
+    recipe : str
+        The training recipe that made it ('thesis' or 'improved'); recorded
+        only.
+    """
+
+    n_in: int
+    n_vertices: int
+    hidden: int = 128
+    layers: int = 8
+    activation: str = "elu"
+    residual: bool = False
+    recipe: str = "thesis"
+
+
+@dataclass
+class AutoencoderConfig:
+    """Shape of a feature autoencoder (thesis: encoder and decoder 5 x 512, latent 256).
+
+    Attributes
+    ----------
+    n_in : int
+        Feature dimension D.
+    hidden, layers : int
+        Width and number of hidden layers of the encoder and of the decoder.
+    latent : int
+        Latent dimension.
+    activation : str
+        One of :data:`ACTIVATIONS`.
+    """
+
+    n_in: int
+    hidden: int = 512
+    layers: int = 5
+    latent: int = 256
+    activation: str = "elu"
+
+
+class MLP(nn.Module):
+    """``layers`` hidden layers of width ``hidden``, then a linear output layer.
+
+    Plain: Linear-act repeated (the thesis's network). Residual: the first
+    hidden layer projects the input, each further one is ``h + act(W LN(h))``,
+    so depth does not slow the gradient's way back to the first layers.
+    """
+
+    def __init__(self, n_in: int, hidden: int, layers: int, n_out: int, activation: str = "elu",
+                 residual: bool = False):
+        super().__init__()
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {', '.join(ACTIVATIONS)} (got {activation!r})")
+        if layers < 1 or hidden < 1:
+            raise ValueError(f"need at least one hidden layer of width >= 1 (got {layers} x {hidden})")
+        act = ACTIVATIONS[activation]
+        self.residual = residual
+        self.first = nn.Sequential(nn.Linear(n_in, hidden), act())
+        if residual:
+            self.hidden = nn.ModuleList(nn.Sequential(nn.LayerNorm(hidden), nn.Linear(hidden, hidden), act())
+                                        for _ in range(layers - 1))
+            self.out = nn.Sequential(nn.LayerNorm(hidden), nn.Linear(hidden, n_out))
+        else:
+            self.hidden = nn.ModuleList(nn.Sequential(nn.Linear(hidden, hidden), act()) for _ in range(layers - 1))
+            self.out = nn.Linear(hidden, n_out)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h = self.first(x)
+        for layer in self.hidden:
+            h = h + layer(h) if self.residual else layer(h)
+        return self.out(h)
+
+
+class IntegrationNet(nn.Module):
+    """Features -> vertices in the canonical frame.
+
+    ``V = y_mean + y_scale * mlp((x - x_mean) / x_scale)``: with the
+    statistics of the training split the MLP maps standardised features to
+    the offset from the mean shape in units of its spread; with the defaults
+    (0 and 1) it maps raw features to raw coordinates, as in the thesis.
+    """
+
+    def __init__(self, config: IntegratorConfig):
+        super().__init__()
+        self.config = config
+        D, n_out = config.n_in, 3 * config.n_vertices
+        self.register_buffer("x_mean", torch.zeros(D))
+        self.register_buffer("x_scale", torch.ones(D))
+        self.register_buffer("y_mean", torch.zeros(n_out))
+        self.register_buffer("y_scale", torch.ones(n_out))
+        self.mlp = MLP(D, config.hidden, config.layers, n_out, config.activation, config.residual)
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        """(B, D) features -> (B, n_vertices, 3) vertices."""
+        y = self.mlp((features - self.x_mean) / self.x_scale)
+        return (self.y_mean + self.y_scale * y).view(-1, self.config.n_vertices, 3)
+
+
+class FeatureAutoencoder(nn.Module):
+    """Features -> latent -> features, working in standardised feature space.
+
+    The decoder's output is *standardised* features; :meth:`unnormalise`
+    turns it back into lengths and angles for the integration network.
+    """
+
+    def __init__(self, config: AutoencoderConfig):
+        super().__init__()
+        self.config = config
+        D = config.n_in
+        self.register_buffer("x_mean", torch.zeros(D))
+        self.register_buffer("x_scale", torch.ones(D))
+        self.encoder = MLP(D, config.hidden, config.layers, config.latent, config.activation)
+        self.decoder = MLP(config.latent, config.hidden, config.layers, D, config.activation)
+
+    def normalise(self, features: torch.Tensor) -> torch.Tensor:
+        return (features - self.x_mean) / self.x_scale
+
+    def unnormalise(self, z: torch.Tensor) -> torch.Tensor:
+        return self.x_mean + self.x_scale * z
+
+    def encode(self, features: torch.Tensor) -> torch.Tensor:
+        """(B, D) raw features -> (B, latent)."""
+        return self.encoder(self.normalise(features))
+
+    def decode(self, latent: torch.Tensor) -> torch.Tensor:
+        """(B, latent) -> (B, D) standardised features."""
+        return self.decoder(latent)
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        """(B, D) raw features -> (B, D) standardised reconstruction."""
+        return self.decode(self.encode(features))

@@ -1,0 +1,119 @@
+"""Dataset generation and the HDF5 store: determinism, smoothness, schema, bad files."""
+
+import h5py
+import numpy as np
+import pytest
+
+from shapemesh.data.featurize import featurize_dataset
+from shapemesh.data.generate import GenSettings, Generator, generate, write_dataset
+from shapemesh.data.store import SCHEMA_VERSION, open_dataset
+from shapemesh.errors import ShapemeshError
+from shapemesh.geometry.align import canonical_frame
+from shapemesh.geometry.features import compute_features, feature_layout
+from shapemesh.mesh.grid import flat_grid, grid_faces
+
+
+def test_same_seed_same_data_and_blocking_does_not_matter(tmp_path):
+    s = GenSettings(size=4, count=50, val=10, seed=7)
+    write_dataset(tmp_path / "a.h5", s, block=7)
+    write_dataset(tmp_path / "b.h5", s, block=50)
+    with open_dataset(tmp_path / "a.h5") as a, open_dataset(tmp_path / "b.h5") as b:
+        assert np.array_equal(a.vertices(), b.vertices())
+        assert np.array_equal(a.split("val"), b.split("val"))
+    V, _ = generate(s)
+    with open_dataset(tmp_path / "a.h5") as a:
+        assert np.array_equal(a.vertices(), V)
+    V2, _ = generate(GenSettings(size=4, count=50, val=10, seed=8))
+    assert np.abs(V2 - V).max() > 0.01
+
+
+def test_samples_are_in_the_canonical_frame_and_split_is_a_partition(tmp_path):
+    s = GenSettings(size=6, count=40, val=8, seed=1)
+    V, F = generate(s)
+    assert np.abs(V.mean(1)).max() < 1e-12
+    # Already canonical: aligning again changes nothing.
+    assert np.abs(canonical_frame(V, "grid", flat_grid(6)) - V).max() < 1e-12
+    train, val = Generator(s).split()
+    assert len(val) == 8 and np.array_equal(np.sort(np.r_[train, val]), np.arange(40))
+
+
+def test_deformations_are_smooth_and_non_trivial():
+    n = 16
+    V, F = generate(GenSettings(size=n, count=200, seed=0))
+    L = feature_layout(F)
+    _, angles = L.split(compute_features(V, L))
+    # Visibly curved: typical z extent a sizeable share of the side (2) ...
+    assert np.median(np.ptp(V[..., 2], axis=1)) > 0.2
+    # ... and smooth: hinge angles between neighbouring triangles stay small.
+    assert np.percentile(np.abs(angles).max(1), 90) < 0.6
+
+
+def test_the_modes_are_the_laplacians():
+    g = Generator(GenSettings(size=4, count=1))
+    assert g.modes.shape == (25, 24)  # a 4x4 grid allows 24 non-constant modes
+    assert (np.diff(g.eigenvalues) >= -1e-12).all() and g.eigenvalues[0] > 0
+    assert (np.diff(g.sigma) <= 1e-15).all()  # damped toward the smooth end
+
+
+@pytest.mark.parametrize("kw, message", [
+    (dict(size=1), "--size must be at least 2"),
+    (dict(count=0), "-n must be at least 1"),
+    (dict(val=11), "--val must lie in 0..10"),
+    (dict(align="best"), "--align must be one of"),
+    (dict(amplitude=-1), "must be >= 0"),
+])
+def test_bad_settings(kw, message):
+    base = dict(size=4, count=10, val=2)
+    with pytest.raises(ShapemeshError, match=message):
+        GenSettings(**(base | kw)).check()
+
+
+def test_featurize_in_place_matches_direct_computation(tmp_path):
+    p = tmp_path / "d.h5"
+    write_dataset(p, GenSettings(size=3, count=20, val=4))
+    layout = featurize_dataset(p)
+    with open_dataset(p) as ds:
+        X = ds.features()
+        assert X.dtype == np.float32
+        assert ds.layout().equals(layout) and layout.equals(feature_layout(grid_faces(3)))
+        assert np.abs(X - compute_features(ds.vertices(), layout)).max() < 1e-6
+        assert ds.h5.attrs["schema_version"] == SCHEMA_VERSION and ds.size == 3
+
+
+def test_bad_dataset_files(tmp_path):
+    with pytest.raises(ShapemeshError, match="not found"):
+        open_dataset(tmp_path / "missing.h5")
+    (tmp_path / "text.h5").write_text("hello")
+    with pytest.raises(ShapemeshError, match="not an HDF5 file"):
+        open_dataset(tmp_path / "text.h5")
+    with h5py.File(tmp_path / "foreign.h5", "w") as f:
+        f["x"] = 1
+    with pytest.raises(ShapemeshError, match="not a shapemesh dataset"):
+        open_dataset(tmp_path / "foreign.h5")
+    good = tmp_path / "good.h5"
+    write_dataset(good, GenSettings(size=3, count=10, val=2))
+    with h5py.File(good, "r+") as f:
+        f.attrs["schema_version"] = 0
+    with pytest.raises(ShapemeshError, match="schema version 0"):
+        open_dataset(good)
+    write_dataset(good, GenSettings(size=3, count=3000, val=2))
+    data = good.read_bytes()
+    (tmp_path / "cut.h5").write_bytes(data[: len(data) // 2])
+    with pytest.raises(ShapemeshError, match="truncated|damaged|not an HDF5"):
+        open_dataset(tmp_path / "cut.h5")
+    with open_dataset(good) as ds, pytest.raises(ShapemeshError, match="no features yet"):
+        ds.features()
+
+
+def test_interrupted_write_keeps_the_previous_file(tmp_path):
+    p = tmp_path / "d.h5"
+    write_dataset(p, GenSettings(size=3, count=10, val=2, seed=1))
+    before = p.read_bytes()
+
+    def boom(k):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        write_dataset(p, GenSettings(size=3, count=10, val=2, seed=2), block=5, progress=boom)
+    assert p.read_bytes() == before
+    assert [q.name for q in tmp_path.iterdir()] == ["d.h5"]
