@@ -58,12 +58,15 @@ def progress_bar(total: int, description: str):
 
 
 def check_output(path, *inputs, force_suffix: tuple[str, ...] | None = None):
-    """Refuse an output that would overwrite one of the inputs it reads from."""
+    """Check an output path before any work: suffix, folder, and not one of the inputs."""
     from pathlib import Path
 
     p = Path(path)
     if force_suffix and p.suffix.lower() not in force_suffix:
         raise ShapemeshError(f"output {p} must end in {' or '.join(force_suffix)}")
+    folder = p.parent if str(p.parent) else Path(".")
+    if not folder.is_dir():
+        raise ShapemeshError(f"cannot write {p}: folder {folder} does not exist")
     for i in inputs:
         if i is not None and Path(i).exists() and p.exists() and p.resolve() == Path(i).resolve():
             raise ShapemeshError(f"output {p} is also an input; choose another name")
