@@ -1,0 +1,104 @@
+"""A user's grid mesh (any numbering, position, rotation and scale) in a model's frame.
+
+Models are trained on grids of side about 2 in the canonical numbering and
+frame. A mesh from Rhino is in metres, anywhere in space, numbered as Rhino
+wrote it. :class:`UserGrid` holds the similarity that takes it into the model's
+frame, and its inverse, so results go back to the user's coordinates and vertex
+order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from shapemesh.errors import ShapemeshError
+from shapemesh.geometry.align import canonical_frame, similarity
+from shapemesh.geometry.features import FeatureLayout, edge_lengths
+from shapemesh.mesh.grid import flat_grid
+from shapemesh.mesh.topology import GridMap, recognise_grid
+
+
+@dataclass
+class UserGrid:
+    """A grid mesh and its map into a model's frame.
+
+    Attributes
+    ----------
+    V : (nv, 3) float64 array
+        The user's vertices, in the user's numbering and coordinates.
+    F : (m, 4) int array
+        The user's faces.
+    grid : GridMap
+        Canonical numbering.
+    scale : float, R : (3, 3) array, t : (3,) array
+        ``X_model = scale * X_user @ R.T + t`` (canonical numbering on both sides).
+    """
+
+    V: np.ndarray
+    F: np.ndarray
+    grid: GridMap
+    scale: float
+    R: np.ndarray
+    t: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return self.grid.n
+
+    @property
+    def model_vertices(self) -> np.ndarray:
+        """((n+1)^2, 3): the mesh in the model's frame, canonical numbering."""
+        return self.to_model(self.grid.to_canonical(self.V))
+
+    def to_model(self, X: np.ndarray) -> np.ndarray:
+        """User coordinates -> model frame (any leading shape, (..., 3))."""
+        return self.scale * X @ self.R.T + self.t
+
+    def to_user(self, X: np.ndarray) -> np.ndarray:
+        """Model frame -> user coordinates (any leading shape, (..., 3))."""
+        return (X - self.t) @ self.R / self.scale
+
+    def to_user_mesh(self, X: np.ndarray) -> np.ndarray:
+        """(..., (n+1)^2, 3) model-frame canonical vertices -> user coordinates and numbering."""
+        return self.grid.to_input(self.to_user(X))
+
+    def points_to_model(self, P: np.ndarray) -> np.ndarray:
+        """Points given in user coordinates (e.g. constraint targets) -> model frame."""
+        return self.to_model(np.asarray(P, dtype=np.float64))
+
+    def canonical_index(self, user_index) -> np.ndarray:
+        """User vertex indices -> canonical indices."""
+        return self.grid.inverse[np.asarray(user_index)]
+
+
+def fit_user_grid(V: np.ndarray, F: np.ndarray, *, size: int, layout: FeatureLayout,
+                  mean_length: float, align: str = "grid") -> UserGrid:
+    """Recognise ``(V, F)`` as a grid of ``size`` and fit it into a model's frame.
+
+    The scale makes the mesh's mean feature length equal ``mean_length`` (the
+    training data's); rotation and translation are the model's canonical frame.
+
+    Parameters
+    ----------
+    V : (nv, 3) float array, F : (m, 4) int array
+    size : int
+        The model's grid size.
+    layout : FeatureLayout
+        The model's (canonical) feature layout.
+    mean_length : float
+        Mean of the length features over the training data.
+    align : str
+        The model's canonical frame ('grid' or 'pca').
+    """
+    g = recognise_grid(F, len(V))
+    if g.n != size:
+        raise ShapemeshError(f"the mesh is a {g.n}x{g.n} grid but the model was trained on {size}x{size} grids")
+    Xc = g.to_canonical(np.asarray(V, dtype=np.float64))
+    ml = float(edge_lengths(Xc, layout.pairs).mean())
+    if not ml > 0:
+        raise ShapemeshError("the mesh has zero extent: all vertices coincide")
+    target = canonical_frame(Xc * (mean_length / ml), align, reference=flat_grid(size))
+    s, R, t = similarity(Xc, target)
+    return UserGrid(V=np.asarray(V, dtype=np.float64), F=np.asarray(F), grid=g, scale=s, R=R, t=t)
