@@ -1,0 +1,152 @@
+"""Commands from features back to vertices: integrate, eval."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import typer
+
+from shapemesh.cli import app
+from shapemesh.cli.common import check_output, command, out_console, progress_bar, say
+from shapemesh.errors import ShapemeshError
+from shapemesh.integrate.api import METHODS
+
+
+def _load_model(model: Path | None, device: str):
+    if model is None:
+        return None
+    from shapemesh.nn.checkpoint import load_model
+    from shapemesh.nn.device import resolve_device
+
+    return load_model(model, resolve_device(device), kind="integrator")
+
+
+def _method(method: str) -> str:
+    if method not in METHODS:
+        raise ShapemeshError(f"unknown --method {method!r}; choose one of {', '.join(METHODS)}")
+    return method
+
+
+@command(app)
+def integrate(
+    src: Path = typer.Argument(..., help="Featurized dataset (.h5) or a quad mesh (.obj)."),
+    method: str = typer.Option("gn", "--method", "-m", help=f"One of {', '.join(METHODS)}."),
+    out: Path = typer.Option(..., "-o", "--out", help="Output .h5 (all meshes) or .obj (one mesh)."),
+    model: Path = typer.Option(None, "--model", help="Integration network (.pt), for net and net+gn."),
+    split: str = typer.Option("all", "--split", help="Meshes of a dataset to integrate: all, train or val."),
+    index: int = typer.Option(None, "--index", help="One mesh of the dataset (an index into the file)."),
+    workers: int = typer.Option(2, "--workers", help="Processes for gn (2 uses both cores of this machine)."),
+    device: str = typer.Option("auto", "--device", help="auto, cpu or cuda (for the network)."),
+):
+    """Features back to vertex positions, in the canonical frame (centred, aligned as gen aligns)."""
+    from shapemesh.data.featurize import featurize_obj
+    from shapemesh.data.store import open_dataset, write_meshes
+    from shapemesh.integrate.api import integrate as run
+    from shapemesh.mesh.obj import write_obj
+
+    _method(method)
+    if workers < 1:
+        raise ShapemeshError(f"--workers must be at least 1 (got {workers})")
+    check_output(out, src, force_suffix=(".h5", ".hdf5", ".obj"))
+    want_obj = out.suffix.lower() == ".obj"
+    if src.suffix.lower() == ".obj":
+        m = featurize_obj(src)
+        X, layout, F, nv = m.features[None], m.layout, m.F, len(m.V)
+        size, align, perm = 0, "pca", None
+        if m.grid is not None:  # integrate in the canonical numbering, write in the file's
+            from shapemesh.geometry.features import compute_features, feature_layout
+            from shapemesh.mesh.grid import grid_faces
+
+            size, align, perm = m.grid.n, "grid", m.grid.perm
+            layout = feature_layout(grid_faces(size))
+            X = compute_features(m.grid.to_canonical(m.V), layout)[None]
+        idx = np.arange(1)
+    else:
+        with open_dataset(src) as ds:
+            idx = np.array([index]) if index is not None else ds.split(split)
+            if index is not None and not 0 <= index < ds.count:
+                raise ShapemeshError(f"--index {index} is out of range: {src} holds {ds.count} meshes")
+            X, layout, F, nv = ds.features(idx).astype(np.float64), ds.layout(), ds.faces, ds.n_vertices
+            size, align = ds.size, ds.settings.get("align", "grid")
+            perm = None
+            if "grid/perm" in ds.h5:  # a featurized OBJ: features in the file's own numbering
+                size, align = 0, "pca"
+    if want_obj and len(X) != 1:
+        raise ShapemeshError(f"an .obj output holds one mesh but {len(X)} were selected: pass --index I "
+                             "or write .h5")
+    net = _load_model(model, device) if method in ("net", "net+gn") else None
+    with progress_bar(len(X), f"integrate ({method})") as advance:
+        r = run(X, layout, nv, method=method, size=size, align=align, model=net, workers=workers,
+                progress=advance)
+    V = r.V
+    if perm is not None:
+        from shapemesh.mesh.topology import GridMap
+
+        V = GridMap(n=size, perm=perm).to_input(V)
+    if want_obj:
+        write_obj(out, V[0], F, header=f"shapemesh integrate --method {method} {src.name}")
+    else:
+        extra = {"source_index": idx}
+        if r.residual is not None:
+            extra["residual"] = r.residual
+        write_meshes(out, V, F, size=size if perm is None else 0, settings={"integrated_from": str(src),
+                     "method": method, "align": align}, extra=extra)
+    res = "" if r.residual is None else f", max residual {np.max(r.residual):.3g}"
+    say(f"wrote {out}: {len(V)} mesh(es) by {method} in {r.seconds:.2f} s "
+        f"({1e3 * r.seconds / len(V):.2f} ms per mesh{res})")
+
+
+@command(app, "eval")
+def eval_(
+    data: Path = typer.Argument(..., help="A featurized dataset (.h5)."),
+    methods: str = typer.Option("gn,lm-thesis", "--methods", help=f"Comma-separated, from {', '.join(METHODS)}."),
+    model: Path = typer.Option(None, "--model", help="Integration network (.pt), for net and net+gn."),
+    split: str = typer.Option("val", "--split", help="Meshes to evaluate: val, train or all."),
+    limit: int = typer.Option(None, "--limit", help="Only the first LIMIT meshes of the split."),
+    workers: int = typer.Option(2, "--workers", help="Processes for gn and net+gn."),
+    device: str = typer.Option("auto", "--device", help="auto, cpu or cuda (for the network)."),
+    json_out: Path = typer.Option(None, "--json", help="Also write the table as JSON ('-': stdout only)."),
+):
+    """Integration error per method, like the thesis's Figure 6.2 (MSE, aligned MSE, outliers, time)."""
+    from rich.table import Table
+
+    from shapemesh.integrate.evaluate import evaluate, scores_json
+
+    names = [m.strip() for m in methods.split(",") if m.strip()]
+    for m in names:
+        _method(m)
+    if not names:
+        raise ShapemeshError("--methods is empty")
+    if limit is not None and limit < 1:
+        raise ShapemeshError(f"--limit must be at least 1 (got {limit})")
+    if json_out is not None and str(json_out) != "-":
+        check_output(json_out, data, force_suffix=(".json",))
+    net = _load_model(model, device) if {"net", "net+gn"} & set(names) else None
+    if net is None and {"net", "net+gn"} & set(names):
+        raise ShapemeshError("methods net and net+gn need --model INT.pt")
+    from shapemesh.data.store import open_dataset
+
+    with open_dataset(data) as ds:
+        n = len(ds.split(split)) if limit is None else min(limit, len(ds.split(split)))
+    with progress_bar(n * len(names), "eval") as advance:
+        scores = evaluate(data, names, model=net, split=split, limit=limit, workers=workers,
+                          progress=lambda m, k: advance(k))
+    t = Table(title=f"{data} ({split}, {scores[0].meshes} meshes)", title_justify="left")
+    for col in ("method", "MSE (canonical)", "MSE (aligned)", "max aligned", "outliers", "ms / mesh"):
+        t.add_column(col, justify="left" if col == "method" else "right")
+    for s in scores:
+        t.add_row(s.method, f"{s.mse:.3e}", f"{s.mse_aligned:.3e}", f"{s.max_mse_aligned:.3e}",
+                  f"{s.outliers}", f"{s.ms_per_mesh:.2f}")
+    rows = scores_json(scores)
+    if json_out is not None and str(json_out) == "-":
+        print(json.dumps(rows, indent=2))
+        return
+    out_console.print(t)
+    if json_out is not None:
+        from shapemesh.fileio import atomic_path
+
+        with atomic_path(json_out) as tmp:
+            tmp.write_text(json.dumps(rows, indent=2) + "\n")
+        say(f"wrote {json_out}")

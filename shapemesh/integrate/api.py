@@ -1,0 +1,115 @@
+"""Features -> vertices by any method, in the canonical frame: what the CLI calls.
+
+``gn``: sparse Gauss-Newton from a constructive layout (exact on consistent
+features); ``lm-thesis``: the thesis's Levenberg-Marquardt from the flat grid;
+``net``: the integration network, one batched forward pass; ``net+gn``: the
+network's output as the start of Gauss-Newton.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from shapemesh.errors import ShapemeshError
+from shapemesh.geometry.align import canonical_frame, pca_align
+from shapemesh.geometry.features import FeatureLayout
+from shapemesh.mesh.grid import flat_grid
+
+METHODS = ("gn", "lm-thesis", "net", "net+gn")
+
+
+@dataclass
+class Integration:
+    """Integrated meshes.
+
+    Attributes
+    ----------
+    V : (N, nv, 3) float64 array
+        In the canonical frame (centred; rotated as ``align`` says).
+    residual : (N,) float array or None
+        Final least-squares residual norm (None for ``net``).
+    seconds : float
+        Wall time of the whole batch.
+    method : str
+    """
+
+    V: np.ndarray
+    residual: np.ndarray | None
+    seconds: float
+    method: str
+
+
+def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", size: int = 0,
+              align: str = "grid", model=None, workers: int = 1, progress=None) -> Integration:
+    """Integrate a batch of feature vectors.
+
+    Parameters
+    ----------
+    features : (N, D) or (D,) array
+        Lengths then angles in ``layout``'s order.
+    layout : FeatureLayout
+    nv : int
+        Number of vertices.
+    method : {'gn', 'lm-thesis', 'net', 'net+gn'}
+    size : int
+        Grid size n when the layout is the canonical n x n grid's, else 0.
+    align : str
+        Canonical frame of the output ('grid' needs ``size``; 'pca' works for
+        any mesh).
+    model : LoadedModel, optional
+        An integrator, for 'net' and 'net+gn'; must have been trained on
+        ``layout``.
+    workers : int
+        Processes for Gauss-Newton (2 uses both cores here).
+    progress : callable(k), optional
+
+    Returns
+    -------
+    Integration
+    """
+    if method not in METHODS:
+        raise ShapemeshError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    X = np.asarray(features, dtype=np.float64)
+    X = X[None] if X.ndim == 1 else X
+    flat = flat_grid(size) if size else None
+    t0 = time.perf_counter()
+    residual = None
+    if method in ("net", "net+gn"):
+        if model is None:
+            raise ShapemeshError(f"--method {method} needs an integration network: pass --model INT.pt")
+        from shapemesh.nn.checkpoint import check_layout
+        from shapemesh.nn.train import predict_vertices
+
+        check_layout(model, layout, size or None)
+        V = predict_vertices(model, X)
+        if method == "net":
+            if progress:
+                progress(len(X))
+        else:
+            from shapemesh.integrate.gn import integrate_gn
+
+            r = integrate_gn(X, layout, nv, starts=[V], flat=flat, workers=workers, progress=progress)
+            V, residual = r.V, r.residual
+    elif method == "gn":
+        from shapemesh.integrate.gn import integrate_gn
+
+        r = integrate_gn(X, layout, nv, flat=flat, workers=workers, progress=progress)
+        V, residual = r.V, r.residual
+    else:
+        from shapemesh.integrate.gn import integrate_lm_thesis
+
+        if flat is None:
+            raise ShapemeshError("--method lm-thesis starts from the flat grid, so it needs an n x n grid mesh")
+        r = integrate_lm_thesis(X, layout, flat)
+        V, residual = r.V, r.residual
+        if progress:
+            progress(len(X))
+    seconds = time.perf_counter() - t0
+    if align == "grid" and flat is not None:
+        V = canonical_frame(V, "grid", reference=flat)
+    else:
+        V = pca_align(V)
+    return Integration(V=V, residual=residual, seconds=seconds, method=method)
