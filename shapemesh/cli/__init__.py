@@ -34,7 +34,7 @@ def _root(version: bool = typer.Option(False, "--version", callback=_version, is
 
 
 # Each module adds its commands to ``app``; the import order is the --help order.
-from shapemesh.cli import dataset, integrate  # noqa: E402,F401
+from shapemesh.cli import dataset, integrate, shape  # noqa: E402,F401
 
 
 

@@ -1,0 +1,74 @@
+"""Interpolation: ends reproduce A and B, steps come back in A's frame, lengths stay near the line."""
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from shapemesh.cli import app
+from shapemesh.errors import ShapemeshError
+from shapemesh.interp import interpolate, length_deviation
+from shapemesh.mesh.grid import grid_faces
+from shapemesh.mesh.obj import read_obj, write_obj
+from tests.conftest import random_rotation, smooth_grid
+
+
+def user_copy(V, F, seed, scale=3.0):
+    rng = np.random.default_rng(seed)
+    perm = rng.permutation(len(V))
+    U = np.empty_like(V)
+    U[perm] = scale * V @ random_rotation(rng).T + rng.normal(size=3) * 10
+    return U, perm[F]
+
+
+def test_ends_reproduce_a_and_b_in_a_frame():
+    n = 4
+    F = grid_faces(n)
+    VA, FA = user_copy(smooth_grid(n, seed=1, amp=0.4), F, seed=2)
+    VB, FB = user_copy(smooth_grid(n, seed=3, amp=0.4), F, seed=4)
+    r = interpolate(VA, FA, VB, FB, steps=5, method="gn")
+    diag = np.linalg.norm(VA.max(0) - VA.min(0))
+    assert np.abs(r.V[0] - VA).max() < 1e-9 * diag          # A itself, in place and numbering
+    # B up to a rigid motion (it comes back in A's frame), at B's own size.
+    canon_B = r.V[-1]
+    assert canon_B.shape == VB.shape
+    # B's numbering differs from A's; compare shapes through sorted edge lengths.
+    from shapemesh.geometry.features import edge_lengths, feature_layout
+
+    la = np.sort(edge_lengths(canon_B, feature_layout(FA).pairs))
+    lb = np.sort(edge_lengths(VB, feature_layout(FB).pairs))
+    assert np.abs(la - lb).max() < 1e-9 * diag
+    dev = length_deviation(r.V, FA, r.t)
+    assert dev[0] < 1e-9 and dev[-1] < 1e-9
+    # The vertex blend shrinks what bends; the feature path stays near the line.
+    dv = length_deviation(r.V_vertex, FA, r.t)
+    assert dev.max() < 0.1 and np.isfinite(dv).all()
+
+
+def test_bad_requests():
+    F = grid_faces(3)
+    V = smooth_grid(3)
+    with pytest.raises(ShapemeshError, match="--steps must be at least 2"):
+        interpolate(V, F, V, F, steps=1, method="gn")
+    with pytest.raises(ShapemeshError, match="needs --model"):
+        interpolate(V, F, V, F, steps=3)
+    with pytest.raises(ShapemeshError, match="latent needs an autoencoder"):
+        interpolate(V, F, V, F, steps=3, space="latent", method="gn")
+    with pytest.raises(ShapemeshError, match="B is a 4x4 grid but A"):
+        interpolate(V, F, smooth_grid(4), grid_faces(4), steps=3, method="gn")
+
+
+def test_cli_writes_steps_and_strip(tmp_path):
+    F = grid_faces(3)
+    write_obj(tmp_path / "a.obj", smooth_grid(3, seed=1), F)
+    write_obj(tmp_path / "b.obj", smooth_grid(3, seed=2), F)
+    r = CliRunner().invoke(app, ["interp", str(tmp_path / "a.obj"), str(tmp_path / "b.obj"), "--method", "gn",
+                                 "--steps", "3", "-o", str(tmp_path / "out"), "--png"])
+    assert r.exit_code == 0, r.output
+    names = sorted(p.name for p in (tmp_path / "out").iterdir())
+    assert names == ["step_000.obj", "step_001.obj", "step_002.obj", "strip.png"]
+    A = read_obj(tmp_path / "a.obj").V
+    assert np.abs(read_obj(tmp_path / "out" / "step_000.obj").V - A).max() < 1e-9
+    r = CliRunner().invoke(app, ["interp", str(tmp_path / "a.obj"), str(tmp_path / "b.obj"), "--method", "gn",
+                                 "--steps", "1", "-o", str(tmp_path / "o2")])
+    assert r.exit_code == 2 and "--steps must be at least 2" in r.output
+    assert not (tmp_path / "o2").exists()
