@@ -25,7 +25,11 @@ Jacobian
     theta / dx_l = |e| N2 / |N2|^2``; the diagonal's ends take the rest so that
     translations and rotations leave ``theta`` unchanged: with ``a_k = (x_k -
     x_i).e / |e|^2`` (and ``a_l`` alike), ``d theta / dx_i = (a_k - 1) g_k +
-    (a_l - 1) g_l`` and ``d theta / dx_j = -a_k g_k - a_l g_l``.
+    (a_l - 1) g_l`` and ``d theta / dx_j = -a_k g_k - a_l g_l``. A wing's
+    gradient has size 1 / (its distance from the diagonal's line); it is
+    capped at ``1e4 / |e|`` so that a collapsed triangle in a poor start,
+    where the angle is undefined, cannot swamp the normal equations (no real
+    mesh comes near the cap).
 
 For a batch of meshes the Jacobian is one block-diagonal ``scipy.sparse``
 matrix, rows ``n * D + f`` (mesh ``n``, feature ``f``), columns ``n * 3 nv + 3
@@ -41,8 +45,9 @@ import scipy.sparse as sp
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.features import FeatureLayout, compute_features, wrap_angle
 
-# Keeps the angle gradient finite at a degenerate (zero-area) triangle.
+# Keep the angle gradient finite at a degenerate (zero-area) triangle.
 _TINY_AREA2 = 1e-300
+_MIN_WING_HEIGHT = 1e-4
 
 
 def check_features(features, layout: FeatureLayout, nv: int | None = None) -> np.ndarray:
@@ -134,6 +139,58 @@ def residuals(V: np.ndarray, features: np.ndarray, layout: FeatureLayout, w) -> 
     return r
 
 
+def _cross(a, b):
+    """Cross product of coordinate-first arrays ``(3, ...)``."""
+    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def hinge_terms(xi, xj, xk, xl, grad: bool = True):
+    """Dihedral angles and their gradients from coordinate-first corner arrays.
+
+    Parameters
+    ----------
+    xi, xj, xk, xl : (3, ...) arrays
+        Hinge corners (diagonal ``i-j``, wings ``k``, ``l``), coordinate first.
+    grad : bool
+
+    Returns
+    -------
+    theta : (...) array
+    G : (4, 3, ...) array or None
+        Gradient w.r.t. ``x_i, x_j, x_k, x_l``.
+    """
+    e = xj - xi
+    dk = xk - xi
+    dl = xl - xi
+    n1 = _cross(dk, e)
+    n2 = _cross(e, dl)
+    e2 = _dot(e, e)
+    el = np.sqrt(e2)
+    theta = np.arctan2(_dot(e, _cross(n1, n2)) / el, _dot(n1, n2))
+    if not grad:
+        return theta, None
+    # |d theta / dx_k| = 1 / (distance of x_k from the diagonal's line); capped
+    # at 1e4 / |e| so that a collapsed triangle in a poor start (where the
+    # angle is undefined) cannot swamp the normal equations.
+    floor = (_MIN_WING_HEIGHT * e2) ** 2 + _TINY_AREA2
+    gk = n1 * (el / np.maximum(_dot(n1, n1), floor))
+    gl = n2 * (el / np.maximum(_dot(n2, n2), floor))
+    ak = _dot(dk, e) / e2
+    al = _dot(dl, e) / e2
+    gi = gk * (ak - 1.0) + gl * (al - 1.0)
+    gj = -(gk * ak + gl * al)
+    return theta, np.stack([gi, gj, gk, gl])
+
+
+def _coordinate_first(V: np.ndarray) -> np.ndarray:
+    """(..., nv, 3) -> contiguous (3, ..., nv): gathers along the last axis are fast."""
+    return np.ascontiguousarray(np.moveaxis(V, -1, 0))
+
+
 def length_gradients(V: np.ndarray, pairs: np.ndarray) -> np.ndarray:
     """Gradients of pair distances w.r.t. the two end vertices.
 
@@ -168,34 +225,17 @@ def angle_gradients(V: np.ndarray, hinges: np.ndarray) -> np.ndarray:
         Gradient w.r.t. ``V[i], V[j], V[k], V[l]`` in that order; the four sum
         to zero (translation) and ``sum x_v x G_v = 0`` (rotation).
     """
-    return _angle_gradients(V[..., hinges[:, 0], :], V[..., hinges[:, 1], :],
-                            V[..., hinges[:, 2], :], V[..., hinges[:, 3], :])
-
-
-def _angle_gradients(xi, xj, xk, xl):
-    """:func:`angle_gradients` on gathered hinge corners, each ``(..., 3)``."""
-    e = xj - xi
-    dk = xk - xi
-    dl = xl - xi
-    n1 = np.cross(dk, e)
-    n2 = np.cross(e, dl)
-    e2 = (e * e).sum(-1, keepdims=True)
-    el = np.sqrt(e2)
-    gk = el * n1 / np.maximum((n1 * n1).sum(-1, keepdims=True), _TINY_AREA2)
-    gl = el * n2 / np.maximum((n2 * n2).sum(-1, keepdims=True), _TINY_AREA2)
-    ak = (dk * e).sum(-1, keepdims=True) / e2
-    al = (dl * e).sum(-1, keepdims=True) / e2
-    gi = (ak - 1.0) * gk + (al - 1.0) * gl
-    gj = -ak * gk - al * gl
-    return np.stack([gi, gj, gk, gl], axis=-2)
+    C = _coordinate_first(V)
+    _, G = hinge_terms(*(C[..., hinges[:, a]] for a in range(4)))
+    return np.moveaxis(G, (0, 1), (-2, -1))
 
 
 class BatchJacobian:
     """The block-diagonal sparse Jacobian of :func:`residuals` over a batch.
 
     The sparsity pattern of one mesh (6 entries per length row, 12 per angle
-    row, column indices sorted within each row) is built once; :meth:`__call__`
-    fills in the values for any number of meshes without re-sorting.
+    row, in vertex-then-coordinate order) is built once; :meth:`__call__`
+    fills in the values for any number of meshes.
 
     Parameters
     ----------
@@ -207,43 +247,55 @@ class BatchJacobian:
     def __init__(self, layout: FeatureLayout, nv: int):
         self.layout = layout
         self.nv = nv
-        pairs = layout.pairs.astype(np.int64)
-        hinges = layout.hinges.astype(np.int64)
+        self._pairs = layout.pairs.astype(np.int64)
+        self._hinges = layout.hinges.astype(np.int64)
         xyz = np.arange(3)
-        cols_len = (3 * pairs[:, :, None] + xyz).reshape(len(pairs), 6)
-        cols_ang = (3 * hinges[:, :, None] + xyz).reshape(len(hinges), 12)
-        # Per-row sort orders; a pair (a < b) is sorted already.
-        self._order_len = np.argsort(cols_len, axis=1, kind="stable")
-        self._order_ang = np.argsort(cols_ang, axis=1, kind="stable")
-        self._cols = np.concatenate([np.take_along_axis(cols_len, self._order_len, 1).ravel(),
-                                     np.take_along_axis(cols_ang, self._order_ang, 1).ravel()])
+        cols_len = (3 * self._pairs[:, :, None] + xyz).reshape(-1)
+        cols_ang = (3 * self._hinges[:, :, None] + xyz).reshape(-1)
+        self._cols = np.concatenate([cols_len, cols_ang])
         self.nnz = self._cols.size
         self.D = layout.dim
-        row_nnz = np.concatenate([np.full(len(pairs), 6), np.full(len(hinges), 12)])
+        self._P = len(self._pairs)
+        row_nnz = np.concatenate([np.full(self._P, 6), np.full(len(self._hinges), 12)])
         self._indptr = np.concatenate([[0], np.cumsum(row_nnz)])
 
-    def values(self, V: np.ndarray, w) -> np.ndarray:
-        """Jacobian values in pattern order, ``(N, nnz)``."""
-        lay = self.layout
+    def residuals_and_values(self, V: np.ndarray, features: np.ndarray, w):
+        """Residuals ``(N, D)`` and Jacobian values in pattern order ``(N, nnz)``."""
         N = V.shape[0]
-        gL = length_gradients(V, lay.pairs).reshape(N, -1, 6)
-        gA = angle_gradients(V, lay.hinges).reshape(N, -1, 12)
-        gA *= np.asarray(w, dtype=np.float64).reshape(N, 1, 1)
-        gL = np.take_along_axis(gL, self._order_len[None], 2)
-        gA = np.take_along_axis(gA, self._order_ang[None], 2)
-        return np.concatenate([gL.reshape(N, -1), gA.reshape(N, -1)], axis=1)
+        C = _coordinate_first(V)                         # (3, N, nv)
+        a, b = self._pairs[:, 0], self._pairs[:, 1]
+        d = C[:, :, b] - C[:, :, a]
+        L = np.sqrt(_dot(d, d))
+        u = d / L
+        h = self._hinges
+        theta, G = hinge_terms(C[:, :, h[:, 0]], C[:, :, h[:, 1]], C[:, :, h[:, 2]], C[:, :, h[:, 3]])
+        w = np.asarray(w, dtype=np.float64).reshape(N, 1)
+        r = np.concatenate([L - features[:, :self._P],
+                            w * wrap_angle(theta - features[:, self._P:])], 1)
+        gL = np.stack([-u, u]).transpose(2, 3, 0, 1).reshape(N, -1)        # (N, P * 6)
+        gA = (G * w).transpose(2, 3, 0, 1).reshape(N, -1)                  # (N, H * 12)
+        return r, np.concatenate([gL, gA], axis=1)
 
-    def __call__(self, V: np.ndarray, w) -> sp.csr_matrix:
-        """The Jacobian of the batch ``V (N, nv, 3)``: ``(N D, N 3 nv)`` CSR."""
-        N = V.shape[0]
-        data = self.values(V, w).ravel()
+    def diag_median(self, data: np.ndarray) -> np.ndarray:
+        """Median over the columns of the diagonal of ``J^T J``, per mesh ``(N,)``."""
+        N, n = data.shape[0], 3 * self.nv
+        idx = (self._cols[None, :] + n * np.arange(N)[:, None]).ravel()
+        d = np.bincount(idx, weights=(data * data).ravel(), minlength=N * n).reshape(N, n)
+        return np.median(d, axis=1)
+
+    def matrix(self, data: np.ndarray) -> sp.csr_matrix:
+        """The ``(N D, N 3 nv)`` CSR matrix of values ``data (N, nnz)``."""
+        N = data.shape[0]
         cols = (self._cols[None, :] + (3 * self.nv) * np.arange(N)[:, None]).ravel()
         indptr = np.concatenate(
             [(self._indptr[:-1][None, :] + self.nnz * np.arange(N)[:, None]).ravel(), [self.nnz * N]])
-        J = sp.csr_matrix((data, cols.astype(np.int64), indptr.astype(np.int64)),
-                          shape=(N * self.D, N * 3 * self.nv))
-        J.has_sorted_indices = True
-        return J
+        return sp.csr_matrix((data.ravel(), cols, indptr), shape=(N * self.D, N * 3 * self.nv))
+
+    def __call__(self, V: np.ndarray, w) -> sp.csr_matrix:
+        """The Jacobian of the batch ``V (N, nv, 3)``: ``(N D, N 3 nv)`` CSR."""
+        V = np.asarray(V, dtype=np.float64)
+        _, data = self.residuals_and_values(V, np.zeros((V.shape[0], self.D)), w)
+        return self.matrix(data)
 
 
 def jacobian(V: np.ndarray, layout: FeatureLayout, w) -> sp.csr_matrix:

@@ -1,0 +1,687 @@
+"""Numerical integration: features -> vertex positions by sparse Gauss-Newton.
+
+``integrate_gn`` (``--method gn``)
+    Minimises ``|r(X)|^2`` (:mod:`shapemesh.integrate.residuals`: length
+    residuals and weighted, wrapped angle residuals) over the vertex positions
+    ``X`` of every mesh of a batch at once.
+
+    * Start: the constructive layout (:mod:`shapemesh.integrate.layout`),
+      computed from the features alone. On consistent features it is already
+      the answer up to rounding, and Gauss-Newton only polishes it (often 0
+      or 1 iteration).
+    * Step: Gauss-Newton with Levenberg-Marquardt damping as the fallback:
+      ``(J^T J + lambda s I) dx = -J^T r`` with ``s`` the median diagonal of
+      ``J^T J`` at the start (a median, so one collapsed triangle of a poor
+      start cannot inflate it); ``lambda`` follows Nielsen's gain-ratio rule:
+      it shrinks toward pure Gauss-Newton while the quadratic model predicts
+      the decrease well and grows after a poor or rejected step.
+    * Linear algebra: the normal equations of all active meshes are solved
+      together by a multifrontal Cholesky (:class:`_Frontal`): one
+      nested-dissection plan per layout, then per elimination-tree node one
+      batched dense factorisation over the meshes; ``J^T J`` is assembled from
+      the features' small outer products straight into the fronts.
+    * Gauge: the residuals do not change under the 6 rigid motions, so ``J^T
+      J`` is singular. A damping floor ``lambda >= 1e-10`` keeps the system
+      positive definite; ``J^T r`` is orthogonal to the rigid motions, so the
+      floor does not bias the step, and what rounding leaves of a rigid motion
+      is projected out of every step. Results are centred (and rigidly aligned
+      to ``flat`` when it is given).
+    * Stopping, per mesh (finished meshes are frozen, the others go on): RMS
+      residual <= ``tol`` x the mesh's median target length (exact), or an
+      accepted step lowering the cost by less than ``ftol`` of it or shorter
+      than ``xtol`` x that length (a least-squares minimum of inconsistent
+      features), or ``lambda`` beyond 1e16 (no descent left).
+    * Multi-start: a mesh whose first result is exact (RMS residual <=
+      ``exact_tol`` x median length; float32 rounding of consistent features
+      passes) is done. The others (inconsistent features, e.g. a decoder's
+      output) are solved again from every other candidate and keep their best
+      residual: constructive layouts grown from the other corners, the
+      ``flat`` reference when given, and each array in ``starts`` (e.g. a
+      network's output). Why: where a strip of the surface bends like a
+      cylinder, the quads across the bend stay planar, so no angle tells which
+      way the bend goes; the constructive layout then picks a side from weak
+      second-order evidence, which noise can overturn, and a wrong fold is a
+      local minimum Gauss-Newton does not leave. Layouts grown from other
+      corners decide those folds elsewhere and in another order. Consistent
+      batches pay for one start only.
+
+``integrate_lm_thesis`` (``--method lm-thesis``)
+    The thesis's baseline, kept for the side-by-side table.
+"""
+
+from __future__ import annotations
+
+import atexit
+import math
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from shapemesh.errors import ShapemeshError
+from shapemesh.geometry.align import kabsch
+from shapemesh.geometry.features import FeatureLayout
+from shapemesh.integrate.layout import _expand, _Topology, constructive_layout, corner_roots
+from shapemesh.integrate.residuals import BatchJacobian, angle_weights, check_features, residuals
+
+LAMBDA_MIN = 1e-10
+
+
+@dataclass
+class GNResult:
+    """Integrated meshes.
+
+    Attributes
+    ----------
+    V : (N, nv, 3) array
+        Vertex positions, centred (and rigidly aligned to ``flat`` if given).
+    residual : (N,) array
+        Final residual norm ``|r(V)|`` (lengths and weighted angles).
+    iterations : (N,) int array
+        Iterations of the start that won (0: the start was already exact).
+    converged : (N,) bool array
+        Whether that run met a stopping criterion before ``max_iter``.
+    start : (N,) int array
+        Which candidate won: an index into ``start_names``.
+    start_names : tuple of str
+    """
+
+    V: np.ndarray
+    residual: np.ndarray
+    iterations: np.ndarray
+    converged: np.ndarray
+    start: np.ndarray
+    start_names: tuple = ()
+
+
+# --------------------------------------------------------------------------
+# Batched sparse Cholesky of J^T J + mu I (one sparsity pattern for the batch)
+
+
+def _nested_dissection(topo: _Topology, leaf: int):
+    """Elimination tree by nested dissection of the vertex graph (vertices that
+    share a feature are adjacent; a hinge's vertices are all paired, so the pair
+    graph is the whole graph). Separators are breadth-first levels from a
+    pseudo-peripheral vertex: every edge joins equal or adjacent levels, so a
+    level separates the ones before it from the ones after it.
+
+    Returns ``I`` (list of vertex arrays) and ``children`` (list of lists), one
+    entry per node, and the roots.
+    """
+    nv = topo.nv
+    I_list: list[np.ndarray] = []
+    kids: list[list[int]] = []
+    mask = np.zeros(nv, bool)
+    level = np.full(nv, -1, dtype=np.int64)
+
+    def levels(S, start):
+        level[S] = -1
+        level[start] = 0
+        front, d = np.array([start]), 0
+        while front.size:  # one vectorised step per level
+            d += 1
+            _, pos = _expand(topo.nbr_ptr, front)
+            nb = topo.nbr[pos]
+            nb = np.unique(nb[mask[nb] & (level[nb] < 0)])
+            level[nb] = d
+            front = nb
+        return level[S]
+
+    def node(I, children):
+        I_list.append(np.asarray(I, dtype=np.int64))
+        kids.append(children)
+        return len(I_list) - 1
+
+    def build(S):
+        if len(S) <= leaf:
+            return [node(S, [])]
+        mask[S] = True
+        lv = levels(S, S[0])
+        if (lv < 0).any():  # disconnected: each component on its own
+            mask[S] = False
+            return build(S[lv >= 0]) + build(S[lv < 0])
+        lv = levels(S, S[np.argmax(lv)])
+        mask[S] = False
+        top = lv.max()
+        if top < 2:
+            return [node(S, [])]
+        cum = np.cumsum(np.bincount(lv))
+        m = int(np.clip(np.argmin(np.abs(cum - len(S) / 2)), 1, top - 1))
+        children = build(S[lv < m]) + build(S[lv > m])
+        return [node(S[lv == m], children)]
+
+    roots = build(np.arange(nv))
+    return I_list, kids, roots
+
+
+class _Frontal:
+    """Multifrontal Cholesky of ``J^T J + mu I`` for a batch sharing one layout.
+
+    The symbolic part (nested-dissection elimination tree, fronts, where each
+    feature's outer product is assembled) is built once per layout; the
+    numeric part runs node by node, each node one batched dense Cholesky,
+    triangular solve and update (torch, float64) over all meshes of the batch.
+    ``J^T J`` is assembled from the features' 6 x 6 and 12 x 12 outer products
+    straight into the fronts, so no global sparse matrix is ever formed.
+    """
+
+    def __init__(self, layout: FeatureLayout, nv: int, leaf: int | None = None):
+        import torch
+
+        self.torch = torch
+        topo = _Topology(layout, nv)
+        # Leaves of ~24 vertices suit small meshes; big ones want fewer, larger
+        # nodes (per-node overhead), about 64 leaves in all.
+        leaf = leaf or max(24, nv // 64)
+        I_list, kids, roots = _nested_dissection(topo, leaf)
+        order = []
+
+        def post(t):
+            for c in kids[t]:
+                post(c)
+            order.append(t)
+
+        for t in roots:
+            post(t)
+        pos = np.empty(nv, dtype=np.int64)
+        ends = {}
+        k = 0
+        for t in order:
+            pos[I_list[t]] = np.arange(k, k + len(I_list[t]))
+            k += len(I_list[t])
+            ends[t] = k
+        node_of = np.empty(nv, dtype=np.int64)
+        for t in order:
+            node_of[I_list[t]] = t
+        P = len(layout.pairs)
+        pairs = layout.pairs.astype(np.int64)
+        hinges = layout.hinges.astype(np.int64)
+        pair_node = node_of[np.where(pos[pairs[:, 0]] < pos[pairs[:, 1]], pairs[:, 0], pairs[:, 1])]
+        hinge_node = node_of[hinges[np.arange(len(hinges)), np.argmin(pos[hinges], 1)]]
+        B: dict[int, np.ndarray] = {}
+        self.nodes = []
+        loc = np.full(nv, -1, dtype=np.int64)
+        xyz = np.arange(3)
+        T = lambda a: torch.as_tensor(np.ascontiguousarray(a), dtype=torch.long)  # noqa: E731
+        max_front = 0
+        for t in order:
+            I = I_list[t]
+            _, p_ = _expand(topo.nbr_ptr, I)
+            cand = np.concatenate([topo.nbr[p_]] + [B[c] for c in kids[t]])
+            Bt = np.unique(cand[pos[cand] >= ends[t]])
+            B[t] = Bt
+            front = np.concatenate([I, Bt])
+            loc[front] = np.arange(len(front))
+            nf = 3 * len(front)
+            max_front = max(max_front, nf)
+            dofs = (3 * front[:, None] + xyz).ravel()
+            lp = np.flatnonzero(pair_node == t)
+            lh = np.flatnonzero(hinge_node == t)
+            # outer-product targets in the front, flattened (row * nf + col)
+            cl = (3 * loc[pairs[lp]][:, :, None] + xyz).reshape(-1, 6)           # (nl, 6)
+            ch = (3 * loc[hinges[lh]][:, :, None] + xyz).reshape(-1, 12)         # (nh, 12)
+            child_idx = []
+            for c in kids[t]:
+                q = (3 * loc[B[c]][:, None] + xyz).ravel()
+                child_idx.append((c, T((q[:, None] * nf + q[None, :]).ravel())))
+            self.nodes.append(dict(
+                t=t, nI=3 * len(I), nf=nf, dofs=T(dofs),
+                vl=T((6 * lp[:, None] + np.arange(6)).ravel()), rl=T(lp),
+                vh=T((6 * P + 12 * lh[:, None] + np.arange(12)).ravel()), rh=T(P + lh),
+                ol=T((cl[:, :, None] * nf + cl[:, None, :]).ravel()),
+                oh=T((ch[:, :, None] * nf + ch[:, None, :]).ravel()),
+                gl=T(cl.ravel()), gh=T(ch.ravel()), children=child_idx))
+            loc[front] = -1
+        self.n = 3 * nv
+        self.max_front = max_front
+
+    def solve(self, vals: np.ndarray, r: np.ndarray, mu: np.ndarray):
+        """Solve ``(J^T J + mu I) dx = -J^T r`` for every mesh.
+
+        Parameters
+        ----------
+        vals : (M, nnz) Jacobian values in :class:`BatchJacobian` order
+        r : (M, D) residuals
+        mu : (M,) damping
+
+        Returns
+        -------
+        dx, g : (M, 3 nv) arrays (``g = J^T r``); ``dx`` is NaN for a mesh
+        whose matrix was not positive definite.
+        """
+        M = vals.shape[0]
+        # Chunks of meshes small enough for the fronts to stay in cache.
+        chunk = max(1, min(M, int(1e6 // max(self.max_front ** 2, 1))))
+        # One thread: these many small kernels gain little from threads, and
+        # threads that wait for a core someone else holds make them many times
+        # slower (parallelism comes from integrate_gn's workers instead).
+        threads = self.torch.get_num_threads()
+        self.torch.set_num_threads(1)
+        try:
+            out = [self._solve(vals[i:i + chunk], r[i:i + chunk], mu[i:i + chunk])
+                   for i in range(0, M, chunk)]
+        finally:
+            self.torch.set_num_threads(threads)
+        return np.concatenate([o[0] for o in out]), np.concatenate([o[1] for o in out])
+
+    def _solve(self, vals, r, mu):
+        torch = self.torch
+        M = vals.shape[0]
+        V = torch.from_numpy(np.ascontiguousarray(vals))
+        R = torch.from_numpy(np.ascontiguousarray(r))
+        mu_t = torch.from_numpy(np.ascontiguousarray(mu, dtype=np.float64))
+        g = torch.zeros(M, self.n, dtype=torch.float64)
+        b = torch.zeros(M, self.n, dtype=torch.float64)
+        pending, stored = {}, []
+        bad = torch.zeros(M, dtype=torch.bool)
+        for nd in self.nodes:
+            nf, nI = nd["nf"], nd["nI"]
+            F = torch.zeros(M, nf * nf, dtype=torch.float64)
+            gl = V[:, nd["vl"]].view(M, -1, 6)
+            gh = V[:, nd["vh"]].view(M, -1, 12)
+            F.index_add_(1, nd["ol"], (gl[:, :, :, None] * gl[:, :, None, :]).reshape(M, -1))
+            F.index_add_(1, nd["oh"], (gh[:, :, :, None] * gh[:, :, None, :]).reshape(M, -1))
+            for c, idx in nd["children"]:
+                F.index_add_(1, idx, pending.pop(c).reshape(M, -1))
+            F = F.view(M, nf, nf)
+            gf = torch.zeros(M, nf, dtype=torch.float64)
+            gf.index_add_(1, nd["gl"], (gl * R[:, nd["rl"], None]).reshape(M, -1))
+            gf.index_add_(1, nd["gh"], (gh * R[:, nd["rh"], None]).reshape(M, -1))
+            g[:, nd["dofs"]] += gf
+            b[:, nd["dofs"]] -= gf
+            A = F[:, :nI, :nI] + mu_t[:, None, None] * torch.eye(nI, dtype=torch.float64)
+            L, info = torch.linalg.cholesky_ex(A)
+            if (info > 0).any():
+                bad |= info > 0
+                L = torch.where((info > 0)[:, None, None], torch.eye(nI, dtype=torch.float64), L)
+            rhs = torch.cat([F[:, :nI, nI:], b[:, nd["dofs"][:nI], None]], 2)
+            S = torch.linalg.solve_triangular(L, rhs, upper=False)
+            W, y = S[:, :, :-1], S[:, :, -1]
+            if nf > nI:
+                pending[nd["t"]] = F[:, nI:, nI:] - W.transpose(1, 2) @ W
+                b[:, nd["dofs"][nI:]] -= (W.transpose(1, 2) @ y[:, :, None])[:, :, 0]
+            stored.append((L, W, y))
+        x = torch.zeros(M, self.n, dtype=torch.float64)
+        for nd, (L, W, y) in zip(reversed(self.nodes), reversed(stored)):
+            nI = nd["nI"]
+            if nd["nf"] > nI:
+                y = y - (W @ x[:, nd["dofs"][nI:], None])[:, :, 0]
+            x[:, nd["dofs"][:nI]] = torch.linalg.solve_triangular(
+                L.transpose(1, 2), y[:, :, None], upper=True)[:, :, 0]
+        x[bad] = float("nan")
+        return x.numpy(), g.numpy()
+
+
+# --------------------------------------------------------------------------
+# Damped Gauss-Newton over a batch
+
+
+@lru_cache(maxsize=64)
+def _solvers(pairs_b: bytes, hinges_b: bytes, nv: int):
+    layout = FeatureLayout(np.frombuffer(pairs_b, np.int32).reshape(-1, 2),
+                           np.frombuffer(hinges_b, np.int32).reshape(-1, 4))
+    return BatchJacobian(layout, nv), _Frontal(layout, nv)
+
+
+class _Problem:
+    """Targets, weights, Jacobian pattern and factorisation plan of a batch."""
+
+    def __init__(self, F: np.ndarray, layout: FeatureLayout, nv: int, w: np.ndarray):
+        self.F, self.layout, self.nv, self.w = F, layout, nv, w
+        self.jac, self.frontal = _solvers(np.ascontiguousarray(layout.pairs, np.int32).tobytes(),
+                                          np.ascontiguousarray(layout.hinges, np.int32).tobytes(), nv)
+        self.scale = np.median(F[:, : layout.n_lengths], axis=1)
+
+    def residuals(self, X, idx):
+        return residuals(X, self.F[idx], self.layout, self.w[idx])
+
+
+def _remove_rigid(X: np.ndarray, dX: np.ndarray) -> np.ndarray:
+    """Project the infinitesimal rigid motions out of steps ``dX (N, nv, 3)``."""
+    q = X - X.mean(1, keepdims=True)
+    d = dX - dX.mean(1, keepdims=True)
+    inertia = (np.einsum("nvi,nvi->n", q, q)[:, None, None] * np.eye(3)
+               - np.einsum("nvi,nvj->nij", q, q))
+    torque = np.cross(q, d).sum(1)
+    omega = np.linalg.solve(inertia + 1e-300 * np.eye(3), torque[..., None])[..., 0]
+    return d - np.cross(omega[:, None, :], q)
+
+
+def _solve_batch(prob: _Problem, X0: np.ndarray, idx: np.ndarray, *, max_iter: int, tol: float,
+                 ftol: float, xtol: float, lam0: float, rule: str = "nielsen", project: bool = True):
+    """Damped Gauss-Newton from starts ``X0 (M, nv, 3)`` for meshes ``idx (M,)``.
+
+    ``rule``: ``"nielsen"`` (gain-ratio damping, relative to the median
+    diagonal of ``J^T J``) or ``"marquardt"`` (absolute ``lambda I``, x10 on a
+    rejected step and /10 on an accepted one: the thesis's baseline).
+
+    Returns ``X, cost (M,), iterations (M,), converged (M,)``.
+    """
+    with np.errstate(invalid="ignore", divide="ignore"):  # wild trial steps: rejected below
+        return _solve_batch_impl(prob, X0, idx, max_iter=max_iter, tol=tol, ftol=ftol, xtol=xtol,
+                                 lam0=lam0, rule=rule, project=project)
+
+
+def _solve_batch_impl(prob, X0, idx, *, max_iter, tol, ftol, xtol, lam0, rule, project):
+    X = np.array(X0, dtype=np.float64)
+    M, nv = X.shape[0], prob.nv
+    D = prob.layout.dim
+    scale = prob.scale[idx]
+    r = prob.residuals(X, idx)
+    cost = 0.5 * (r * r).sum(1)
+    cost = np.where(np.isfinite(cost), cost, np.inf)
+    lam = np.full(M, float(lam0))
+    nu = np.full(M, 2.0)
+    its = np.zeros(M, dtype=np.int64)
+    active = np.sqrt(2 * cost / D) > tol * scale
+    converged = ~active
+    diag_scale = np.ones(M)
+    first = np.ones(M, bool)
+    for _ in range(max_iter):
+        a = np.flatnonzero(active)
+        if a.size == 0:
+            break
+        ra, vals = prob.jac.residuals_and_values(X[a], prob.F[idx[a]], prob.w[idx[a]])
+        # A start may hold coincident vertices (undefined angles): such rows drop out.
+        ra = np.nan_to_num(ra, nan=0.0, posinf=0.0, neginf=0.0)
+        vals = np.nan_to_num(vals, nan=0.0, posinf=0.0, neginf=0.0)
+        if rule == "nielsen":
+            # Typical diagonal of J^T J per mesh, fixed at the first iteration:
+            # the median, not the mean, so one degenerate triangle of a poor
+            # start (a huge angle gradient) does not freeze the whole mesh.
+            if first[a].any():
+                diag_scale[a] = np.where(first[a], np.maximum(prob.jac.diag_median(vals), 1e-300),
+                                         diag_scale[a])
+            first[a] = False
+            mu = np.maximum(lam[a], LAMBDA_MIN) * diag_scale[a]
+        else:
+            mu = lam[a]
+        dx, g = prob.frontal.solve(vals, ra, mu)
+        dX = dx.reshape(len(a), nv, 3)
+        if project:
+            dX = _remove_rigid(X[a], dX)
+            dx = dX.reshape(len(a), -1)
+        Xt = X[a] + dX
+        rt = prob.residuals(Xt, idx[a])
+        ct = 0.5 * (rt * rt).sum(1)
+        pred = 0.5 * (mu * (dx * dx).sum(1) - (g * dx).sum(1))
+        gain = (cost[a] - ct) / np.maximum(pred, 1e-300)
+        ok = np.isfinite(ct) & (ct < cost[a])
+        its[a] += 1
+        decrease = np.where(ok, cost[a] - ct, 0.0)
+        # accept
+        acc = a[ok]
+        X[acc] = Xt[ok]
+        r[acc] = rt[ok]
+        old_cost = cost[a].copy()
+        cost[acc] = ct[ok]
+        if rule == "nielsen":
+            shrink = np.maximum(1 / 3, 1 - (2 * np.clip(gain, 0, 1) - 1) ** 3)
+            lam[a] = np.where(ok, np.maximum(lam[a] * shrink, LAMBDA_MIN), lam[a] * nu[a])
+            nu[a] = np.where(ok, 2.0, nu[a] * 2)
+        else:
+            lam[a] = np.where(ok, lam[a] / 10, lam[a] * 10)
+        # stopping
+        rms = np.sqrt(2 * cost[a] / D)
+        step = np.sqrt((dx * dx).mean(1))
+        exact = rms <= tol * scale[a]
+        flat_cost = ok & (decrease <= ftol * old_cost)
+        tiny_step = ok & (step <= xtol * scale[a])
+        stuck = lam[a] > 1e16
+        stop = exact | flat_cost | tiny_step | stuck
+        converged[a] = stop
+        active[a] = ~stop
+    return X, cost, its, converged
+
+
+# --------------------------------------------------------------------------
+# Public entry points
+
+
+def _check_starts(starts, N: int, nv: int, name: str) -> list[np.ndarray]:
+    out = []
+    for s_i, S in enumerate(starts or []):
+        S = np.asarray(S, dtype=np.float64)
+        if S.ndim == 2:
+            S = np.broadcast_to(S, (N, nv, 3))
+        if S.shape != (N, nv, 3):
+            raise ShapemeshError(f"{name} {s_i} has shape {S.shape}, expected ({N}, {nv}, 3)")
+        if not np.isfinite(S).all():
+            raise ShapemeshError(f"{name} {s_i} contains NaN or infinite values")
+        out.append(S)
+    return out
+
+
+def _integrate_chunk(F, layout, nv, starts, flat, opts, progress=None):
+    """integrate_gn on one chunk of meshes (also the body of a worker process)."""
+    N = F.shape[0]
+    w = opts["angle_weight"]
+    prob = _Problem(F, layout, nv, w)
+    solve = dict(max_iter=opts["max_iter"], tol=opts["tol"], ftol=opts["ftol"], xtol=opts["xtol"])
+    roots = corner_roots(layout, nv, 4)
+    X0 = constructive_layout(F, layout, nv, root=roots[0], angle_weight=w)
+    X, cost, its, conv = _solve_batch(prob, X0, np.arange(N), lam0=1e-6, **solve)
+    start = np.zeros(N, dtype=np.int64)
+    names = [f"constructive@{roots[0]}"]
+    todo = np.flatnonzero(np.sqrt(2 * cost / layout.dim) > opts["exact_tol"] * prob.scale)
+    if progress is not None:
+        progress(N - len(todo))
+    if opts["multistart"] and todo.size:
+        cands = [(f"constructive@{r}", 1e-6, lambda r=r: constructive_layout(
+            F[todo], layout, nv, root=r, angle_weight=w[todo])) for r in roots[1:]]
+        if flat is not None:
+            cands.append(("flat", 1e-3, lambda: np.broadcast_to(flat, (len(todo), nv, 3))))
+        cands += [(f"starts[{k}]", 1e-6, lambda S=S: S[todo]) for k, S in enumerate(starts)]
+        for c_i, (name, lam0, make) in enumerate(cands, start=1):
+            Xc, cc, ic, vc = _solve_batch(prob, make(), todo, lam0=lam0, **solve)
+            better = cc < cost[todo]
+            t = todo[better]
+            X[t], cost[t], its[t], conv[t], start[t] = Xc[better], cc[better], ic[better], vc[better], c_i
+            names.append(name)
+        if progress is not None:
+            progress(N)
+    return X, np.sqrt(2 * cost), its, conv, start, tuple(names)
+
+
+def _worker_init():
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=None,
+                 max_iter: int = 100, tol: float = 1e-10, ftol: float = 1e-10, xtol: float = 1e-12,
+                 exact_tol: float = 1e-6, multistart: bool = True, angle_weight=None,
+                 workers: int = 1, progress=None) -> GNResult:
+    """Integrate features into vertex positions (sparse Gauss-Newton).
+
+    Parameters
+    ----------
+    features : (N, D) or (D,) array
+        Lengths then angles in ``layout``'s order (``(D,)``: one mesh, N = 1).
+    layout : FeatureLayout
+    nv : int
+        Number of vertices.
+    starts : list of (N, nv, 3) or (nv, 3) arrays, optional
+        Extra candidate starts (e.g. a network's output), tried for the meshes
+        whose first result is not exact.
+    flat : (nv, 3) array, optional
+        The flat start grid: a candidate start for inexact meshes, and the
+        frame the results are rigidly aligned to (the canonical ``grid`` frame).
+    max_iter : int
+        Iterations per start.
+    tol : float
+        Exact (and stop) when the RMS residual is at most ``tol`` x the mesh's
+        median target length.
+    ftol, xtol : float
+        Stop at an accepted step that lowers the cost by less than ``ftol`` of
+        it, or whose RMS length is below ``xtol`` x the median target length:
+        a least-squares minimum of inconsistent features.
+    exact_tol : float
+        Meshes whose RMS residual after the first start exceeds ``exact_tol`` x
+        the median target length get the other candidate starts (float32
+        rounding of consistent features stays below it).
+    multistart : bool
+        Whether to try the other candidates at all.
+    angle_weight : float or (N,) array, optional
+        Default: each mesh's median target length (see
+        :mod:`shapemesh.integrate.residuals`).
+    workers : int
+        Processes to split the batch over (``2`` uses both cores of a 2-core
+        machine). The pool is started on first use (seconds) and kept for
+        later calls. Workers run single-threaded BLAS: many small dense
+        factorisations gain nothing from threads, and threads that wait for
+        cores others hold make them far slower.
+    progress : callable, optional
+        Called with the number of meshes done so far.
+
+    Returns
+    -------
+    GNResult
+
+    Raises
+    ------
+    ShapemeshError
+        Features that do not fit the layout, NaN or infinite values, bad starts.
+    """
+    F = check_features(features, layout, nv)
+    N = F.shape[0]
+    if flat is not None:
+        flat = np.asarray(flat, dtype=np.float64)
+        if flat.shape != (nv, 3) or not np.isfinite(flat).all():
+            raise ShapemeshError(f"flat must be a finite ({nv}, 3) array, got shape {flat.shape}")
+    starts = _check_starts(starts, N, nv, "start")
+    if max_iter < 0 or workers < 1:
+        raise ShapemeshError("max_iter must be >= 0 and workers >= 1")
+    w = angle_weights(F, layout, angle_weight)
+    if N == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return GNResult(np.zeros((0, nv, 3)), np.zeros(0), empty, empty.astype(bool), empty)
+    opts = dict(max_iter=max_iter, tol=tol, ftol=ftol, xtol=xtol, exact_tol=exact_tol,
+                multistart=multistart)
+    chunks = _chunks(N, workers, progress)
+    results = []
+    if workers == 1 or len(chunks) == 1:
+        done = 0
+        for c in chunks:
+            report = None if progress is None else (lambda base: (lambda k: progress(base + k)))(done)
+            results.append(_integrate_chunk(F[c], layout, nv, [S[c] for S in starts], flat,
+                                            dict(opts, angle_weight=w[c]), report))
+            done += len(c)
+    else:
+        pool = _pool(workers)
+        futs = [pool.submit(_integrate_chunk, F[c], layout, nv, [S[c] for S in starts], flat,
+                            dict(opts, angle_weight=w[c])) for c in chunks]
+        done = 0
+        for c, f in zip(chunks, futs):
+            results.append(f.result())
+            done += len(c)
+            if progress is not None:
+                progress(done)
+    X = np.concatenate([r[0] for r in results])
+    X = X - X.mean(1, keepdims=True)
+    if flat is not None:
+        X = kabsch(X, flat - flat.mean(0))
+    return GNResult(V=X, residual=np.concatenate([r[1] for r in results]),
+                    iterations=np.concatenate([r[2] for r in results]),
+                    converged=np.concatenate([r[3] for r in results]),
+                    start=np.concatenate([r[4] for r in results]),
+                    start_names=max((r[5] for r in results), key=len))
+
+
+_POOLS: dict[int, ProcessPoolExecutor] = {}
+
+
+def _pool(workers: int) -> ProcessPoolExecutor:
+    """A pool of worker processes, started once and kept for later calls (starting
+    one costs seconds: each worker imports numpy, scipy and torch). Workers are
+    spawned, not forked, with single-threaded BLAS."""
+    pool = _POOLS.get(workers)
+    if pool is None:
+        with _single_threaded_env():
+            pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_init,
+                                       mp_context=multiprocessing.get_context("spawn"))
+            # start every process now, while the environment is set
+            for f in [pool.submit(int, 0) for _ in range(workers)]:
+                f.result()
+        _POOLS[workers] = pool
+        atexit.register(pool.shutdown, cancel_futures=True)
+    return pool
+
+
+@contextmanager
+def _single_threaded_env():
+    """BLAS thread counts of 1 for processes started inside (restored after)."""
+    keys = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+    old = {k: os.environ.get(k) for k in keys}
+    os.environ.update({k: "1" for k in keys})
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _chunks(N: int, workers: int, progress) -> list[np.ndarray]:
+    """Split meshes for workers (two chunks each, to balance) or for progress."""
+    if workers == 1 and progress is None:
+        n = 1
+    elif workers == 1:
+        n = min(N, max(1, math.ceil(N / 64)), 10)
+    else:
+        n = min(N, 2 * workers)
+    return [c for c in np.array_split(np.arange(N), n) if c.size]
+
+
+def integrate_lm_thesis(features, layout: FeatureLayout, start, *, max_iter: int = 400,
+                        angle_weight=None) -> GNResult:
+    """The thesis's baseline: plain Levenberg-Marquardt from a naive start.
+
+    Our reading of "a MATLAB implementation of the Levenberg-Marquardt
+    algorithm" from the flat grid: ``lsqnonlin``'s LM with its defaults, on the
+    same residuals as :func:`integrate_gn`: damping ``lambda I`` with
+    ``lambda = 1e-2`` at the start, x10 after a rejected step and /10 after an
+    accepted one (Marquardt's schedule), no line search, no multi-start, no
+    gauge handling beyond the damping; stop at a relative cost change or
+    relative step below 1e-6 or after ``max_iter`` (400) iterations. The
+    Jacobian is the analytic sparse one (MATLAB's finite differences change the
+    run time, not the iterates to speak of).
+
+    Parameters
+    ----------
+    features : (N, D) or (D,) array
+    layout : FeatureLayout
+    start : (nv, 3) array
+        The naive start, the flat grid in the thesis.
+    max_iter : int
+    angle_weight : float or (N,) array, optional
+
+    Returns
+    -------
+    GNResult
+        ``V`` centred (no alignment), iterations, converged.
+    """
+    start = np.asarray(start, dtype=np.float64)
+    if start.ndim != 2 or start.shape[1] != 3 or not np.isfinite(start).all():
+        raise ShapemeshError(f"start must be a finite (nv, 3) array, got shape {start.shape}")
+    nv = start.shape[0]
+    F = check_features(features, layout, nv)
+    N = F.shape[0]
+    w = angle_weights(F, layout, angle_weight)
+    prob = _Problem(F, layout, nv, w)
+    X0 = np.broadcast_to(start, (N, nv, 3))
+    X, cost, its, conv = _solve_batch(prob, X0, np.arange(N), max_iter=max_iter, tol=0.0,
+                                      ftol=1e-6, xtol=1e-6, lam0=1e-2, rule="marquardt",
+                                      project=False)
+    return GNResult(V=X - X.mean(1, keepdims=True), residual=np.sqrt(2 * cost), iterations=its,
+                    converged=conv, start=np.zeros(N, dtype=np.int64), start_names=("start",))
+
+
+__all__ = ["GNResult", "integrate_gn", "integrate_lm_thesis"]

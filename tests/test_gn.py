@@ -1,0 +1,297 @@
+"""Numerical integration: residuals and their Jacobian, constructive layout, Gauss-Newton."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spl
+
+from shapemesh.errors import ShapemeshError
+from shapemesh.geometry.align import kabsch
+from shapemesh.geometry.features import compute_features, feature_layout
+from shapemesh.integrate.gn import _Frontal, integrate_gn, integrate_lm_thesis
+from shapemesh.integrate.layout import constructive_layout, corner_roots, schedule
+from shapemesh.integrate.residuals import (BatchJacobian, angle_gradients, angle_weights, jacobian,
+                                           length_gradients, residuals)
+from shapemesh.mesh.grid import flat_grid, grid_faces
+
+
+def smooth_grid(n, count, seed=0, amp=0.35, inplane=0.25):
+    """Flat grid plus low-frequency sin offsets (mostly out of plane)."""
+    rng = np.random.default_rng(seed)
+    V0 = flat_grid(n)
+    x, y = V0[:, 0], V0[:, 1]
+    V = np.repeat(V0[None], count, 0)
+    scale = np.array([inplane, inplane, 1.0])
+    for k in range(3):
+        for l in range(3):
+            if k + l:
+                a = rng.standard_normal((count, 3)) * amp / (k * k + l * l) * scale
+                ph = rng.uniform(0, 2 * np.pi, (count, 3))
+                V += a[:, None, :] * np.sin(k * np.pi * x[None, :, None] / 2
+                                            + l * np.pi * y[None, :, None] / 2 + ph[:, None, :])
+    return V
+
+
+def l_patch(seed=0):
+    """An L-shaped patch: a 4 x 4 grid without its 2 x 2 upper-right quads."""
+    n = 4
+    F = grid_faces(n)
+    i, j = np.divmod(np.arange(n * n), n)
+    F = F[~((i >= 2) & (j >= 2))]
+    used = np.unique(F)
+    new = np.full((n + 1) ** 2, -1)
+    new[used] = np.arange(len(used))
+    V = smooth_grid(n, 2, seed)[:, used]
+    return V, new[F].astype(np.int32)
+
+
+def cylinder_strip(around=10, rows=3, seed=0):
+    """A closed ring of quads (no corners at all), gently perturbed."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 2 * np.pi, around, endpoint=False)
+    z = np.linspace(0, 1.2, rows + 1)
+    tt, zz = np.meshgrid(t, z)
+    r = 1 + 0.1 * np.sin(2 * tt + rng.uniform(0, 6)) + 0.1 * zz
+    V = np.stack([r * np.cos(tt), r * np.sin(tt), zz + 0.05 * np.cos(3 * tt)], -1).reshape(-1, 3)
+    a, b = np.meshgrid(np.arange(rows), np.arange(around), indexing="ij")
+    v = lambda i, k: i * around + k % around  # noqa: E731
+    F = np.stack([v(a, b), v(a, b + 1), v(a + 1, b + 1), v(a + 1, b)], -1).reshape(-1, 4)
+    return V[None], F.astype(np.int32)
+
+
+def diag(V):
+    return np.linalg.norm(V.max(-2) - V.min(-2), axis=-1)
+
+
+def rigid_error(X, V):
+    """Max vertex distance after the best rigid fit, relative to the bbox diagonal."""
+    return (np.linalg.norm(kabsch(X, V) - V, axis=-1).max(-1) / diag(V))
+
+
+# --------------------------------------------------------------------------
+# residuals and Jacobian
+
+
+def test_jacobian_matches_finite_differences():
+    n = 3
+    V = smooth_grid(n, 1, seed=1)[0]
+    lay = feature_layout(grid_faces(n))
+    target = compute_features(V, lay)[None] + 0.01
+    w = np.array([0.7])
+    J = jacobian(V, lay, w).toarray()
+    x = V.ravel()
+    eps = 1e-6
+
+    def r(xv):
+        return residuals(xv.reshape(1, -1, 3), target, lay, w)[0]
+
+    Jfd = np.stack([(r(x + eps * e) - r(x - eps * e)) / (2 * eps) for e in np.eye(x.size)], 1)
+    assert np.abs(J - Jfd).max() < 1e-6 * max(1.0, np.abs(J).max())
+
+
+def test_jacobian_matches_torch_autograd():
+    torch = pytest.importorskip("torch")
+    n = 2
+    V = smooth_grid(n, 1, seed=2)[0]
+    lay = feature_layout(grid_faces(n))
+    Jt = torch.autograd.functional.jacobian(
+        lambda t: compute_features(t, lay), torch.tensor(V, dtype=torch.float64))
+    Jt = Jt.reshape(lay.dim, -1).numpy()
+    J = jacobian(V, lay, 1.0).toarray()
+    assert np.abs(J - Jt).max() < 1e-10
+
+
+def test_gradients_are_blind_to_rigid_motions():
+    V = smooth_grid(3, 1, seed=3)[0]
+    lay = feature_layout(grid_faces(3))
+    G = angle_gradients(V, lay.hinges)                       # (H, 4, 3)
+    assert np.abs(G.sum(1)).max() < 1e-9                     # translations
+    torque = np.cross(V[lay.hinges], G).sum(1)               # rotations
+    assert np.abs(torque).max() < 1e-9
+    GL = length_gradients(V, lay.pairs)
+    assert np.abs(GL.sum(1)).max() < 1e-12
+
+
+def test_batch_jacobian_is_block_diagonal():
+    V = smooth_grid(2, 3, seed=4)
+    lay = feature_layout(grid_faces(2))
+    w = np.array([0.3, 0.5, 0.7])
+    J = BatchJacobian(lay, 9)(V, w)
+    assert J.shape == (3 * lay.dim, 3 * 27)
+    for n in range(3):
+        block = J[n * lay.dim:(n + 1) * lay.dim].toarray()
+        single = jacobian(V[n], lay, w[n]).toarray()
+        assert np.allclose(block[:, n * 27:(n + 1) * 27], single)
+        assert np.abs(np.delete(block, np.s_[n * 27:(n + 1) * 27], 1)).max() == 0
+
+
+def test_frontal_solver_matches_sparse_direct():
+    n, N = 6, 3
+    nv = (n + 1) ** 2
+    lay = feature_layout(grid_faces(n))
+    V = smooth_grid(n, N, seed=5)
+    target = compute_features(V, lay) + 0.01
+    w = angle_weights(target, lay)
+    BJ = BatchJacobian(lay, nv)
+    r, vals = BJ.residuals_and_values(V, target, w)
+    mu = np.array([1e-3, 1e-1, 1.0])
+    dx, g = _Frontal(lay, nv, leaf=8).solve(vals, r, mu)
+    J = BJ.matrix(vals)
+    A = (J.T @ J + sp.diags(np.repeat(mu, 3 * nv))).tocsc()
+    g_ref = J.T @ r.ravel()
+    assert np.allclose(g.ravel(), g_ref, atol=1e-12)
+    assert np.allclose(dx.ravel(), -spl.spsolve(A, g_ref), rtol=1e-8, atol=1e-10)
+
+
+# --------------------------------------------------------------------------
+# constructive layout and Gauss-Newton on consistent features
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 8])
+def test_constructive_layout_alone_is_close_to_truth(n):
+    V = smooth_grid(n, 5, seed=n)
+    lay = feature_layout(grid_faces(n))
+    X = constructive_layout(compute_features(V, lay), lay, (n + 1) ** 2)
+    assert rigid_error(X, V).max() < 1e-9
+
+
+@pytest.mark.parametrize("n", [2, 4, 8])
+def test_gn_reconstructs_consistent_features_exactly(n):
+    V = smooth_grid(n, 6, seed=10 + n)
+    lay = feature_layout(grid_faces(n))
+    F = compute_features(V, lay)
+    res = integrate_gn(F, lay, (n + 1) ** 2)
+    assert rigid_error(res.V, V).max() < 1e-9
+    assert np.abs(compute_features(res.V, lay) - F).max() < 1e-10
+    assert res.converged.all() and (res.start == 0).all()
+    assert np.abs(res.V.mean(1)).max() < 1e-12          # centred
+
+
+def test_gn_on_a_flat_grid_and_one_vector():
+    n = 4
+    lay = feature_layout(grid_faces(n))
+    V = flat_grid(n)
+    F = compute_features(V, lay)
+    res = integrate_gn(F, lay, (n + 1) ** 2, flat=V)
+    assert res.V.shape == (1, 25, 3)                     # (D,) in: one mesh out
+    assert np.abs(compute_features(res.V[0], lay) - F).max() < 1e-10
+    # Exactly flat is infinitesimally flexible: z = f(x) + g(y) keeps every
+    # virtual quad planar (angles 0) and changes lengths only at second order,
+    # so the geometry is fixed to about sqrt(rounding), not to rounding.
+    assert np.abs(res.V[0] - V).max() < 1e-5             # aligned to the flat reference
+
+
+def test_reflected_mesh_reconstructs_reflected():
+    n = 4
+    V = smooth_grid(n, 3, seed=7)
+    M = V * np.array([1.0, 1.0, -1.0])
+    lay = feature_layout(grid_faces(n))
+    res = integrate_gn(compute_features(M, lay), lay, (n + 1) ** 2)
+    assert rigid_error(res.V, M).max() < 1e-9
+    assert rigid_error(res.V, V).min() > 1e-3            # a rotation cannot undo a reflection
+
+
+def test_non_grid_meshes():
+    for V, F in (l_patch(seed=1), cylinder_strip(seed=2)):
+        lay = feature_layout(F)
+        nv = V.shape[1]
+        feats = compute_features(V, lay)
+        X = constructive_layout(feats, lay, nv)
+        assert rigid_error(X, V).max() < 1e-9
+        res = integrate_gn(feats, lay, nv)
+        assert rigid_error(res.V, V).max() < 1e-9
+        assert np.abs(compute_features(res.V, lay) - feats).max() < 1e-10
+
+
+def test_schedule_grows_a_grid_from_a_corner():
+    n = 5
+    lay = feature_layout(grid_faces(n))
+    s = schedule(lay, 36)
+    assert 0 in s.root
+    assert s.counts["C"] == 0 and s.counts["A"] > 0
+    assert sorted(corner_roots(lay, 36)) == [0, 5, 30, 35]
+
+
+def test_float32_features_count_as_exact():
+    n = 4
+    V = smooth_grid(n, 4, seed=8)
+    lay = feature_layout(grid_faces(n))
+    F = compute_features(V, lay).astype(np.float32)
+    res = integrate_gn(F, lay, 25)
+    assert (res.start == 0).all()                        # no multi-start
+    assert rigid_error(res.V, V).max() < 1e-5
+
+
+# --------------------------------------------------------------------------
+# inconsistent features: least-squares best fit
+
+
+@pytest.mark.parametrize("n,count", [(4, 20), (8, 10)])
+def test_noisy_features_reach_the_best_fit(n, count):
+    V = smooth_grid(n, count, seed=20 + n)
+    lay = feature_layout(grid_faces(n))
+    F = compute_features(V, lay)
+    spread = F.std(0)
+    rng = np.random.default_rng(n)
+    for level in (0.001, 0.01, 0.03):
+        Fn = F + level * spread * rng.standard_normal(F.shape)
+        res = integrate_gn(Fn, lay, (n + 1) ** 2, flat=flat_grid(n))
+        w = angle_weights(Fn, lay)
+        truth = np.linalg.norm(residuals(V, Fn, lay, w), axis=1)
+        assert (res.residual <= truth * (1 + 1e-9)).all(), level
+        assert np.allclose(res.residual, np.linalg.norm(residuals(res.V, Fn, lay, w), axis=1))
+
+
+def test_extra_starts_and_progress():
+    n = 3
+    V = smooth_grid(n, 4, seed=9)
+    lay = feature_layout(grid_faces(n))
+    F = compute_features(V, lay) * (1 + 0.01 * np.random.default_rng(0).standard_normal(lay.dim))
+    seen = []
+    res = integrate_gn(F, lay, 16, starts=[V], progress=seen.append)
+    assert "starts[0]" in res.start_names
+    assert seen and seen[-1] == 4 and seen == sorted(seen)
+
+
+def test_two_workers_match_one():
+    n = 3
+    V = smooth_grid(n, 6, seed=11)
+    lay = feature_layout(grid_faces(n))
+    F = compute_features(V, lay)
+    one = integrate_gn(F, lay, 16)
+    two = integrate_gn(F, lay, 16, workers=2)
+    assert np.allclose(one.V, two.V, atol=1e-12)
+    assert np.array_equal(one.iterations, two.iterations)
+
+
+# --------------------------------------------------------------------------
+# the thesis's baseline and bad input
+
+
+def test_lm_thesis_runs_from_the_flat_grid():
+    n = 3
+    V = smooth_grid(n, 3, seed=12)
+    lay = feature_layout(grid_faces(n))
+    res = integrate_lm_thesis(compute_features(V, lay), lay, flat_grid(n), max_iter=50)
+    assert res.V.shape == V.shape and np.isfinite(res.V).all()
+    assert np.isfinite(res.residual).all() and (res.iterations >= 1).all()
+
+
+def test_bad_input_is_a_shapemesh_error():
+    n = 2
+    lay = feature_layout(grid_faces(n))
+    F = compute_features(smooth_grid(n, 1)[0], lay)
+    with pytest.raises(ShapemeshError, match="length 10 but the layout has"):
+        integrate_gn(F[:10], lay, 9)
+    bad = F.copy()
+    bad[3] = np.nan
+    with pytest.raises(ShapemeshError, match="NaN or infinite"):
+        integrate_gn(bad, lay, 9)
+    with pytest.raises(ShapemeshError, match="NaN or infinite"):
+        constructive_layout(bad, lay, 9)
+    with pytest.raises(ShapemeshError, match="vertex"):
+        integrate_gn(F, lay, 5)
+    with pytest.raises(ShapemeshError, match="start 0 has shape"):
+        integrate_gn(F, lay, 9, starts=[np.zeros((2, 9, 3))])
+    with pytest.raises(ShapemeshError, match="start must be"):
+        integrate_lm_thesis(F, lay, np.zeros((9, 2)))
