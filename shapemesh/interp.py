@@ -92,6 +92,10 @@ def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", meth
         raise ShapemeshError(f"--method must be gn, net or net+gn for interpolation (got {method!r})")
     if space == "latent" and (model is None or model.kind != "autoencoder"):
         raise ShapemeshError("--space latent needs an autoencoder model (shapemesh train autoencoder)")
+    if space == "features" and model is not None and model.kind == "autoencoder":
+        from shapemesh.nn.autoencoder import integrator_of
+
+        model = integrator_of(model)
     if method != "gn" and model is None:
         raise ShapemeshError(f"--method {method} needs --model (an integration network or autoencoder)")
     n = model.size if model is not None else recognise_grid(FA, len(VA)).n
@@ -112,11 +116,11 @@ def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", meth
         X = (1 - t)[:, None] * XA + t[:, None] * XB
         integrator = model
     else:
-        from shapemesh.nn.autoencoder import decode_features, encode_features
+        from shapemesh.nn.autoencoder import decode_features, encode_features, integrator_of
 
         Z = encode_features(model, np.stack([XA, XB]))
         X = decode_features(model, (1 - t)[:, None] * Z[0] + t[:, None] * Z[1])
-        integrator = model.integrator
+        integrator = integrator_of(model)
     r = integrate(X, layout, (n + 1) ** 2, method=method, size=n, align=align, model=integrator, workers=workers)
     seconds = time.perf_counter() - t0
     blend = (1 - t)[:, None, None] * A.model_vertices + t[:, None, None] * B.model_vertices

@@ -34,7 +34,11 @@ def _root(version: bool = typer.Option(False, "--version", callback=_version, is
 
 
 # Each module adds its commands to ``app``; the import order is the --help order.
-from shapemesh.cli import dataset, integrate, shape  # noqa: E402,F401
+from shapemesh.cli import dataset  # noqa: E402,F401
+from shapemesh.cli.train import train_app  # noqa: E402
+
+app.add_typer(train_app, name="train")
+from shapemesh.cli import integrate, shape  # noqa: E402,F401
 
 
 

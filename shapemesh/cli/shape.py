@@ -60,3 +60,88 @@ def interp(
     say(f"wrote {steps} steps to {out}/ in {r.seconds:.2f} s ({1e3 * r.seconds / steps:.1f} ms per step); "
         f"max length deviation from the straight line {dev.max():.2e} of the mean length"
         + (f"; {out / 'strip.png'}" if png else ""))
+
+
+@command(app)
+def constrain(
+    src: Path = typer.Argument(..., help="The mesh to constrain (.obj, an n x n grid in any numbering and frame)."),
+    model: Path = typer.Option(..., "--model", help="Autoencoder model file (shapemesh train autoencoder)."),
+    fix_point: list[str] = typer.Option(None, "--fix-point", help="I=x,y,z: vertex I (0-based, the OBJ's) to "
+                                        "the point (x, y, z) in the OBJ's coordinates. Repeatable."),
+    fix_plane: str = typer.Option(None, "--fix-plane", help="AXIS=VALUE, e.g. x=0.3: put --row R or --vertices "
+                                  "on that plane (OBJ coordinates)."),
+    row: int = typer.Option(None, "--row", help="Grid row for --fix-plane (rows as 'shapemesh info' numbers them)."),
+    vertices: str = typer.Option(None, "--vertices", help="I,J,...: vertices (the OBJ's indices) for --fix-plane."),
+    weight: float = typer.Option(100.0, "--weight", help="The thesis's w: constraint weight of the latent search."),
+    no_project: bool = typer.Option(False, "--no-project", help="Stop after the latent search (the thesis's "
+                                    "method): constraints met only approximately."),
+    out: Path = typer.Option(None, "-o", "--out", help="Output OBJ [default: IN.constrained.obj]."),
+    report: Path = typer.Option(None, "--report", help="Write a JSON report."),
+    png: Path = typer.Option(None, "--png", help="Write a picture: targets green, achieved positions red."),
+    device: str = typer.Option("cpu", "--device", help="auto, cpu or cuda."),
+):
+    """Fix vertices to points or rows to planes: latent-space L-BFGS, then an exact projection."""
+    import json
+
+    from shapemesh.cli.common import check_output
+    from shapemesh.constrain import Constraints, constrain_mesh, parse_fix_plane, parse_fix_point, parse_vertices
+    from shapemesh.data.featurize import load_quad_mesh
+    from shapemesh.fileio import atomic_path
+    from shapemesh.mesh.obj import write_obj
+    from shapemesh.mesh.topology import recognise_grid
+
+    out = out or src.with_name(src.stem + ".constrained.obj")
+    check_output(out, src, force_suffix=(".obj",))
+    if report:
+        check_output(report, src, force_suffix=(".json",))
+    if png:
+        check_output(png, src, force_suffix=(".png",))
+    mesh, F = load_quad_mesh(src)
+    grid = recognise_grid(F, len(mesh.V))
+    C = Constraints()
+    for text in fix_point or []:
+        i, p = parse_fix_point(text)
+        C.add(i, [True, True, True], p, "point", f"--fix-point {text}")
+    planes = []
+    if fix_plane is not None:
+        axis, value = parse_fix_plane(fix_plane)
+        if (row is None) == (vertices is None):
+            raise ShapemeshError("--fix-plane needs exactly one of --row R or --vertices I,J,...")
+        if row is not None:
+            if not 0 <= row <= grid.n:
+                raise ShapemeshError(f"--row {row} is out of range: the mesh has rows 0..{grid.n}")
+            idx = grid.row(row)
+            what = f"--row {row}"
+        else:
+            idx = parse_vertices(vertices)
+            what = f"--vertices {vertices}"
+        mask = np.zeros(3, bool)
+        mask[axis] = True
+        val = np.zeros(3)
+        val[axis] = value
+        C.add(idx, mask, val, "plane", f"--fix-plane {fix_plane} {what}")
+        planes.append(("xyz"[axis], value))
+    elif row is not None or vertices is not None:
+        raise ShapemeshError("--row and --vertices go with --fix-plane AXIS=VALUE")
+    C.check(len(mesh.V))
+    net = load_any_model(model, device)
+    if net.kind != "autoencoder":
+        raise ShapemeshError(f"{model} is an {net.kind} model; constrain needs an autoencoder "
+                             "(shapemesh train autoencoder DATA.h5 --integrator INT.pt -o AE.pt)")
+    r = constrain_mesh(mesh.V, F, net, C, weight=weight, project_exactly=not no_project)
+    write_obj(out, r.V, F, header=f"shapemesh constrain {src.name}")
+    if report:
+        with atomic_path(report) as tmp:
+            tmp.write_text(json.dumps(r.report, indent=2) + "\n")
+    if png:
+        from shapemesh.render import render_mesh
+
+        pts = C.mask.all(1)
+        # Green: point targets and target planes; red: where the constrained vertices ended up.
+        render_mesh(r.V, F, png, title=f"{src.name}: constrained", targets=C.value[pts] if pts.any() else None,
+                    points=r.V[C.index], planes=planes or None)
+    stage = r.report["projection" if not no_project else "latent"]
+    say(f"wrote {out}: {len(C)} constrained vertices, max residual {stage['residual_max']:.2e} "
+        f"({stage['residual_max_over_diagonal']:.1e} of the bounding-box diagonal), moved at most "
+        f"{stage['moved_max']:.3g}, in {r.report['seconds']:.2f} s"
+        + (f"; {report}" if report else "") + (f"; {png}" if png else ""))

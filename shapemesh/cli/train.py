@@ -1,0 +1,86 @@
+"""``shapemesh train ...``: the networks' training commands (thin over :mod:`shapemesh.nn.train`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+import typer
+
+from shapemesh.cli.common import check_output, command, say
+from shapemesh.errors import ShapemeshError
+
+train_app = typer.Typer(help="Train the networks: the integration network (features -> vertices) and the "
+                        "autoencoder (features -> latent -> features).",
+                        no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False)
+
+
+class Interrupted(ShapemeshError):
+    exit_code = 130
+
+
+@command(train_app, "integrator")
+def integrator(
+    data: Path = typer.Argument(..., help="A featurized dataset (.h5)."),
+    out: Path = typer.Option(..., "-o", "--out", help="Model file (.pt); OUT.losses.csv, OUT.losses.png and the "
+                             "checkpoint OUT.ckpt go beside it."),
+    epochs: int = typer.Option(500, "--epochs", min=1, help="Epochs (thesis: 500)."),
+    batch_size: int = typer.Option(800, "--batch-size", min=1, help="Meshes per batch (thesis: 800)."),
+    lr: float = typer.Option(None, "--lr",
+                             help="Adam's learning rate [default: 1e-3 (thesis); the peak 3e-3 for --recipe improved]."),
+    recipe: Literal["thesis", "improved"] = typer.Option(
+        "thesis", "--recipe", help="'thesis': the thesis's network and training as described (raw features and "
+        "coordinates, constant lr). 'improved': standardised features, offsets from the mean shape, residual "
+        "blocks, warm-up and cosine decay of the lr."),
+    seed: int = typer.Option(0, "--seed", help="Seeds the weights and the shuffling (a CPU run repeats exactly)."),
+    device: Literal["auto", "cpu", "cuda"] = typer.Option("auto", "--device", help="Where to train."),
+    resume: bool = typer.Option(False, "--resume", help="Continue from OUT.ckpt (a run loses at most one epoch)."),
+):
+    """Train the integration network (MLP, 8 x 128, ELU) on a featurized dataset."""
+    from shapemesh.nn.train import side_files, train_integrator
+
+    check_output(out, data, force_suffix=(".pt",))
+    try:
+        s = train_integrator(data, out, epochs=epochs, batch_size=batch_size, lr=lr, recipe=recipe, seed=seed,
+                             device=device, resume=resume, progress=True)
+    except KeyboardInterrupt:
+        ckpt = side_files(out)["ckpt"]
+        raise Interrupted(f"interrupted; {out} was not written. {ckpt} holds the last finished epoch: "
+                          "run the same command with --resume to continue") from None
+    files = side_files(out)
+    say(f"wrote {out}: validation MSE {s['val_mse']:.3g} in the canonical frame "
+        f"({100 * s['ratio']:.2f}% of the mean shape's {s['mean_shape_mse']:.3g}), "
+        f"{s['epochs']} epochs in {s['seconds']:.0f} s; losses in {files['csv']} and {files['png']}")
+
+
+@command(train_app, "autoencoder")
+def autoencoder(
+    data: Path = typer.Argument(..., help="A featurized dataset (.h5)."),
+    integrator_path: Path = typer.Option(..., "--integrator", help="A trained integration network for the same "
+                                         "grids (.pt); embedded in the output, frozen."),
+    out: Path = typer.Option(..., "-o", "--out", help="Model file (.pt); losses CSV, PNG and checkpoint beside it."),
+    epochs: int = typer.Option(400, "--epochs", min=1, help="Epochs (thesis: 400)."),
+    batch_size: int = typer.Option(1000, "--batch-size", min=1, help="Meshes per batch (thesis: 1000)."),
+    lr: float = typer.Option(1e-3, "--lr", help="Adam's learning rate (thesis: 1e-3)."),
+    latent: int = typer.Option(256, "--latent", min=1, help="Latent dimension (thesis: 256)."),
+    schedule: Literal["constant", "cosine"] = typer.Option("constant", "--schedule",
+                                                          help="Learning-rate schedule (thesis: constant)."),
+    seed: int = typer.Option(0, "--seed", help="Seeds the weights and the shuffling."),
+    device: Literal["auto", "cpu", "cuda"] = typer.Option("auto", "--device", help="Where to train."),
+    resume: bool = typer.Option(False, "--resume", help="Continue from OUT.ckpt."),
+):
+    """Train the feature autoencoder (5 x 512, latent 256) over a frozen integration network."""
+    from shapemesh.nn.autoencoder import train_autoencoder
+    from shapemesh.nn.train import side_files
+
+    check_output(out, data, integrator_path, force_suffix=(".pt",))
+    try:
+        s = train_autoencoder(data, integrator_path, out, epochs=epochs, batch_size=batch_size, lr=lr,
+                              latent=latent, schedule=schedule, seed=seed, device=device, resume=resume)
+    except KeyboardInterrupt:
+        raise Interrupted(f"interrupted; {out} was not written. {side_files(out)['ckpt']} holds the last "
+                          "finished epoch: run the same command with --resume to continue") from None
+    files = side_files(out)
+    say(f"wrote {out}: validation feature MSE {s['val_feature_mse']:.3g} (standardised), vertex MSE through the "
+        f"integrator {s.get('val_vertex_mse', float('nan')):.3g}, {s['epochs']} epochs in {s['seconds']:.0f} s; "
+        f"losses in {files['csv']} and {files['png']}")

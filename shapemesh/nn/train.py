@@ -1,0 +1,576 @@
+"""Training: one loop, :func:`fit`, for every network; the integrator's recipes.
+
+:func:`fit` is the whole training loop in plain sight: shuffle, batch, step,
+validate, log, checkpoint. A network's trainer (:func:`train_integrator`, the
+autoencoder's to come) builds its module, its data tensors and its loss, and
+hands them to :func:`fit`.
+
+Files beside the model ``OUT.pt``:
+
+* ``OUT.losses.csv``: ``epoch,train_loss,val_loss,lr,seconds`` (seconds:
+  training time so far), rewritten after every epoch;
+* ``OUT.losses.png``: the loss curves (the thesis's Figure 6.1), at the end and
+  every minute or so;
+* ``OUT.ckpt``: model, optimiser, epoch, random-number states and the run's
+  settings after every epoch, so ``resume=True`` loses at most the epoch in
+  progress. It is kept after the run, so resuming a finished run just writes
+  the model file again.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from shapemesh.errors import ShapemeshError
+from shapemesh.fileio import atomic_path
+from shapemesh.nn.checkpoint import LoadedModel, check_layout, load_plain, save_model, save_plain
+from shapemesh.nn.device import resolve_device
+from shapemesh.nn.models import IntegrationNet, IntegratorConfig
+
+CHECKPOINT_FORMAT = "shapemesh-checkpoint"
+SCHEDULES = ("constant", "cosine", "onecycle")
+PLOT_EVERY_S = 60.0
+
+
+@dataclass
+class FitConfig:
+    """How :func:`fit` trains.
+
+    Attributes
+    ----------
+    epochs, batch_size : int
+    lr : float
+        Adam's (peak) learning rate.
+    schedule : {'constant', 'cosine', 'onecycle'}
+        'cosine': linear warm-up over ``warmup`` of the steps, then cosine
+        decay to ``final_lr * lr``; 'onecycle': the same shape with a longer
+        warm-up (the warm-up fraction is its only difference).
+    warmup : float
+        Fraction of all steps spent warming up (cosine/onecycle).
+    final_lr : float
+        Last learning rate as a fraction of ``lr`` (cosine/onecycle).
+    weight_decay : float
+        Decoupled weight decay (AdamW); 0 is plain Adam.
+    seed : int
+        Seeds the shuffling (and, through the caller, the initial weights).
+    """
+
+    epochs: int = 500
+    batch_size: int = 800
+    lr: float = 1e-3
+    schedule: str = "constant"
+    warmup: float = 0.0
+    final_lr: float = 0.0
+    weight_decay: float = 0.0
+    seed: int = 0
+
+    def check(self) -> "FitConfig":
+        if self.epochs < 1:
+            raise ShapemeshError(f"--epochs must be at least 1 (got {self.epochs})")
+        if self.batch_size < 1:
+            raise ShapemeshError(f"--batch-size must be at least 1 (got {self.batch_size})")
+        if not (self.lr > 0 and math.isfinite(self.lr)):
+            raise ShapemeshError(f"--lr must be a positive number (got {self.lr})")
+        if self.schedule not in SCHEDULES:
+            raise ShapemeshError(f"schedule must be one of {', '.join(SCHEDULES)} (got {self.schedule!r})")
+        if not 0 <= self.warmup < 1 or not 0 <= self.final_lr <= 1 or self.weight_decay < 0:
+            raise ShapemeshError("warmup must lie in [0, 1), final_lr in [0, 1] and weight_decay >= 0")
+        return self
+
+
+def learning_rate(cfg: FitConfig, step: int, total_steps: int) -> float:
+    """The learning rate at optimiser step ``step`` of ``total_steps``.
+
+    A pure function of the step, so resuming needs no scheduler state.
+    """
+    if cfg.schedule == "constant":
+        return cfg.lr
+    warm = max(1, round(cfg.warmup * total_steps))
+    if step < warm:
+        return cfg.lr * (step + 1) / warm
+    t = (step - warm) / max(1, total_steps - warm)
+    return cfg.lr * (cfg.final_lr + (1 - cfg.final_lr) * 0.5 * (1 + math.cos(math.pi * min(t, 1.0))))
+
+
+@dataclass
+class History:
+    """Per-epoch record of a run (the CSV's columns)."""
+
+    epoch: list = field(default_factory=list)
+    train_loss: list = field(default_factory=list)
+    val_loss: list = field(default_factory=list)
+    lr: list = field(default_factory=list)
+    seconds: list = field(default_factory=list)
+
+    def csv(self) -> str:
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(["epoch", "train_loss", "val_loss", "lr", "seconds"])
+        for row in zip(self.epoch, self.train_loss, self.val_loss, self.lr, self.seconds):
+            w.writerow([row[0], f"{row[1]:.9g}", "" if row[2] is None else f"{row[2]:.9g}",
+                        f"{row[3]:.6g}", f"{row[4]:.3f}"])
+        return buf.getvalue()
+
+
+def side_files(out) -> dict[str, Path]:
+    """The paths :func:`fit` writes beside the model file ``out``."""
+    out = Path(out)
+    return {"csv": out.with_suffix(".losses.csv"), "png": out.with_suffix(".losses.png"),
+            "ckpt": out.with_suffix(".ckpt")}
+
+
+def _mean_loss(model, loss_fn, tensors, batch_size: int) -> float | None:
+    n = len(tensors[0])
+    if n == 0:
+        return None
+    total = 0.0
+    with torch.no_grad():
+        for i in range(0, n, batch_size):
+            batch = [t[i:i + batch_size] for t in tensors]
+            total += float(loss_fn(model, *batch)) * len(batch[0])
+    return total / n
+
+
+def _write_text(path: Path, text: str):
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+
+
+def _plot(history: History, path: Path, title: str):
+    from shapemesh.render import plot_losses
+
+    val = [math.nan if v is None else v for v in history.val_loss]
+    plot_losses({"epoch": history.epoch, "train_loss": history.train_loss, "val_loss": val}, path, title=title)
+
+
+def _restore(ckpt_path: Path, run: dict, cfg: FitConfig, model, optimiser, shuffle: torch.Generator) -> tuple[int, History]:
+    ckpt = load_plain(ckpt_path, "training checkpoint")
+    if ckpt.get("format") != CHECKPOINT_FORMAT:
+        raise ShapemeshError(f"{ckpt_path} is not a shapemesh training checkpoint")
+    saved_cfg = dict(ckpt["fit"])
+    now_cfg = asdict(cfg)
+    if cfg.schedule == "constant":  # only then may a finished run be extended
+        saved_cfg.pop("epochs"), now_cfg.pop("epochs")
+    differ = [k for k in sorted(set(saved_cfg) | set(now_cfg)) if saved_cfg.get(k) != now_cfg.get(k)]
+    differ += [k for k in sorted(set(ckpt["run"]) | set(run)) if ckpt["run"].get(k) != run.get(k)]
+    if differ:
+        raise ShapemeshError(f"{ckpt_path} belongs to a run with other settings ({', '.join(differ)} differ); "
+                             "train without --resume to start over, or give the same settings")
+    if ckpt["epoch"] > cfg.epochs:
+        raise ShapemeshError(f"{ckpt_path} is at epoch {ckpt['epoch']}, past --epochs {cfg.epochs}")
+    model.load_state_dict(ckpt["model"])
+    optimiser.load_state_dict(ckpt["optimizer"])
+    torch.set_rng_state(ckpt["rng"]["torch"])
+    shuffle.set_state(ckpt["rng"]["shuffle"])
+    if "cuda" in ckpt["rng"] and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(list(ckpt["rng"]["cuda"]))
+    return int(ckpt["epoch"]), History(**ckpt["history"])
+
+
+def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitConfig, *, out,
+        device: torch.device, run: dict | None = None, resume: bool = False, progress: bool = True,
+        title: str = "", batch: Callable | None = None, on_epoch: Callable | None = None) -> History:
+    """Train ``model`` with Adam on ``loss_fn``: the one training loop.
+
+    Parameters
+    ----------
+    model : torch.nn.Module
+        Already on ``device``, its weights initialised (seed before building it).
+    loss_fn : callable(model, *batch) -> scalar tensor
+        Mean loss over the batch; the validation loss is the same function.
+    train, val : tuples of tensors
+        Aligned along dimension 0 (e.g. features, vertices), on ``device``.
+    cfg : FitConfig
+    out : path
+        The model file the caller will write; the CSV, PNG and checkpoint go
+        beside it (see :func:`side_files`).
+    run : dict, optional
+        Plain values identifying the run (network config, data); a checkpoint
+        from a run with other values is refused on resume.
+    resume : bool
+        Continue from ``OUT.ckpt`` if it exists (else start afresh). On the
+        CPU the resumed run ends with exactly the weights of an uninterrupted
+        one.
+    progress : bool
+        A rich progress bar on stderr.
+    title : str
+        For the progress bar and the plot.
+    batch : callable(idx) -> tuple of tensors, optional
+        Builds the training batch of rows ``idx`` (a tensor of indices into
+        ``train``) instead of indexing each tensor of ``train``, e.g.
+        :class:`shapemesh.nn.augment.SymmetryAugment`; its random draws must
+        come from torch's global generator, which the checkpoint saves.
+    on_epoch : callable(epoch, history), optional
+        Called after each epoch's checkpoint is written.
+
+    Returns
+    -------
+    History
+    """
+    cfg.check()
+    files = side_files(out)
+    run = run or {}
+    n_train = len(train[0])
+    if n_train == 0:
+        raise ShapemeshError("the training split is empty")
+    steps_per_epoch = math.ceil(n_train / cfg.batch_size)
+    total_steps = cfg.epochs * steps_per_epoch
+    optimiser = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay) \
+        if cfg.weight_decay else torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    shuffle = torch.Generator().manual_seed(cfg.seed)
+
+    start, history = 0, History()
+    if resume and files["ckpt"].exists():
+        start, history = _restore(files["ckpt"], run, cfg, model, optimiser, shuffle)
+    seconds0 = history.seconds[-1] if history.seconds else 0.0
+    t0, last_plot = time.perf_counter(), time.perf_counter()
+
+    bar = _Bar(progress, cfg.epochs, start, title)
+    with bar:
+        for epoch in range(start, cfg.epochs):
+            model.train()
+            perm = torch.randperm(n_train, generator=shuffle).to(device)
+            total = 0.0
+            for b in range(steps_per_epoch):
+                lr = learning_rate(cfg, epoch * steps_per_epoch + b, total_steps)
+                for group in optimiser.param_groups:
+                    group["lr"] = lr
+                idx = perm[b * cfg.batch_size:(b + 1) * cfg.batch_size]
+                loss = loss_fn(model, *(batch(idx) if batch else (t[idx] for t in train)))
+                optimiser.zero_grad(set_to_none=True)
+                loss.backward()
+                optimiser.step()
+                total += float(loss.detach()) * len(idx)
+            model.eval()
+            val_loss = _mean_loss(model, loss_fn, val, max(cfg.batch_size, 4096))
+
+            history.epoch.append(epoch + 1)
+            history.train_loss.append(total / n_train)
+            history.val_loss.append(val_loss)
+            history.lr.append(lr)
+            history.seconds.append(seconds0 + time.perf_counter() - t0)
+            if not math.isfinite(history.train_loss[-1]):
+                raise ShapemeshError(f"training diverged at epoch {epoch + 1} (loss {history.train_loss[-1]}); "
+                                     "try a smaller --lr")
+            rng = {"torch": torch.get_rng_state(), "shuffle": shuffle.get_state()}
+            if device.type == "cuda":
+                rng["cuda"] = torch.cuda.get_rng_state_all()
+            save_plain(files["ckpt"], {
+                "format": CHECKPOINT_FORMAT, "epoch": epoch + 1, "model": model.state_dict(),
+                "optimizer": optimiser.state_dict(), "rng": rng, "fit": asdict(cfg), "run": run,
+                "history": asdict(history)})
+            _write_text(files["csv"], history.csv())
+            if time.perf_counter() - last_plot > PLOT_EVERY_S:
+                _plot(history, files["png"], title)
+                last_plot = time.perf_counter()
+            bar.update(epoch + 1, history)
+            if on_epoch:
+                on_epoch(epoch + 1, history)
+    if not history.epoch:  # nothing ran and nothing was restored: cannot happen with epochs >= 1
+        raise ShapemeshError("no epoch was trained")
+    _write_text(files["csv"], history.csv())
+    _plot(history, files["png"], title)
+    return history
+
+
+class _Bar:
+    """Rich progress over epochs whose description carries the losses; silent when off."""
+
+    def __init__(self, enabled: bool, epochs: int, start: int, title: str):
+        self.enabled, self.epochs, self.start, self.title = enabled, epochs, start, title
+        self.progress = None
+
+    def __enter__(self):
+        if self.enabled:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, \
+                TimeRemainingColumn
+
+            self.progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                                     TimeElapsedColumn(), TextColumn("left"), TimeRemainingColumn(),
+                                     console=Console(stderr=True))
+            self.progress.__enter__()
+            self.task = self.progress.add_task(f"{self.title} epoch {self.start}/{self.epochs}".strip(),
+                                               total=self.epochs, completed=self.start)
+        return self
+
+    def update(self, epoch: int, history: History):
+        if self.progress:
+            val = history.val_loss[-1]
+            self.progress.update(self.task, completed=epoch, description=(
+                f"{self.title} epoch {epoch}/{self.epochs} train {history.train_loss[-1]:.3e}"
+                + (f" val {val:.3e}" if val is not None else "")).strip())
+
+    def __exit__(self, *exc):
+        if self.progress:
+            self.progress.__exit__(*exc)
+
+
+# --------------------------------------------------------------------------
+# the integration network
+# --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Recipe:
+    """A way to train the integration network.
+
+    Attributes
+    ----------
+    hidden, layers, activation, residual, bottleneck :
+        The network (see :class:`IntegratorConfig`).
+    normalise_inputs : bool
+        Standardise each feature with the training split's mean and std.
+    normalise_outputs : str
+        'none' (raw coordinates), 'global' (offset from the training mean
+        shape, divided by one overall std: the loss weights every coordinate
+        as the metric does) or 'coordinate' (one std per coordinate).
+    augment : bool
+        Train on the 16 symmetric images of every training mesh
+        (:mod:`shapemesh.nn.augment`), one drawn at random per mesh and batch.
+    fit : dict
+        :class:`FitConfig` fields other than epochs, batch size, lr and seed.
+    lr : float
+        Default (peak) learning rate.
+    """
+
+    hidden: int = 128
+    layers: int = 8
+    activation: str = "elu"
+    residual: bool = False
+    bottleneck: int = 0
+    normalise_inputs: bool = False
+    normalise_outputs: str = "none"
+    augment: bool = False
+    fit: dict = field(default_factory=dict)
+    lr: float = 1e-3
+
+
+RECIPES = {
+    # The thesis (4.3, 5.1): MLP 8 x 128, ELU, raw features to raw coordinates,
+    # Adam at a constant 1e-3, PyTorch's MSE. It says nothing of normalisation,
+    # of a schedule or of weight decay, so there are none.
+    "thesis": Recipe(),
+    "improved": Recipe(normalise_inputs=True, normalise_outputs="global",
+                       fit={"schedule": "cosine", "warmup": 0.02, "final_lr": 0.0}, lr=3e-3),
+}
+
+
+def normalisation(X: np.ndarray, V: np.ndarray, recipe: Recipe, sym=None) -> dict[str, torch.Tensor]:
+    """Buffers of :class:`IntegrationNet` from the training split.
+
+    Parameters
+    ----------
+    X : (N, D) training features
+    V : (N, nv, 3) or, augmented, (N, 16, nv, 3) training vertices
+    recipe : Recipe
+    sym : GridSymmetries, optional
+        With augmentation: the feature statistics are those of all 16 images.
+    """
+    D, n_out = X.shape[1], V.shape[-2] * 3
+    stats = {"x_mean": torch.zeros(D), "x_scale": torch.ones(D),
+             "y_mean": torch.zeros(n_out), "y_scale": torch.ones(n_out)}
+    if recipe.normalise_inputs:
+        m1, m2 = _moments(X)
+        if sym is not None:  # moments of the images, without making them
+            m1 = np.mean([m1[i] * s for i, s in zip(sym.feature_index, sym.feature_sign)], axis=0)
+            m2 = np.mean([m2[i] for i in sym.feature_index], axis=0)
+        std = np.sqrt(np.maximum(m2 - m1 ** 2, 0.0))
+        stats["x_mean"] = torch.as_tensor(m1, dtype=torch.float32)
+        # A feature constant over the split carries no information: leave it unscaled.
+        stats["x_scale"] = torch.as_tensor(np.where(std > 1e-6 * max(std.max(), 1e-30), std, 1.0),
+                                           dtype=torch.float32)
+    if recipe.normalise_outputs != "none":
+        mean, m2 = _moments(V.reshape(-1, n_out))
+        var = np.maximum(m2 - mean ** 2, 0.0)
+        std = np.sqrt(var) if recipe.normalise_outputs == "coordinate" else np.full(n_out, np.sqrt(var.mean()))
+        stats["y_mean"] = torch.as_tensor(mean, dtype=torch.float32)
+        stats["y_scale"] = torch.as_tensor(np.maximum(std, 1e-8), dtype=torch.float32)
+    return stats
+
+
+def _moments(A: np.ndarray, chunk: int = 8192) -> tuple[np.ndarray, np.ndarray]:
+    """Column means of A and of A**2, in float64, a block of rows at a time (no full copy)."""
+    s1, s2 = np.zeros(A.shape[1]), np.zeros(A.shape[1])
+    for i in range(0, len(A), chunk):
+        a = A[i:i + chunk].astype(np.float64)
+        s1 += a.sum(0)
+        s2 += (a * a).sum(0)
+    return s1 / len(A), s2 / len(A)
+
+
+def vertex_loss(model: IntegrationNet, features: torch.Tensor, vertices: torch.Tensor) -> torch.Tensor:
+    """PyTorch's MSE on vertex coordinates (the thesis's loss, every recipe's)."""
+    return F.mse_loss(model(features), vertices)
+
+
+def train_integrator(data_path, out_path, *, epochs: int | None = None, batch_size: int | None = None,
+                     lr: float | None = None, recipe: str | Recipe = "thesis", seed: int = 0, device="auto",
+                     resume: bool = False, progress: bool = True, on_epoch: Callable | None = None) -> dict:
+    """Train an integration network on a featurized dataset and write ``out_path``.
+
+    Parameters
+    ----------
+    data_path : path
+        A dataset with features (``shapemesh gen`` then ``featurize``).
+    out_path : path
+        The model file (``.pt``); CSV, PNG and checkpoint go beside it.
+    epochs, batch_size, lr : optional
+        Default: the thesis's 500, 800 and 1e-3 (the improved recipe's lr:
+        its own peak, 3e-3).
+    recipe : 'thesis', 'improved' or a Recipe
+    seed : int
+        Seeds the initial weights and the shuffling: a CPU run repeats exactly.
+    device : 'auto', 'cpu', 'cuda' or torch.device
+    resume : bool
+        Continue from ``OUT.ckpt``.
+    progress : bool
+    on_epoch : callable(epoch, history), optional
+
+    Returns
+    -------
+    dict
+        ``val_mse`` (mean over validation meshes of the per-mesh vertex MSE in
+        the canonical frame), ``mean_shape_mse`` (the same for predicting the
+        training split's mean shape), ``ratio`` (their quotient),
+        ``val_mse_rigid`` (after moving each prediction rigidly onto its
+        truth: the shape error alone), ``train_mse``,
+        ``seconds`` (training time), ``epochs``, ``recipe``, ``out``.
+    """
+    from shapemesh.data.store import open_dataset
+    from shapemesh.geometry.align import kabsch
+
+    name = recipe if isinstance(recipe, str) else "custom"
+    if isinstance(recipe, str):
+        if recipe not in RECIPES:
+            raise ShapemeshError(f"--recipe must be one of {', '.join(RECIPES)} (got {recipe!r})")
+        recipe = RECIPES[recipe]
+    dev = device if isinstance(device, torch.device) else resolve_device(device)
+    cfg = FitConfig(epochs=500 if epochs is None else epochs, batch_size=800 if batch_size is None else batch_size,
+                    lr=recipe.lr if lr is None else lr, seed=seed, **recipe.fit).check()
+    out_path = Path(out_path)
+    if not out_path.parent.is_dir():
+        raise ShapemeshError(f"cannot write {out_path}: folder {out_path.parent} does not exist")
+
+    with open_dataset(data_path) as ds:
+        layout, faces, size, align = ds.layout(), ds.faces, ds.size, ds.settings.get("align", "grid")
+        train_idx, val_idx = ds.split("train"), ds.split("val")
+        X, V = ds.features(), ds.vertices()
+        count = ds.count
+    if not (np.isfinite(X).all() and np.isfinite(V).all()):
+        raise ShapemeshError(f"{data_path}: features or vertices contain NaN or infinite values")
+    if len(train_idx) == 0:
+        raise ShapemeshError(f"{data_path} has no training meshes")
+
+    Xt, Vt = X[train_idx], V[train_idx]
+    sym = None
+    if recipe.augment:
+        from shapemesh.nn.augment import grid_symmetries
+
+        if size < 2 or V.shape[1] != (size + 1) ** 2:
+            raise ShapemeshError(f"{data_path}: the improved recipe's symmetry augmentation needs an n x n grid")
+        sym = grid_symmetries(size, layout)
+        Vt = sym.vertices(Vt, align).astype(np.float32)  # (N, 16, nv, 3)
+
+    torch.manual_seed(seed)
+    config = IntegratorConfig(n_in=X.shape[1], n_vertices=V.shape[1], hidden=recipe.hidden, layers=recipe.layers,
+                              activation=recipe.activation, residual=recipe.residual,
+                              bottleneck=recipe.bottleneck, recipe=name)
+    model = IntegrationNet(config)
+    with torch.no_grad():
+        for k, v in normalisation(Xt, Vt, recipe, sym).items():
+            getattr(model, k).copy_(v)
+    model.to(dev)
+
+    def tensors(X, V):
+        return (torch.as_tensor(X, dtype=torch.float32, device=dev),
+                torch.as_tensor(V, dtype=torch.float32, device=dev))
+
+    run = {"kind": "integrator", "config": asdict(config), "recipe": asdict(recipe), "count": count,
+           "n_train": len(train_idx), "n_val": len(val_idx), "size": size}
+    train = tensors(Xt, Vt)
+    if sym is not None:
+        from shapemesh.nn.augment import SymmetryAugment
+
+        batch = SymmetryAugment(sym, *train)
+    else:
+        batch = None
+    history = fit(model, vertex_loss, train, tensors(X[val_idx], V[val_idx]), cfg, out=out_path, device=dev,
+                  run=run, resume=resume, progress=progress, title=f"integrator {size}x{size} {name}",
+                  batch=batch, on_epoch=on_epoch)
+    del Xt, Vt, train, batch
+
+    mean_shape = V[train_idx].mean(0)
+    model.eval()
+    P = _predict(model, X[val_idx], dev)
+    val_mse = float(((P - V[val_idx]) ** 2).mean(axis=(1, 2)).mean()) if len(val_idx) else math.nan
+    base = float(((V[val_idx] - mean_shape) ** 2).mean(axis=(1, 2)).mean()) if len(val_idx) else math.nan
+    rigid = float(((kabsch(P, V[val_idx]) - V[val_idx]) ** 2).mean()) if len(val_idx) else math.nan
+    summary = {"val_mse": val_mse, "mean_shape_mse": base, "ratio": val_mse / base if base else math.nan,
+               "val_mse_rigid": rigid,
+               "train_mse": history.train_loss[-1], "seconds": history.seconds[-1], "epochs": history.epoch[-1],
+               "recipe": name, "size": size, "out": str(out_path)}
+    training = {"recipe": name, "recipe_settings": asdict(recipe), "fit": asdict(cfg), "data": str(data_path),
+                "n_train": len(train_idx), "n_val": len(val_idx), "device": str(dev), "torch": torch.__version__,
+                "history": asdict(history)} | {k: summary[k] for k in ("val_mse", "mean_shape_mse", "seconds")}
+    # The training data's scale, for tools that bring a user's mesh into the model's frame (interp).
+    mean_length = float(X[train_idx][:, :layout.n_lengths].mean(dtype=np.float64))
+    save_model(out_path, "integrator", model, config, {"layout": layout, "faces": faces, "size": size,
+                                                       "align": align, "training": training,
+                                                       "mean_length": mean_length})
+    return summary
+
+
+def _predict(module: IntegrationNet, features: np.ndarray, device, chunk: int = 4096) -> np.ndarray:
+    X = torch.as_tensor(np.asarray(features), dtype=torch.float32)
+    out = np.empty((len(X), module.config.n_vertices, 3), dtype=np.float64)
+    with torch.inference_mode():
+        for i in range(0, len(X), chunk):
+            out[i:i + chunk] = module(X[i:i + chunk].to(device)).cpu().numpy()
+    return out
+
+
+def predict_vertices(model: LoadedModel, features, *, chunk: int = 4096) -> np.ndarray:
+    """Vertices from features with a loaded integration network (``integrate --method net``).
+
+    Parameters
+    ----------
+    model : LoadedModel
+        An integrator (:func:`shapemesh.nn.checkpoint.load_model`).
+    features : (N, D) or (D,) array
+        Features in the model's layout (check it with
+        :func:`shapemesh.nn.checkpoint.check_layout`).
+    chunk : int
+        Meshes per forward pass (bounds memory).
+
+    Returns
+    -------
+    V : (N, nv, 3) float64 array
+        In the canonical frame of the training data; (nv, 3) for one mesh.
+    """
+    if model.kind != "integrator":
+        raise ShapemeshError(f"{model.path} is an {model.kind} model; integrating needs an integrator")
+    X = np.asarray(features)
+    single = X.ndim == 1
+    X = X[None] if single else X
+    if X.ndim != 2 or X.shape[1] != model.layout.dim:
+        raise ShapemeshError(f"model was trained on {model.describe()}; these features have shape {X.shape}")
+    if not np.isfinite(X).all():
+        raise ShapemeshError("features contain NaN or infinite values")
+    V = _predict(model.module, X, model.device, chunk)
+    return V[0] if single else V
+
+
+__all__ = ["FitConfig", "History", "RECIPES", "Recipe", "check_layout", "fit", "learning_rate", "predict_vertices",
+           "side_files", "train_integrator"]
