@@ -42,3 +42,17 @@ def tiny_dataset(tmp_path_factory) -> Path:
     write_dataset(path, GenSettings(size=4, count=60, val=10, seed=3))
     featurize_dataset(path)
     return path
+
+
+@pytest.fixture(scope="session")
+def tiny_models(tiny_dataset, tmp_path_factory):
+    """A tiny integrator and autoencoder for tiny_dataset (a few epochs: wiring, not quality)."""
+    from shapemesh.nn.autoencoder import train_autoencoder
+    from shapemesh.nn.train import train_integrator
+
+    d = tmp_path_factory.mktemp("models")
+    train_integrator(tiny_dataset, d / "int.pt", epochs=3, batch_size=20, recipe="thesis", device="cpu",
+                     progress=False)
+    train_autoencoder(tiny_dataset, d / "int.pt", d / "ae.pt", epochs=3, batch_size=20, latent=8, hidden=32,
+                      layers=2, device="cpu", progress=False)
+    return d / "int.pt", d / "ae.pt"
