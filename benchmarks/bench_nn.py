@@ -69,8 +69,23 @@ def throughput(model_path: Path, data: Path, batch: int = 10_000, repeats: int =
     for _ in range(20):
         predict_vertices(m, one)
     lat = sorted(_timed(lambda: predict_vertices(m, one)) for _ in range(200))
-    return {"meshes_per_s": batch / best, "batch_s": best, "latency_ms_median": 1e3 * lat[len(lat) // 2],
-            "latency_ms_p90": 1e3 * lat[int(0.9 * len(lat))]}
+    out = {"meshes_per_s": batch / best, "batch_s": best, "latency_ms_median": 1e3 * lat[len(lat) // 2],
+           "latency_ms_p90": 1e3 * lat[int(0.9 * len(lat))]}
+    try:  # the whole library path of 'integrate --method net' (float64 in, re-canonicalised out)
+        from shapemesh.integrate.api import integrate
+    except ImportError:
+        return out
+    nv = len(m.faces) and int(m.faces.max()) + 1
+
+    def run():
+        return integrate(X, m.layout, nv, method="net", size=m.size, align=m.align, model=m)
+
+    run()
+    out["integrate_meshes_per_s"] = batch / min(_timed(run) for _ in range(repeats))
+    lat = sorted(_timed(lambda: integrate(one, m.layout, nv, method="net", size=m.size, align=m.align, model=m))
+                 for _ in range(200))
+    out["integrate_latency_ms_median"] = 1e3 * lat[len(lat) // 2]
+    return out
 
 
 def _timed(fn) -> float:
@@ -133,6 +148,9 @@ def main(argv=None):
                 print(f"# {n}x{n} {r}: {tp['meshes_per_s']:,.0f} meshes/s on a batch of 10,000 "
                       f"({torch.get_num_threads()} threads); one mesh {tp['latency_ms_median']:.3f} ms median, "
                       f"{tp['latency_ms_p90']:.3f} ms p90", flush=True)
+                if "integrate_meshes_per_s" in tp:
+                    print(f"# {n}x{n} {r}: integrate(method='net'): {tp['integrate_meshes_per_s']:,.0f} meshes/s, "
+                          f"one mesh {tp['integrate_latency_ms_median']:.3f} ms median", flush=True)
     (a.out / "bench_nn.json").write_text(json.dumps(results, indent=1))
     print(f"# wrote {a.out / 'bench_nn.json'} and {a.out}/losses_N.png")
 

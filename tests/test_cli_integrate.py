@@ -67,7 +67,7 @@ def test_dataset_integration_and_eval(tmp_path, tiny_dataset):
     (["integrate", "{d}", "--method", "magic", "-o", "{t}/o.h5"], "unknown --method 'magic'"),
     (["integrate", "{d}", "--method", "net", "-o", "{t}/o.h5"], "needs an integration network"),
     (["integrate", "{d}", "-o", "{t}/o.obj"], "an .obj output holds one mesh"),
-    (["integrate", "{d}", "--index", "999", "-o", "{t}/o.obj"], "--index 999 is out of range"),
+    (["integrate", "{d}", "--index", "999", "-o", "{t}/o.obj"], "--index 999 is out of range: split 'all'"),
     (["integrate", "{d}", "--split", "test", "-o", "{t}/o.h5"], "no split 'test'"),
     (["integrate", "{t}/raw.h5", "-o", "{t}/o.h5"], "no features yet"),
     (["integrate", "{d}", "-o", "{t}/o.txt"], "must end in"),

@@ -36,7 +36,8 @@ def integrate(
     out: Path = typer.Option(..., "-o", "--out", help="Output .h5 (all meshes) or .obj (one mesh)."),
     model: Path = typer.Option(None, "--model", help="Integration network (.pt), for net and net+gn."),
     split: str = typer.Option("all", "--split", help="Meshes of a dataset to integrate: all, train or val."),
-    index: int = typer.Option(None, "--index", help="One mesh of the dataset (an index into the file)."),
+    index: int = typer.Option(None, "--index", help="One mesh: an index into --split (into the file with the "
+                              "default --split all)."),
     workers: int = typer.Option(2, "--workers", help="Processes for gn (2 uses both cores of this machine)."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda (for the network)."),
 ):
@@ -65,10 +66,13 @@ def integrate(
         idx = np.arange(1)
     else:
         with open_dataset(src) as ds:
-            idx = np.array([index]) if index is not None else ds.split(split)
-            if index is not None and not 0 <= index < ds.count:
-                raise ShapemeshError(f"--index {index} is out of range: {src} holds {ds.count} meshes")
-            X, layout, F, nv = ds.features(idx).astype(np.float64), ds.layout(), ds.faces, ds.n_vertices
+            idx = ds.split(split)
+            if index is not None:
+                if not 0 <= index < len(idx):
+                    raise ShapemeshError(f"--index {index} is out of range: split {split!r} of {src} holds "
+                                         f"{len(idx)} meshes")
+                idx = idx[[index]]
+            X, layout, F, nv = ds.features(idx), ds.layout(), ds.faces, ds.n_vertices
             size, align = ds.size, ds.settings.get("align", "grid")
             perm = None
             if "grid/perm" in ds.h5:  # a featurized OBJ: features in the file's own numbering

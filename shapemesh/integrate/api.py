@@ -49,7 +49,8 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
     Parameters
     ----------
     features : (N, D) or (D,) array
-        Lengths then angles in ``layout``'s order.
+        Lengths then angles in ``layout``'s order; float32 (as stored by
+        ``featurize``) or float64.
     layout : FeatureLayout
     nv : int
         Number of vertices.
@@ -72,7 +73,13 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
     """
     if method not in METHODS:
         raise ShapemeshError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
-    X = np.asarray(features, dtype=np.float64)
+    X = np.asarray(features)
+    # Stored features are float32: a noise floor of ~1e-7 of each length. Past
+    # the first couple of iterations Gauss-Newton only fits that noise (the
+    # vertices are already right to ~1e-7), so stop once an iteration gains
+    # less than 0.1% of the cost.
+    gn_opts = {"ftol": 1e-3} if X.dtype == np.float32 else {}
+    X = X.astype(np.float64)
     X = X[None] if X.ndim == 1 else X
     flat = flat_grid(size) if size else None
     t0 = time.perf_counter()
@@ -91,12 +98,12 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
         else:
             from shapemesh.integrate.gn import integrate_gn
 
-            r = integrate_gn(X, layout, nv, starts=[V], flat=flat, workers=workers, progress=progress)
+            r = integrate_gn(X, layout, nv, starts=[V], flat=flat, workers=workers, progress=progress, **gn_opts)
             V, residual = r.V, r.residual
     elif method == "gn":
         from shapemesh.integrate.gn import integrate_gn
 
-        r = integrate_gn(X, layout, nv, flat=flat, workers=workers, progress=progress)
+        r = integrate_gn(X, layout, nv, flat=flat, workers=workers, progress=progress, **gn_opts)
         V, residual = r.V, r.residual
     else:
         from shapemesh.integrate.gn import integrate_lm_thesis

@@ -87,7 +87,7 @@ def evaluate(data_path, methods=("gn", "lm-thesis"), *, model=None, split: str =
             idx = idx[:limit]
         if len(idx) == 0:
             raise ShapemeshError(f"{data_path}: split {split!r} is empty")
-        X, T, layout = ds.features(idx).astype(np.float64), ds.vertices(idx), ds.layout()
+        X, T, layout = ds.features(idx), ds.vertices(idx), ds.layout()
         size, align = ds.size, ds.settings.get("align", "grid")
     scores = []
     for m in methods:

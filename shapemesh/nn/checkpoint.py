@@ -287,7 +287,8 @@ def describe_model(path) -> dict[str, str]:
     if m.kind == "integrator":
         rows["network"] = (f"MLP {c.layers} x {c.hidden} {c.activation.upper()}"
                            + (", residual" if c.residual else "")
-                           + (f", input through {c.bottleneck} linear units" if c.bottleneck else "")
+                           + (f", input through {c.in_rank} linear units" if c.in_rank else "")
+                           + (f", output through {c.out_rank}" if c.out_rank else "")
                            + f", {c.n_in} -> {3 * c.n_vertices}")
     else:
         rows["network"] = (f"encoder and decoder {c.layers} x {c.hidden} {c.activation.upper()}, "

@@ -35,11 +35,13 @@ class IntegratorConfig:
     residual : bool
         Hidden layers as pre-LayerNorm residual blocks instead of a plain
         stack (same count and width of linear layers).
-    bottleneck : int
-        0: the first hidden layer reads the features directly (the thesis).
-        k > 0: through k linear units first, a rank-k first layer: on large
-        grids the features are thousands wide and this layer is most of the
-        work, so k = 64 halves the inference time.
+    in_rank, out_rank : int
+        0: the first hidden layer reads the features, and the output layer
+        writes the vertices, directly (the thesis). k > 0: through k linear
+        units, i.e. a rank-k first (last) linear map. On a 16x16 grid the
+        features are 3998 wide and the vertices 867, so these two maps are
+        most of the work; the data need far fewer dimensions (the top 64
+        principal components of the training vertices leave 1e-6 of MSE).
     recipe : str
         The training recipe that made it ('thesis' or 'improved'); recorded
         only.
@@ -51,7 +53,8 @@ class IntegratorConfig:
     layers: int = 8
     activation: str = "elu"
     residual: bool = False
-    bottleneck: int = 0
+    in_rank: int = 0
+    out_rank: int = 0
     recipe: str = "thesis"
 
 
@@ -87,7 +90,7 @@ class MLP(nn.Module):
     """
 
     def __init__(self, n_in: int, hidden: int, layers: int, n_out: int, activation: str = "elu",
-                 residual: bool = False, bottleneck: int = 0):
+                 residual: bool = False, in_rank: int = 0, out_rank: int = 0):
         super().__init__()
         if activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {', '.join(ACTIVATIONS)} (got {activation!r})")
@@ -96,16 +99,18 @@ class MLP(nn.Module):
         act = ACTIVATIONS[activation]
         self.residual = residual
         # The input's linear map: straight to the first hidden layer, or through a narrow linear layer.
-        self.reduce = nn.Linear(n_in, bottleneck) if bottleneck else None
-        self.first = nn.Linear(bottleneck or n_in, hidden)
+        self.reduce = nn.Linear(n_in, in_rank) if in_rank else None
+        self.first = nn.Linear(in_rank or n_in, hidden)
         self.act = act()
+        out = nn.Sequential(nn.Linear(hidden, out_rank), nn.Linear(out_rank, n_out)) if out_rank \
+            else nn.Linear(hidden, n_out)
         if residual:
             self.hidden = nn.ModuleList(nn.Sequential(nn.LayerNorm(hidden), nn.Linear(hidden, hidden), act())
                                         for _ in range(layers - 1))
-            self.out = nn.Sequential(nn.LayerNorm(hidden), nn.Linear(hidden, n_out))
+            self.out = nn.Sequential(nn.LayerNorm(hidden), out)
         else:
             self.hidden = nn.ModuleList(nn.Sequential(nn.Linear(hidden, hidden), act()) for _ in range(layers - 1))
-            self.out = nn.Linear(hidden, n_out)
+            self.out = out
 
     def forward(self, x: torch.Tensor, shift: torch.Tensor | None = None,
                 scale: torch.Tensor | None = None) -> torch.Tensor:
@@ -144,7 +149,8 @@ class IntegrationNet(nn.Module):
         self.register_buffer("x_scale", torch.ones(D))
         self.register_buffer("y_mean", torch.zeros(n_out))
         self.register_buffer("y_scale", torch.ones(n_out))
-        self.mlp = MLP(D, config.hidden, config.layers, n_out, config.activation, config.residual, config.bottleneck)
+        self.mlp = MLP(D, config.hidden, config.layers, n_out, config.activation, config.residual,
+                       config.in_rank, config.out_rank)
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         """(B, D) features -> (B, n_vertices, 3) vertices."""

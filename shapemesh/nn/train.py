@@ -328,7 +328,7 @@ class Recipe:
 
     Attributes
     ----------
-    hidden, layers, activation, residual, bottleneck :
+    hidden, layers, activation, residual, in_rank, out_rank :
         The network (see :class:`IntegratorConfig`).
     normalise_inputs : bool
         Standardise each feature with the training split's mean and std.
@@ -349,7 +349,8 @@ class Recipe:
     layers: int = 8
     activation: str = "elu"
     residual: bool = False
-    bottleneck: int = 0
+    in_rank: int = 0
+    out_rank: int = 0
     normalise_inputs: bool = False
     normalise_outputs: str = "none"
     augment: bool = False
@@ -486,7 +487,7 @@ def train_integrator(data_path, out_path, *, epochs: int | None = None, batch_si
     torch.manual_seed(seed)
     config = IntegratorConfig(n_in=X.shape[1], n_vertices=V.shape[1], hidden=recipe.hidden, layers=recipe.layers,
                               activation=recipe.activation, residual=recipe.residual,
-                              bottleneck=recipe.bottleneck, recipe=name)
+                              in_rank=recipe.in_rank, out_rank=recipe.out_rank, recipe=name)
     model = IntegrationNet(config)
     with torch.no_grad():
         for k, v in normalisation(Xt, Vt, recipe, sym).items():
