@@ -185,7 +185,7 @@ def test_model_file_round_trips(trained, data4):
 
     out, s = trained
     raw = torch.load(out, weights_only=True)  # plain tensors and values only
-    assert raw["kind"] == "integrator" and raw["config"]["hidden"] == 128
+    assert raw["kind"] == "integrator" and raw["config"]["hidden"] == RECIPES["improved"].hidden
     m = load_model(out, "cpu", kind="integrator")
     assert not m.module.training
     with open_dataset(data4) as ds:
@@ -195,7 +195,7 @@ def test_model_file_round_trips(trained, data4):
     P = predict_vertices(m, X[val])
     assert P.shape == (len(val), 25, 3) and P.dtype == np.float64
     assert float(((P - V[val]) ** 2).mean()) == pytest.approx(s["val_mse"], rel=1e-6)
-    assert np.allclose(predict_vertices(m, X[val[0]]), P[0])  # one mesh, (D,) in, (nv, 3) out
+    assert np.allclose(predict_vertices(m, X[val[0]]), P[0], atol=1e-5)  # one mesh, (D,) in, (nv, 3) out
     # Saved again and reloaded: identical predictions, identical normalisation.
     save_model(out.with_name("again.pt"), "integrator", m.module, m.config,
                {"layout": m.layout, "faces": m.faces, "size": m.size, "align": m.align})

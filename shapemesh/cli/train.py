@@ -29,14 +29,15 @@ def integrator(
     lr: float = typer.Option(None, "--lr",
                              help="Adam's learning rate [default: 1e-3 (thesis); the peak 3e-3 for --recipe improved]."),
     recipe: Literal["thesis", "improved"] = typer.Option(
-        "thesis", "--recipe", help="'thesis': the thesis's network and training as described (raw features and "
-        "coordinates, constant lr). 'improved': standardised features, offsets from the mean shape, residual "
-        "blocks, warm-up and cosine decay of the lr."),
+        "thesis", "--recipe", help="'thesis': the thesis's network and training as described (MLP 8 x 128, raw "
+        "features and coordinates, constant lr). 'improved': a wide, shallow MLP (4 x 192) on standardised "
+        "features, predicting offsets from the mean shape, trained on the 16 symmetric images of every mesh, "
+        "lr warmed up to 3e-3 then cosine-decayed; several times lower validation MSE."),
     seed: int = typer.Option(0, "--seed", help="Seeds the weights and the shuffling (a CPU run repeats exactly)."),
     device: Literal["auto", "cpu", "cuda"] = typer.Option("auto", "--device", help="Where to train."),
     resume: bool = typer.Option(False, "--resume", help="Continue from OUT.ckpt (a run loses at most one epoch)."),
 ):
-    """Train the integration network (MLP, 8 x 128, ELU) on a featurized dataset."""
+    """Train the integration network (features -> vertices in the canonical frame) on a featurized dataset."""
     from shapemesh.nn.train import side_files, train_integrator
 
     check_output(out, data, force_suffix=(".pt",))

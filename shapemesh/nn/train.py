@@ -329,7 +329,9 @@ class Recipe:
     Attributes
     ----------
     hidden, layers, activation, residual, in_rank, out_rank :
-        The network (see :class:`IntegratorConfig`).
+        The network (see :class:`IntegratorConfig`); ``in_rank`` applies only
+        to features wider than ``16 * in_rank`` (where the first layer would
+        be most of the work: 16x16 grids and larger).
     normalise_inputs : bool
         Standardise each feature with the training split's mean and std.
     normalise_outputs : str
@@ -359,12 +361,24 @@ class Recipe:
 
 
 RECIPES = {
-    # The thesis (4.3, 5.1): MLP 8 x 128, ELU, raw features to raw coordinates,
-    # Adam at a constant 1e-3, PyTorch's MSE. It says nothing of normalisation,
-    # of a schedule or of weight decay, so there are none.
+    # The thesis (4.3, 5.1): MLP 8 x 128, ELU, features to vertices, Adam at
+    # 1e-3, batch 800, 500 epochs, PyTorch's MSE. What it leaves unsaid, and
+    # what we assume: no normalisation of inputs or outputs (raw lengths and
+    # angles in, raw canonical-frame coordinates out), a constant learning
+    # rate, no weight decay, PyTorch's default initialisation, a reshuffle
+    # every epoch with the last, short batch kept (5800 = 7 x 800 + 200), and
+    # the weights of the last epoch (the validation split is watched, never
+    # used to choose).
     "thesis": Recipe(),
-    "improved": Recipe(normalise_inputs=True, normalise_outputs="global",
-                       fit={"schedule": "cosine", "warmup": 0.02, "final_lr": 0.0}, lr=3e-3),
+    # Measured on the thesis's settings (see module docstring and
+    # benchmarks/bench_nn.py): standardised inputs and outputs, a warm-up then
+    # cosine decay from a higher peak, a wide and shallow MLP instead of a
+    # deep and narrow one, and training on the 16 symmetric images of each
+    # mesh (shapemesh.nn.augment), which removes the overfitting that
+    # otherwise sets in. On 16x16 grids the input goes through 64 linear
+    # units first, which keeps inference at 50,000 meshes/s on two cores.
+    "improved": Recipe(hidden=192, layers=4, in_rank=64, normalise_inputs=True, normalise_outputs="global",
+                       augment=True, fit={"schedule": "cosine", "warmup": 0.02, "final_lr": 0.0}, lr=3e-3),
 }
 
 
@@ -487,7 +501,8 @@ def train_integrator(data_path, out_path, *, epochs: int | None = None, batch_si
     torch.manual_seed(seed)
     config = IntegratorConfig(n_in=X.shape[1], n_vertices=V.shape[1], hidden=recipe.hidden, layers=recipe.layers,
                               activation=recipe.activation, residual=recipe.residual,
-                              in_rank=recipe.in_rank, out_rank=recipe.out_rank, recipe=name)
+                              in_rank=recipe.in_rank if X.shape[1] > 16 * recipe.in_rank else 0,
+                              out_rank=recipe.out_rank, recipe=name)
     model = IntegrationNet(config)
     with torch.no_grad():
         for k, v in normalisation(Xt, Vt, recipe, sym).items():
