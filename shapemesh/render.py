@@ -32,6 +32,7 @@ from matplotlib.ticker import MaxNLocator
 from mpl_toolkits.mplot3d import proj3d
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
+from shapemesh.geometry.align import vertex_mse
 from shapemesh.errors import ShapemeshError
 from shapemesh.fileio import atomic_path
 
@@ -44,7 +45,6 @@ __all__ = [
     "render_strip",
     "render_comparison",
     "plot_losses",
-    "vertex_mse",
 ]
 
 DEFAULT_VIEW = (30.0, -60.0)
@@ -722,24 +722,6 @@ def render_strip(meshes, F, path, *, titles=None, rows=None, row_labels=None,
     _fit_panels(panels, [shared] * len(panels), contents, shared=True)
     _suptitle(fig, title, head)
     return _save(fig, path, fmt, dpi)
-
-
-def vertex_mse(V, T) -> np.ndarray:
-    """Per-mesh vertex mean squared error, as the thesis reports it.
-
-    The mean over all coordinates of the squared difference, what PyTorch's
-    ``MSELoss`` gives on an (nv,3) pair; no alignment is applied.
-
-    Parameters
-    ----------
-    V, T : (..., nv, 3) float arrays
-
-    Returns
-    -------
-    mse : (...) float array
-    """
-    V, T = np.asarray(V, float), np.asarray(T, float)
-    return ((V - T) ** 2).mean(axis=(-2, -1))
 
 
 def render_comparison(truth, others: Mapping[str, object], F, path, *,

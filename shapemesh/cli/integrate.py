@@ -14,6 +14,11 @@ from shapemesh.errors import ShapemeshError
 from shapemesh.integrate.api import METHODS
 
 
+def auto_workers(count: int) -> int:
+    """Both cores for big batches; one process where a pool's start-up would dominate."""
+    return 2 if count >= 400 else 1
+
+
 def _load_model(model: Path | None, device: str):
     if model is None:
         return None
@@ -38,7 +43,8 @@ def integrate(
     split: str = typer.Option("all", "--split", help="Meshes of a dataset to integrate: all, train or val."),
     index: int = typer.Option(None, "--index", help="One mesh: an index into --split (into the file with the "
                               "default --split all)."),
-    workers: int = typer.Option(2, "--workers", help="Processes for gn (2 uses both cores of this machine)."),
+    workers: int = typer.Option(0, "--workers", help="Processes for gn [default 0: auto, 2 (both cores) for "
+                                "batches of 400 meshes or more, else 1: a worker pool costs ~1 s to start]."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda (for the network)."),
 ):
     """Features back to vertex positions, in the canonical frame (centred, aligned as gen aligns)."""
@@ -48,8 +54,8 @@ def integrate(
     from shapemesh.mesh.obj import write_obj
 
     _method(method)
-    if workers < 1:
-        raise ShapemeshError(f"--workers must be at least 1 (got {workers})")
+    if workers < 0:
+        raise ShapemeshError(f"--workers must be 0 (auto) or more (got {workers})")
     check_output(out, src, force_suffix=(".h5", ".hdf5", ".obj"))
     want_obj = out.suffix.lower() == ".obj"
     if src.suffix.lower() == ".obj":
@@ -81,6 +87,7 @@ def integrate(
         raise ShapemeshError(f"an .obj output holds one mesh but {len(X)} were selected: pass --index I "
                              "or write .h5")
     net = _load_model(model, device) if method in ("net", "net+gn") else None
+    workers = workers or auto_workers(len(X))
     with progress_bar(len(X), f"integrate ({method})") as advance:
         r = run(X, layout, nv, method=method, size=size, align=align, model=net, workers=workers,
                 progress=advance)
@@ -109,7 +116,7 @@ def eval_(
     model: Path = typer.Option(None, "--model", help="Integration network (.pt), for net and net+gn."),
     split: str = typer.Option("val", "--split", help="Meshes to evaluate: val, train or all."),
     limit: int = typer.Option(None, "--limit", help="Only the first LIMIT meshes of the split."),
-    workers: int = typer.Option(2, "--workers", help="Processes for gn and net+gn."),
+    workers: int = typer.Option(0, "--workers", help="Processes for gn and net+gn [default 0: auto, see integrate]."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda (for the network)."),
     json_out: Path = typer.Option(None, "--json", help="Also write the table as JSON ('-': stdout only)."),
 ):
@@ -134,6 +141,7 @@ def eval_(
 
     with open_dataset(data) as ds:
         n = len(ds.split(split)) if limit is None else min(limit, len(ds.split(split)))
+    workers = workers or auto_workers(n)
     with progress_bar(n * len(names), "eval") as advance:
         scores = evaluate(data, names, model=net, split=split, limit=limit, workers=workers,
                           progress=lambda m, k: advance(k))

@@ -21,6 +21,15 @@ def _proper_rotation(H: np.ndarray) -> np.ndarray:
     return np.swapaxes(Vt, -1, -2) @ D @ np.swapaxes(U, -1, -2)
 
 
+def vertex_mse(V: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """Per-mesh vertex MSE, as the thesis reports it: (..., nv, 3), (..., nv, 3) -> (...).
+
+    The mean over vertices and coordinates of the squared difference (what
+    PyTorch's ``MSELoss`` gives on one mesh); no alignment is applied.
+    """
+    return ((np.asarray(V) - np.asarray(T)) ** 2).mean(axis=(-1, -2))
+
+
 def centre(V: np.ndarray) -> np.ndarray:
     """Subtract the vertex mean: (..., nv, 3) -> (..., nv, 3)."""
     return V - V.mean(axis=-2, keepdims=True)

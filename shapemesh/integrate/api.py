@@ -42,6 +42,19 @@ class Integration:
     method: str
 
 
+def _as_total(advance):
+    """integrate_gn reports meshes done so far; progress bars take increments."""
+    if advance is None:
+        return None
+    last = [0]
+
+    def total(done: int):
+        advance(done - last[0])
+        last[0] = done
+
+    return total
+
+
 def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", size: int = 0,
               align: str = "grid", model=None, workers: int = 1, progress=None) -> Integration:
     """Integrate a batch of feature vectors.
@@ -73,6 +86,7 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
     """
     if method not in METHODS:
         raise ShapemeshError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    progress_done = _as_total(progress)
     X = np.asarray(features)
     # Stored features are float32: a noise floor of ~1e-7 of each length. Past
     # the first couple of iterations Gauss-Newton only fits that noise (the
@@ -98,12 +112,12 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
         else:
             from shapemesh.integrate.gn import integrate_gn
 
-            r = integrate_gn(X, layout, nv, starts=[V], flat=flat, workers=workers, progress=progress, **gn_opts)
+            r = integrate_gn(X, layout, nv, starts=[V], flat=flat, workers=workers, progress=progress_done, **gn_opts)
             V, residual = r.V, r.residual
     elif method == "gn":
         from shapemesh.integrate.gn import integrate_gn
 
-        r = integrate_gn(X, layout, nv, flat=flat, workers=workers, progress=progress, **gn_opts)
+        r = integrate_gn(X, layout, nv, flat=flat, workers=workers, progress=progress_done, **gn_opts)
         V, residual = r.V, r.residual
     else:
         from shapemesh.integrate.gn import integrate_lm_thesis

@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from shapemesh.data.store import open_dataset
-from shapemesh.geometry.align import kabsch
+from shapemesh.geometry.align import kabsch, vertex_mse
 from shapemesh.integrate.api import METHODS, integrate
 
 OUTLIER_SHARE = 0.01
@@ -35,11 +35,6 @@ class MethodScore:
     max_mse_aligned: float
     outliers: int
     ms_per_mesh: float
-
-
-def vertex_mse(V: np.ndarray, T: np.ndarray) -> np.ndarray:
-    """Per-mesh vertex MSE: (N, nv, 3), (N, nv, 3) -> (N,)."""
-    return ((V - T) ** 2).mean(axis=(-1, -2))
 
 
 def score(method: str, V: np.ndarray, T: np.ndarray, seconds: float) -> MethodScore:
@@ -89,6 +84,10 @@ def evaluate(data_path, methods=("gn", "lm-thesis"), *, model=None, split: str =
             raise ShapemeshError(f"{data_path}: split {split!r} is empty")
         X, T, layout = ds.features(idx), ds.vertices(idx), ds.layout()
         size, align = ds.size, ds.settings.get("align", "grid")
+    if {"gn", "net+gn"} & set(methods):
+        # Plan the solver for this layout once, untimed (the planning is per
+        # layout and process, not per mesh, and would land on whichever method ran first).
+        integrate(X[:1], layout, T.shape[1], method="gn", size=size, align=align)
     scores = []
     for m in methods:
         cb = (lambda k, m=m: progress(m, k)) if progress else None
