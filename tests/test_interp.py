@@ -72,3 +72,19 @@ def test_cli_writes_steps_and_strip(tmp_path):
                                  "--steps", "1", "-o", str(tmp_path / "o2")])
     assert r.exit_code == 2 and "--steps must be at least 2" in r.output
     assert not (tmp_path / "o2").exists()
+
+
+def test_latent_space_interpolation_with_an_autoencoder(tiny_models, tiny_dataset):
+    from shapemesh.data.store import open_dataset
+    from shapemesh.nn.checkpoint import load_model
+
+    ae = load_model(tiny_models[1])
+    with open_dataset(tiny_dataset) as ds:
+        V = ds.vertices([0, 1])
+    F = grid_faces(4)
+    r = interpolate(V[0], F, V[1], F, steps=4, space="latent", method="net+gn", model=ae)
+    assert r.V.shape == (4, 25, 3) and np.isfinite(r.V).all()
+    # Decoded steps are integrated to the best fit of their features: residuals are finite, not zero.
+    assert r.residual is not None and np.isfinite(r.residual).all()
+    with pytest.raises(ShapemeshError, match="latent needs an autoencoder"):
+        interpolate(V[0], F, V[1], F, steps=3, space="latent", model=load_model(tiny_models[0]))
