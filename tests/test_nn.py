@@ -231,6 +231,7 @@ class _Payload:
         return (os.system, ("touch pwned-by-pickle",))
 
 
+@pytest.mark.filterwarnings("ignore:Detected pickle protocol")
 def test_pickle_carrying_code_is_refused(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     with open("evil.pt", "wb") as f:

@@ -93,8 +93,9 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
     # vertices are already right to ~1e-7), so stop once an iteration gains
     # less than 0.1% of the cost.
     gn_opts = {"ftol": 1e-3} if X.dtype == np.float32 else {}
-    X = X.astype(np.float64)
     X = X[None] if X.ndim == 1 else X
+    if method != "net":  # the network takes float32 as it is; a float64 copy would cost more than it
+        X = X.astype(np.float64)
     flat = flat_grid(size) if size else None
     t0 = time.perf_counter()
     residual = None
@@ -128,9 +129,10 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
         V, residual = r.V, r.residual
         if progress:
             progress(len(X))
+    if method != "net":  # the network already answers in its training data's canonical frame
+        if align == "grid" and flat is not None:
+            V = canonical_frame(V, "grid", reference=flat)
+        else:
+            V = pca_align(V)
     seconds = time.perf_counter() - t0
-    if align == "grid" and flat is not None:
-        V = canonical_frame(V, "grid", reference=flat)
-    else:
-        V = pca_align(V)
     return Integration(V=V, residual=residual, seconds=seconds, method=method)

@@ -117,8 +117,8 @@ class MLP(nn.Module):
         """``x`` (B, n_in); with ``shift`` and ``scale`` the input is ``(x - shift) / scale``.
 
         The standardisation is folded into the first layer's weights, so a
-        wide input is read once instead of being rewritten first (a third of
-        the inference time on 16x16 grids).
+        wide input (3998 features on a 16x16 grid) is read once instead of
+        being rewritten first.
         """
         reads = self.reduce or self.first
         if shift is None:

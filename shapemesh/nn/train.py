@@ -1,9 +1,11 @@
 """Training: one loop, :func:`fit`, for every network; the integrator's recipes.
 
 :func:`fit` is the whole training loop in plain sight: shuffle, batch, step,
-validate, log, checkpoint. A network's trainer (:func:`train_integrator`, the
-autoencoder's to come) builds its module, its data tensors and its loss, and
-hands them to :func:`fit`.
+validate, log, checkpoint. A network's trainer (:func:`train_integrator`,
+:func:`shapemesh.nn.autoencoder.train_autoencoder`) builds its module, its
+data tensors and its loss, and hands them to :func:`fit`. On the CPU a run
+repeats exactly for a seed (with the same torch thread count: the order of
+floating-point sums depends on it).
 
 Files beside the model ``OUT.pt``:
 
@@ -15,6 +17,30 @@ Files beside the model ``OUT.pt``:
   settings after every epoch, so ``resume=True`` loses at most the epoch in
   progress. It is kept after the run, so resuming a finished run just writes
   the model file again.
+
+The integrator's recipes (:data:`RECIPES`). Validation MSE in the canonical
+frame, the thesis's settings (6000 meshes, 5800/200, batch 800, 500 epochs
+unless said), seed 0, CPU; thesis's own figures 0.018586 / 0.084803 / 0.050732:
+
+=====================================================  ======  ======  ===========
+recipe                                                  4x4     8x8     16x16
+=====================================================  ======  ======  ===========
+thesis (8 x 128 plain, raw in/out, Adam 1e-3 constant)  1.9e-3  1.6e-3  1.5e-3
++ standardised in/out, warm-up + cosine from 3e-3       9.6e-4
++ residual blocks                                       6.2e-4
+  (train 1.1e-4: it overfits; 4 x 256 plain: 5.5e-4)
++ the 16 symmetric images of each mesh (augment)        2.1e-4          6.9e-4 [1]_
+  4 x 256 plain instead of 8 x 128 residual             1.6e-4          3.0e-4 [1]_
+  4 x 192, 16x16 input through 64 units: 'improved'     2.0e-4  1.3e-4  1.3e-4
+=====================================================  ======  ======  ===========
+
+.. [1] 100 epochs (the others at 16x16 500); at 100 epochs 'improved' is
+   4.0e-4, 4 x 256 with the 64-unit input 3.2e-4, with 32 units 3.8e-4, a
+   peak lr of 1e-3 instead of 3e-3 6.2e-4, residual 4 x 256 6.0e-4, a rank-64
+   output layer 6.5e-4. Width 192 rather than 256 and the 64-unit input keep
+   16x16 inference above 50,000 meshes/s on two cores (256: 44,000); on 4x4
+   the 64-unit input costs accuracy (4 x 192: 2.8e-4 with it), so it applies
+   only to features wider than 1024.
 """
 
 from __future__ import annotations
