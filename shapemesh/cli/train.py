@@ -18,6 +18,14 @@ train_app = typer.Typer(help="Train the networks: the integration network (featu
 class Interrupted(ShapemeshError):
     exit_code = 130
 
+    @classmethod
+    def of(cls, out: Path) -> "Interrupted":
+        """Ctrl-C during training: the model file is untouched, the checkpoint resumes."""
+        from shapemesh.nn.train import side_files
+
+        return cls(f"interrupted; {out} was not written. {side_files(out)['ckpt']} holds the last finished "
+                   "epoch: run the same command with --resume to continue")
+
 
 @command(train_app, "integrator")
 def integrator(
@@ -45,9 +53,7 @@ def integrator(
         s = train_integrator(data, out, epochs=epochs, batch_size=batch_size, lr=lr, recipe=recipe, seed=seed,
                              device=device, resume=resume, progress=True)
     except KeyboardInterrupt:
-        ckpt = side_files(out)["ckpt"]
-        raise Interrupted(f"interrupted; {out} was not written. {ckpt} holds the last finished epoch: "
-                          "run the same command with --resume to continue") from None
+        raise Interrupted.of(out) from None
     files = side_files(out)
     say(f"wrote {out}: validation MSE {s['val_mse']:.3g} in the canonical frame "
         f"({100 * s['ratio']:.2f}% of the mean shape's {s['mean_shape_mse']:.3g}), "
@@ -79,8 +85,7 @@ def autoencoder(
         s = train_autoencoder(data, integrator_path, out, epochs=epochs, batch_size=batch_size, lr=lr,
                               latent=latent, schedule=schedule, seed=seed, device=device, resume=resume)
     except KeyboardInterrupt:
-        raise Interrupted(f"interrupted; {out} was not written. {side_files(out)['ckpt']} holds the last "
-                          "finished epoch: run the same command with --resume to continue") from None
+        raise Interrupted.of(out) from None
     files = side_files(out)
     say(f"wrote {out}: validation feature MSE {s['val_feature_mse']:.3g} (standardised), vertex MSE through the "
         f"integrator {s.get('val_vertex_mse', float('nan')):.3g}, {s['epochs']} epochs in {s['seconds']:.0f} s; "
