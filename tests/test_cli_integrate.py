@@ -83,3 +83,19 @@ def test_bad_input(tmp_path, tiny_dataset, args, message):
     assert r.exit_code == 2, r.output
     assert message in r.output and "Traceback" not in r.output
     assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_net_on_a_user_obj_works_in_the_users_units(tmp_path, tiny_models):
+    """The network sees the training data's scale whatever the OBJ's units: results scale with the input."""
+    V = smooth_grid(4, seed=3, amp=0.4)
+    F = grid_faces(4)
+    outs = {}
+    for k in (1.0, 50.0):
+        write_obj(tmp_path / f"m{k}.obj", k * V, F)
+        for method in ("net", "net+gn"):
+            out = tmp_path / f"{method}{k}.obj"
+            r = run("integrate", tmp_path / f"m{k}.obj", "--method", method, "--model", tiny_models[0], "-o", out)
+            assert r.exit_code == 0, r.output
+            outs[method, k] = read_obj(out).V
+    assert np.abs(outs["net", 50.0] - 50 * outs["net", 1.0]).max() < 1e-4 * 50
+    assert rel_error(outs["net+gn", 50.0], 50 * V) < 1e-9  # exact, in the user's units

@@ -48,8 +48,11 @@ def integrate(
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda (for the network)."),
 ):
     """Features back to vertex positions, in the canonical frame (centred, aligned as gen aligns)."""
-    from shapemesh.data.featurize import featurize_obj
+    from shapemesh.data.featurize import load_quad_mesh
     from shapemesh.data.store import open_dataset, write_meshes
+    from shapemesh.geometry.features import compute_features, feature_layout
+    from shapemesh.mesh.grid import grid_faces
+    from shapemesh.mesh.topology import recognise_grid
     from shapemesh.integrate.api import integrate as run
     from shapemesh.mesh.obj import write_obj
 
@@ -58,17 +61,27 @@ def integrate(
         raise ShapemeshError(f"--workers must be 0 (auto) or more (got {workers})")
     check_output(out, src, force_suffix=(".h5", ".hdf5", ".obj"))
     want_obj = out.suffix.lower() == ".obj"
+    net = _load_model(model, device) if method in ("net", "net+gn") else None
+    scale = 1.0
     if src.suffix.lower() == ".obj":
-        m = featurize_obj(src)
-        X, layout, F, nv = m.features[None], m.layout, m.F, len(m.V)
-        size, align, perm = 0, "pca", None
-        if m.grid is not None:  # integrate in the canonical numbering, write in the file's
-            from shapemesh.geometry.features import compute_features, feature_layout
-            from shapemesh.mesh.grid import grid_faces
-
-            size, align, perm = m.grid.n, "grid", m.grid.perm
-            layout = feature_layout(grid_faces(size))
-            X = compute_features(m.grid.to_canonical(m.V), layout)[None]
+        mesh, F = load_quad_mesh(src)
+        nv = len(mesh.V)
+        try:  # a grid is integrated in the canonical numbering and written in the file's
+            grid = recognise_grid(F, nv)
+        except ShapemeshError:
+            grid = None
+        if grid is not None:
+            size, align, perm = grid.n, "grid", grid.perm
+            layout, V0 = feature_layout(grid_faces(size)), grid.to_canonical(mesh.V)
+        else:
+            size, align, perm = 0, "pca", None
+            layout, V0 = feature_layout(F), mesh.V
+        X = compute_features(V0, layout)[None]
+        if net is not None:
+            # A user's mesh is in its own units (metres, say): the network needs the
+            # training data's scale, and the result goes back to the user's.
+            scale = float(net.extra["mean_length"]) / float(X[0, :layout.n_lengths].mean())
+            X[:, :layout.n_lengths] *= scale
         idx = np.arange(1)
     else:
         with open_dataset(src) as ds:
@@ -86,12 +99,11 @@ def integrate(
     if want_obj and len(X) != 1:
         raise ShapemeshError(f"an .obj output holds one mesh but {len(X)} were selected: pass --index I "
                              "or write .h5")
-    net = _load_model(model, device) if method in ("net", "net+gn") else None
     workers = workers or auto_workers(len(X))
     with progress_bar(len(X), f"integrate ({method})") as advance:
         r = run(X, layout, nv, method=method, size=size, align=align, model=net, workers=workers,
                 progress=advance)
-    V = r.V
+    V = r.V / scale
     if perm is not None:
         from shapemesh.mesh.topology import GridMap
 

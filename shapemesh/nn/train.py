@@ -46,7 +46,6 @@ thesis (8 x 128 plain, raw in/out, Adam 1e-3 constant)  1.9e-3  1.6e-3  1.5e-3
 from __future__ import annotations
 
 import csv
-import dataclasses
 import io
 import math
 import time
