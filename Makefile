@@ -7,7 +7,7 @@ SM      := .venv/bin/shapemesh
 STAMP   := .venv/.installed
 DEMO    := demo-out
 
-.PHONY: install demo test bench clean help
+.PHONY: install demo test bench clean help reproduce reproduce-quick reproduce-models
 .DEFAULT_GOAL := help
 
 help:
@@ -15,6 +15,8 @@ help:
 	@echo "make test    set up .venv and run the test suite"
 	@echo "make install set up .venv only (puts the shapemesh command at .venv/bin/shapemesh)"
 	@echo "make bench   run the benchmarks in benchmarks/ (prints figures for docs/benchmarks.md)"
+	@echo "make reproduce        the thesis's experiments at 4x4, 8x8, 16x16 -> docs/results.md (about an hour; make -j2 works)"
+	@echo "make reproduce-quick  the same workflow, tiny and fast (outputs in reproduce-quick/)"
 
 .venv/bin/python:
 	python3 -m venv .venv
@@ -56,4 +58,106 @@ bench: $(STAMP)
 	for b in benchmarks/bench_*.py; do echo "== $$b"; $(PY) $$b --quick || exit 1; done
 
 clean:
-	rm -rf $(DEMO) .pytest_cache build *.egg-info
+	rm -rf $(DEMO) reproduce-quick .pytest_cache build *.egg-info
+
+# ---------------------------------------------------------------------------
+# make reproduce: the thesis's workflow (Chapter 6) for each grid size, as
+# file targets, so a re-run redoes only what is missing or out of date. Only
+# shapemesh commands run; `shapemesh report` (shapemesh/report.py, which also
+# documents this folder's layout) writes the results page and its figures.
+
+R          ?= reproduce
+SIZES      ?= 4 8 16
+COUNT      ?= 6000
+VAL        ?= 200
+INT_EPOCHS ?= 500
+AE_EPOCHS  ?= 400
+# The thesis trained its 16x16 autoencoder for 250 epochs (Figure 6.9: "after
+# this point both the training and test losses increased dramatically").
+AE_EPOCHS_16 ?= 250
+RESULTS_MD ?= docs/results.md
+RESULTS    ?= docs/results
+# the thesis's constraint sweeps: corner moved along x; corners (0,0) and
+# (n,n) squeezed along the diagonal; column 0 (the line of constant x) onto x = c
+POINT_DX   ?= -0.4 -0.2 0.2 0.4
+SQUEEZE    ?= 0.1 0.2 0.3
+PLANE_X    ?= -1.2 -1.1 -0.9 -0.8
+
+# A failed step leaves no target behind (so the next run redoes it); training
+# runs --resume, so an interrupted one continues from its checkpoint.
+.DELETE_ON_ERROR:
+.SECONDARY:
+
+MODELS := $(foreach n,$(SIZES),$(R)/eval$(n).json $(R)/eval$(n)-thesis.json $(R)/ae$(n).pt)
+SHAPES := $(foreach n,$(SIZES),$(R)/interp$(n)/strip.png $(R)/interp$(n)-net/strip.png \
+              $(R)/interp$(n)-latent/strip.png $(R)/constrain$(n)/done)
+
+reproduce: $(RESULTS_MD)
+	@echo "results: $(RESULTS_MD) (figures in $(RESULTS)/); working files in $(R)/"
+
+reproduce-models: $(MODELS)
+
+# tests/test_reproduce.py runs this (with QUICK in a temporary folder).
+QUICK ?= reproduce-quick
+reproduce-quick:
+	$(MAKE) --no-print-directory reproduce R=$(QUICK) SIZES=4 COUNT=300 VAL=40 INT_EPOCHS=4 AE_EPOCHS=4 AE_EPOCHS_16=4 \
+	    RESULTS_MD=$(QUICK)/results.md RESULTS=$(QUICK)/results POINT_DX=0.3 SQUEEZE=0.2 PLANE_X=-1.1
+
+$(RESULTS_MD): $(MODELS) $(SHAPES) | $(STAMP)
+	$(SM) report $(R) --sizes "$(SIZES)" -o $@ --figures $(RESULTS)
+
+$(R)/grids%.h5: | $(STAMP)
+	@mkdir -p $(R)
+	$(SM) gen --size $* -n $(COUNT) --val $(VAL) --seed 0 -o $@
+	$(SM) featurize $@
+
+$(R)/int%-thesis.pt: $(R)/grids%.h5
+	$(SM) train integrator $< -o $@ --recipe thesis --epochs $(INT_EPOCHS) --seed 0 --device cpu --resume
+
+$(R)/int%-improved.pt: $(R)/grids%.h5
+	$(SM) train integrator $< -o $@ --recipe improved --epochs $(INT_EPOCHS) --seed 0 --device cpu --resume
+
+$(R)/ae%.pt: $(R)/grids%.h5 $(R)/int%-improved.pt
+	$(SM) train autoencoder $< --integrator $(R)/int$*-improved.pt -o $@ --epochs $(or $(AE_EPOCHS_$*),$(AE_EPOCHS)) \
+	    --seed 0 --device cpu --resume
+
+$(R)/eval%.json: $(R)/grids%.h5 $(R)/int%-improved.pt
+	$(SM) eval $< --model $(R)/int$*-improved.pt --methods net,net+gn,gn,lm-thesis --device cpu --json $@
+
+$(R)/eval%-thesis.json: $(R)/grids%.h5 $(R)/int%-thesis.pt
+	$(SM) eval $< --model $(R)/int$*-thesis.pt --methods net --device cpu --json $@
+
+# Two validation meshes (exact, by gn) for interpolation and constraints.
+$(R)/a%.obj: $(R)/grids%.h5
+	$(SM) integrate $< --split val --index 0 --method gn -o $@
+$(R)/b%.obj: $(R)/grids%.h5
+	$(SM) integrate $< --split val --index 1 --method gn -o $@
+
+$(R)/interp%/strip.png: $(R)/a%.obj $(R)/b%.obj $(R)/int%-improved.pt
+	$(SM) interp $(R)/a$*.obj $(R)/b$*.obj --model $(R)/int$*-improved.pt --steps 6 -o $(R)/interp$* --png --device cpu
+
+$(R)/interp%-net/strip.png: $(R)/a%.obj $(R)/b%.obj $(R)/int%-improved.pt
+	$(SM) interp $(R)/a$*.obj $(R)/b$*.obj --model $(R)/int$*-improved.pt --method net --steps 6 -o $(R)/interp$*-net \
+	    --png --device cpu
+
+$(R)/interp%-latent/strip.png: $(R)/a%.obj $(R)/b%.obj $(R)/ae%.pt
+	$(SM) interp $(R)/a$*.obj $(R)/b$*.obj --model $(R)/ae$*.pt --space latent --steps 6 -o $(R)/interp$*-latent \
+	    --png --device cpu
+
+$(R)/constrain%/done: $(R)/a%.obj $(R)/ae%.pt
+	@mkdir -p $(R)/constrain$*
+	@corner=$$(( ($*+1)*($*+1)-1 )); set -e; \
+	for dx in $(POINT_DX); do \
+	    f=$(R)/constrain$*/point_dx$$dx; \
+	    $(SM) constrain $< --model $(R)/ae$*.pt --move-point $$corner=$$dx,0,0 -o $$f.obj --report $$f.json --png $$f.png; \
+	done; \
+	for s in $(SQUEEZE); do \
+	    f=$(R)/constrain$*/squeeze$$s; \
+	    $(SM) constrain $< --model $(R)/ae$*.pt --move-point 0=$$s,$$s,0 --move-point $$corner=-$$s,-$$s,0 \
+	        -o $$f.obj --report $$f.json --png $$f.png; \
+	done; \
+	for c in $(PLANE_X); do \
+	    f=$(R)/constrain$*/plane_x$$c; \
+	    $(SM) constrain $< --model $(R)/ae$*.pt --fix-plane x=$$c --column 0 -o $$f.obj --report $$f.json --png $$f.png; \
+	done
+	touch $@

@@ -11,3 +11,12 @@ The pipeline, one subpackage a stage:
 """
 
 __version__ = "0.1.0"
+
+import os as _os
+
+# numpy's BLAS on one thread unless the user says otherwise. Our BLAS calls are
+# small (batched 3x3 SVDs, banded solves of a few hundred unknowns), where
+# threads cost more than they give; on a busy machine a threaded banded
+# Cholesky of 16x16 constraint projection took 40 times longer. It must be set
+# before numpy loads, so it lives here; torch's threads are not affected.
+_os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")

@@ -32,6 +32,7 @@ import scipy.sparse.linalg as spla
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.features import FeatureLayout, compute_features, feature_layout
 from shapemesh.integrate.residuals import angle_weights, jacobian, residuals
+from shapemesh.mesh.grid import line_triples
 
 AXES = {"x": 0, "y": 1, "z": 2}
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
@@ -103,11 +104,11 @@ class Constraints:
         return np.sqrt((d * d).sum(1))
 
 
-def parse_fix_point(text: str) -> tuple[int, np.ndarray]:
-    """``'12=1.5,0,-2'`` -> (12, [1.5, 0, -2])."""
+def parse_fix_point(text: str, option: str = "--fix-point") -> tuple[int, np.ndarray]:
+    """``'12=1.5,0,-2'`` -> (12, [1.5, 0, -2]); ``option`` names the flag in the error."""
     m = re.fullmatch(rf"\s*(\d+)\s*=\s*({_NUM})\s*,\s*({_NUM})\s*,\s*({_NUM})\s*", text)
     if not m:
-        raise ShapemeshError(f"--fix-point {text!r}: expected I=x,y,z, e.g. --fix-point 12=0.5,1.0,0.2")
+        raise ShapemeshError(f"{option} {text!r}: expected I=x,y,z, e.g. {option} 12=0.5,1.0,0.2")
     return int(m.group(1)), np.array([float(m.group(k)) for k in (2, 3, 4)])
 
 
@@ -133,6 +134,51 @@ def parse_vertices(text: str) -> np.ndarray:
 # the exact projection
 
 
+class _BandedSPD:
+    """Solves ``A x = b`` for symmetric positive definite ``A`` of one sparsity pattern.
+
+    A grid's normal equations are banded once the unknowns are put in reverse
+    Cuthill-McKee order (computed once per pattern); LAPACK's banded Cholesky
+    then takes a few ms at 16x16, where SuperLU's general sparse LU took 20-35.
+    """
+
+    def __init__(self, A: sp.coo_matrix):
+        from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+        self.p = reverse_cuthill_mckee(A.tocsr(), symmetric_mode=True)
+        self.ip = np.empty_like(self.p)
+        self.ip[self.p] = np.arange(len(self.p))
+
+    def solve(self, A: sp.coo_matrix, diagonal: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+        """The solution with ``A``'s diagonal replaced by ``diagonal``; None if not positive definite."""
+        import scipy.linalg as sla
+
+        r, c = self.ip[A.row], self.ip[A.col]
+        low = r > c
+        n = A.shape[0]
+        bw = int((r[low] - c[low]).max(initial=0))
+        ab = np.zeros((bw + 1, n))
+        np.add.at(ab, ((r - c)[low], c[low]), A.data[low])
+        ab[0, self.ip] = diagonal
+        try:
+            y = sla.solveh_banded(ab, b[self.p], lower=True, check_finite=False)
+        except np.linalg.LinAlgError:
+            return None
+        x = np.empty_like(y)
+        x[self.p] = y
+        return x
+
+
+# Small: it only settles what the features leave free (the rigid motion).
+ANCHOR = 1e-4
+# Weight of a smooth change against the decoded features' weight 1. Without
+# it, a large squeeze is absorbed by the corner quads (4x4: roughness 0.54
+# where the latent mesh had 0.15); at 1 the change spreads along the grid
+# lines (0.19) for a feature RMS 2-3 times larger (measured in
+# docs/benchmarks.md).
+SMOOTH = 1.0
+
+
 @dataclass
 class Projection:
     V: np.ndarray
@@ -141,8 +187,17 @@ class Projection:
 
 
 def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=None, layout: FeatureLayout = None,
-            max_iter: int = 100, tol: float = 1e-9) -> Projection:
+            anchor: float = ANCHOR, smooth: float = 0.0, lines=None, max_iter: int = 100,
+            tol: float = 1e-7) -> Projection:
     """Meet ``constraints`` exactly, staying as close as possible to ``target`` features.
+
+    Minimises ``|w * (features(V) - target)|^2 + anchor * |V - V0|^2 +
+    smooth * |D2 (V - V0)|^2`` over the
+    coordinates the constraints leave free (the fixed ones are eliminated, so
+    they hold to round-off). Lengths and angles do not see rigid motions; the
+    small ``anchor`` term picks, among equally good shapes, the one that moves
+    least from ``V0``, instead of letting the mesh swing about the constrained
+    vertices.
 
     Parameters
     ----------
@@ -154,6 +209,16 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
         Lengths and angles to keep; default: those of ``V0``.
     layout : FeatureLayout, optional
         Default: ``feature_layout(F)``.
+    anchor : float
+        Weight of the pull towards ``V0`` (per coordinate, against the
+        features' weight 1).
+    smooth : float
+        Weight of ``|D2 (V - V0)|^2``, the second differences of the change
+        along the grid lines ``lines``: it spreads a change instead of letting
+        a few quads take it, and leaves affine changes (rigid motions) free.
+    lines : (k, 3) int array, optional
+        Three consecutive vertices along a grid line, per row
+        (:func:`shapemesh.mesh.grid.line_triples`, in ``V0``'s numbering).
 
     Returns
     -------
@@ -167,43 +232,77 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
     w = angle_weights(X[None], layout)
     fixed, vals = constraints.fixed_coordinates(nv)
     x = V.reshape(-1)
+    x0 = x.copy()
     x[fixed] = vals
     free = np.setdiff1d(np.arange(3 * nv), fixed)
-    # Levenberg-Marquardt over the free coordinates; the damping also pins any
-    # rigid motion the constraints leave free.
+    # The residuals are lengths and angles weighted into length units, so
+    # ``anchor`` is dimensionless: the mesh's scale does not change its say.
+    a = float(anchor)
+    # Smoothness of the change: second differences of (V - V0) along grid
+    # lines, zero for any affine change (so rigid motions stay free of it).
+    Q = None
+    if smooth and lines is not None and len(lines):
+        t = np.asarray(lines, dtype=np.int64)
+        k = len(t)
+        rows = np.repeat(np.arange(3 * k), 3)
+        cols = (3 * t[:, None, :] + np.arange(3)[None, :, None]).reshape(-1)  # (k, xyz, abc)
+        D = sp.csr_matrix((np.tile([1.0, -2.0, 1.0], 3 * k), (rows, cols)), shape=(3 * k, 3 * nv))
+        Q = (float(smooth) * (D.T @ D)).tocsr()
+        Qff = Q[free][:, free]
+
+    def cost_of(x, r):
+        d = x[free] - x0[free]
+        c = r @ r + a * (d @ d)
+        if Q is not None:
+            e = x - x0
+            c += e @ (Q @ e)
+        return c
+
     r = residuals(x.reshape(1, nv, 3), X[None], layout, w)[0]
-    cost = r @ r
+    cost = cost_of(x, r)
     mu = 1e-6
     it = 0
+    solver = None
     for it in range(1, max_iter + 1):
-        J = jacobian(x.reshape(1, nv, 3), layout, w)[:, free]
-        JtJ = (J.T @ J).tocsc()
-        g = J.T @ r
-        scale = JtJ.diagonal().mean()
+        J = jacobian(x.reshape(1, nv, 3), layout, w).tocsc()[:, free]
+        JtJ = J.T @ J
+        g = J.T @ r + a * (x[free] - x0[free])
+        if Q is not None:
+            JtJ = JtJ + Qff
+            g = g + (Q @ (x - x0))[free]
+        JtJ = JtJ.tocoo()
+        solver = solver or _BandedSPD(JtJ)
+        diag = JtJ.diagonal() + a
+        scale = diag.mean()
         while True:
-            A = JtJ + mu * scale * sp.identity(len(free), format="csc")
-            dx = spla.spsolve(A, -g)
-            xn = x.copy()
-            xn[free] += dx
-            rn = residuals(xn.reshape(1, nv, 3), X[None], layout, w)[0]
-            cn = rn @ rn
-            if cn <= cost:
-                break
+            dx = solver.solve(JtJ, diag + mu * scale, -g)
+            if dx is not None:
+                xn = x.copy()
+                xn[free] += dx
+                rn = residuals(xn.reshape(1, nv, 3), X[None], layout, w)[0]
+                cn = cost_of(xn, rn)
+                if cn <= cost:
+                    break
             mu *= 10
             if mu > 1e12:
                 break
-        if cn > cost:
+        if dx is None or cn > cost:
             break
         done = cost - cn <= tol * max(cost, 1e-300) or np.abs(dx).max() <= 1e-15 * (1 + np.abs(x).max())
         x, r, cost = xn, rn, cn
         mu = max(mu / 10, 1e-12)
         if done:
             break
-    return Projection(V=x.reshape(nv, 3), iterations=it, feature_rms=float(np.sqrt(cost / len(r))))
+    return Projection(V=x.reshape(nv, 3), iterations=it, feature_rms=float(np.sqrt((r @ r) / len(r))))
 
 
 # --------------------------------------------------------------------------
 # the latent search
+
+# The networks' own float32. In float64 (copies of both networks) the line
+# search ends cleanly instead of on float32 noise, but at the same minimum
+# (the same cost to 6 digits on the 8x8 experiments) and three times slower.
+LATENT_DTYPE = "float32"
 
 
 @dataclass
@@ -213,6 +312,7 @@ class LatentSearch:
     features: np.ndarray   # (D,) decoded features
     iterations: int
     cost: float
+    evaluations: int = 0   # decoder calls (L-BFGS line searches take several per iteration)
 
 
 def latent_search(decode, z0: np.ndarray, index: np.ndarray, normal: np.ndarray, offset: np.ndarray, *,
@@ -236,30 +336,40 @@ def latent_search(decode, z0: np.ndarray, index: np.ndarray, normal: np.ndarray,
         The thesis's ``w``.
     """
     import torch
+    from scipy.optimize import minimize
 
-    z0t = torch.as_tensor(z0, dtype=torch.float32)
-    z = z0t.clone().requires_grad_(True)
-    N = torch.as_tensor(normal, dtype=torch.float32)
-    d = torch.as_tensor(offset, dtype=torch.float32)
+    dtype = getattr(torch, LATENT_DTYPE)
+    threads = torch.get_num_threads()
+    # One latent vector at a time: threads cost more than they give.
+    torch.set_num_threads(1)
+    z0t = torch.as_tensor(z0, dtype=dtype)
+    N = torch.as_tensor(normal, dtype=dtype)
+    d = torch.as_tensor(offset, dtype=dtype)
     idx = torch.as_tensor(index, dtype=torch.long)
-    opt = torch.optim.LBFGS([z], lr=1.0, max_iter=max_iter, line_search_fn="strong_wolfe",
-                            tolerance_grad=1e-9, tolerance_change=1e-12, history_size=20)
-    count = [0]
 
-    def closure():
-        opt.zero_grad()
-        _, V = decode(z)
-        c = ((z - z0t) ** 2).sum() + weight * ((torch.einsum("kcj,kj->kc", N, V[idx]) - d) ** 2).sum()
-        c.backward()
-        count[0] += 1
-        return c
-
-    opt.step(closure)
-    with torch.no_grad():
+    def cost(z):
         X, V = decode(z)
-        c = ((z - z0t) ** 2).sum() + weight * ((torch.einsum("kcj,kj->kc", N, V[idx]) - d) ** 2).sum()
-    return LatentSearch(z=z.detach().numpy().astype(np.float64), V=V.numpy().astype(np.float64),
-                        features=X.numpy().astype(np.float64), iterations=count[0], cost=float(c))
+        return ((z - z0t) ** 2).sum() + weight * ((torch.einsum("kcj,kj->kc", N, V[idx]) - d) ** 2).sum(), X, V
+
+    def fun(zn):
+        z = torch.as_tensor(zn, dtype=dtype).requires_grad_(True)
+        c = cost(z)[0]
+        (g,) = torch.autograd.grad(c, z)
+        return float(c.detach()), g.double().numpy()
+
+    # scipy's L-BFGS rather than torch.optim.LBFGS: the same method, but the
+    # latter's first use imports torch._dynamo, three seconds of every
+    # `shapemesh constrain` call.
+    try:
+        res = minimize(fun, np.asarray(z0, np.float64), jac=True, method="L-BFGS-B",
+                       options={"maxiter": max_iter, "maxcor": 20, "gtol": 1e-9, "ftol": 1e-12})
+    finally:
+        torch.set_num_threads(threads)
+    with torch.no_grad():
+        c, X, V = cost(torch.as_tensor(res.x, dtype=dtype))
+    return LatentSearch(z=res.x.astype(np.float64), V=V.numpy().astype(np.float64),
+                        features=X.numpy().astype(np.float64), iterations=int(res.nit), cost=float(c),
+                        evaluations=int(res.nfev))
 
 
 def timed(fn, *args, **kw):
@@ -329,7 +439,8 @@ def _per_constraint(constraints: Constraints, V: np.ndarray) -> list[dict]:
 
 
 def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints, *, weight: float = 100.0,
-                   project_exactly: bool = True, max_iter: int = 200) -> ConstrainResult:
+                   project_exactly: bool = True, anchor: float = ANCHOR, smooth: float = SMOOTH,
+                   max_iter: int = 200) -> ConstrainResult:
     """Constrain a user's grid mesh with an autoencoder: latent search, then projection.
 
     Parameters
@@ -345,7 +456,14 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
         The thesis's ``w``.
     project_exactly : bool
         Run the projection after the latent search.
+    anchor : float
+        The projection's pull towards the latent search's mesh (:func:`project`).
+    smooth : float
+        The projection's weight on a smooth change (:func:`project`); 0 keeps
+        only the decoded lengths and angles.
     """
+    import torch
+
     from shapemesh.mesh.user_grid import fit_user_grid
     from shapemesh.nn.autoencoder import decoder_to_vertices, encode_features, integrator_of
 
@@ -359,18 +477,19 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     X_in = compute_features(grid.model_vertices, model.layout)
     z0 = encode_features(model, X_in[None])[0]
     idx, normal, offset = _constraint_rows(constraints, grid)
-    ls, t_latent = timed(latent_search, decoder_to_vertices(model, integrator), z0, idx, normal, offset,
+    ls, t_latent = timed(latent_search, decoder_to_vertices(model, integrator, getattr(torch, LATENT_DTYPE)), z0, idx, normal, offset,
                          weight=weight, max_iter=max_iter)
     V_latent = grid.to_user_mesh(ls.V)
     diag = float(np.linalg.norm(V.max(0) - V.min(0)))
     report = {"mesh": {"vertices": len(V), "grid": f"{grid.n}x{grid.n}", "bbox_diagonal": diag},
-              "weight": weight, "latent": {"iterations": ls.iterations, "seconds": t_latent, "cost": ls.cost,
+              "weight": weight, "latent": {"iterations": ls.iterations, "evaluations": ls.evaluations, "seconds": t_latent, "cost": ls.cost,
                                            "constraints": _per_constraint(constraints, V_latent)}}
     V_out = V_latent
     if project_exactly:
-        P, t_proj = timed(project, V_latent, F, constraints)
+        lines = grid.grid.perm[line_triples(grid.n)]  # grid lines in the input's numbering
+        P, t_proj = timed(project, V_latent, F, constraints, anchor=anchor, smooth=smooth, lines=lines)
         V_out = P.V
-        report["projection"] = {"iterations": P.iterations, "seconds": t_proj,
+        report["projection"] = {"iterations": P.iterations, "seconds": t_proj, "smooth": smooth, "anchor": anchor,
                                 "feature_rms": P.feature_rms, "constraints": _per_constraint(constraints, V_out)}
     for name, W in (("latent", V_latent), ("projection", V_out if project_exactly else None)):
         if W is None:

@@ -513,23 +513,34 @@ def render_mesh(V, F, path, *, title: str | None = None, points=None, targets=No
 
     fig = _figure(size, dpi)
     panel = _Panel(fig, [0.0, 0.0, 1.0, 1.0], view, title=title, title_size=11, axes=axes)
-    ax = panel.ax
-    draw_mesh(ax, V, F, color=color)
+    draw_mesh(panel.ax, V, F, color=color)
+    quads = _plane_quads(planes, V, points, targets)
+    handles = _draw_markers(panel.ax, points, targets, quads)
+    if handles:
+        fig.legend(handles=handles, loc="lower right", fontsize=8, frameon=False,
+                   borderaxespad=0.8, handletextpad=0.3)
+    lo, hi = _bounds(V, points, targets, *quads)
+    _fit_panels([panel], [(lo, hi)], [_stack(V, points, targets, *quads)], shared=False)
+    return _save(fig, path, fmt, dpi)
 
-    lo, hi = _bounds(V, points, targets)
-    quads = []
-    if planes:
-        # The plane spans the mesh's box, a little wider, and the box grows to
-        # hold a plane that lies outside the mesh.
-        margin = 0.06 * (hi - lo).max()
-        plo, phi = lo - margin, hi + margin
-        quads = [_plane_quad(axis, value, plo, phi) for axis, value in planes]
-        lo, hi = _bounds(V, points, targets, *quads)
+
+def _plane_quads(planes, *arrays) -> list[np.ndarray]:
+    """Rectangles for planes ``axis = value`` spanning the box of ``arrays``, a little wider."""
+    if not planes:
+        return []
+    lo, hi = _bounds(*arrays)
+    margin = 0.06 * (hi - lo).max()
+    return [_plane_quad(axis, value, lo - margin, hi + margin) for axis, value in planes]
+
+
+def _draw_markers(ax, points, targets, quads) -> list:
+    """Planes (translucent green), targets (green), achieved points (red) joined to
+    their targets by dashed lines; returns the legend handles."""
+    handles = []
+    if quads:
         ax.add_collection3d(Poly3DCollection(
             quads, facecolors=(*to_rgb(PLANE_COLOR), 0.16),
             edgecolors=(*to_rgb(PLANE_COLOR), 0.7), linewidths=0.8, zorder=2))
-
-    handles = []
     if points is not None and targets is not None and len(points) == len(targets):
         for p, t in zip(points, targets):
             ax.plot(*np.stack([p, t]).T, color="#555555", lw=0.7, ls=(0, (2, 1.5)), zorder=3)
@@ -542,15 +553,71 @@ def render_mesh(V, F, path, *, title: str | None = None, points=None, targets=No
         ax.scatter(*points.T, c=POINT_COLOR, marker="o", **marker)
         handles.append(Line2D([], [], ls="", marker="o", color=POINT_COLOR,
                               markeredgecolor="white", label="achieved"))
-    if planes:
+    if quads:
         handles.append(Line2D([], [], ls="", marker="s", markersize=8,
                               color=(*to_rgb(PLANE_COLOR), 0.3), label="plane"))
+    return handles
+
+
+def render_constrained(stages: Mapping[str, object], F, path, *, index, targets=None, planes=None,
+                       view=DEFAULT_VIEW, panel=(3.2, 3.0), dpi: float = 150,
+                       title: str | None = None) -> Path:
+    """Stages of a constrained edit side by side (input, latent search, projection).
+
+    Every panel shares one box and shows the targets green and where the
+    constrained vertices are in that stage red, as the thesis's Figures
+    6.10-6.18 do.
+
+    Parameters
+    ----------
+    stages : dict of str -> (nv,3) float array
+        Panel title -> vertex positions, in column order.
+    F : (nf,4) int array
+        Quad indices shared by every stage.
+    path : str or os.PathLike
+        Output file, written atomically.
+    index : (k,) int array
+        The constrained vertices; ``V[index]`` is drawn red in each panel.
+    targets : (k',3) float array, optional
+        Point targets, drawn green.
+    planes : list of (axis, value), optional
+        Target planes.
+    view, panel, dpi, title :
+        As for :func:`render_strip`.
+
+    Returns
+    -------
+    path : Path
+    """
+    names = list(stages)
+    if not names:
+        raise RenderInputError("render_constrained needs at least one stage")
+    Vs, F = _check_batch([stages[k] for k in names], F, "stages")
+    index = np.asarray(index, dtype=np.int64).reshape(-1)
+    if index.size and (index.min() < 0 or index.max() >= Vs.shape[1]):
+        raise RenderInputError(f"index out of range for meshes of {Vs.shape[1]} vertices")
+    targets = _check_points(targets, "targets")
+    planes = _check_planes(planes)
+    view = _check_view(view)
+    head = 0.4 if title else 0.0
+    pw, ph = _panel_px(panel, dpi)
+    size, dpi = _check_size((pw * len(names), ph + head), dpi)
+    fmt = _check_format(path)
+
+    fig = _figure(size, dpi)
+    rects = _panel_grid(1, len(names), top_pad=head / size[1])[0]
+    quads = _plane_quads(planes, Vs, targets)
+    panels, handles = [], []
+    for rect, name, V in zip(rects, names, Vs):
+        panels.append(_Panel(fig, rect, view, title=name))
+        draw_mesh(panels[-1].ax, V, F)
+        handles = _draw_markers(panels[-1].ax, V[index], targets, quads)
     if handles:
         fig.legend(handles=handles, loc="lower right", fontsize=8, frameon=False,
-                   borderaxespad=0.8, handletextpad=0.3)
-
-    content = _stack(V, points, targets, *quads)
-    _fit_panels([panel], [(lo, hi)], [content], shared=False)
+                   borderaxespad=0.5, handletextpad=0.3, ncol=len(handles))
+    lo, hi = _bounds(Vs, targets, *quads)
+    _fit_panels(panels, [(lo, hi)] * len(panels), [_stack(V, targets, *quads) for V in Vs], shared=True)
+    _suptitle(fig, title, head)
     return _save(fig, path, fmt, dpi)
 
 

@@ -120,12 +120,19 @@ def test_no_project_is_the_thesis_method(tiny_models, tiny_dataset):
     (["--fix-plane", "x=0", "--row", 9], "--row 9 is out of range"),
     (["--fix-plane", "q=0", "--row", 0], "unknown axis 'q'"),
     (["--fix-plane", "x=0"], "exactly one of --row"),
+    (["--fix-plane", "x=0", "--row", 0, "--column", 1], "exactly one of --row"),
+    (["--fix-plane", "x=0", "--column", 5], "--column 5 is out of range"),
     (["--row", 0], "go with --fix-plane"),
+    (["--column", 0], "go with --fix-plane"),
+    (["--move-point", "25=0,0,0"], "vertex 25 is out of range"),
+    (["--move-point", "1=0,0"], "--move-point '1=0,0': expected I=x,y,z"),
+    (["--move-point", "1=0.1,0,0", "--fix-point", "1=0,0,0"], "contradictory constraints"),
     (["--fix-point", "99=0,0,0"], "vertex 99 is out of range"),
     (["--fix-point", "1=0,0"], "expected I=x,y,z"),
     (["--fix-point", "1=0,0,0", "--fix-point", "1=1,0,0"], "contradictory constraints"),
     ([], "no constraints"),
     (["--fix-point", "1=0,0,0", "--weight", "-1"], "--weight must be a positive number"),
+    (["--fix-point", "1=0,0,0", "--smooth", "-1"], "--smooth must be a number >= 0"),
 ])
 def test_bad_constraints(tmp_path, tiny_models, extra, message):
     write_obj(tmp_path / "in.obj", smooth_grid(4), grid_faces(4))
@@ -149,3 +156,63 @@ def test_wrong_mesh_or_model(tmp_path, tiny_models):
     r = run("constrain", tmp_path / "in.obj", "--model", tiny_models[0], "--fix-point", "0=0,0,0",
             "-o", tmp_path / "o.obj")
     assert r.exit_code == 2 and "constrain needs an autoencoder" in r.output
+
+
+def test_move_point_and_column_in_the_users_numbering(tiny_dataset, tiny_models, tmp_path):
+    """--move-point is relative to where the vertex is; --column C is the grid line 'info' calls column C."""
+    from shapemesh.data.store import open_dataset
+    from shapemesh.mesh.topology import recognise_grid
+
+    with open_dataset(tiny_dataset) as ds:
+        V = ds.vertices([ds.split("val")[1]])[0]
+    U, FU, perm = user_copy(V, grid_faces(4), seed=4, scale=0.5)
+    write_obj(tmp_path / "in.obj", U, FU)
+    grid = recognise_grid(FU, len(U))
+    col, corner = grid.column(2), int(grid.row(4)[4])
+    c = float(U[col, 1].mean() - 0.05)
+    out, png = tmp_path / "out.obj", tmp_path / "p.png"
+    r = run("constrain", tmp_path / "in.obj", "--model", tiny_models[1], "--move-point", f"{corner}=0.02,-0.01,0.03",
+            "--fix-plane", f"y={c}", "--column", 2, "-o", out, "--png", png)
+    assert r.exit_code == 0, r.output
+    W = read_obj(out).V
+    diag = np.linalg.norm(U.max(0) - U.min(0))
+    assert np.abs(W[col, 1] - c).max() < 1e-9 * diag
+    assert np.abs(W[corner] - (U[corner] + [0.02, -0.01, 0.03])).max() < 1e-9 * diag
+    assert png.stat().st_size > 1000
+
+
+def test_latent_search_does_not_import_dynamo(tiny_models, tiny_dataset):
+    """torch.optim.LBFGS imports torch._dynamo on first use (seconds per CLI call); we use scipy's."""
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np\n"
+            "from shapemesh.constrain import Constraints, constrain_mesh\n"
+            "from shapemesh.mesh.grid import grid_faces\n"
+            "from shapemesh.nn.checkpoint import load_model\n"
+            "from shapemesh.data.store import open_dataset\n"
+            f"ae = load_model({str(tiny_models[1])!r})\n"
+            f"ds = open_dataset({str(tiny_dataset)!r}); V = ds.vertices([0])[0]\n"
+            "C = Constraints(); C.add(0, [True]*3, V[0] + [0.1, 0, 0], 'point', 'p')\n"
+            "constrain_mesh(V, grid_faces(4), ae, C)\n"
+            "print('torch._dynamo' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
+
+
+def test_smooth_projection_spreads_a_squeeze():
+    """Corners squeezed together: without the smoothness term the corner quads take the change."""
+    from shapemesh.constrain import roughness
+    from shapemesh.mesh.grid import line_triples
+
+    n = 4
+    V = smooth_grid(n, seed=3, amp=0.3)
+    last = (n + 1) ** 2 - 1
+    C = Constraints()
+    C.add(0, [True] * 3, V[0] + [0.3, 0.3, 0], "point", "a")
+    C.add(last, [True] * 3, V[last] - [0.3, 0.3, 0], "point", "b")
+    C.check(len(V))
+    P = {s: project(V, grid_faces(n), C, smooth=s, lines=line_triples(n)) for s in (0.0, 1.0)}
+    assert all(C.residual(p.V).max() == 0 for p in P.values())
+    assert roughness(P[1.0].V, n) < 0.8 * roughness(P[0.0].V, n)
+    assert P[1.0].feature_rms > P[0.0].feature_rms       # the price: lengths and angles kept less closely

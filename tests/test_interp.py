@@ -1,5 +1,7 @@
 """Interpolation: ends reproduce A and B, steps come back in A's frame, lengths stay near the line."""
 
+import json
+
 import numpy as np
 import pytest
 from typer.testing import CliRunner
@@ -65,9 +67,14 @@ def test_cli_writes_steps_and_strip(tmp_path):
                                  "--steps", "3", "-o", str(tmp_path / "out"), "--png"])
     assert r.exit_code == 0, r.output
     names = sorted(p.name for p in (tmp_path / "out").iterdir())
-    assert names == ["step_000.obj", "step_001.obj", "step_002.obj", "strip.png"]
+    assert names == ["interp.json", "step_000.obj", "step_001.obj", "step_002.obj", "strip.png"]
     A = read_obj(tmp_path / "a.obj").V
     assert np.abs(read_obj(tmp_path / "out" / "step_000.obj").V - A).max() < 1e-9
+    info = json.loads((tmp_path / "out" / "interp.json").read_text())
+    assert info["t"] == [0.0, 0.5, 1.0] and info["steps"] == 3
+    dev, blend = info["length_deviation"], info["vertex_blend_length_deviation"]
+    assert max(dev[0], dev[-1], blend[0], blend[-1]) < 1e-9      # A and B lie on their own line
+    assert 0 < dev[1] < blend[1]                                 # the blend shortens turning edges more
     r = CliRunner().invoke(app, ["interp", str(tmp_path / "a.obj"), str(tmp_path / "b.obj"), "--method", "gn",
                                  "--steps", "1", "-o", str(tmp_path / "o2")])
     assert r.exit_code == 2 and "--steps must be at least 2" in r.output

@@ -38,7 +38,7 @@ from shapemesh.cli import dataset  # noqa: E402,F401
 from shapemesh.cli.train import train_app  # noqa: E402
 
 app.add_typer(train_app, name="train")
-from shapemesh.cli import integrate, shape  # noqa: E402,F401
+from shapemesh.cli import integrate, report, shape  # noqa: E402,F401
 
 
 

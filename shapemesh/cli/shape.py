@@ -26,7 +26,8 @@ def load_any_model(path: Path | None, device: str):
 def interp(
     a: Path = typer.Argument(..., help="First mesh (.obj, an n x n grid in any numbering and frame)."),
     b: Path = typer.Argument(..., help="Last mesh (.obj, the same grid size)."),
-    out: Path = typer.Option(..., "-o", "--out", help="Output folder for step_000.obj, step_001.obj, ..."),
+    out: Path = typer.Option(..., "-o", "--out", help="Output folder for step_000.obj, step_001.obj, ... and "
+                             "interp.json."),
     model: Path = typer.Option(None, "--model", help="Integration network or autoencoder (.pt)."),
     steps: int = typer.Option(8, "--steps", help="Meshes from A to B inclusive (at least 2)."),
     space: str = typer.Option("features", "--space", help="features (lengths and angles) or latent (autoencoder)."),
@@ -34,7 +35,12 @@ def interp(
     png: bool = typer.Option(False, "--png", help="Also write OUT/strip.png: ours above a vertex-space blend."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda."),
 ):
-    """Interpolate from A to B in feature space (or latent space); steps come back in A's frame and numbering."""
+    """Interpolate from A to B in feature space (or latent space); steps come back in A's frame and numbering.
+
+    Writes OUT/step_000.obj ... and OUT/interp.json (parameters, time per step, each step's length deviation
+    from the straight line between A's and B's lengths, and the same for a vertex blend).
+    """
+    import json
     from shapemesh.data.featurize import load_quad_mesh
     from shapemesh.interp import interpolate, length_deviation
     from shapemesh.mesh.obj import write_obj
@@ -51,6 +57,15 @@ def interp(
     for k, V in enumerate(r.V):
         write_obj(out / f"step_{k:03d}.obj", V, FA, header=f"shapemesh interp t={r.t[k]:.6g} ({space}, {method})")
     dev = length_deviation(r.V, FA, r.t)
+    summary = {"a": str(a), "b": str(b), "space": space, "method": method, "steps": steps, "t": r.t.tolist(),
+               "seconds": r.seconds, "ms_per_step": 1e3 * r.seconds / steps,
+               "length_deviation": dev.tolist(),
+               "vertex_blend_length_deviation": length_deviation(r.V_vertex, FA, r.t).tolist(),
+               "residual": None if r.residual is None else np.asarray(r.residual, float).tolist()}
+    from shapemesh.fileio import atomic_path
+
+    with atomic_path(out / "interp.json") as tmp:
+        tmp.write_text(json.dumps(summary, indent=2) + "\n")
     if png:
         from shapemesh.render import render_strip
 
@@ -68,16 +83,24 @@ def constrain(
     model: Path = typer.Option(..., "--model", help="Autoencoder model file (shapemesh train autoencoder)."),
     fix_point: list[str] = typer.Option(None, "--fix-point", help="I=x,y,z: vertex I (0-based, the OBJ's) to "
                                         "the point (x, y, z) in the OBJ's coordinates. Repeatable."),
+    move_point: list[str] = typer.Option(None, "--move-point", help="I=dx,dy,dz: vertex I to where it is now "
+                                         "plus (dx, dy, dz), in the OBJ's coordinates. Repeatable."),
     fix_plane: str = typer.Option(None, "--fix-plane", help="AXIS=VALUE, e.g. x=0.3: put --row R or --vertices "
                                   "on that plane (OBJ coordinates)."),
     row: int = typer.Option(None, "--row", help="Grid row for --fix-plane (rows as 'shapemesh info' numbers them)."),
+    column: int = typer.Option(None, "--column", help="Grid column for --fix-plane (as 'shapemesh info' numbers "
+                               "them)."),
     vertices: str = typer.Option(None, "--vertices", help="I,J,...: vertices (the OBJ's indices) for --fix-plane."),
     weight: float = typer.Option(100.0, "--weight", help="The thesis's w: constraint weight of the latent search."),
+    smooth: float = typer.Option(1.0, "--smooth", help="Projection: weight of a smooth change (second "
+                                 "differences along grid lines) against the decoded lengths and angles; 0: "
+                                 "those only."),
     no_project: bool = typer.Option(False, "--no-project", help="Stop after the latent search (the thesis's "
                                     "method): constraints met only approximately."),
     out: Path = typer.Option(None, "-o", "--out", help="Output OBJ [default: IN.constrained.obj]."),
     report: Path = typer.Option(None, "--report", help="Write a JSON report."),
-    png: Path = typer.Option(None, "--png", help="Write a picture: targets green, achieved positions red."),
+    png: Path = typer.Option(None, "--png", help="Write a picture of input, latent search and projection: "
+                             "targets green, achieved positions red."),
     device: str = typer.Option("cpu", "--device", help="auto, cpu or cuda."),
 ):
     """Fix vertices to points or rows to planes: latent-space L-BFGS, then an exact projection."""
@@ -102,16 +125,23 @@ def constrain(
     for text in fix_point or []:
         i, p = parse_fix_point(text)
         C.add(i, [True, True, True], p, "point", f"--fix-point {text}")
+    for text in move_point or []:
+        i, d = parse_fix_point(text, option="--move-point")
+        if not 0 <= i < len(mesh.V):
+            raise ShapemeshError(f"--move-point {text}: vertex {i} is out of range (the mesh has {len(mesh.V)})")
+        C.add(i, [True, True, True], mesh.V[i] + d, "point", f"--move-point {text}")
     planes = []
+    lines = [(name, k) for name, k in (("row", row), ("column", column)) if k is not None]
     if fix_plane is not None:
         axis, value = parse_fix_plane(fix_plane)
-        if (row is None) == (vertices is None):
-            raise ShapemeshError("--fix-plane needs exactly one of --row R or --vertices I,J,...")
-        if row is not None:
-            if not 0 <= row <= grid.n:
-                raise ShapemeshError(f"--row {row} is out of range: the mesh has rows 0..{grid.n}")
-            idx = grid.row(row)
-            what = f"--row {row}"
+        if len(lines) + (vertices is not None) != 1:
+            raise ShapemeshError("--fix-plane needs exactly one of --row R, --column C or --vertices I,J,...")
+        if lines:
+            name, k = lines[0]
+            if not 0 <= k <= grid.n:
+                raise ShapemeshError(f"--{name} {k} is out of range: the mesh has {name}s 0..{grid.n}")
+            idx = grid.row(k) if name == "row" else grid.column(k)
+            what = f"--{name} {k}"
         else:
             idx = parse_vertices(vertices)
             what = f"--vertices {vertices}"
@@ -121,25 +151,29 @@ def constrain(
         val[axis] = value
         C.add(idx, mask, val, "plane", f"--fix-plane {fix_plane} {what}")
         planes.append(("xyz"[axis], value))
-    elif row is not None or vertices is not None:
-        raise ShapemeshError("--row and --vertices go with --fix-plane AXIS=VALUE")
+    elif lines or vertices is not None:
+        raise ShapemeshError("--row, --column and --vertices go with --fix-plane AXIS=VALUE")
     C.check(len(mesh.V))
     net = load_any_model(model, device)
     if net.kind != "autoencoder":
         raise ShapemeshError(f"{model} is an {net.kind} model; constrain needs an autoencoder "
                              "(shapemesh train autoencoder DATA.h5 --integrator INT.pt -o AE.pt)")
-    r = constrain_mesh(mesh.V, F, net, C, weight=weight, project_exactly=not no_project)
+    if not (np.isfinite(smooth) and smooth >= 0):
+        raise ShapemeshError(f"--smooth must be a number >= 0 (got {smooth})")
+    r = constrain_mesh(mesh.V, F, net, C, weight=weight, smooth=smooth, project_exactly=not no_project)
     write_obj(out, r.V, F, header=f"shapemesh constrain {src.name}")
     if report:
         with atomic_path(report) as tmp:
             tmp.write_text(json.dumps(r.report, indent=2) + "\n")
     if png:
-        from shapemesh.render import render_mesh
+        from shapemesh.render import render_constrained
 
         pts = C.mask.all(1)
-        # Green: point targets and target planes; red: where the constrained vertices ended up.
-        render_mesh(r.V, F, png, title=f"{src.name}: constrained", targets=C.value[pts] if pts.any() else None,
-                    points=r.V[C.index], planes=planes or None)
+        stages = {"input": mesh.V, "latent search": r.V_latent}
+        if not no_project:
+            stages["projected (exact)"] = r.V
+        render_constrained(stages, F, png, index=C.index, targets=C.value[pts] if pts.any() else None,
+                           planes=planes or None, title=f"{src.name}: constrained")
     stage = r.report["projection" if not no_project else "latent"]
     say(f"wrote {out}: {len(C)} constrained vertices, max residual {stage['residual_max']:.2e} "
         f"({stage['residual_max_over_diagonal']:.1e} of the bounding-box diagonal), moved at most "

@@ -15,7 +15,7 @@ with the true vertices:
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -35,6 +35,9 @@ class MethodScore:
     max_mse_aligned: float
     outliers: int
     ms_per_mesh: float
+    # (N,) aligned MSE of each mesh, in split order: which meshes a method
+    # gets right and which it fails (the thesis's Figures 6.3-6.5 pick from it)
+    per_mesh_mse_aligned: list = field(default_factory=list, repr=False)
 
 
 def score(method: str, V: np.ndarray, T: np.ndarray, seconds: float) -> MethodScore:
@@ -46,7 +49,7 @@ def score(method: str, V: np.ndarray, T: np.ndarray, seconds: float) -> MethodSc
     return MethodScore(method=method, meshes=len(T), mse=float(vertex_mse(V, T).mean()),
                        mse_aligned=float(aligned.mean()), max_mse_aligned=float(aligned.max()),
                        outliers=int((rms > OUTLIER_SHARE * diag).sum()),
-                       ms_per_mesh=1e3 * seconds / max(len(T), 1))
+                       ms_per_mesh=1e3 * seconds / max(len(T), 1), per_mesh_mse_aligned=aligned.tolist())
 
 
 def evaluate(data_path, methods=("gn", "lm-thesis"), *, model=None, split: str = "val", limit: int | None = None,
@@ -84,6 +87,9 @@ def evaluate(data_path, methods=("gn", "lm-thesis"), *, model=None, split: str =
             raise ShapemeshError(f"{data_path}: split {split!r} is empty")
         X, T, layout = ds.features(idx), ds.vertices(idx), ds.layout()
         size, align = ds.size, ds.settings.get("align", "grid")
+    bad = np.flatnonzero(~np.isfinite(T).all(axis=(1, 2)))
+    if bad.size:  # the truth itself: no score could mean anything
+        raise ShapemeshError(f"{data_path}: mesh {idx[bad[0]]} has NaN or infinite vertices")
     if {"gn", "net+gn"} & set(methods):
         # Plan the solver for this layout once, untimed (the planning is per
         # layout and process, not per mesh, and would land on whichever method ran first).

@@ -63,3 +63,14 @@ def size_from_vertex_count(nv: int) -> int | None:
     """Grid size n with (n+1)**2 == nv, or None."""
     r = int(round(np.sqrt(nv)))
     return r - 1 if r * r == nv and r >= 2 else None
+
+
+def line_triples(n: int) -> np.ndarray:
+    """Every three consecutive vertices along a row or a column: (2 (n+1) (n-1), 3).
+
+    The stencils of second differences along grid lines (smoothness).
+    """
+    G = np.arange(grid_vertex_count(n), dtype=np.int64).reshape(n + 1, n + 1)
+    along_rows = np.stack([G[:, :-2], G[:, 1:-1], G[:, 2:]], -1).reshape(-1, 3)
+    along_columns = np.stack([G[:-2], G[1:-1], G[2:]], -1).reshape(-1, 3)
+    return np.concatenate([along_rows, along_columns])

@@ -84,8 +84,8 @@ def train_autoencoder(data_path, integrator_path, out_path, *, epochs: int = 400
         check_layout(integrator, layout, size, source=str(data_path))
         train_idx, val_idx = ds.split("train"), ds.split("val")
         X, V = ds.features(), ds.vertices()
-    if not np.isfinite(X).all():
-        raise ShapemeshError(f"{data_path}: features contain NaN or infinite values")
+    if not (np.isfinite(X).all() and np.isfinite(V).all()):
+        raise ShapemeshError(f"{data_path}: features or vertices contain NaN or infinite values")
     if len(train_idx) == 0:
         raise ShapemeshError(f"{data_path} has no training meshes")
 
@@ -148,9 +148,17 @@ def decode_features(model, Z: np.ndarray) -> np.ndarray:
     return X.cpu().numpy().astype(np.float64)
 
 
-def decoder_to_vertices(model, integrator):
-    """``decode(z) -> (features (D,), vertices (nv, 3))``, differentiable, for the latent search."""
+def decoder_to_vertices(model, integrator, dtype=torch.float32):
+    """``decode(z) -> (features (D,), vertices (nv, 3))``, differentiable, for the latent search.
+
+    ``dtype=torch.float64`` works on float64 copies of both networks (the
+    model files' own modules stay float32).
+    """
     ae, net = model.module, integrator.module
+    if dtype != torch.float32:
+        import copy
+
+        ae, net = copy.deepcopy(ae).to(dtype), copy.deepcopy(net).to(dtype)
     for p in list(ae.parameters()) + list(net.parameters()):
         p.requires_grad_(False)
 

@@ -1,0 +1,370 @@
+"""The results page of ``make reproduce``: the thesis's Chapter 6, ours beside theirs.
+
+:func:`write_report` reads a run folder that the Makefile's ``reproduce``
+targets fill, and writes a Markdown page and its figures. It computes nothing
+that a command has not already measured except the integration comparisons
+(two meshes per size, integrated again by each method) and the interpolation
+figures read back from the step files.
+
+The run folder, for each grid size N (this is the one description of it; the
+Makefile's targets make these files)::
+
+    gridsN.h5                     gen + featurize: 6000 meshes, 5800 train / 200 val
+    intN-thesis.pt                train integrator --recipe thesis   (+ .losses.csv)
+    intN-improved.pt              train integrator --recipe improved (+ .losses.csv)
+    aeN.pt                        train autoencoder over intN-improved.pt (+ .losses.csv)
+    evalN.json                    eval --methods net,net+gn,gn,lm-thesis (improved network)
+    evalN-thesis.json             eval --methods net (thesis recipe)
+    aN.obj, bN.obj                validation meshes 0 and 1, integrated by gn
+    interpN/step_*.obj, strip.png interp aN bN, feature space, net+gn
+    interpN-latent/...            interp aN bN --space latent
+    constrainN/CASE.{obj,json,png} constrain aN: point_dxD, squeezeS, plane_xC
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import re
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+
+from shapemesh.errors import ShapemeshError
+from shapemesh.fileio import atomic_path
+
+# The thesis's Figure 6.2 ("error per data set", MSE over 200 validation meshes).
+THESIS_FIG_6_2 = {
+    "network": {4: 0.018586, 8: 0.084803, 16: 0.050732},
+    "lm": {4: 0.078949, 8: 0.155008, 16: 1.001953},
+}
+
+# Where shapemesh departs from the thesis, and why (shown on the page).
+DEPARTURES = [
+    "**Exact integration (`gn`).** The thesis integrates with a network or with MATLAB's Levenberg-Marquardt "
+    "from a flat start; shapemesh adds a batched sparse Gauss-Newton from a constructive layout, exact to "
+    "round-off on consistent features. `lm-thesis` is our reimplementation of the thesis's LM baseline.",
+    "**Improved integrator recipe.** Standardised inputs and outputs, a 4 x 192 MLP, warm-up and cosine decay, "
+    "and training on the 16 symmetric images of each mesh. The thesis recipe (8 x 128, raw in/out, Adam 1e-3) "
+    "is kept as `--recipe thesis` and reported beside it.",
+    "**Autoencoder loss in standardised feature space.** The thesis takes the MSE of raw lengths and angles; "
+    "we scale each feature by its training-split std so lengths and angles weigh alike. The integrator inside "
+    "the autoencoder is frozen (the map from consistent features to vertices must stay that map).",
+    "**Exact constraints.** After the thesis's latent-space L-BFGS, a projection eliminates the constrained "
+    "coordinates and fits the decoded lengths and angles (with a small pull towards the decoded mesh), so "
+    "points and planes hold to round-off.",
+    "**Grid lines.** In our canonical numbering row 0 runs along x, so 'row 0 onto a plane x = c' would "
+    "collapse the row; the plane experiment uses column 0, the grid line of constant x.",
+    "**Generator.** The thesis does not give its deformation model's constants; ours are amplitude 0.8, "
+    "in-plane 0.25, decay 2 (a finite expected bending energy), meshes rigidly aligned to the flat grid. "
+    "Absolute MSE figures therefore compare only loosely with the thesis's; the comparison that holds is "
+    "between methods on the same data.",
+]
+
+
+def _load_json(path: Path):
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ShapemeshError(f"{path} is missing: run `make reproduce` (or the step that makes it)") from None
+    except json.JSONDecodeError as e:
+        raise ShapemeshError(f"{path} is not valid JSON ({e.msg}, line {e.lineno})") from None
+
+
+def _need(path: Path) -> Path:
+    if not path.exists():
+        raise ShapemeshError(f"{path} is missing: run `make reproduce` (or the step that makes it)")
+    return path
+
+
+def _sci(x: float, digits: int = 2) -> str:
+    if x is None or not np.isfinite(x):
+        return "-"
+    if x == 0:
+        return "0"
+    return f"{x:.{digits}e}".replace("e-0", "e-").replace("e+0", "e+")
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _by_method(rows: list[dict]) -> dict[str, dict]:
+    return {r["method"]: r for r in rows}
+
+
+def _training(model_path: Path) -> dict:
+    from shapemesh.nn.checkpoint import load_model
+
+    m = load_model(_need(model_path))
+    return m.training
+
+
+class _Figures:
+    """Writes figures into the figures folder and names them relative to the page."""
+
+    def __init__(self, folder: Path, page: Path):
+        self.folder, self.page = folder, page
+        folder.mkdir(parents=True, exist_ok=True)
+
+    def path(self, name: str) -> Path:
+        return self.folder / name
+
+    def link(self, name: str) -> str:
+        return os.path.relpath(self.folder / name, self.page.parent).replace(os.sep, "/")
+
+    def copy(self, src: Path, name: str) -> str:
+        with atomic_path(self.folder / name) as tmp:
+            shutil.copyfile(_need(src), tmp)
+        return self.link(name)
+
+
+def _integration_section(run: Path, sizes: list[int], figs: _Figures, say) -> list[str]:
+    evals = {n: _by_method(_load_json(run / f"eval{n}.json")) for n in sizes}
+    thesis_net = {n: _by_method(_load_json(run / f"eval{n}-thesis.json"))["net"] for n in sizes}
+    rows_def = [
+        ("thesis: integration network (reported)", lambda n: (THESIS_FIG_6_2["network"].get(n), None, None)),
+        ("thesis: Levenberg-Marquardt, MATLAB (reported)", lambda n: (THESIS_FIG_6_2["lm"].get(n), None, None)),
+        ("ours: lm-thesis (the thesis's LM, flat start)", lambda n: _cells(evals[n]["lm-thesis"])),
+        ("ours: network, thesis recipe", lambda n: _cells(thesis_net[n])),
+        ("ours: network, improved recipe", lambda n: _cells(evals[n]["net"])),
+        ("ours: gn (exact)", lambda n: _cells(evals[n]["gn"])),
+        ("ours: net+gn", lambda n: _cells(evals[n]["net+gn"])),
+    ]
+    out = ["## Integration: the thesis's Figure 6.2", "",
+           "Validation split, features as stored (float32). MSE: mean over meshes of the "
+           "per-mesh mean squared vertex error in the canonical frame, the thesis's measure. Outliers: meshes "
+           "whose RMS vertex error after a rigid alignment exceeds 1% of their bounding-box diagonal. Time: "
+           "ms per mesh on this machine (network: whole batch; gn and net+gn after the one-off solver "
+           "planning).", ""]
+    head = ["method"] + [f"{n}x{n} MSE" for n in sizes] + [f"{n}x{n} outliers" for n in sizes] + \
+        [f"{n}x{n} ms/mesh" for n in sizes]
+    rows = []
+    for name, fn in rows_def:
+        cells = [fn(n) for n in sizes]
+        rows.append([name] + [_sci(c[0]) for c in cells] + ["-" if c[1] is None else str(c[1]) for c in cells]
+                    + ["-" if c[2] is None else f"{c[2]:.3g}" for c in cells])
+    out += [_table(head, rows), ""]
+
+    # Figures 6.3-6.5: an LM success and an LM failure per size.
+    out += ["### Integration examples: the thesis's Figures 6.3-6.5", "",
+            "For each size, the validation mesh where `lm-thesis` does best (top) and where it does worst "
+            "(bottom), integrated by each method; panel titles give the vertex MSE against the ground truth.", ""]
+    for n in sizes:
+        name = f"integration{n}.png"
+        say(f"integration examples {n}x{n}")
+        _comparison(run, n, evals[n]["lm-thesis"], figs.path(name))
+        out += [f"![{n}x{n}: ground truth, lm-thesis, networks, net+gn]({figs.link(name)})", ""]
+    return out
+
+
+def _cells(row: dict):
+    return row["mse"], row["outliers"], row["ms_per_mesh"]
+
+
+def _comparison(run: Path, n: int, lm_row: dict, path: Path) -> None:
+    from shapemesh.data.store import open_dataset
+    from shapemesh.integrate.api import integrate
+    from shapemesh.nn.checkpoint import load_model
+    from shapemesh.render import render_comparison
+
+    per = np.asarray(lm_row.get("per_mesh_mse_aligned") or [], float)
+    if per.size == 0:
+        raise ShapemeshError(f"{run / f'eval{n}.json'} has no per-mesh errors: re-run its eval "
+                             "(delete the file and run make reproduce)")
+    picks = [int(np.argmin(per)), int(np.argmax(per))]
+    with open_dataset(_need(run / f"grids{n}.h5")) as ds:
+        idx = ds.split("val")[picks]
+        X, T, layout, F = ds.features(idx), ds.vertices(idx), ds.layout(), ds.faces
+        align = ds.settings.get("align", "grid")
+    nets = {"thesis": load_model(_need(run / f"int{n}-thesis.pt")),
+            "improved": load_model(_need(run / f"int{n}-improved.pt"))}
+    common = dict(size=n, align=align, workers=1)
+    others = {
+        "lm-thesis": integrate(X, layout, T.shape[1], method="lm-thesis", **common).V,
+        "network (thesis recipe)": integrate(X, layout, T.shape[1], method="net", model=nets["thesis"], **common).V,
+        "network (improved)": integrate(X, layout, T.shape[1], method="net", model=nets["improved"], **common).V,
+        "net+gn": integrate(X, layout, T.shape[1], method="net+gn", model=nets["improved"], **common).V,
+    }
+    render_comparison(T, others, F, path, row_labels=[f"LM best (val {picks[0]})", f"LM worst (val {picks[1]})"],
+                      title=f"{n}x{n} validation meshes")
+
+
+def _loss_section(run: Path, sizes: list[int], figs: _Figures) -> list[str]:
+    from shapemesh.render import plot_losses
+
+    out = ["## Training: the thesis's Figures 6.1 and 6.9", ""]
+    rows = []
+    for n in sizes:
+        runs = {}
+        for recipe in ("thesis", "improved"):
+            model = run / f"int{n}-{recipe}.pt"
+            tr = _training(model)
+            runs[recipe] = _need(run / f"int{n}-{recipe}.losses.csv")
+            rows.append([f"{n}x{n}", f"integrator, {recipe} recipe", str(tr.get("fit", {}).get("epochs", "-")),
+                         _sci(tr.get("val_mse", tr.get("val_loss", float("nan")))),
+                         f"{tr.get('history', {}).get('seconds', [float('nan')])[-1]:.0f}"])
+        name = f"integrator_losses{n}.png"
+        plot_losses(runs, figs.path(name), title=f"integration network {n}x{n} (vertex MSE; normalised "
+                    "for improved)")
+        out += [f"![integrator losses {n}x{n}]({figs.link(name)})", ""]
+    ae_runs = {}
+    for n in sizes:
+        tr = _training(run / f"ae{n}.pt")
+        ae_runs[f"{n}x{n}"] = _need(run / f"ae{n}.losses.csv")
+        rows.append([f"{n}x{n}", "autoencoder", str(tr.get("fit", {}).get("epochs", "-")),
+                     f"{_sci(tr.get('val_feature_mse'))} (features), {_sci(tr.get('val_vertex_mse'))} (vertices)",
+                     f"{tr.get('history', {}).get('seconds', [float('nan')])[-1]:.0f}"])
+    plot_losses(ae_runs, figs.path("autoencoder_losses.png"), title="autoencoder (standardised feature MSE)")
+    out += [f"![autoencoder losses]({figs.link('autoencoder_losses.png')})", "",
+            "Final validation loss and training time on this machine (one thread per job, `make -j2`):", "",
+            _table(["grid", "model", "epochs", "validation MSE", "train s"], rows), "",
+            "The improved integrator's curve is its loss on normalised outputs, so its level is not the "
+            "vertex MSE; the table gives the vertex MSE of both.", ""]
+    return out
+
+
+def _interp_section(run: Path, sizes: list[int], figs: _Figures) -> list[str]:
+    from shapemesh.mesh.obj import read_obj
+
+    out = ["## Interpolation: the thesis's Figures 6.6-6.8", "",
+           "Validation meshes 0 and 1 of each size, 6 steps. Top row of each strip: ours (linear in lengths "
+           "and angles, each step integrated by net+gn; or linear between autoencoder encodings); bottom row: "
+           "the thesis's alternative, vertex positions blended directly. Length deviation: the largest distance "
+           "of a step's edge lengths from the straight line between A's and B's, over the mean length (a "
+           "vertex blend shortens every edge that turns, so a bending shape shrinks).", ""]
+    rows = []
+    kinds = (("features, net+gn", ""), ("features, net alone", "-net"), ("latent, net+gn", "-latent"))
+    for n in sizes:
+        A, B = read_obj(_need(run / f"a{n}.obj")), read_obj(_need(run / f"b{n}.obj"))
+        diag = float(np.linalg.norm(A.V.max(0) - A.V.min(0)))
+        for label, suffix in kinds:
+            folder = run / f"interp{n}{suffix}"
+            info = _load_json(folder / "interp.json")
+            steps = sorted(folder.glob("step_*.obj"))
+            V0, V1 = read_obj(steps[0]).V, read_obj(steps[-1]).V
+            ends = max(np.abs(V0 - A.V).max(), np.abs(V1 - B.V).max()) / diag
+            rows.append([f"{n}x{n}", label, _sci(ends), _sci(max(info["length_deviation"])),
+                         _sci(max(info["vertex_blend_length_deviation"])), f"{info['ms_per_step']:.1f}"])
+            if suffix != "-net":
+                name = f"interp{n}{suffix}.png"
+                out += [f"![{n}x{n} interpolation, {label}]({figs.copy(folder / 'strip.png', name)})", ""]
+    out += [_table(["grid", "interpolation", "ends vs A and B (max error / diagonal)", "max length deviation",
+                    "vertex blend's", "ms per step"], rows), "",
+            "In feature space with net+gn the ends are A and B to the precision of gn; with the network alone "
+            "they carry its error; in latent space they are the autoencoder's reconstructions of A and B. Time: "
+            "the integrations (and encoding and decoding) of all steps, on this machine, over the number of "
+            "steps.", ""]
+    return out
+
+
+CASE = re.compile(r"(point_dx|squeeze|plane_x)(-?[0-9.]+)\.json$")
+EXPERIMENTS = {"point_dx": ("one point", "corner (n, n) moved by dx along x"),
+               "squeeze": ("two points", "corners (0, 0) and (n, n) squeezed by s in x and y"),
+               "plane_x": ("line on plane", "column 0 onto the plane x = c")}
+
+
+def _constrain_section(run: Path, sizes: list[int], figs: _Figures) -> list[str]:
+    out = ["## Constraints: the thesis's Figures 6.10-6.18", "",
+           "Validation mesh 0 of each size, constrained with that size's autoencoder (`shapemesh constrain`). "
+           "Residual: the largest distance of a constrained vertex from its target (point or plane) over the "
+           "mesh's bounding-box diagonal, after the thesis's latent-space L-BFGS alone and after our "
+           "projection. Roughness measures smoothness: the RMS second difference of vertex positions along "
+           "grid lines over the mean edge length (the input's is given for scale; smaller is smoother). "
+           "Each picture shows the input, the latent search and the projection; targets green, constrained "
+           "vertices red.", ""]
+    worst = 0.0
+    for n in sizes:
+        folder = run / f"constrain{n}"
+        cases = sorted((m.group(1), float(m.group(2)), p) for p in folder.glob("*.json") if (m := CASE.search(p.name)))
+        if not cases:
+            raise ShapemeshError(f"{folder} has no constraint reports: run make reproduce")
+        rows, pictures = [], []
+        for kind, value, path in cases:
+            r = _load_json(path)
+            lat, pro = r["latent"], r["projection"]
+            worst = max(worst, pro["residual_max_over_diagonal"])
+            label = EXPERIMENTS[kind][0]
+            rows.append([label, f"{value:+g}", _sci(lat["residual_max_over_diagonal"]),
+                         _sci(pro["residual_max_over_diagonal"]),
+                         f"{r['input_roughness']:.3f} / {lat['roughness']:.3f} / {pro['roughness']:.3f}",
+                         f"{pro['moved_max']:.3f}", f"{lat['seconds']:.2f}", f"{pro['seconds']:.2f}"])
+            png = path.with_suffix(".png")
+            if png.exists():
+                pictures.append((label, value, figs.copy(png, f"constrain{n}_{path.stem}.png")))
+        out += [f"### {n}x{n}", "",
+                _table(["experiment", "value", "latent search alone", "after projection",
+                        "roughness input / latent / projected", "moved max", "latent s", "projection s"], rows), ""]
+        # One picture per experiment inline (the largest value), the rest linked.
+        shown = {}
+        for label, value, link in pictures:
+            if label not in shown or abs(value) > abs(shown[label][0]):
+                shown[label] = (value, link)
+        for label, (value, link) in shown.items():
+            out += [f"![{n}x{n} {label}, {value:+g}]({link})", ""]
+        others = [f"[{label} {value:+g}]({link})" for label, value, link in pictures
+                  if shown[label][1] != link]
+        if others:
+            out += ["Other cases: " + ", ".join(others) + ".", ""]
+    out += [f"Largest residual after projection, over every case and size: {_sci(worst)} of the diagonal "
+            f"(goal: below 1e-9).", ""]
+    return out
+
+
+def write_report(run, sizes, out, figures, *, progress=None) -> Path:
+    """Write the results page of a ``make reproduce`` run.
+
+    Parameters
+    ----------
+    run : path
+        The run folder (layout in this module's docstring).
+    sizes : list of int
+        Grid sizes to report, e.g. [4, 8, 16].
+    out : path
+        The Markdown page.
+    figures : path
+        Folder for its figures (created).
+    progress : callable(str), optional
+        Told what is being made.
+
+    Returns
+    -------
+    Path of the page.
+    """
+    import torch
+
+    run, out, figures = Path(run), Path(out), Path(figures)
+    if not run.is_dir():
+        raise ShapemeshError(f"{run} is not a folder: run `make reproduce` first")
+    if not sizes:
+        raise ShapemeshError("--sizes is empty")
+    say = progress or (lambda s: None)
+    figs = _Figures(figures, out)
+    from shapemesh.data.store import open_dataset
+
+    with open_dataset(_need(run / f"grids{sizes[0]}.h5")) as ds:
+        count, n_val = ds.count, len(ds.split("val"))
+    page = ["# Results: the thesis's experiments, reproduced", "",
+            "Generated by `make reproduce` (`shapemesh report`); do not edit by hand. "
+            f"{count} meshes per size ({count - n_val} train, {n_val} validation), grid sizes "
+            f"{', '.join(f'{n}x{n}' for n in sizes)}. Machine: {platform.machine()}, {os.cpu_count()} cores, "
+            f"{platform.system()}, Python {platform.python_version()}, torch {torch.__version__}. "
+            f"Written {time.strftime('%Y-%m-%d')}.", "",
+            "The thesis's figures are quoted where it gives numbers; everything else on this page was measured "
+            "by the run that wrote it.", ""]
+    say("training curves")
+    page += _loss_section(run, sizes, figs)
+    page += _integration_section(run, sizes, figs, say)
+    say("interpolation")
+    page += _interp_section(run, sizes, figs)
+    say("constraints")
+    page += _constrain_section(run, sizes, figs)
+    page += ["## Where shapemesh departs from the thesis", ""] + [f"- {d}" for d in DEPARTURES] + [""]
+    with atomic_path(out) as tmp:
+        tmp.write_text("\n".join(page))
+    return out
