@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -49,47 +50,68 @@ def cases(V: np.ndarray, n: int):
         yield "line on plane", f"x={c:+.1f}", C
 
 
+def quick_model(folder: Path) -> tuple[Path, Path]:
+    """A 4x4 dataset, integrator and autoencoder, a few epochs each: for a smoke run only."""
+    from shapemesh.data.featurize import featurize_dataset
+    from shapemesh.data.generate import GenSettings, write_dataset
+    from shapemesh.nn.autoencoder import train_autoencoder
+    from shapemesh.nn.train import train_integrator
+
+    data = folder / "grids4.h5"
+    write_dataset(data, GenSettings(size=4, count=400, val=50, seed=0))
+    featurize_dataset(data)
+    train_integrator(data, folder / "int4.pt", recipe="improved", epochs=10, progress=False)
+    train_autoencoder(data, folder / "int4.pt", folder / "ae4.pt", epochs=10, progress=False)
+    return data, folder / "ae4.pt"
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--model", required=True, help="autoencoder model file")
-    ap.add_argument("--data", required=True, help="featurized dataset of the model's grid size")
+    ap.add_argument("--model", help="autoencoder model file")
+    ap.add_argument("--data", help="featurized dataset of the model's grid size")
+    ap.add_argument("--quick", action="store_true", help="a smoke run on a tiny 4x4 model trained here (make bench)")
     ap.add_argument("--index", type=int, default=0, help="which validation mesh")
     ap.add_argument("--weight", type=float, default=100.0)
+    ap.add_argument("--smooth", type=float, default=1.0, help="the projection's smoothness weight (0: off)")
     ap.add_argument("--json", default=None, help="also write the rows as JSON")
     ap.add_argument("--png", default=None, help="folder for one picture per case")
     a = ap.parse_args()
+    if a.quick:
+        a.data, a.model = quick_model(Path(tempfile.mkdtemp(prefix="shapemesh-bench-")))
+    elif not (a.model and a.data):
+        ap.error("--model and --data are needed (or --quick)")
     model = load_model(a.model)
     with open_dataset(a.data) as ds:
         V = ds.vertices([ds.split("val")[a.index]])[0]
     n = model.size
     F = grid_faces(n)
     rows = []
-    print(f"{n}x{n}, validation mesh {a.index}, weight {a.weight}")
+    print(f"{n}x{n}, validation mesh {a.index}, weight {a.weight}, smooth {a.smooth}")
     print(f"{'experiment':<14} {'case':<12} {'latent res/diag':>15} {'projected':>10} "
-          f"{'rough in':>8} {'latent':>7} {'proj':>7} {'latent s':>8} {'proj s':>7}")
+          f"{'rough in':>8} {'latent':>7} {'proj':>7} {'latent s':>8} {'proj s':>7} {'total s':>7}")
     for exp, case, C in cases(V, n):
-        r = constrain_mesh(V, F, model, C, weight=a.weight).report
+        res = constrain_mesh(V, F, model, C, weight=a.weight, smooth=a.smooth)
+        r = res.report
         lat, pro = r["latent"], r["projection"]
         rows.append({"experiment": exp, "case": case, "latent_residual": lat["residual_max_over_diagonal"],
                      "projected_residual": pro["residual_max_over_diagonal"], "roughness_input": r["input_roughness"],
                      "roughness_latent": lat["roughness"], "roughness_projected": pro["roughness"],
                      "latent_seconds": lat["seconds"], "projection_seconds": pro["seconds"],
-                     "moved_max": pro["moved_max"]})
+                     "moved_max": pro["moved_max"], "seconds": r["seconds"], "feature_rms": pro["feature_rms"]})
         print(f"{exp:<14} {case:<12} {lat['residual_max_over_diagonal']:>15.2e} "
               f"{pro['residual_max_over_diagonal']:>10.1e} {r['input_roughness']:>8.3f} {lat['roughness']:>7.3f} "
-              f"{pro['roughness']:>7.3f} {lat['seconds']:>8.2f} {pro['seconds']:>7.2f}")
+              f"{pro['roughness']:>7.3f} {lat['seconds']:>8.2f} {pro['seconds']:>7.2f} {r['seconds']:>7.2f}")
         if a.png:
-            from shapemesh.render import render_mesh
+            from shapemesh.render import render_constrained
 
             out = Path(a.png)
             out.mkdir(parents=True, exist_ok=True)
-            res = constrain_mesh(V, F, model, C, weight=a.weight)
             pts = C.mask.all(1)
-            planes = [("x", float(C.value[0, 0]))] if not pts.any() else None
             tag = f"{exp}-{case}".replace(" ", "_").replace("=", "")
-            for name, W in (("latent", res.V_latent), ("projected", res.V)):
-                render_mesh(W, F, out / f"{n}x{n}_{tag}_{name}.png", title=f"{exp}, {case}: {name}",
-                            targets=C.value[pts] if pts.any() else None, points=W[C.index], planes=planes)
+            render_constrained({"input": V, "latent search": res.V_latent, "projected": res.V}, F,
+                               out / f"{n}x{n}_{tag}.png", index=C.index,
+                               targets=C.value[pts] if pts.any() else None,
+                               planes=None if pts.any() else [("x", float(C.value[0, 0]))], title=f"{exp}, {case}")
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=2) + "\n")
 

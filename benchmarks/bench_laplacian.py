@@ -34,4 +34,9 @@ def main(sizes=(16, 32, 64), count=100, repeats=3):
 
 
 if __name__ == "__main__":
-    main()
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="16x16 and 32x32 only")
+    a = ap.parse_args()
+    main(sizes=(16, 32) if a.quick else (16, 32, 64))

@@ -106,7 +106,11 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=2, help="torch threads (the machine: 2 cores)")
     ap.add_argument("--retrain", action="store_true", help="train even where a model of these settings exists")
     ap.add_argument("--progress", action="store_true")
+    ap.add_argument("--quick", action="store_true", help="a smoke run: 4x4, 600 meshes, 5 epochs (make bench)")
     a = ap.parse_args(argv)
+    if a.quick:
+        a.sizes, a.count, a.val, a.epochs = "4", 600, 100, 5
+        a.out = a.out / "quick"
 
     from shapemesh.nn.checkpoint import load_model
     from shapemesh.nn.train import train_integrator

@@ -33,6 +33,7 @@ from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.features import FeatureLayout, compute_features, feature_layout
 from shapemesh.integrate.residuals import angle_weights, jacobian, residuals
 from shapemesh.mesh.grid import line_triples
+from shapemesh.mesh.obj import MAX_COORDINATE
 
 AXES = {"x": 0, "y": 1, "z": 2}
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
@@ -109,7 +110,23 @@ def parse_fix_point(text: str, option: str = "--fix-point") -> tuple[int, np.nda
     m = re.fullmatch(rf"\s*(\d+)\s*=\s*({_NUM})\s*,\s*({_NUM})\s*,\s*({_NUM})\s*", text)
     if not m:
         raise ShapemeshError(f"{option} {text!r}: expected I=x,y,z, e.g. {option} 12=0.5,1.0,0.2")
-    return int(m.group(1)), np.array([float(m.group(k)) for k in (2, 3, 4)])
+    return _vertex(m.group(1), option, text), np.array([_value(m.group(k), option, text) for k in (2, 3, 4)])
+
+
+def _vertex(digits: str, option: str, text: str) -> int:
+    i = int(digits)
+    if i >= 2 ** 62:  # beyond any mesh, and beyond int64 arithmetic
+        raise ShapemeshError(f"{option} {text!r}: vertex {digits} is out of range")
+    return i
+
+
+def _value(number: str, option: str, text: str) -> float:
+    """A coordinate, finite and within what an OBJ file may hold."""
+    v = float(number)
+    if not abs(v) <= MAX_COORDINATE:
+        raise ShapemeshError(f"{option} {text!r}: {number} is out of range (coordinates up to "
+                             f"{MAX_COORDINATE:g} in magnitude)")
+    return v
 
 
 def parse_fix_plane(text: str) -> tuple[int, float]:
@@ -120,14 +137,14 @@ def parse_fix_plane(text: str) -> tuple[int, float]:
     axis = m.group(1).lower()
     if axis not in AXES:
         raise ShapemeshError(f"--fix-plane {text!r}: unknown axis {m.group(1)!r}; use x, y or z")
-    return AXES[axis], float(m.group(2))
+    return AXES[axis], _value(m.group(2), "--fix-plane", text)
 
 
 def parse_vertices(text: str) -> np.ndarray:
     """``'1,2,5'`` -> [1, 2, 5]."""
     if not re.fullmatch(r"\s*\d+\s*(,\s*\d+\s*)*", text or ""):
         raise ShapemeshError(f"--vertices {text!r}: expected comma-separated vertex indices, e.g. 0,1,2")
-    return np.array([int(t) for t in text.split(",")], dtype=np.int64)
+    return np.array([_vertex(t.strip(), "--vertices", text) for t in text.split(",")], dtype=np.int64)
 
 
 # --------------------------------------------------------------------------

@@ -42,26 +42,49 @@ THESIS_FIG_6_2 = {
     "lm": {4: 0.078949, 8: 0.155008, 16: 1.001953},
 }
 
-# Where shapemesh departs from the thesis, and why (shown on the page).
+# Where shapemesh departs from the thesis, and why: the one list (results.md
+# shows it; the README links to it).
 DEPARTURES = [
-    "**Exact integration (`gn`).** The thesis integrates with a network or with MATLAB's Levenberg-Marquardt "
-    "from a flat start; shapemesh adds a batched sparse Gauss-Newton from a constructive layout, exact to "
-    "round-off on consistent features. `lm-thesis` is our reimplementation of the thesis's LM baseline.",
-    "**Improved integrator recipe.** Standardised inputs and outputs, a 4 x 192 MLP, warm-up and cosine decay, "
-    "and training on the 16 symmetric images of each mesh. The thesis recipe (8 x 128, raw in/out, Adam 1e-3) "
-    "is kept as `--recipe thesis` and reported beside it.",
-    "**Autoencoder loss in standardised feature space.** The thesis takes the MSE of raw lengths and angles; "
-    "we scale each feature by its training-split std so lengths and angles weigh alike. The integrator inside "
-    "the autoencoder is frozen (the map from consistent features to vertices must stay that map).",
-    "**Exact constraints.** After the thesis's latent-space L-BFGS, a projection eliminates the constrained "
-    "coordinates and fits the decoded lengths and angles (with a small pull towards the decoded mesh), so "
-    "points and planes hold to round-off.",
+    '**Smooth deformations.** The thesis says its coefficients were "biased to higher magnitude eigenvalues", '
+    'which gives rough meshes, but its figures show smooth ones. shapemesh damps toward the smooth end: mode '
+    "k's coefficient has standard deviation `amplitude * (lambda_1/lambda_k)^decay`, with defaults "
+    '`--amplitude 0.8 --decay 2 --inplane 0.25` (decay 2 keeps the expected bending energy finite, so meshes '
+    'stay smooth at every grid size; in-plane offsets are a quarter of the out-of-plane ones, so grids bend '
+    'like shells and do not fold).',
+    '**Canonical frame.** Each sample is centred, then rotated by default to the rotation that best fits it '
+    "to the flat start grid (`--align grid`), which depends continuously on the shape. The thesis's "
+    'principal-axes frame is `--align pca` (signs made deterministic, rotation proper); it jumps where two '
+    'principal variances cross, which a network has to learn around.',
+    "**Laplacian normalisation.** SPEC's per-face `1/|f|` (the thesis prints `sqrt(2)/||A||`, equal only with "
+    'the Frobenius norm).',
+    '**Exact integration first.** `integrate --method gn` (sparse Gauss-Newton from a layout built from the '
+    'features) is exact on every mesh; the network is kept for what it is good at (speed in batch, a '
+    "differentiable decoder) and `net+gn` refines its output. The thesis's Levenberg-Marquardt from the flat "
+    'grid is `--method lm-thesis`.',
+    "**Two training recipes.** `train integrator --recipe thesis` is the thesis's network and training as "
+    'described (8 x 128 ELU, raw features and coordinates, constant learning rate). `--recipe improved` '
+    'standardises the inputs, predicts offsets from the mean shape, trains on the 16 exact symmetric images '
+    "of every mesh (the square's symmetries, with and without a mirror), warms the learning rate up to 3e-3 "
+    'and decays it by a cosine, and uses a 4 x 192 ELU MLP (with a 64-unit input layer above 1024 features, '
+    'for speed): 10x to 12x lower validation error than the thesis recipe on the same data '
+    '(docs/benchmarks.md).',
+    '**Frozen integrator, standardised autoencoder loss.** The autoencoder trains over a frozen integration '
+    'network (so it stays the map from consistent features to vertices) with MSE on standardised features '
+    "(the thesis's raw MSE weighs lengths and angles by their units).",
+    "**Constraints that hold.** After the thesis's latent-space L-BFGS, a projection eliminates the "
+    "constrained coordinates and fits the decoded shape's lengths and angles: constraints hold to round-off. "
+    "`--no-project` gives the thesis's result alone.",
     "**Grid lines.** In our canonical numbering row 0 runs along x, so 'row 0 onto a plane x = c' would "
-    "collapse the row; the plane experiment uses column 0, the grid line of constant x.",
-    "**Generator.** The thesis does not give its deformation model's constants; ours are amplitude 0.8, "
-    "in-plane 0.25, decay 2 (a finite expected bending energy), meshes rigidly aligned to the flat grid. "
-    "Absolute MSE figures therefore compare only loosely with the thesis's; the comparison that holds is "
-    "between methods on the same data.",
+    'collapse the row; the plane experiment uses column 0, the grid line of constant x.',
+    '**Constraint projection, smooth.** The projection also weighs the smoothness of the change (second '
+    'differences along grid lines, `constrain --smooth`, default 1) and a small pull towards the decoded '
+    'mesh, so a large squeeze is spread over the grid rather than taken by the corner quads, and the mesh '
+    'does not swing about its constraints.',
+    "**16x16 autoencoder: 250 epochs**, as the thesis's Figure 6.9 says it trained it; 4x4 and 8x8 train the "
+    'stated 400.',
+    "**Absolute figures.** The thesis does not give its generator's constants, so our data are not its data: "
+    "absolute MSE figures compare loosely with the thesis's; what holds is the comparison of methods on the "
+    'same data.',
 ]
 
 
@@ -316,6 +339,17 @@ def _constrain_section(run: Path, sizes: list[int], figs: _Figures) -> list[str]
     return out
 
 
+def _run_time(run: Path) -> str:
+    """The run's wall time, from its first file (a dataset) to its newest."""
+    files = [p for p in run.rglob("*") if p.is_file()]
+    first = min(p.stat().st_mtime for p in run.glob("grids*.h5"))
+    last = max(p.stat().st_mtime for p in files)
+    # A dataset is written at the end of its own gen and featurize; those took
+    # seconds, so the span from it is the run's time to within them.
+    return (f"Run time: {(last - first) / 60:.0f} min of wall time from the first dataset to the last file "
+            f"({len(files)} files in `{run.name}/`).")
+
+
 def write_report(run, sizes, out, figures, *, progress=None) -> Path:
     """Write the results page of a ``make reproduce`` run.
 
@@ -356,7 +390,7 @@ def write_report(run, sizes, out, figures, *, progress=None) -> Path:
             f"{platform.system()}, Python {platform.python_version()}, torch {torch.__version__}. "
             f"Written {time.strftime('%Y-%m-%d')}.", "",
             "The thesis's figures are quoted where it gives numbers; everything else on this page was measured "
-            "by the run that wrote it.", ""]
+            "by the run that wrote it.", "", _run_time(run), ""]
     say("training curves")
     page += _loss_section(run, sizes, figs)
     page += _integration_section(run, sizes, figs, say)

@@ -43,4 +43,27 @@ from shapemesh.cli import integrate, report, shape  # noqa: E402,F401
 
 
 def main():
-    app()
+    """The console script: typer's own usage errors come out as one line too."""
+    import sys
+
+    try:  # typer before 0.20 runs on click; later ones carry their own copy
+        from click import exceptions as cx
+    except ImportError:
+        from typer._click import exceptions as cx
+
+    try:
+        code = app(standalone_mode=False)
+    except cx.UsageError as e:  # a bad option value, a missing argument, an unknown option
+        if type(e).__name__ == "NoArgsIsHelpError":  # plain `shapemesh`: the help
+            e.show()
+        else:
+            where = e.ctx.command_path if e.ctx is not None else "shapemesh"
+            print(f"error: {e.format_message()} (see '{where} --help')", file=sys.stderr)
+        sys.exit(e.exit_code)
+    except cx.ClickException as e:  # e.g. a path typer finds unreadable
+        print(f"error: {e.format_message()}", file=sys.stderr)
+        sys.exit(e.exit_code)
+    except (typer.Abort, getattr(cx, "Abort", typer.Abort)):
+        print("interrupted", file=sys.stderr)
+        sys.exit(130)
+    sys.exit(code if isinstance(code, int) else 0)

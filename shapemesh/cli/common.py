@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import signal
 import sys
+import threading
 
 import typer
 from rich.console import Console
@@ -33,11 +35,16 @@ def command(app: typer.Typer, name: str | None = None, **kwargs):
         @functools.wraps(fn)
         def wrapper(*args, **kw):
             try:
-                return fn(*args, **kw)
+                with _signals_as_exceptions():
+                    return fn(*args, **kw)
             except ShapemeshError as e:
                 fail(str(e), e.exit_code)
+            except Terminated:
+                fail("terminated; no output file was written or changed", 143)
             except KeyboardInterrupt:
                 fail("interrupted; no output file was written or changed", 130)
+            except MemoryError:
+                fail("out of memory: the job is too large for this machine (try a smaller --size or -n)", 1)
             except OSError as e:
                 where = f" ({e.filename})" if getattr(e, "filename", None) else ""
                 fail(f"{e.strerror or e}{where}", 1)
@@ -47,6 +54,56 @@ def command(app: typer.Typer, name: str | None = None, **kwargs):
     return decorate
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised like Ctrl-C so the same clean-up runs."""
+
+
+@contextlib.contextmanager
+def _signals_as_exceptions():
+    """Ctrl-C, SIGTERM and SIGHUP as exceptions, reliably, for the duration of a command.
+
+    Python's default for SIGTERM and SIGHUP ends the process at once, skipping
+    the ``finally`` blocks that remove temporary files and stop worker
+    processes; raised as :class:`Terminated`, a ``kill`` cleans up as Ctrl-C
+    does. And a signal's exception that lands in a finaliser (``__del__``, a
+    weakref callback: h5py runs many) is swallowed there ("Exception ignored
+    in ..."), so the job would go on as if nothing had happened: such an
+    exception is raised again 10 ms later, in the job's own code.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signal handlers can only be set from the main thread
+        return
+    pending: list[type] = []
+
+    def on_signal(signum, frame):
+        raise KeyboardInterrupt() if signum == signal.SIGINT else Terminated()
+
+    def on_alarm(signum, frame):
+        if pending:
+            raise pending.pop()()
+
+    def on_unraisable(info):
+        if isinstance(info.exc_value, KeyboardInterrupt) and hasattr(signal, "setitimer"):
+            pending[:] = [type(info.exc_value)]
+            signal.setitimer(signal.ITIMER_REAL, 0.01)
+        else:
+            old_hook(info)
+
+    old_hook = sys.unraisablehook
+    handlers = {name: on_alarm if name == "SIGALRM" else on_signal
+                for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGALRM") if hasattr(signal, name)}
+    old = {name: signal.signal(getattr(signal, name), h) for name, h in handlers.items()}
+    sys.unraisablehook = on_unraisable
+    try:
+        yield
+    finally:
+        if hasattr(signal, "setitimer"):
+            signal.setitimer(signal.ITIMER_REAL, 0)
+        sys.unraisablehook = old_hook
+        for name, h in old.items():
+            signal.signal(getattr(signal, name), h)
+
+
 @contextlib.contextmanager
 def progress_bar(total: int, description: str):
     """A rich progress bar on stderr; yields ``advance(k)``."""
@@ -54,7 +111,12 @@ def progress_bar(total: int, description: str):
                TimeElapsedColumn(), TextColumn("left"), TimeRemainingColumn()]
     with Progress(*columns, console=err_console, transient=False) as p:
         task = p.add_task(description, total=total)
-        yield lambda k=1: p.advance(task, k)
+        try:
+            yield lambda k=1: p.advance(task, k)
+        except BaseException:
+            # On an error the bar goes: the error is the one line the user sees.
+            p.live.transient = True
+            raise
 
 
 def check_output(path, *inputs, force_suffix: tuple[str, ...] | None = None):

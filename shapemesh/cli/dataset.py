@@ -51,7 +51,7 @@ def featurize(
     if kind == "h5":
         from shapemesh.data.store import open_dataset
 
-        with open_dataset(src) as ds:
+        with open_dataset(src, check_features=False) as ds:  # featurize replaces them
             count = ds.count
         dst = out or src
         check_output(dst, force_suffix=(".h5", ".hdf5"))
@@ -66,6 +66,8 @@ def featurize(
         grid = f"a {m.grid.n}x{m.grid.n} grid" if m.grid else "not a grid"
         say(f"wrote {dst}: {m.layout.dim} features ({m.layout.n_lengths} lengths, {m.layout.n_angles} angles) "
             f"of {src.name} ({len(m.V)} vertices, {len(m.F)} quads, {grid})")
+    else:
+        raise ShapemeshError(f"{src}: featurize reads a dataset (.h5) or a quad mesh (.obj), not a model file")
 
 
 def _write_obj_features(dst, m, src):

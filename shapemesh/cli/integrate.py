@@ -14,6 +14,9 @@ from shapemesh.errors import ShapemeshError
 from shapemesh.integrate.api import METHODS
 
 
+BLOCK = 4096  # meshes of a dataset integrated, then written, at a time
+
+
 def auto_workers(count: int) -> int:
     """Both cores for big batches; one process where a pool's start-up would dominate."""
     return 2 if count >= 400 else 1
@@ -26,6 +29,15 @@ def _load_model(model: Path | None, device: str):
     from shapemesh.nn.device import resolve_device
 
     return load_model(model, resolve_device(device), kind="integrator")
+
+
+def _unused_model(model: Path | None) -> None:
+    """A --model that the method does not use must still exist: a typo should not pass unnoticed."""
+    if model is not None:
+        from shapemesh.fileio import existing_file
+
+        existing_file(model, "model file")
+    return None
 
 
 def _method(method: str) -> str:
@@ -43,14 +55,15 @@ def integrate(
     split: str = typer.Option("all", "--split", help="Meshes of a dataset to integrate: all, train or val."),
     index: int = typer.Option(None, "--index", help="One mesh: an index into --split (into the file with the "
                               "default --split all)."),
+    limit: int = typer.Option(None, "--limit", help="Only the first LIMIT meshes of --split."),
     workers: int = typer.Option(0, "--workers", help="Processes for gn [default 0: auto, 2 (both cores) for "
                                 "batches of 400 meshes or more, else 1: a worker pool costs ~1 s to start]."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda (for the network)."),
 ):
     """Features back to vertex positions, in the canonical frame (centred, aligned as gen aligns)."""
-    from shapemesh.data.featurize import load_quad_mesh
-    from shapemesh.data.store import open_dataset, write_meshes
-    from shapemesh.geometry.features import compute_features, feature_layout
+    from shapemesh.data.featurize import load_quad_mesh, mesh_features
+    from shapemesh.data.store import DatasetWriter, open_dataset, write_meshes
+    from shapemesh.geometry.features import feature_layout
     from shapemesh.mesh.grid import grid_faces
     from shapemesh.mesh.topology import recognise_grid
     from shapemesh.integrate.api import integrate as run
@@ -59,9 +72,13 @@ def integrate(
     _method(method)
     if workers < 0:
         raise ShapemeshError(f"--workers must be 0 (auto) or more (got {workers})")
+    if limit is not None and limit < 1:
+        raise ShapemeshError(f"--limit must be at least 1 (got {limit})")
+    if limit is not None and index is not None:
+        raise ShapemeshError("--index picks one mesh and --limit the first meshes: give one of them")
     check_output(out, src, force_suffix=(".h5", ".hdf5", ".obj"))
     want_obj = out.suffix.lower() == ".obj"
-    net = _load_model(model, device) if method in ("net", "net+gn") else None
+    net = _load_model(model, device) if method in ("net", "net+gn") else _unused_model(model)
     scale = 1.0
     if src.suffix.lower() == ".obj":
         mesh, F = load_quad_mesh(src)
@@ -76,13 +93,28 @@ def integrate(
         else:
             size, align, perm = 0, "pca", None
             layout, V0 = feature_layout(F), mesh.V
-        X = compute_features(V0, layout)[None]
+        X = mesh_features(V0, layout, src)[None]
         if net is not None:
             # A user's mesh is in its own units (metres, say): the network needs the
             # training data's scale, and the result goes back to the user's.
             scale = float(net.extra["mean_length"]) / float(X[0, :layout.n_lengths].mean())
             X[:, :layout.n_lengths] *= scale
         idx = np.arange(1)
+        with progress_bar(1, f"integrate ({method})") as advance:
+            r = run(X, layout, nv, method=method, size=size, align=align, model=net, workers=workers or 1,
+                    progress=advance)
+        V = r.V / scale
+        if perm is not None:
+            from shapemesh.mesh.topology import GridMap
+
+            V = GridMap(n=size, perm=perm).to_input(V)
+        if want_obj:
+            write_obj(out, V[0], F, header=f"shapemesh integrate --method {method} {src.name}")
+        else:
+            extra = {"source_index": idx} | ({} if r.residual is None else {"residual": r.residual})
+            write_meshes(out, V, F, size=size if perm is None else 0, settings={"integrated_from": str(src),
+                         "method": method, "align": align}, extra=extra)
+        count, seconds, residual = 1, r.seconds, r.residual
     else:
         with open_dataset(src) as ds:
             idx = ds.split(split)
@@ -91,34 +123,45 @@ def integrate(
                     raise ShapemeshError(f"--index {index} is out of range: split {split!r} of {src} holds "
                                          f"{len(idx)} meshes")
                 idx = idx[[index]]
-            X, layout, F, nv = ds.features(idx), ds.layout(), ds.faces, ds.n_vertices
+            elif limit is not None:
+                idx = idx[:limit]
+            if want_obj and len(idx) != 1:
+                raise ShapemeshError(f"an .obj output holds one mesh but {len(idx)} were selected: pass --index I "
+                                     "or write .h5")
+            layout, F, nv = ds.layout(), ds.faces, ds.n_vertices
             size, align = ds.size, ds.settings.get("align", "grid")
-            perm = None
             if "grid/perm" in ds.h5:  # a featurized OBJ: features in the file's own numbering
                 size, align = 0, "pca"
-    if want_obj and len(X) != 1:
-        raise ShapemeshError(f"an .obj output holds one mesh but {len(X)} were selected: pass --index I "
-                             "or write .h5")
-    workers = workers or auto_workers(len(X))
-    with progress_bar(len(X), f"integrate ({method})") as advance:
-        r = run(X, layout, nv, method=method, size=size, align=align, model=net, workers=workers,
-                progress=advance)
-    V = r.V / scale
-    if perm is not None:
-        from shapemesh.mesh.topology import GridMap
+            workers = workers or auto_workers(len(idx))
 
-        V = GridMap(n=size, perm=perm).to_input(V)
-    if want_obj:
-        write_obj(out, V[0], F, header=f"shapemesh integrate --method {method} {src.name}")
-    else:
-        extra = {"source_index": idx}
-        if r.residual is not None:
-            extra["residual"] = r.residual
-        write_meshes(out, V, F, size=size if perm is None else 0, settings={"integrated_from": str(src),
-                     "method": method, "align": align}, extra=extra)
-    res = "" if r.residual is None else f", max residual {np.max(r.residual):.3g}"
-    say(f"wrote {out}: {len(V)} mesh(es) by {method} in {r.seconds:.2f} s "
-        f"({1e3 * r.seconds / len(V):.2f} ms per mesh{res})")
+            def blocks():
+                """Integrate BLOCK meshes at a time, so memory stays bounded however many there are."""
+                for start in range(0, len(idx), BLOCK):
+                    yield start, run(ds.features(idx[start:start + BLOCK]), layout, nv, method=method, size=size,
+                                     align=align, model=net, workers=workers, progress=advance)
+
+            with progress_bar(len(idx), f"integrate ({method})") as advance:
+                if want_obj:
+                    (_, r), = blocks()
+                    write_obj(out, r.V[0], F, header=f"shapemesh integrate --method {method} {src.name}")
+                    seconds, residual = r.seconds, r.residual
+                else:
+                    seconds, parts = 0.0, []
+                    with DatasetWriter(out, len(idx), F, size=size, settings={
+                            "integrated_from": str(src), "method": method, "align": align}) as w:
+                        for start, r in blocks():
+                            w.write(start, r.V)
+                            seconds += r.seconds
+                            parts.append(r.residual)
+                        residual = None if parts[0] is None else np.concatenate(parts)
+                        w.set_split(np.arange(len(idx)), np.arange(0))
+                        w.h5["source_index"] = idx
+                        if residual is not None:
+                            w.h5["residual"] = residual
+        count = len(idx)
+    res = "" if residual is None else f", max residual {np.max(residual):.3g}"
+    say(f"wrote {out}: {count} mesh(es) by {method} in {seconds:.2f} s "
+        f"({1e3 * seconds / count:.2f} ms per mesh{res})")
 
 
 @command(app, "eval")
@@ -146,7 +189,7 @@ def eval_(
         raise ShapemeshError(f"--limit must be at least 1 (got {limit})")
     if json_out is not None and str(json_out) != "-":
         check_output(json_out, data, force_suffix=(".json",))
-    net = _load_model(model, device) if {"net", "net+gn"} & set(names) else None
+    net = _load_model(model, device) if {"net", "net+gn"} & set(names) else _unused_model(model)
     if net is None and {"net", "net+gn"} & set(names):
         raise ShapemeshError("methods net and net+gn need --model INT.pt")
     from shapemesh.data.store import open_dataset

@@ -161,6 +161,9 @@ def constrain(
     if not (np.isfinite(smooth) and smooth >= 0):
         raise ShapemeshError(f"--smooth must be a number >= 0 (got {smooth})")
     r = constrain_mesh(mesh.V, F, net, C, weight=weight, smooth=smooth, project_exactly=not no_project)
+    if not np.isfinite(r.V).all():
+        raise ShapemeshError("the constrained mesh came out with non-finite coordinates: the targets are too far "
+                             "from the mesh for the model; move them closer")
     write_obj(out, r.V, F, header=f"shapemesh constrain {src.name}")
     if report:
         with atomic_path(report) as tmp:

@@ -27,13 +27,15 @@ class Interrupted(ShapemeshError):
                    "epoch: run the same command with --resume to continue")
 
 
+# Ranges (--epochs >= 1, ...) are checked by the library, not by typer's min=: its
+# usage-error box would break the one-line rule every other bad option follows.
 @command(train_app, "integrator")
 def integrator(
     data: Path = typer.Argument(..., help="A featurized dataset (.h5)."),
     out: Path = typer.Option(..., "-o", "--out", help="Model file (.pt); OUT.losses.csv, OUT.losses.png and the "
                              "checkpoint OUT.ckpt go beside it."),
-    epochs: int = typer.Option(500, "--epochs", min=1, help="Epochs (thesis: 500)."),
-    batch_size: int = typer.Option(800, "--batch-size", min=1, help="Meshes per batch (thesis: 800)."),
+    epochs: int = typer.Option(500, "--epochs", help="Epochs (thesis: 500)."),
+    batch_size: int = typer.Option(800, "--batch-size", help="Meshes per batch (thesis: 800)."),
     lr: float = typer.Option(None, "--lr",
                              help="Adam's learning rate [default: 1e-3 (thesis); the peak 3e-3 for --recipe improved]."),
     recipe: Literal["thesis", "improved"] = typer.Option(
@@ -66,10 +68,10 @@ def autoencoder(
     integrator_path: Path = typer.Option(..., "--integrator", help="A trained integration network for the same "
                                          "grids (.pt); embedded in the output, frozen."),
     out: Path = typer.Option(..., "-o", "--out", help="Model file (.pt); losses CSV, PNG and checkpoint beside it."),
-    epochs: int = typer.Option(400, "--epochs", min=1, help="Epochs (thesis: 400)."),
-    batch_size: int = typer.Option(1000, "--batch-size", min=1, help="Meshes per batch (thesis: 1000)."),
+    epochs: int = typer.Option(400, "--epochs", help="Epochs (thesis: 400)."),
+    batch_size: int = typer.Option(1000, "--batch-size", help="Meshes per batch (thesis: 1000)."),
     lr: float = typer.Option(1e-3, "--lr", help="Adam's learning rate (thesis: 1e-3)."),
-    latent: int = typer.Option(256, "--latent", min=1, help="Latent dimension (thesis: 256)."),
+    latent: int = typer.Option(256, "--latent", help="Latent dimension (thesis: 256)."),
     schedule: Literal["constant", "cosine"] = typer.Option("constant", "--schedule",
                                                           help="Learning-rate schedule (thesis: constant)."),
     seed: int = typer.Option(0, "--seed", help="Seeds the weights and the shuffling."),

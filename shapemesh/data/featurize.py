@@ -30,24 +30,30 @@ def featurize_dataset(src, dst=None, *, progress=None) -> FeatureLayout:
     -------
     FeatureLayout
     """
-    with open_dataset(src) as ds:
+    with open_dataset(src, check_features=False) as ds:
         layout = feature_layout(ds.faces)
         count = ds.count
 
     def compute(V):
-        return compute_features(V, layout).astype(np.float32)
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # reported below
+            return compute_features(V, layout).astype(np.float32)
 
     def blocks():
         # Sub-blocks of 256 meshes stay in cache; two threads use both cores
         # (numpy releases the GIL in the arithmetic).
-        with open_dataset(src) as ds, ThreadPoolExecutor(2) as pool:
+        with open_dataset(src, check_features=False) as ds, ThreadPoolExecutor(2) as pool:
             for start in range(0, count, CHUNK_MESHES):
                 V = ds.h5["vertices"][start:start + CHUNK_MESHES]
                 bad = ~np.isfinite(V).all(axis=(1, 2))
                 if bad.any():
                     raise ShapemeshError(f"{src}: mesh {start + np.flatnonzero(bad)[0]} has NaN or infinite vertices")
                 parts = np.array_split(V, max(1, len(V) // 256))
-                yield start, np.concatenate(list(pool.map(compute, parts)))
+                X = np.concatenate(list(pool.map(compute, parts)))
+                bad = ~np.isfinite(X).all(axis=1)
+                if bad.any():
+                    raise ShapemeshError(f"{src}: mesh {start + np.flatnonzero(bad)[0]} is degenerate (coincident "
+                                         "vertices, or coordinates too large): its features are undefined")
+                yield start, X
                 if progress:
                     progress(len(V))
 
@@ -77,10 +83,53 @@ class MeshFeatures:
 
 
 def load_quad_mesh(path) -> tuple[ObjMesh, np.ndarray]:
-    """Read an OBJ and check it is a manifold quad mesh: ``(mesh, F (m, 4))``."""
+    """Read an OBJ and check it is a manifold quad mesh: ``(mesh, F (m, 4))``.
+
+    Raises
+    ------
+    ShapemeshError
+        Besides :func:`~shapemesh.mesh.obj.read_obj`'s and
+        :func:`~shapemesh.mesh.topology.check_quad_mesh`'s errors: two corners
+        of a face that coincide (a dihedral angle there is undefined).
+    """
     mesh = read_obj(path)
-    F = check_quad_mesh(mesh.quads(), len(mesh.V))
+    try:
+        F = check_quad_mesh(mesh.quads(), len(mesh.V))
+    except ShapemeshError as e:
+        msg = str(e)
+        # Name the file (interp reads two): quads() already did, check_quad_mesh cannot.
+        raise ShapemeshError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
+    _check_faces_not_collapsed(mesh.V, F, path)
     return mesh, F
+
+
+def _check_faces_not_collapsed(V: np.ndarray, F: np.ndarray, source) -> None:
+    """Refuse a face with two coinciding corners (to 1e-12 of the mesh's size)."""
+    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
+    Q = V[F]  # (m, 4, 3)
+    a, b = np.array([0, 1, 2, 3, 0, 1]), np.array([1, 2, 3, 0, 2, 3])  # sides, then diagonals
+    d = np.linalg.norm(Q[:, a] - Q[:, b], axis=2)  # (m, 6)
+    f, k = np.unravel_index(np.argmin(d), d.shape)
+    if d[f, k] <= 1e-12 * diag:
+        raise ShapemeshError(f"{source}: the mesh is degenerate: vertices {F[f, a[k]]} and {F[f, b[k]]} of face "
+                             f"{f + 1} coincide (0-based vertex indices)")
+
+
+def mesh_features(V: np.ndarray, layout: FeatureLayout, source="the mesh") -> np.ndarray:
+    """:func:`compute_features` of one mesh, refusing a degenerate one.
+
+    Raises
+    ------
+    ShapemeshError
+        If a feature is not finite (coincident vertices across two faces).
+    """
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        X = compute_features(V, layout)
+    bad = np.flatnonzero(~np.isfinite(X))
+    if bad.size:
+        raise ShapemeshError(f"{source}: the mesh is degenerate (coincident vertices, or coordinates too large): "
+                             f"feature {bad[0]} is undefined")
+    return X
 
 
 def featurize_obj(path) -> MeshFeatures:
@@ -91,4 +140,4 @@ def featurize_obj(path) -> MeshFeatures:
     except ShapemeshError:
         grid = None
     layout = feature_layout(F)
-    return MeshFeatures(mesh.V, F, layout, compute_features(mesh.V, layout), grid)
+    return MeshFeatures(mesh.V, F, layout, mesh_features(mesh.V, layout, path), grid)

@@ -16,6 +16,7 @@ never folds over itself at the defaults.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -80,8 +81,13 @@ class GenSettings:
             raise ShapemeshError(f"--val must lie in 0..{self.count} (got {self.val})")
         if self.modes < 1:
             raise ShapemeshError(f"--modes must be at least 1 (got {self.modes})")
-        if self.amplitude < 0 or self.inplane < 0 or self.decay < 0 or self.lam <= 0:
-            raise ShapemeshError("--amplitude, --inplane and --decay must be >= 0 and --lam > 0")
+        for name, x in (("amplitude", self.amplitude), ("inplane", self.inplane), ("decay", self.decay)):
+            if not (math.isfinite(x) and x >= 0):
+                raise ShapemeshError(f"--{name} must be >= 0 and finite (got {x})")
+        if not (math.isfinite(self.lam) and self.lam > 0):
+            raise ShapemeshError(f"--lam must be > 0 and finite (got {self.lam})")
+        if self.seed < 0:
+            raise ShapemeshError(f"--seed must be 0 or more (got {self.seed})")
         if self.align not in ALIGN_CHOICES:
             raise ShapemeshError(f"--align must be one of {', '.join(ALIGN_CHOICES)} (got {self.align!r})")
         return self

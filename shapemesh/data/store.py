@@ -26,6 +26,7 @@ import numpy as np
 from shapemesh.errors import ShapemeshError
 from shapemesh.fileio import atomic_path, existing_file
 from shapemesh.geometry.features import FeatureLayout
+from shapemesh.mesh.topology import check_quad_mesh
 
 SCHEMA_VERSION = 1
 CHUNK_MESHES = 1024  # meshes per HDF5 chunk and per streamed block
@@ -115,8 +116,15 @@ def _read_rows(dset, idx):
     return dset[uniq][inverse]
 
 
-def open_dataset(path: str | os.PathLike) -> Dataset:
+def open_dataset(path: str | os.PathLike, *, check_features: bool = True) -> Dataset:
     """Open and validate a dataset file.
+
+    Parameters
+    ----------
+    path : path
+    check_features : bool
+        Also validate the features and their layout. ``featurize`` opens with
+        False: it replaces them, so damaged ones must not stop it.
 
     Raises
     ------
@@ -138,24 +146,71 @@ def open_dataset(path: str | os.PathLike) -> Dataset:
         if int(version) != SCHEMA_VERSION:
             raise ShapemeshError(f"{path} has schema version {int(version)}; this shapemesh reads "
                                  f"version {SCHEMA_VERSION}: regenerate it with 'shapemesh gen'")
-        for name in ("vertices", "faces"):
-            if name not in h5:
-                raise ShapemeshError(f"{path} is not a shapemesh dataset (no '{name}')")
-        V, F = h5["vertices"], h5["faces"]
-        if V.ndim != 3 or V.shape[2] != 3 or F.ndim != 2 or F.shape[1] != 4:
-            raise ShapemeshError(f"{path}: 'vertices' must be (N, V, 3) and 'faces' (F, 4)")
-        if "features" in h5 and ("layout/pairs" not in h5 or "layout/hinges" not in h5):
-            raise ShapemeshError(f"{path} has features but no layout: run 'shapemesh featurize' again")
-        # Touch the last chunk so a truncated file fails here, not halfway through a job.
-        if V.shape[0]:
-            V[V.shape[0] - 1]
+        _validate(path, h5, check_features)
     except ShapemeshError:
         h5.close()
         raise
-    except (OSError, KeyError, ValueError) as e:
+    except (OSError, KeyError, ValueError, TypeError) as e:
         h5.close()
         raise ShapemeshError(f"{path} is damaged or truncated: {e}") from None
     return Dataset(path, h5)
+
+
+def _validate(path: Path, h5: h5py.File, check_features: bool = True) -> None:
+    """Refuse a file that does not follow the schema, before any job starts on it.
+
+    Only what is small is read (faces, split, layout, attributes): a foreign
+    or hand-edited file fails here with its name in the message, not with an
+    IndexError halfway through a job.
+    """
+    def bad(what: str):
+        return ShapemeshError(f"{path} is not a valid shapemesh dataset: {what}")
+
+    for name in ("vertices", "faces"):
+        if name not in h5:
+            raise ShapemeshError(f"{path} is not a shapemesh dataset (no '{name}')")
+    V, F = h5["vertices"], h5["faces"]
+    if V.ndim != 3 or V.shape[2] != 3 or F.ndim != 2 or F.shape[1] != 4:
+        raise ShapemeshError(f"{path}: 'vertices' must be (N, V, 3) and 'faces' (F, 4)")
+    if V.dtype.kind != "f" or F.dtype.kind not in "iu":
+        raise bad(f"'vertices' must hold floats and 'faces' integers (they hold {V.dtype} and {F.dtype})")
+    if V.shape[0] == 0:
+        raise bad("it holds no meshes")
+    N, nv = V.shape[0], V.shape[1]
+    try:
+        check_quad_mesh(F[()], nv)
+    except ShapemeshError as e:
+        raise bad(f"its faces do not fit its {nv} vertices ({e})") from None
+    if "size" not in h5.attrs:
+        raise bad("no 'size' attribute")
+    size = int(h5.attrs["size"])
+    if size and (size < 0 or nv != (size + 1) ** 2 or F.shape[0] != size * size):
+        raise bad(f"size {size} but {nv} vertices and {F.shape[0]} faces")
+    try:
+        settings = json.loads(h5.attrs.get("settings", "{}"))
+    except (json.JSONDecodeError, TypeError):
+        raise bad("its 'settings' attribute is not JSON") from None
+    if not isinstance(settings, dict):
+        raise bad("its 'settings' attribute is not a JSON object")
+    for name in ("train", "val"):
+        if f"split/{name}" in h5:
+            idx = h5[f"split/{name}"][()]
+            if idx.ndim != 1 or idx.dtype.kind not in "iu" or (idx.size and (idx.min() < 0 or idx.max() >= N)):
+                raise bad(f"split/{name} must list mesh indices in 0..{N - 1}")
+    if check_features and "features" in h5:
+        if "layout/pairs" not in h5 or "layout/hinges" not in h5:
+            raise ShapemeshError(f"{path} has features but no layout: run 'shapemesh featurize' again")
+        X, P, H = h5["features"], h5["layout/pairs"], h5["layout/hinges"]
+        if P.ndim != 2 or P.shape[1] != 2 or H.ndim != 2 or H.shape[1] != 4:
+            raise bad("layout/pairs must be (P, 2) and layout/hinges (H, 4)")
+        if X.ndim != 2 or X.shape != (N, P.shape[0] + H.shape[0]) or X.dtype.kind != "f":
+            raise bad(f"'features' must be ({N}, {P.shape[0] + H.shape[0]}) floats, one row per mesh "
+                      f"(it is {X.shape} {X.dtype}): run 'shapemesh featurize' again")
+        for name, A in (("pairs", P[()]), ("hinges", H[()])):
+            if A.size and (A.min() < 0 or A.max() >= nv):
+                raise bad(f"layout/{name} refers to vertices outside 0..{nv - 1}")
+    # Touch the last chunk so a truncated file fails here, not halfway through a job.
+    V[N - 1]
 
 
 class DatasetWriter:
@@ -219,7 +274,7 @@ def write_features(src, dst, layout: FeatureLayout, blocks) -> None:
         Feature blocks covering every mesh once, streamed so the whole feature
         matrix never has to be in memory.
     """
-    with open_dataset(src) as ds:
+    with open_dataset(src, check_features=False) as ds:
         count = ds.count
     with atomic_path(dst) as tmp:
         shutil.copyfile(src, tmp)

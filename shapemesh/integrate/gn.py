@@ -563,7 +563,7 @@ def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=
         return GNResult(np.zeros((0, nv, 3)), np.zeros(0), empty, empty.astype(bool), empty)
     opts = dict(max_iter=max_iter, tol=tol, ftol=ftol, xtol=xtol, exact_tol=exact_tol,
                 multistart=multistart)
-    chunks = _chunks(N, workers, progress)
+    chunks = _chunks(N, workers, progress, layout.dim)
     results = []
     if workers == 1 or len(chunks) == 1:
         done = 0
@@ -574,14 +574,20 @@ def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=
             done += len(c)
     else:
         pool = _pool(workers)
-        futs = [pool.submit(_integrate_chunk, F[c], layout, nv, [S[c] for S in starts], flat,
-                            dict(opts, angle_weight=w[c])) for c in chunks]
-        done = 0
-        for c, f in zip(chunks, futs):
-            results.append(f.result())
-            done += len(c)
-            if progress is not None:
-                progress(done)
+        try:
+            futs = [pool.submit(_integrate_chunk, F[c], layout, nv, [S[c] for S in starts], flat,
+                                dict(opts, angle_weight=w[c])) for c in chunks]
+            done = 0
+            for c, f in zip(chunks, futs):
+                results.append(f.result())
+                done += len(c)
+                if progress is not None:
+                    progress(done)
+        except BaseException:
+            # Ctrl-C or a kill: stop the workers now, rather than wait (at exit) for
+            # each to finish a chunk that may take minutes, or leave them running.
+            _drop_pool(workers)
+            raise
     X = np.concatenate([r[0] for r in results])
     X = X - X.mean(1, keepdims=True)
     if flat is not None:
@@ -613,6 +619,16 @@ def _pool(workers: int) -> ProcessPoolExecutor:
     return pool
 
 
+def _drop_pool(workers: int) -> None:
+    """Terminate the pool's worker processes and forget it (a later call starts a new one)."""
+    pool = _POOLS.pop(workers, None)
+    if pool is None:
+        return
+    for proc in list(getattr(pool, "_processes", {}).values()):  # ProcessPoolExecutor keeps them here
+        proc.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+
+
 @contextmanager
 def _single_threaded_env():
     """BLAS thread counts of 1 for processes started inside (restored after)."""
@@ -629,14 +645,27 @@ def _single_threaded_env():
                 os.environ[k] = v
 
 
-def _chunks(N: int, workers: int, progress) -> list[np.ndarray]:
-    """Split meshes for workers (two chunks each, to balance) or for progress."""
+# A batch solve holds about this many bytes per mesh and feature (Jacobian values,
+# trial steps, fronts: measured 360-410 on 8x8 and 16x16 grids).
+BYTES_PER_FEATURE = 400
+CHUNK_BYTES = 128 * 2 ** 20
+
+
+def _chunks(N: int, workers: int, progress, dim: int = 0) -> list[np.ndarray]:
+    """Split meshes for workers (two chunks each, to balance) or for progress.
+
+    No chunk holds more than ``CHUNK_BYTES`` of solver state for features of
+    length ``dim``, so memory stays bounded however many meshes come in (a
+    batch gains nothing past a few dozen meshes anyway).
+    """
     if workers == 1 and progress is None:
         n = 1
     elif workers == 1:
         n = min(N, max(1, math.ceil(N / 64)), 10)
     else:
         n = min(N, 2 * workers)
+    if dim:
+        n = max(n, math.ceil(N / max(8, CHUNK_BYTES // (BYTES_PER_FEATURE * dim))))
     return [c for c in np.array_split(np.arange(N), n) if c.size]
 
 

@@ -17,6 +17,11 @@ import numpy as np
 from shapemesh.errors import ShapemeshError
 from shapemesh.fileio import atomic_path, existing_file
 
+_MAX_INDEX = 2 ** 62
+# Dihedral angles take products of four coordinate differences: beyond this they
+# overflow float64. No model of anything real comes near it (it is 1e30 metres).
+MAX_COORDINATE = 1e30
+
 
 @dataclass
 class ObjMesh:
@@ -27,10 +32,16 @@ class ObjMesh:
     V : (nv, 3) float64 array
     faces : list of (k,) int64 arrays
         0-based vertex indices, as many per face as the file gives.
+    source : str
+        Where the mesh came from (the file's path), for messages.
+    face_lines : list of int
+        The line of the file each face is on, for messages.
     """
 
     V: np.ndarray
     faces: list = field(default_factory=list)
+    source: str = ""
+    face_lines: list = field(default_factory=list)
 
     def quads(self) -> np.ndarray:
         """The faces as an (m, 4) int64 array; a clear error if any is not a quad."""
@@ -39,8 +50,9 @@ class ObjMesh:
         if bad.size:
             k = sizes[bad[0]]
             kind = "a triangle" if k == 3 else f"a {k}-gon"
+            where = f"{self.source}:{self.face_lines[bad[0]]}: " if self.source and self.face_lines else ""
             raise ShapemeshError(
-                f"face {bad[0] + 1} is {kind}: shapemesh needs a mesh of quads only "
+                f"{where}face {bad[0] + 1} is {kind}: shapemesh needs a mesh of quads only "
                 f"({bad.size} of {len(sizes)} faces are not quads)")
         return np.array(self.faces, dtype=np.int64).reshape(-1, 4)
 
@@ -65,59 +77,102 @@ def read_obj(path: str | os.PathLike) -> ObjMesh:
     """
     path = existing_file(path, "OBJ file")
     try:
-        text = path.read_text(encoding="utf-8", errors="strict")
-    except UnicodeDecodeError:
-        raise ShapemeshError(f"{path} is not a text OBJ file (not UTF-8)") from None
+        data = path.read_bytes()
     except OSError as e:
         raise ShapemeshError(f"cannot read {path}: {e.strerror}") from None
+    return parse_obj(data, str(path))
+
+
+def parse_obj(data: bytes | str, source: str = "<obj>") -> ObjMesh:
+    """Parse the text of an OBJ file (what :func:`read_obj` does after reading it).
+
+    Parameters
+    ----------
+    data : bytes or str
+        The file's content; bytes must be UTF-8 (a byte-order mark is skipped).
+    source : str
+        The name messages start with (the file's path).
+
+    Returns
+    -------
+    ObjMesh
+
+    Raises
+    ------
+    ShapemeshError
+        As :func:`read_obj`.
+    """
+    if isinstance(data, bytes):
+        try:
+            # utf-8-sig: a byte-order mark (some Windows tools write one) would
+            # otherwise hide the first statement.
+            data = data.decode("utf-8-sig", errors="strict")
+        except UnicodeDecodeError:
+            raise ShapemeshError(f"{source} is not a text OBJ file (not UTF-8)") from None
+    # Split on newlines only: str.splitlines also breaks at form feeds and
+    # Unicode separators, and the line numbers in messages would then differ
+    # from an editor's.
+    text = data.removeprefix("\ufeff").replace("\r\n", "\n").replace("\r", "\n")
     verts: list[list[float]] = []
     faces: list[np.ndarray] = []
     face_lines: list[int] = []
-    for lineno, raw in enumerate(text.splitlines(), start=1):
+    for lineno, raw in enumerate(text.split("\n"), start=1):
         line = raw.split("#", 1)[0].strip()
         if not line:
             continue
         tag, *rest = line.split()
         if tag == "v":
             if len(rest) < 3:
-                raise ShapemeshError(f"{path}:{lineno}: a vertex needs three coordinates: {raw.strip()!r}")
+                raise ShapemeshError(f"{source}:{lineno}: a vertex needs three coordinates: {_show(raw)}")
             try:
                 xyz = [float(t) for t in rest[:3]]
             except ValueError:
-                raise ShapemeshError(f"{path}:{lineno}: not a number in vertex line: {raw.strip()!r}") from None
+                raise ShapemeshError(f"{source}:{lineno}: not a number in vertex line: {_show(raw)}") from None
             if not all(np.isfinite(xyz)):
-                raise ShapemeshError(f"{path}:{lineno}: vertex coordinate is NaN or infinite")
+                raise ShapemeshError(f"{source}:{lineno}: vertex coordinate is NaN or infinite")
+            if max(map(abs, xyz)) > MAX_COORDINATE:
+                raise ShapemeshError(f"{source}:{lineno}: vertex coordinate out of range (above {MAX_COORDINATE:g} "
+                                     f"in size): {_show(raw)}")
             verts.append(xyz)
         elif tag == "f":
             if len(rest) < 3:
-                raise ShapemeshError(f"{path}:{lineno}: a face needs at least three vertices")
+                raise ShapemeshError(f"{source}:{lineno}: a face needs at least three vertices")
             idx = []
             for tok in rest:
                 head = tok.split("/", 1)[0]
                 try:
                     k = int(head)
                 except ValueError:
-                    raise ShapemeshError(f"{path}:{lineno}: bad vertex index {tok!r} in face") from None
+                    raise ShapemeshError(f"{source}:{lineno}: bad vertex index {_show(tok)} in face") from None
                 if k == 0:
-                    raise ShapemeshError(f"{path}:{lineno}: vertex index 0 (OBJ indices start at 1)")
+                    raise ShapemeshError(f"{source}:{lineno}: vertex index 0 (OBJ indices start at 1)")
+                if abs(k) > _MAX_INDEX:  # would overflow int64 below; no file has that many vertices
+                    raise ShapemeshError(f"{source}:{lineno}: vertex index {head} is out of range")
                 if k < 0:  # relative to the vertices read so far
                     k = len(verts) + k + 1
                     if k < 1:
                         raise ShapemeshError(
-                            f"{path}:{lineno}: relative index {head} reaches before the first vertex")
+                            f"{source}:{lineno}: relative index {head} reaches before the first vertex")
                 idx.append(k - 1)
             faces.append(np.array(idx, dtype=np.int64))
             face_lines.append(lineno)
         # every other statement (vt, vn, g, o, s, usemtl, mtllib, l, p, ...) is skipped
     if not faces:
-        raise ShapemeshError(f"{path}: no faces (an OBJ mesh needs 'f' lines)")
+        raise ShapemeshError(f"{source}: no faces (an OBJ mesh needs 'f' lines)")
     nv = len(verts)
     for f, lineno in zip(faces, face_lines):
         if f.max() >= nv:
-            raise ShapemeshError(f"{path}:{lineno}: vertex index {f.max() + 1} but the file has {nv} vertices")
+            raise ShapemeshError(f"{source}:{lineno}: vertex index {f.max() + 1} but the file has {nv} vertices")
         if np.unique(f).size != f.size:
-            raise ShapemeshError(f"{path}:{lineno}: face uses a vertex twice")
-    return ObjMesh(V=np.array(verts, dtype=np.float64).reshape(-1, 3), faces=faces)
+            raise ShapemeshError(f"{source}:{lineno}: face uses a vertex twice")
+    return ObjMesh(V=np.array(verts, dtype=np.float64).reshape(-1, 3), faces=faces, source=source,
+                   face_lines=face_lines)
+
+
+def _show(text: str, limit: int = 60) -> str:
+    """``text`` quoted for a message, cut short: one line of a damaged file can be megabytes."""
+    text = text.strip()
+    return repr(text if len(text) <= limit else text[:limit] + "...")
 
 
 def write_obj(path: str | os.PathLike, V: np.ndarray, F, *, header: str | None = None) -> None:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import pickle
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -138,7 +139,10 @@ def load_plain(path, what: str = "model file") -> dict:
     # torch.save writes a zip archive; older torch and plain pickle.dump write a pickle (first byte 0x80).
     pickled = head.startswith(b"PK\x03\x04") or head[:1] == b"\x80"
     try:
-        obj = torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():
+            # torch warns about some refused pickles before refusing them; the error below says it in one line
+            warnings.simplefilter("ignore")
+            obj = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
         if pickled and "weights" in str(e).lower():
             raise ShapemeshError(f"{path} is refused: it holds pickled code or objects, not only tensors and "

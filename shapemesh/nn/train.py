@@ -286,9 +286,12 @@ def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitC
             history.val_loss.append(val_loss)
             history.lr.append(lr)
             history.seconds.append(seconds0 + time.perf_counter() - t0)
-            if not math.isfinite(history.train_loss[-1]):
-                raise ShapemeshError(f"training diverged at epoch {epoch + 1} (loss {history.train_loss[-1]}); "
-                                     "try a smaller --lr")
+            # The validation loss too: the last step of an epoch can blow the weights up after the
+            # training loss was summed, and a model that answers NaN must not be written.
+            if not all(math.isfinite(x) for x in (history.train_loss[-1], val_loss) if x is not None):
+                val = "" if val_loss is None else f", validation loss {val_loss:.3g}"
+                raise ShapemeshError(f"training diverged at epoch {epoch + 1} (train loss "
+                                     f"{history.train_loss[-1]:.3g}{val}); try a smaller --lr")
             rng = {"torch": torch.get_rng_state(), "shuffle": shuffle.get_state()}
             if device.type == "cuda":
                 rng["cuda"] = torch.cuda.get_rng_state_all()
@@ -340,6 +343,8 @@ class _Bar:
 
     def __exit__(self, *exc):
         if self.progress:
+            if exc[0] is not None:  # the error message is the one line the user should see
+                self.progress.live.transient = True
             self.progress.__exit__(*exc)
 
 

@@ -1,0 +1,33 @@
+"""The console script itself: typer's own usage errors come out as one line, as ours do."""
+
+import subprocess
+import sys
+
+import pytest
+
+MAIN = "import sys; from shapemesh.cli import main; sys.argv[0] = 'shapemesh'; main()"
+
+
+def shapemesh(*args):
+    return subprocess.run([sys.executable, "-c", MAIN, *args], capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["gen", "--size", "four", "-o", "x.h5"], "error: Invalid value for '--size'"),
+    (["train", "integrator", "d.h5", "-o", "x.pt", "--recipe", "best"], "'best' is not one of 'thesis', 'improved'"),
+    (["bogus"], "error: No such command 'bogus'"),
+    (["gen", "--size", "4"], "error: Missing option '-n' / '--count'"),
+    (["gen", "--size", "4", "-n", "0", "-o", "x.h5"], "error: -n must be at least 1 (got 0)"),
+])
+def test_usage_errors_are_one_line(args, message, tmp_path):
+    r = shapemesh(*args)
+    assert r.returncode == 2
+    assert message in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert r.stdout == ""
+
+
+def test_help_and_version_still_work():
+    assert shapemesh("--version").stdout.strip().startswith("shapemesh ")
+    r = shapemesh("gen", "--help")
+    assert r.returncode == 0 and "--size" in r.stdout
