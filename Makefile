@@ -86,11 +86,14 @@ PLANE_X    ?= -1.2 -1.1 -0.9 -0.8
 # A failed step leaves no target behind (so the next run redoes it); training
 # runs --resume, so an interrupted one continues from its checkpoint.
 .DELETE_ON_ERROR:
-.SECONDARY:
 
+# Every file named here, not only through a pattern, so make neither deletes
+# it as intermediate nor skips remaking it when it is missing.
+INPUTS := $(foreach n,$(SIZES),$(R)/grids$(n).h5 $(R)/int$(n)-thesis.pt $(R)/int$(n)-improved.pt \
+              $(R)/a$(n).obj $(R)/b$(n).obj)
 MODELS := $(foreach n,$(SIZES),$(R)/eval$(n).json $(R)/eval$(n)-thesis.json $(R)/ae$(n).pt)
 SHAPES := $(foreach n,$(SIZES),$(R)/interp$(n)/strip.png $(R)/interp$(n)-net/strip.png \
-              $(R)/interp$(n)-latent/strip.png $(R)/constrain$(n)/done)
+              $(R)/interp$(n)-latent/strip.png $(R)/constrain$(n)/done $(R)/constrain$(n)-thesis/done)
 
 reproduce: $(RESULTS_MD)
 	@echo "results: $(RESULTS_MD) (figures in $(RESULTS)/); working files in $(R)/"
@@ -103,7 +106,7 @@ reproduce-quick:
 	$(MAKE) --no-print-directory reproduce R=$(QUICK) SIZES=4 COUNT=300 VAL=40 INT_EPOCHS=4 AE_EPOCHS=4 AE_EPOCHS_16=4 \
 	    RESULTS_MD=$(QUICK)/results.md RESULTS=$(QUICK)/results POINT_DX=0.3 SQUEEZE=0.2 PLANE_X=-1.1
 
-$(RESULTS_MD): $(MODELS) $(SHAPES) | $(STAMP)
+$(RESULTS_MD): $(INPUTS) $(MODELS) $(SHAPES) | $(STAMP)
 	$(SM) report $(R) --sizes "$(SIZES)" -o $@ --figures $(RESULTS)
 
 $(R)/grids%.h5: | $(STAMP)
@@ -144,20 +147,30 @@ $(R)/interp%-latent/strip.png: $(R)/a%.obj $(R)/b%.obj $(R)/ae%.pt
 	$(SM) interp $(R)/a$*.obj $(R)/b$*.obj --model $(R)/ae$*.pt --space latent --steps 6 -o $(R)/interp$*-latent \
 	    --png --device cpu
 
+# The three sweeps on validation mesh 0: $(call sweep,N,FOLDER,OPTIONS)
+define sweep
+@mkdir -p $(2)
+@corner=$$(( ($(1)+1)*($(1)+1)-1 )); set -e; \
+for dx in $(POINT_DX); do \
+    f=$(2)/point_dx$$dx; \
+    $(SM) constrain $(R)/a$(1).obj --model $(R)/ae$(1).pt $(3) --move-point $$corner=$$dx,0,0 \
+        -o $$f.obj --report $$f.json --png $$f.png; \
+done; \
+for s in $(SQUEEZE); do \
+    f=$(2)/squeeze$$s; \
+    $(SM) constrain $(R)/a$(1).obj --model $(R)/ae$(1).pt $(3) --move-point 0=$$s,$$s,0 \
+        --move-point $$corner=-$$s,-$$s,0 -o $$f.obj --report $$f.json --png $$f.png; \
+done; \
+for c in $(PLANE_X); do \
+    f=$(2)/plane_x$$c; \
+    $(SM) constrain $(R)/a$(1).obj --model $(R)/ae$(1).pt $(3) --fix-plane x=$$c --column 0 \
+        -o $$f.obj --report $$f.json --png $$f.png; \
+done
+touch $(2)/done
+endef
+
+# Ours (defaults), and the thesis's search: the decoded shape itself, w = 100.
 $(R)/constrain%/done: $(R)/a%.obj $(R)/ae%.pt
-	@mkdir -p $(R)/constrain$*
-	@corner=$$(( ($*+1)*($*+1)-1 )); set -e; \
-	for dx in $(POINT_DX); do \
-	    f=$(R)/constrain$*/point_dx$$dx; \
-	    $(SM) constrain $< --model $(R)/ae$*.pt --move-point $$corner=$$dx,0,0 -o $$f.obj --report $$f.json --png $$f.png; \
-	done; \
-	for s in $(SQUEEZE); do \
-	    f=$(R)/constrain$*/squeeze$$s; \
-	    $(SM) constrain $< --model $(R)/ae$*.pt --move-point 0=$$s,$$s,0 --move-point $$corner=-$$s,-$$s,0 \
-	        -o $$f.obj --report $$f.json --png $$f.png; \
-	done; \
-	for c in $(PLANE_X); do \
-	    f=$(R)/constrain$*/plane_x$$c; \
-	    $(SM) constrain $< --model $(R)/ae$*.pt --fix-plane x=$$c --column 0 -o $$f.obj --report $$f.json --png $$f.png; \
-	done
-	touch $@
+	$(call sweep,$*,$(R)/constrain$*,)
+$(R)/constrain%-thesis/done: $(R)/a%.obj $(R)/ae%.pt
+	$(call sweep,$*,$(R)/constrain$*-thesis,--no-detail --weight 100)

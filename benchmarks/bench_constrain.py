@@ -71,7 +71,7 @@ def main():
     ap.add_argument("--data", help="featurized dataset of the model's grid size")
     ap.add_argument("--quick", action="store_true", help="a smoke run on a tiny 4x4 model trained here (make bench)")
     ap.add_argument("--index", type=int, default=0, help="which validation mesh")
-    ap.add_argument("--weight", type=float, default=100.0)
+    ap.add_argument("--weight", type=float, default=1e4)
     ap.add_argument("--smooth", type=float, default=1.0, help="the projection's smoothness weight (0: off)")
     ap.add_argument("--json", default=None, help="also write the rows as JSON")
     ap.add_argument("--png", default=None, help="folder for one picture per case")

@@ -316,6 +316,12 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
 # --------------------------------------------------------------------------
 # the latent search
 
+# The thesis's w in C_point and C_plane; it gives no value. On the 8x8
+# experiments w = 100 leaves 5-10% of the mesh's diagonal unmet, w = 1e4 0.3-1%
+# (at about the same time), so the projection then has little left to do and
+# the shape stays as smooth as the input (docs/benchmarks.md).
+WEIGHT = 1e4
+
 # The networks' own float32. In float64 (copies of both networks) the line
 # search ends cleanly instead of on float32 noise, but at the same minimum
 # (the same cost to 6 digits on the 8x8 experiments) and three times slower.
@@ -333,7 +339,7 @@ class LatentSearch:
 
 
 def latent_search(decode, z0: np.ndarray, index: np.ndarray, normal: np.ndarray, offset: np.ndarray, *,
-                  weight: float = 100.0, max_iter: int = 200) -> LatentSearch:
+                  weight: float = WEIGHT, max_iter: int = 200) -> LatentSearch:
     """The thesis's L-BFGS in latent space.
 
     Parameters
@@ -455,9 +461,9 @@ def _per_constraint(constraints: Constraints, V: np.ndarray) -> list[dict]:
                                                   constraints.value, constraints.mask, res)]
 
 
-def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints, *, weight: float = 100.0,
+def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints, *, weight: float = WEIGHT,
                    project_exactly: bool = True, anchor: float = ANCHOR, smooth: float = SMOOTH,
-                   max_iter: int = 200) -> ConstrainResult:
+                   keep_detail: bool = True, max_iter: int = 200) -> ConstrainResult:
     """Constrain a user's grid mesh with an autoencoder: latent search, then projection.
 
     Parameters
@@ -478,6 +484,12 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     smooth : float
         The projection's weight on a smooth change (:func:`project`); 0 keeps
         only the decoded lengths and angles.
+    keep_detail : bool
+        Search over ``decode(l) + (V_in - decode(l0))``: the learned space
+        moves the input, and what the autoencoder cannot reproduce of it (a
+        mesh unlike the training data keeps its own shape) stays. False is the
+        thesis's search over ``decode(l)`` itself, where even unconstrained
+        the result is the autoencoder's reconstruction, not the input.
     """
     import torch
 
@@ -494,12 +506,22 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     X_in = compute_features(grid.model_vertices, model.layout)
     z0 = encode_features(model, X_in[None])[0]
     idx, normal, offset = _constraint_rows(constraints, grid)
-    ls, t_latent = timed(latent_search, decoder_to_vertices(model, integrator, getattr(torch, LATENT_DTYPE)), z0, idx, normal, offset,
-                         weight=weight, max_iter=max_iter)
+    dtype = getattr(torch, LATENT_DTYPE)
+    decode = decoder_to_vertices(model, integrator, dtype)
+    if keep_detail:
+        with torch.no_grad():
+            detail = torch.as_tensor(grid.model_vertices, dtype=dtype) - decode(torch.as_tensor(z0, dtype=dtype))[1]
+        decoded = decode
+
+        def decode(z):
+            X, W = decoded(z)
+            return X, W + detail
+
+    ls, t_latent = timed(latent_search, decode, z0, idx, normal, offset, weight=weight, max_iter=max_iter)
     V_latent = grid.to_user_mesh(ls.V)
     diag = float(np.linalg.norm(V.max(0) - V.min(0)))
     report = {"mesh": {"vertices": len(V), "grid": f"{grid.n}x{grid.n}", "bbox_diagonal": diag},
-              "weight": weight, "latent": {"iterations": ls.iterations, "evaluations": ls.evaluations, "seconds": t_latent, "cost": ls.cost,
+              "weight": weight, "keep_detail": keep_detail, "latent": {"iterations": ls.iterations, "evaluations": ls.evaluations, "seconds": t_latent, "cost": ls.cost,
                                            "constraints": _per_constraint(constraints, V_latent)}}
     V_out = V_latent
     if project_exactly:

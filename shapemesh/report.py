@@ -80,6 +80,10 @@ DEPARTURES = [
     'differences along grid lines, `constrain --smooth`, default 1) and a small pull towards the decoded '
     'mesh, so a large squeeze is spread over the grid rather than taken by the corner quads, and the mesh '
     'does not swing about its constraints.',
+    "**Latent search over the input's change.** `constrain` searches `decode(l) + V_in - decode(l0)` "
+    "rather than `decode(l)`: at the start the mesh is the input itself, not its reconstruction, and what "
+    "the autoencoder cannot express of it stays (`--no-detail` is the thesis's search). The thesis gives no "
+    "w; ours is 1e4 (the thesis rows on this page use 100).",
     "**16x16 autoencoder: 250 epochs**, as the thesis's Figure 6.9 says it trained it; 4x4 and 8x8 train the "
     'stated 400.',
     "**Absolute figures.** The thesis does not give its generator's constants, so our data are not its data: "
@@ -292,37 +296,47 @@ EXPERIMENTS = {"point_dx": ("one point", "corner (n, n) moved by dx along x"),
                "plane_x": ("line on plane", "column 0 onto the plane x = c")}
 
 
+def _cases(folder: Path) -> list[tuple[str, float, Path]]:
+    cases = sorted((m.group(1), float(m.group(2)), p) for p in folder.glob("*.json") if (m := CASE.search(p.name)))
+    if not cases:
+        raise ShapemeshError(f"{folder} has no constraint reports: run make reproduce")
+    return cases
+
+
 def _constrain_section(run: Path, sizes: list[int], figs: _Figures) -> list[str]:
     out = ["## Constraints: the thesis's Figures 6.10-6.18", "",
            "Validation mesh 0 of each size, constrained with that size's autoencoder (`shapemesh constrain`). "
            "Residual: the largest distance of a constrained vertex from its target (point or plane) over the "
-           "mesh's bounding-box diagonal, after the thesis's latent-space L-BFGS alone and after our "
-           "projection. Roughness measures smoothness: the RMS second difference of vertex positions along "
-           "grid lines over the mean edge length (the input's is given for scale; smaller is smoother). "
-           "Each picture shows the input, the latent search and the projection; targets green, constrained "
-           "vertices red.", ""]
+           "mesh's bounding-box diagonal. *Thesis*: its latent-space L-BFGS over the decoded shape, w = 100 "
+           "(`--no-detail --weight 100`; the thesis gives no w). *Ours*: the same cost with w = 1e4 over the "
+           "decoded change applied to the input (`decode(l) + V_in - decode(l0)`, so the mesh starts as "
+           "itself, not as its reconstruction), then the exact projection. Roughness measures smoothness: "
+           "the RMS second difference of vertex positions along grid lines over the mean edge length (the "
+           "input's is given for scale; smaller is smoother). Each picture shows the input, our latent "
+           "search and our projection; targets green, constrained vertices red.", ""]
     worst = 0.0
     for n in sizes:
-        folder = run / f"constrain{n}"
-        cases = sorted((m.group(1), float(m.group(2)), p) for p in folder.glob("*.json") if (m := CASE.search(p.name)))
-        if not cases:
-            raise ShapemeshError(f"{folder} has no constraint reports: run make reproduce")
+        ours, thesis = _cases(run / f"constrain{n}"), {(k, v): p for k, v, p in _cases(run / f"constrain{n}-thesis")}
         rows, pictures = [], []
-        for kind, value, path in cases:
+        for kind, value, path in ours:
             r = _load_json(path)
             lat, pro = r["latent"], r["projection"]
+            th = _load_json(thesis[(kind, value)]) if (kind, value) in thesis else None
             worst = max(worst, pro["residual_max_over_diagonal"])
             label = EXPERIMENTS[kind][0]
-            rows.append([label, f"{value:+g}", _sci(lat["residual_max_over_diagonal"]),
-                         _sci(pro["residual_max_over_diagonal"]),
+            rows.append([label, f"{value:+g}",
+                         _sci(th["latent"]["residual_max_over_diagonal"]) if th else "-",
+                         f"{th['latent']['roughness']:.3f}" if th else "-",
+                         _sci(lat["residual_max_over_diagonal"]), _sci(pro["residual_max_over_diagonal"]),
                          f"{r['input_roughness']:.3f} / {lat['roughness']:.3f} / {pro['roughness']:.3f}",
-                         f"{pro['moved_max']:.3f}", f"{lat['seconds']:.2f}", f"{pro['seconds']:.2f}"])
+                         f"{pro['moved_max']:.3f}", f"{r['seconds']:.2f}"])
             png = path.with_suffix(".png")
             if png.exists():
                 pictures.append((label, value, figs.copy(png, f"constrain{n}_{path.stem}.png")))
         out += [f"### {n}x{n}", "",
-                _table(["experiment", "value", "latent search alone", "after projection",
-                        "roughness input / latent / projected", "moved max", "latent s", "projection s"], rows), ""]
+                _table(["experiment", "value", "thesis: latent residual", "thesis: roughness",
+                        "ours: latent residual", "ours: after projection", "ours: roughness input / latent / "
+                        "projected", "moved max", "ours: s"], rows), ""]
         # One picture per experiment inline (the largest value), the rest linked.
         shown = {}
         for label, value, link in pictures:
@@ -335,7 +349,8 @@ def _constrain_section(run: Path, sizes: list[int], figs: _Figures) -> list[str]
         if others:
             out += ["Other cases: " + ", ".join(others) + ".", ""]
     out += [f"Largest residual after projection, over every case and size: {_sci(worst)} of the diagonal "
-            f"(goal: below 1e-9).", ""]
+            f"(goal: below 1e-9). Time: the whole `constrain` after the model is loaded, while `make -j2` ran "
+            "other jobs; docs/benchmarks.md has it on quiet cores.", ""]
     return out
 
 

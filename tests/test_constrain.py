@@ -111,9 +111,31 @@ def test_no_project_is_the_thesis_method(tiny_models, tiny_dataset):
         V = ds.vertices([0])[0]
     C = Constraints()
     C.add(0, [True] * 3, V[0] + [0.3, 0, 0], "point", "p")
-    r = constrain_mesh(V, grid_faces(4), ae, C, project_exactly=False)
+    r = constrain_mesh(V, grid_faces(4), ae, C, project_exactly=False, keep_detail=False, weight=100)
     assert "projection" not in r.report and np.array_equal(r.V, r.V_latent)
     assert r.report["latent"]["residual_max"] > 0
+
+
+def test_keep_detail_starts_from_the_input_itself(tiny_models, tiny_dataset):
+    """decode(l) + V_in - decode(l0) is V_in at l0: a constraint that already holds changes nothing.
+
+    The thesis's search (keep_detail=False) returns the autoencoder's
+    reconstruction instead, which differs from the input by its error.
+    """
+    from shapemesh.data.store import open_dataset
+
+    ae = load_model(tiny_models[1])
+    with open_dataset(tiny_dataset) as ds:
+        V = ds.vertices([ds.split("val")[0]])[0]
+    U, FU, perm = user_copy(V, grid_faces(4), seed=2, scale=3.0)
+    C = Constraints()
+    C.add(int(perm[0]), [True] * 3, U[perm[0]], "point", "already there")
+    diag = np.linalg.norm(U.max(0) - U.min(0))
+    ours = constrain_mesh(U, FU, ae, C)
+    assert np.abs(ours.V_latent - U).max() < 1e-5 * diag    # float32 networks
+    assert np.abs(ours.V - U).max() < 1e-5 * diag
+    thesis = constrain_mesh(U, FU, ae, C, keep_detail=False, project_exactly=False)
+    assert np.abs(thesis.V_latent - U).max() > 1e-3 * diag
 
 
 @pytest.mark.parametrize("extra, message", [

@@ -91,10 +91,14 @@ def constrain(
     column: int = typer.Option(None, "--column", help="Grid column for --fix-plane (as 'shapemesh info' numbers "
                                "them)."),
     vertices: str = typer.Option(None, "--vertices", help="I,J,...: vertices (the OBJ's indices) for --fix-plane."),
-    weight: float = typer.Option(100.0, "--weight", help="The thesis's w: constraint weight of the latent search."),
+    weight: float = typer.Option(1e4, "--weight", help="The thesis's w: constraint weight of the latent search "
+                                 "(larger: constraints met more closely by the learned shape itself)."),
     smooth: float = typer.Option(1.0, "--smooth", help="Projection: weight of a smooth change (second "
                                  "differences along grid lines) against the decoded lengths and angles; 0: "
                                  "those only."),
+    no_detail: bool = typer.Option(False, "--no-detail", help="Search the decoded shapes themselves, as the "
+                                   "thesis does: the result is the autoencoder's version of the mesh, without "
+                                   "what it cannot reproduce of the input."),
     no_project: bool = typer.Option(False, "--no-project", help="Stop after the latent search (the thesis's "
                                     "method): constraints met only approximately."),
     out: Path = typer.Option(None, "-o", "--out", help="Output OBJ [default: IN.constrained.obj]."),
@@ -160,7 +164,8 @@ def constrain(
                              "(shapemesh train autoencoder DATA.h5 --integrator INT.pt -o AE.pt)")
     if not (np.isfinite(smooth) and smooth >= 0):
         raise ShapemeshError(f"--smooth must be a number >= 0 (got {smooth})")
-    r = constrain_mesh(mesh.V, F, net, C, weight=weight, smooth=smooth, project_exactly=not no_project)
+    r = constrain_mesh(mesh.V, F, net, C, weight=weight, smooth=smooth, project_exactly=not no_project,
+                       keep_detail=not no_detail)
     if not np.isfinite(r.V).all():
         raise ShapemeshError("the constrained mesh came out with non-finite coordinates: the targets are too far "
                              "from the mesh for the model; move them closer")
