@@ -121,7 +121,8 @@ def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", meth
         Z = encode_features(model, np.stack([XA, XB]))
         X = decode_features(model, (1 - t)[:, None] * Z[0] + t[:, None] * Z[1])
         integrator = integrator_of(model)
-    r = integrate(X, layout, (n + 1) ** 2, method=method, size=n, align=align, model=integrator, workers=workers)
+    r = integrate(X, layout, (n + 1) ** 2, method=method, size=n, align=align, model=integrator, workers=workers,
+                  inconsistent=True)
     seconds = time.perf_counter() - t0
     blend = (1 - t)[:, None, None] * A.model_vertices + t[:, None, None] * B.model_vertices
     return Interpolation(t=t, V=A.to_user_mesh(r.V), V_vertex=A.to_user_mesh(blend), residual=r.residual,

@@ -283,8 +283,10 @@ def _interp_section(run: Path, sizes: list[int], figs: _Figures) -> list[str]:
                 out += [f"![{n}x{n} interpolation, {label}]({figs.copy(folder / 'strip.png', name)})", ""]
     out += [_table(["grid", "interpolation", "ends vs A and B (max error / diagonal)", "max length deviation",
                     "vertex blend's", "ms per step"], rows), "",
-            "In feature space with net+gn the ends are A and B to the precision of gn; with the network alone "
-            "they carry its error; in latent space they are the autoencoder's reconstructions of A and B. Time: "
+            "In feature space with net+gn the ends are A and B to the precision of gn. With the network alone "
+            "they carry its error, which grows where A's mean edge length is off the training data's: both "
+            "meshes are first scaled so that A's matches it (so meshes in any units work), and the network is "
+            "not scale-free. In latent space the ends are the autoencoder's reconstructions of A and B. Time: "
             "the integrations (and encoding and decoding) of all steps, on this machine, over the number of "
             "steps.", ""]
     return out

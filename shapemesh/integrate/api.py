@@ -56,7 +56,8 @@ def _as_total(advance):
 
 
 def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", size: int = 0,
-              align: str = "grid", model=None, workers: int = 1, progress=None) -> Integration:
+              align: str = "grid", model=None, workers: int = 1, progress=None,
+              inconsistent: bool = False) -> Integration:
     """Integrate a batch of feature vectors.
 
     Parameters
@@ -79,6 +80,11 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
     workers : int
         Processes for Gauss-Newton (2 uses both cores here).
     progress : callable(k), optional
+    inconsistent : bool
+        The features are known not to be any mesh's (interpolation steps,
+        decoded latents): gn stops at a least-squares minimum sooner and
+        tries fewer starts (several times faster; same minimum on the 8x8 and
+        16x16 interpolations of docs/benchmarks.md).
 
     Returns
     -------
@@ -93,6 +99,11 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
     # vertices are already right to ~1e-7), so stop once an iteration gains
     # less than 0.1% of the cost.
     gn_opts = {"ftol": 1e-3} if X.dtype == np.float32 else {}
+    if inconsistent:
+        # Features no mesh has exactly (interpolation steps, decoded latents):
+        # stop at a least-squares minimum to 1e-6 of its cost, and try only
+        # the constructive layout and the network's answer.
+        gn_opts = {"ftol": 1e-6, "corners": False}
     X = X[None] if X.ndim == 1 else X
     if method != "net":  # the network takes float32 as it is; a float64 copy would cost more than it
         X = X.astype(np.float64)

@@ -472,8 +472,8 @@ def _integrate_chunk(F, layout, nv, starts, flat, opts, progress=None):
         progress(N - len(todo))
     if opts["multistart"] and todo.size:
         cands = [(f"constructive@{r}", 1e-6, lambda r=r: constructive_layout(
-            F[todo], layout, nv, root=r, angle_weight=w[todo])) for r in roots[1:]]
-        if flat is not None:
+            F[todo], layout, nv, root=r, angle_weight=w[todo])) for r in roots[1:]] if opts["corners"] else []
+        if flat is not None and opts["corners"]:
             cands.append(("flat", 1e-3, lambda: np.broadcast_to(flat, (len(todo), nv, 3))))
         cands += [(f"starts[{k}]", 1e-6, lambda S=S: S[todo]) for k, S in enumerate(starts)]
         for c_i, (name, lam0, make) in enumerate(cands, start=1):
@@ -495,7 +495,7 @@ def _worker_init():
 
 def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=None,
                  max_iter: int = 100, tol: float = 1e-10, ftol: float = 1e-10, xtol: float = 1e-12,
-                 exact_tol: float = 1e-6, multistart: bool = True, angle_weight=None,
+                 exact_tol: float = 1e-6, multistart: bool = True, corners: bool = True, angle_weight=None,
                  workers: int = 1, progress=None) -> GNResult:
     """Integrate features into vertex positions (sparse Gauss-Newton).
 
@@ -527,6 +527,11 @@ def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=
         rounding of consistent features stays below it).
     multistart : bool
         Whether to try the other candidates at all.
+    corners : bool
+        Whether those include the constructive layouts from the other three
+        corners and the flat grid; False tries only ``starts`` (for features
+        known to be inconsistent, such as interpolation steps, where the extra
+        starts cost five solves a mesh and rarely win).
     angle_weight : float or (N,) array, optional
         Default: each mesh's median target length (see
         :mod:`shapemesh.integrate.residuals`).
@@ -562,7 +567,7 @@ def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=
         empty = np.zeros(0, dtype=np.int64)
         return GNResult(np.zeros((0, nv, 3)), np.zeros(0), empty, empty.astype(bool), empty)
     opts = dict(max_iter=max_iter, tol=tol, ftol=ftol, xtol=xtol, exact_tol=exact_tol,
-                multistart=multistart)
+                multistart=multistart, corners=corners)
     chunks = _chunks(N, workers, progress, layout.dim)
     results = []
     if workers == 1 or len(chunks) == 1:

@@ -1,0 +1,77 @@
+"""Interpolation time per step and how far the steps' lengths stray from the straight line.
+
+For two meshes A and B (OBJ files of the model's grid size) and an integrator
+(and optionally an autoencoder), runs ``shapemesh.interp.interpolate`` once
+untimed (the Gauss-Newton solver plans itself once per layout and process),
+then times each method and prints ms per step, the largest length deviation
+of our steps and of a vertex blend, and the ends' error against A and B.
+
+    python benchmarks/bench_interp.py --a A.obj --b B.obj --model INT.pt [--ae AE.pt] [--steps 8]
+    python benchmarks/bench_interp.py --quick      # tiny 4x4 model trained here (make bench)
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from shapemesh.interp import interpolate, length_deviation
+from shapemesh.mesh.obj import read_obj, write_obj
+from shapemesh.nn.checkpoint import load_model
+
+
+def quick_inputs(folder: Path):
+    """A 4x4 dataset, integrator and autoencoder (a few epochs) and two of its meshes: a smoke run."""
+    from bench_constrain import quick_model  # beside this script
+    from shapemesh.data.store import open_dataset
+    from shapemesh.mesh.grid import grid_faces
+
+    data, ae = quick_model(folder)
+    with open_dataset(data) as ds:
+        V = ds.vertices(ds.split("val")[:2])
+    for name, W in zip("ab", V):
+        write_obj(folder / f"{name}.obj", W, grid_faces(4))
+    return folder / "a.obj", folder / "b.obj", folder / "int4.pt", ae
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--a")
+    ap.add_argument("--b")
+    ap.add_argument("--model", help="integration network")
+    ap.add_argument("--ae", help="autoencoder, for --space latent")
+    ap.add_argument("--steps", type=int, default=8)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--quick", action="store_true")
+    a = ap.parse_args()
+    if a.quick:
+        a.a, a.b, a.model, a.ae = quick_inputs(Path(tempfile.mkdtemp(prefix="shapemesh-bench-")))
+    elif not (a.a and a.b and a.model):
+        ap.error("--a, --b and --model are needed (or --quick)")
+    A, B = read_obj(a.a), read_obj(a.b)
+    net = load_model(a.model)
+    runs = [("features", "net", net), ("features", "net+gn", net), ("features", "gn", None)]
+    if a.ae:
+        runs.append(("latent", "net+gn", load_model(a.ae)))
+    interpolate(A.V, A.quads(), B.V, B.quads(), steps=2, method="gn")  # plan the solver, untimed
+    diag = float(np.linalg.norm(A.V.max(0) - A.V.min(0)))
+    print(f"{len(A.V)} vertices, {a.steps} steps; best of {a.repeats}")
+    print(f"{'space':<9} {'method':<7} {'ms/step':>8} {'len dev':>8} {'blend':>8} {'ends/diag':>10}")
+    for space, method, model in runs:
+        best = np.inf
+        for _ in range(a.repeats):
+            t = time.perf_counter()
+            r = interpolate(A.V, A.quads(), B.V, B.quads(), steps=a.steps, space=space, method=method, model=model)
+            best = min(best, time.perf_counter() - t)
+        dev = length_deviation(r.V, A.quads(), r.t).max()
+        blend = length_deviation(r.V_vertex, A.quads(), r.t).max()
+        ends = max(np.abs(r.V[0] - A.V).max(), np.abs(r.V[-1] - B.V).max()) / diag
+        print(f"{space:<9} {method:<7} {1e3 * best / a.steps:>8.1f} {dev:>8.2e} {blend:>8.2e} {ends:>10.1e}")
+
+
+if __name__ == "__main__":
+    main()
