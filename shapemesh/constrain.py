@@ -322,10 +322,6 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
 # the shape stays as smooth as the input (docs/benchmarks.md).
 WEIGHT = 1e4
 
-# The networks' own float32. In float64 (copies of both networks) the line
-# search ends cleanly instead of on float32 noise, but at the same minimum
-# (the same cost to 6 digits on the 8x8 experiments) and three times slower.
-LATENT_DTYPE = "float32"
 
 
 @dataclass
@@ -361,7 +357,10 @@ def latent_search(decode, z0: np.ndarray, index: np.ndarray, normal: np.ndarray,
     import torch
     from scipy.optimize import minimize
 
-    dtype = getattr(torch, LATENT_DTYPE)
+    # In the networks' own float32. In float64 the line search ends cleanly
+    # instead of on float32 noise, but at the same minimum (the same cost to 6
+    # digits on the 8x8 experiments) and three times slower.
+    dtype = torch.float32
     threads = torch.get_num_threads()
     # One latent vector at a time: threads cost more than they give.
     torch.set_num_threads(1)
@@ -506,11 +505,11 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     X_in = compute_features(grid.model_vertices, model.layout)
     z0 = encode_features(model, X_in[None])[0]
     idx, normal, offset = _constraint_rows(constraints, grid)
-    dtype = getattr(torch, LATENT_DTYPE)
-    decode = decoder_to_vertices(model, integrator, dtype)
+    decode = decoder_to_vertices(model, integrator)
     if keep_detail:
         with torch.no_grad():
-            detail = torch.as_tensor(grid.model_vertices, dtype=dtype) - decode(torch.as_tensor(z0, dtype=dtype))[1]
+            detail = (torch.as_tensor(grid.model_vertices, dtype=torch.float32)
+                      - decode(torch.as_tensor(z0, dtype=torch.float32))[1])
         decoded = decode
 
         def decode(z):

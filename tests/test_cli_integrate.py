@@ -61,6 +61,10 @@ def test_dataset_integration_and_eval(tmp_path, tiny_dataset):
     rows = {row["method"]: row for row in json.loads(j.read_text())}
     assert rows["gn"]["mse_aligned"] < 1e-12 and rows["gn"]["outliers"] == 0
     assert rows["lm-thesis"]["meshes"] == 10
+    # Per-mesh errors, in split order: their mean and max are the table's.
+    per = np.asarray(rows["lm-thesis"]["per_mesh_mse_aligned"])
+    assert len(per) == 10
+    assert np.isclose(per.mean(), rows["lm-thesis"]["mse_aligned"]) and per.max() == rows["lm-thesis"]["max_mse_aligned"]
 
 
 @pytest.mark.parametrize("args, message", [

@@ -253,6 +253,21 @@ def test_extra_starts_and_progress():
     assert seen and seen[-1] == 4 and seen == sorted(seen)
 
 
+def test_without_corners_only_the_given_starts_are_tried():
+    """corners=False (inconsistent features, e.g. interpolation steps): the constructive layout and the
+    given starts only, and no worse a fit than the given start itself."""
+    n = 3
+    V = smooth_grid(n, 4, seed=9)
+    lay = feature_layout(grid_faces(n))
+    F = compute_features(V, lay) * (1 + 0.01 * np.random.default_rng(0).standard_normal(lay.dim))
+    full = integrate_gn(F, lay, 16, starts=[V])
+    few = integrate_gn(F, lay, 16, starts=[V], corners=False)
+    assert len(few.start_names) == 2 and few.start_names[1] == "starts[0]" and "flat" not in few.start_names
+    assert len(full.start_names) > len(few.start_names)
+    alone = integrate_gn(F, lay, 16, starts=[V], multistart=False)
+    assert (few.residual <= alone.residual + 1e-12).all()
+
+
 def test_two_workers_match_one():
     n = 3
     V = smooth_grid(n, 6, seed=11)

@@ -16,7 +16,7 @@ from shapemesh.errors import ShapemeshError
 from shapemesh.mesh.grid import flat_grid, grid_faces
 from shapemesh.render import (
     RenderInputError, draw_mesh, face_normals, plot_losses, render_comparison,
-    render_grid, render_mesh, render_strip, vertex_mse,
+    render_constrained, render_grid, render_mesh, render_strip, vertex_mse,
 )
 
 DPI = 40
@@ -262,3 +262,18 @@ def test_vertex_mse():
     assert np.isclose(vertex_mse(V + [0, 0, 0.3], V), 0.03)
     batch = vertex_mse(np.stack([V, V + 1]), np.stack([V, V]))
     assert batch.shape == (2,) and np.allclose(batch, [0, 1])
+
+
+def test_render_constrained_stages_side_by_side(tmp_path):
+    n = 3
+    V, F = flat_grid(n), grid_faces(n)
+    W = V + [0.0, 0.0, 0.2]
+    out = render_constrained({"input": V, "latent": W, "projected": W}, F, tmp_path / "c.png", index=[0, 15],
+                             targets=W[[0, 15]], planes=[("z", 0.2)], title="t", panel=(2, 2), dpi=DPI)
+    img = imread(out)
+    assert img.shape[1] > 2 * img.shape[0]          # three panels in a row
+    with pytest.raises(RenderInputError, match="index out of range"):
+        render_constrained({"input": V}, F, tmp_path / "d.png", index=[16])
+    with pytest.raises(RenderInputError, match="at least one stage"):
+        render_constrained({}, F, tmp_path / "e.png", index=[0])
+    assert not (tmp_path / "d.png").exists() and not (tmp_path / "e.png").exists()

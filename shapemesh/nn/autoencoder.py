@@ -148,17 +148,9 @@ def decode_features(model, Z: np.ndarray) -> np.ndarray:
     return X.cpu().numpy().astype(np.float64)
 
 
-def decoder_to_vertices(model, integrator, dtype=torch.float32):
-    """``decode(z) -> (features (D,), vertices (nv, 3))``, differentiable, for the latent search.
-
-    ``dtype=torch.float64`` works on float64 copies of both networks (the
-    model files' own modules stay float32).
-    """
+def decoder_to_vertices(model, integrator):
+    """``decode(z) -> (features (D,), vertices (nv, 3))``, differentiable, for the latent search."""
     ae, net = model.module, integrator.module
-    if dtype != torch.float32:
-        import copy
-
-        ae, net = copy.deepcopy(ae).to(dtype), copy.deepcopy(net).to(dtype)
     for p in list(ae.parameters()) + list(net.parameters()):
         p.requires_grad_(False)
 
