@@ -93,7 +93,8 @@ INPUTS := $(foreach n,$(SIZES),$(R)/grids$(n).h5 $(R)/int$(n)-thesis.pt $(R)/int
               $(R)/a$(n).obj $(R)/b$(n).obj)
 MODELS := $(foreach n,$(SIZES),$(R)/eval$(n).json $(R)/eval$(n)-thesis.json $(R)/ae$(n).pt)
 SHAPES := $(foreach n,$(SIZES),$(R)/interp$(n)/strip.png $(R)/interp$(n)-net/strip.png \
-              $(R)/interp$(n)-latent/strip.png $(R)/constrain$(n)/done $(R)/constrain$(n)-thesis/done)
+              $(R)/interp$(n)-latent/strip.png $(R)/constrain$(n)/done $(R)/constrain$(n)-latent/done \
+              $(R)/constrain$(n)-thesis/done $(R)/scenarios$(n).json)
 
 reproduce: $(RESULTS_MD)
 	@echo "results: $(RESULTS_MD) (figures in $(RESULTS)/); working files in $(R)/"
@@ -104,7 +105,8 @@ reproduce-models: $(MODELS)
 QUICK ?= reproduce-quick
 reproduce-quick:
 	$(MAKE) --no-print-directory reproduce R=$(QUICK) SIZES=4 COUNT=300 VAL=40 INT_EPOCHS=4 AE_EPOCHS=4 AE_EPOCHS_16=4 \
-	    RESULTS_MD=$(QUICK)/results.md RESULTS=$(QUICK)/results POINT_DX=0.3 SQUEEZE=0.2 PLANE_X=-1.1
+	    RESULTS_MD=$(QUICK)/results.md RESULTS=$(QUICK)/results POINT_DX=0.3 SQUEEZE=0.2 PLANE_X=-1.1 \
+	    SCENARIO_ARGS="--quick --no-examples"
 
 $(RESULTS_MD): $(INPUTS) $(MODELS) $(SHAPES) | $(STAMP)
 	$(SM) report $(R) --sizes "$(SIZES)" -o $@ --figures $(RESULTS)
@@ -147,30 +149,41 @@ $(R)/interp%-latent/strip.png: $(R)/a%.obj $(R)/b%.obj $(R)/ae%.pt
 	$(SM) interp $(R)/a$*.obj $(R)/b$*.obj --model $(R)/ae$*.pt --space latent --steps 6 -o $(R)/interp$*-latent \
 	    --png --device cpu
 
-# The three sweeps on validation mesh 0: $(call sweep,N,FOLDER,OPTIONS)
+# The three sweeps on validation mesh 0: $(call sweep,N,FOLDER,OPTIONS). Exit 3
+# (met only by distorting) is a result to report, not a failure.
 define sweep
 @mkdir -p $(2)
-@corner=$$(( ($(1)+1)*($(1)+1)-1 )); set -e; \
+@corner=$$(( ($(1)+1)*($(1)+1)-1 )); set -e; ok() { s=$$?; [ $$s -eq 0 ] || [ $$s -eq 3 ]; }; \
 for dx in $(POINT_DX); do \
     f=$(2)/point_dx$$dx; \
-    $(SM) constrain $(R)/a$(1).obj --model $(R)/ae$(1).pt $(3) --move-point $$corner=$$dx,0,0 \
-        -o $$f.obj --report $$f.json --png $$f.png; \
+    $(SM) constrain $(R)/a$(1).obj $(3) --move-point $$corner=$$dx,0,0 \
+        -o $$f.obj --report $$f.json --png $$f.png || ok; \
 done; \
 for s in $(SQUEEZE); do \
     f=$(2)/squeeze$$s; \
-    $(SM) constrain $(R)/a$(1).obj --model $(R)/ae$(1).pt $(3) --move-point 0=$$s,$$s,0 \
-        --move-point $$corner=-$$s,-$$s,0 -o $$f.obj --report $$f.json --png $$f.png; \
+    $(SM) constrain $(R)/a$(1).obj $(3) --move-point 0=$$s,$$s,0 \
+        --move-point $$corner=-$$s,-$$s,0 -o $$f.obj --report $$f.json --png $$f.png || ok; \
 done; \
 for c in $(PLANE_X); do \
     f=$(2)/plane_x$$c; \
-    $(SM) constrain $(R)/a$(1).obj --model $(R)/ae$(1).pt $(3) --fix-plane x=$$c --column 0 \
-        -o $$f.obj --report $$f.json --png $$f.png; \
+    $(SM) constrain $(R)/a$(1).obj $(3) --fix-plane x=$$c --column 0 \
+        -o $$f.obj --report $$f.json --png $$f.png || ok; \
 done
 touch $(2)/done
 endef
 
-# Ours (defaults), and the thesis's search: the decoded shape itself, w = 100.
+# The default pipeline (auto: the projection from the input, and the learned
+# space where it distorts), the learned space alone (latent search, then the
+# projection), and the thesis's search as it was:
+# the decoded shape itself, w = 100, no free rigid motion, no projection.
 $(R)/constrain%/done: $(R)/a%.obj $(R)/ae%.pt
-	$(call sweep,$*,$(R)/constrain$*,)
+	$(call sweep,$*,$(R)/constrain$*,--model $(R)/ae$*.pt)
+$(R)/constrain%-latent/done: $(R)/a%.obj $(R)/ae%.pt
+	$(call sweep,$*,$(R)/constrain$*-latent,--method latent --model $(R)/ae$*.pt)
 $(R)/constrain%-thesis/done: $(R)/a%.obj $(R)/ae%.pt
-	$(call sweep,$*,$(R)/constrain$*-thesis,--no-detail --weight 100)
+	$(call sweep,$*,$(R)/constrain$*-thesis,--method latent --model $(R)/ae$*.pt --no-detail --weight 100 --motion none \
+	    --no-project)
+
+# Design scenarios in user frames, every pipeline on each (benchmarks/bench_constrain.py).
+$(R)/scenarios%.json: $(R)/grids%.h5 $(R)/ae%.pt
+	$(PY) benchmarks/bench_constrain.py --model $(R)/ae$*.pt --data $(R)/grids$*.h5 --json $@ $(SCENARIO_ARGS)

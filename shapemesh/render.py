@@ -439,27 +439,43 @@ def _panel_px(panel, dpi):
 # figures
 # --------------------------------------------------------------------------
 
-def _plane_quad(axis: str, value: float, lo, hi) -> np.ndarray:
-    """(4,3) rectangle of the plane ``axis = value`` across the box lo..hi."""
-    k = "xyz".index(axis)
-    u, w = [i for i in range(3) if i != k]
-    Q = np.zeros((4, 3))
-    Q[:, k] = value
-    Q[:, u] = [lo[u], hi[u], hi[u], lo[u]]
-    Q[:, w] = [lo[w], lo[w], hi[w], hi[w]]
-    return Q
+def _plane_quad(axis, value: float, lo, hi) -> np.ndarray:
+    """(4,3) rectangle of the plane ``axis = value`` (or ``normal . x = value``) across the box lo..hi."""
+    if isinstance(axis, str):
+        k = "xyz".index(axis)
+        u, w = [i for i in range(3) if i != k]
+        Q = np.zeros((4, 3))
+        Q[:, k] = value
+        Q[:, u] = [lo[u], hi[u], hi[u], lo[u]]
+        Q[:, w] = [lo[w], lo[w], hi[w], hi[w]]
+        return Q
+    n = np.asarray(axis, float) / np.linalg.norm(axis)
+    centre = (lo + hi) / 2
+    centre = centre + (value - n @ centre) * n           # the box centre's foot on the plane
+    u = np.cross(n, np.eye(3)[np.argmin(np.abs(n))])
+    u /= np.linalg.norm(u)
+    w = np.cross(n, u)
+    h = 0.5 * float(np.linalg.norm(hi - lo))
+    return centre + h * np.array([-u - w, u - w, u + w, -u + w])
 
 
-def _check_planes(planes) -> list[tuple[str, float]]:
+def _check_planes(planes) -> list[tuple[object, float]]:
+    """Planes as ('x'|'y'|'z', value) or ((a, b, c), d) for a x + b y + c z = d."""
     out = []
     for plane in planes or []:
         try:
             axis, value = plane
-            axis, value = str(axis).lower(), float(value)
+            value = float(value)
+            if isinstance(axis, str):
+                axis = axis.lower()
+                ok = axis in ("x", "y", "z")
+            else:
+                axis = tuple(float(a) for a in axis)
+                ok = len(axis) == 3 and all(map(math.isfinite, axis)) and any(axis)
         except (TypeError, ValueError):
-            raise RenderInputError(f"a plane is (axis, value), got {plane!r}") from None
-        if axis not in ("x", "y", "z") or not math.isfinite(value):
-            raise RenderInputError(f"a plane is ('x'|'y'|'z', finite value), got {plane!r}")
+            raise RenderInputError(f"a plane is (axis, value) or (normal, offset), got {plane!r}") from None
+        if not ok or not math.isfinite(value):
+            raise RenderInputError(f"a plane is ('x'|'y'|'z', finite value) or ((a, b, c), d), got {plane!r}")
         out.append((axis, value))
     return out
 
@@ -533,16 +549,19 @@ def _plane_quads(planes, *arrays) -> list[np.ndarray]:
     return [_plane_quad(axis, value, lo - margin, hi + margin) for axis, value in planes]
 
 
-def _draw_markers(ax, points, targets, quads) -> list:
-    """Planes (translucent green), targets (green), achieved points (red) joined to
-    their targets by dashed lines; returns the legend handles."""
+def _draw_markers(ax, points, targets, quads, pointed=None) -> list:
+    """Planes (translucent green), targets (green), achieved points (red); the points
+    ``pointed`` (default ``points``, when as many as the targets) joined to their
+    targets by dashed lines; returns the legend handles."""
     handles = []
     if quads:
         ax.add_collection3d(Poly3DCollection(
             quads, facecolors=(*to_rgb(PLANE_COLOR), 0.16),
             edgecolors=(*to_rgb(PLANE_COLOR), 0.7), linewidths=0.8, zorder=2))
-    if points is not None and targets is not None and len(points) == len(targets):
-        for p, t in zip(points, targets):
+    if pointed is None and points is not None and targets is not None and len(points) == len(targets):
+        pointed = points
+    if pointed is not None and targets is not None and len(pointed) == len(targets):
+        for p, t in zip(pointed, targets):
             ax.plot(*np.stack([p, t]).T, color="#555555", lw=0.7, ls=(0, (2, 1.5)), zorder=3)
     marker = dict(s=30, depthshade=False, edgecolors="white", linewidths=0.6, zorder=4)
     if targets is not None:
@@ -560,7 +579,7 @@ def _draw_markers(ax, points, targets, quads) -> list:
 
 
 def render_constrained(stages: Mapping[str, object], F, path, *, index, targets=None, planes=None,
-                       view=DEFAULT_VIEW, panel=(3.2, 3.0), dpi: float = 150,
+                       points_index=None, view=DEFAULT_VIEW, panel=(3.2, 3.0), dpi: float = 150,
                        title: str | None = None) -> Path:
     """Stages of a constrained edit side by side (input, latent search, projection).
 
@@ -580,8 +599,11 @@ def render_constrained(stages: Mapping[str, object], F, path, *, index, targets=
         The constrained vertices; ``V[index]`` is drawn red in each panel.
     targets : (k',3) float array, optional
         Point targets, drawn green.
-    planes : list of (axis, value), optional
+    planes : list of (axis, value) or (normal, offset), optional
         Target planes.
+    points_index : (k',) int array, optional
+        The vertices that ``targets`` belong to (joined to them by dashed
+        lines); default: ``index``, when it has as many entries.
     view, panel, dpi, title :
         As for :func:`render_strip`.
 
@@ -611,7 +633,8 @@ def render_constrained(stages: Mapping[str, object], F, path, *, index, targets=
     for rect, name, V in zip(rects, names, Vs):
         panels.append(_Panel(fig, rect, view, title=name))
         draw_mesh(panels[-1].ax, V, F)
-        handles = _draw_markers(panels[-1].ax, V[index], targets, quads)
+        pointed = None if points_index is None else V[np.asarray(points_index, dtype=np.int64)]
+        handles = _draw_markers(panels[-1].ax, V[index], targets, quads, pointed)
     if handles:
         fig.legend(handles=handles, loc="lower right", fontsize=8, frameon=False,
                    borderaxespad=0.5, handletextpad=0.3, ncol=len(handles))

@@ -56,3 +56,9 @@ def tiny_models(tiny_dataset, tmp_path_factory):
     train_autoencoder(tiny_dataset, d / "int.pt", d / "ae.pt", epochs=3, batch_size=20, latent=8, hidden=32,
                       layers=2, device="cpu", progress=False)
     return d / "int.pt", d / "ae.pt"
+
+
+@pytest.fixture(autouse=True)
+def _empty_model_store(tmp_path_factory, monkeypatch):
+    """Every test sees its own empty model store, never the user's."""
+    monkeypatch.setenv("SHAPEMESH_HOME", str(tmp_path_factory.mktemp("store")))

@@ -1,4 +1,4 @@
-"""constrain: constraints met exactly after projection, in the user's frame; bad input refused."""
+"""constrain: exact constraints, rigid motions free, distortion measured, invariant to numbering and frame."""
 
 import json
 
@@ -7,10 +7,14 @@ import pytest
 from typer.testing import CliRunner
 
 from shapemesh.cli import app
-from shapemesh.constrain import Constraints, constrain_mesh, parse_fix_plane, parse_fix_point, parse_vertices, project
+from shapemesh.constrain import (Constraints, build_constraints, constrain_mesh, distortion, fit_motion,
+                                 parse_fix_plane, parse_fix_point, parse_vertices, project)
+from shapemesh.constrain.distortion import bending_energy, mesh_edges
+from shapemesh.data.featurize import load_quad_mesh
 from shapemesh.errors import ShapemeshError
-from shapemesh.mesh.grid import grid_faces, row_vertices
+from shapemesh.mesh.grid import flat_grid, grid_faces, line_triples, row_vertices
 from shapemesh.mesh.obj import read_obj, write_obj
+from shapemesh.mesh.topology import recognise_grid
 from shapemesh.nn.checkpoint import load_model
 from tests.conftest import DATA, random_rotation, smooth_grid
 
@@ -21,55 +25,17 @@ def run(*args):
     return runner.invoke(app, [str(a) for a in args])
 
 
-def test_parsers():
-    assert parse_fix_point("12=1.5,0,-2e-1")[0] == 12
-    assert np.allclose(parse_fix_point(" 3 = .5 , -1 , 2 ")[1], [0.5, -1, 2])
-    assert parse_fix_plane("Z=-0.25") == (2, -0.25)
-    assert list(parse_vertices("1, 2,5")) == [1, 2, 5]
-    for bad in ["12", "a=1,2,3", "1=1,2", "1=1,2,3,4"]:
-        with pytest.raises(ShapemeshError, match="expected I=x,y,z"):
-            parse_fix_point(bad)
-    with pytest.raises(ShapemeshError, match="unknown axis 'w'"):
-        parse_fix_plane("w=1")
-    with pytest.raises(ShapemeshError, match="expected AXIS=VALUE"):
-        parse_fix_plane("x<1")
-    with pytest.raises(ShapemeshError, match="comma-separated"):
-        parse_vertices("1;2")
+def diagonal(V):
+    return float(np.linalg.norm(V.max(0) - V.min(0)))
 
 
-def test_contradictions_and_ranges():
-    C = Constraints()
-    C.add(3, [True] * 3, [0, 0, 0], "point", "a")
-    C.add([3, 4], [True, False, False], [1, 0, 0], "plane", "b")
-    with pytest.raises(ShapemeshError, match="contradictory constraints: vertex 3 x"):
-        C.check(25)
-    C = Constraints()
-    C.add(30, [True] * 3, [0, 0, 0], "point", "a")
-    with pytest.raises(ShapemeshError, match="vertex 30 is out of range"):
-        C.check(25)
-    with pytest.raises(ShapemeshError, match="no constraints"):
-        Constraints().check(25)
-
-
-def test_projection_is_exact_and_a_no_op_when_already_met():
-    n = 6
-    V = smooth_grid(n, seed=2, amp=0.4)
-    F = grid_faces(n)
-    C = Constraints()
-    r0 = row_vertices(n, 0)
-    C.add(r0, [False, True, False], [0, V[r0, 1].mean() - 0.05, 0], "plane", "y")
-    C.add(n * (n + 1) + n, [True] * 3, V[-1] + [0.05, 0.02, 0.1], "point", "p")
-    P = project(V, F, C.check(len(V)))
-    assert C.residual(P.V).max() == 0.0  # eliminated coordinates: exact, not approximately
-    assert P.feature_rms < 1e-2
-    # Constraints that already hold change nothing.
-    D = Constraints()
-    D.add(5, [True] * 3, V[5], "point", "q")
-    Q = project(V, F, D.check(len(V)))
-    assert np.abs(Q.V - V).max() < 1e-9
+def edge_ratios(A, B, F):
+    E = mesh_edges(F)
+    return np.linalg.norm(B[E[:, 1]] - B[E[:, 0]], axis=1) / np.linalg.norm(A[E[:, 1]] - A[E[:, 0]], axis=1)
 
 
 def user_copy(V, F, seed, scale=5.0):
+    """The same mesh renumbered, rotated, scaled and moved: (U, FU, perm) with U[perm[v]] the image of V[v]."""
     rng = np.random.default_rng(seed)
     perm = rng.permutation(len(V))
     U = np.empty_like(V)
@@ -77,47 +43,217 @@ def user_copy(V, F, seed, scale=5.0):
     return U, perm[F], perm
 
 
-def test_constrain_in_a_user_frame(tiny_dataset, tiny_models, tmp_path):
-    from shapemesh.data.store import open_dataset
-
-    with open_dataset(tiny_dataset) as ds:
-        V = ds.vertices([ds.split("val")[0]])[0]
-    U, FU, perm = user_copy(V, grid_faces(4), seed=1)
-    write_obj(tmp_path / "in.obj", U, FU)
-    r = run("info", tmp_path / "in.obj")
-    row0 = [int(x) for x in r.output.split("row 0 (input indices)")[1].split("│")[1].split()]
-    c = float(U[row0, 0].mean() + 0.3)
-    out, rep, png = tmp_path / "out.obj", tmp_path / "r.json", tmp_path / "p.png"
-    r = run("constrain", tmp_path / "in.obj", "--model", tiny_models[1], "--fix-plane", f"x={c}", "--row", 0,
-            "--fix-point", f"{row0[0]}={c},{U[row0[0], 1]},{U[row0[0], 2] + 0.2}",
-            "-o", out, "--report", rep, "--png", png)
-    assert r.exit_code == 0, r.output
-    W = read_obj(out).V
-    diag = np.linalg.norm(U.max(0) - U.min(0))
-    assert np.abs(W[row0, 0] - c).max() < 1e-9 * diag          # the plane, in the user's frame
-    assert np.abs(W[row0[0]] - [c, U[row0[0], 1], U[row0[0], 2] + 0.2]).max() < 1e-9 * diag
-    assert [list(f) for f in read_obj(out).faces] == FU.tolist()  # numbering and faces kept
-    report = json.loads(rep.read_text())
-    assert report["projection"]["residual_max_over_diagonal"] < 1e-9
-    assert len(report["projection"]["constraints"]) == len(row0) + 1
-    assert png.stat().st_size > 1000
+# -- parsing and the constraint set ------------------------------------------------------------
 
 
-def test_no_project_is_the_thesis_method(tiny_models, tiny_dataset):
+def test_parsers():
+    assert parse_fix_point("12=1.5,0,-2e-1")[0] == 12
+    assert np.allclose(parse_fix_point(" 3 = .5 , -1 , 2 ")[1], [0.5, -1, 2])
+    p = parse_fix_plane("Z=-0.25")
+    assert np.array_equal(p.normal, [0, 0, 1]) and p.offset == -0.25 and p.select is None
+    p = parse_fix_plane("x=0:row=3")
+    assert p.select == ("row", 3)
+    p = parse_fix_plane("1,1,0=2.5:vertices=0,4")
+    assert np.array_equal(p.normal, [1, 1, 0]) and p.offset == 2.5 and list(p.select[1]) == [0, 4]
+    assert list(parse_vertices("1, 2,5")) == [1, 2, 5]
+    for bad in ["12", "a=1,2,3", "1=1,2", "1=1,2,3,4"]:
+        with pytest.raises(ShapemeshError, match="expected I=x,y,z"):
+            parse_fix_point(bad)
+    with pytest.raises(ShapemeshError, match="unknown axis 'w'"):
+        parse_fix_plane("w=1")
+    with pytest.raises(ShapemeshError, match="expected AXIS=VALUE or A,B,C=D"):
+        parse_fix_plane("x<1")
+    with pytest.raises(ShapemeshError, match="normal .* must not be zero"):
+        parse_fix_plane("0,0,0=1")
+    with pytest.raises(ShapemeshError, match="after ':' expected row=R"):
+        parse_fix_plane("x=1:line=2")
+    with pytest.raises(ShapemeshError, match="comma-separated"):
+        parse_vertices("1;2")
+
+
+def test_contradictions_and_ranges():
+    C = Constraints().add_point(3, [0, 0, 0], "a").add(np.array([3, 4]), [True, False, False], [1, 0, 0],
+                                                         "plane", "b")
+    with pytest.raises(ShapemeshError, match="contradictory constraints: vertex 3 x is fixed to 0 by 'a' and to 1"):
+        C.check(25)
+    C = Constraints().add_plane(2, [1, 1, 0], 0, "p").add_plane(2, [-2, -2, 0], 1, "q")
+    with pytest.raises(ShapemeshError, match="vertex 2 is on two parallel planes 0.353553 apart, by 'p' and 'q'"):
+        C.check(25)
+    with pytest.raises(ShapemeshError, match="vertex 30 is out of range"):
+        Constraints().add_point(30, [0, 0, 0], "a").check(25)
+    # Consistent repeats are fine: the same point twice, a point on a plane through it.
+    Constraints().add_point(1, [1, 2, 3], "a").add_point(1, [1, 2, 3], "b").add_plane(1, [0, 0, 2], 6, "c").check(4)
+
+
+def test_meet_and_free_directions():
+    """meet() puts each vertex on its constraints; the free directions are orthonormal and in the planes."""
+    rng = np.random.default_rng(0)
+    V = rng.normal(size=(6, 3))
+    C = (Constraints().add_plane([0, 1], [1, 2, -1], 0.5, "general").add_plane(1, [0, 1, 0], 0.3, "axis")
+         .add_point(2, [1, 2, 3], "point").add_plane(3, [0, 0, 1], -1, "z"))
+    W = C.meet(V)
+    assert C.residual(W).max() < 1e-15
+    assert W[3, 2] == -1.0 and np.array_equal(W[2], [1, 2, 3])     # axis rows: exact
+    assert np.array_equal(W[4:], V[4:])
+    rows, cols, vals = C.free_basis(len(V))
+    T = np.zeros((18, cols.max() + 1))
+    T[rows, cols] = vals
+    assert np.allclose(T.T @ T, np.eye(T.shape[1]))
+    assert T.shape[1] == 18 - 1 - 2 - 3 - 1                          # a plane fixes 1 direction, two 2, a point 3
+    # Moving along a free direction keeps every row.
+    for j in range(T.shape[1]):
+        assert C.residual(W + 0.1 * T[:, j].reshape(6, 3)).max() < 1e-12
+
+
+# -- the rigid motion and the projection ---------------------------------------------------------
+
+
+def test_rigidly_reachable_constraints_give_a_rigid_motion():
+    """Targets taken from a rigid motion of the mesh: the result is that motion, lengths kept to 1e-12."""
+    n = 6
+    V, F = smooth_grid(n, seed=1, amp=0.4), grid_faces(n)
+    rng = np.random.default_rng(5)
+    R, t = random_rotation(rng), np.array([3.0, -1.0, 2.0])
+    moved = V @ R.T + t
+    C = Constraints()
+    for i in (0, n, (n + 1) ** 2 - 1):
+        C.add_point(i, moved[i], f"p{i}")
+    m = fit_motion(V, C)
+    assert np.abs(m(V) - moved).max() < 1e-9
+    r = constrain_mesh(V, F, None, C)
+    assert r.status == "met"
+    assert np.abs(edge_ratios(V, r.V, F) - 1).max() < 1e-12
+    assert np.abs(r.V - moved).max() < 1e-9
+    assert abs(r.report["rigid_motion"]["rotation_degrees"]
+               - np.degrees(np.arccos((np.trace(R) - 1) / 2))) < 1e-6
+
+
+def test_projection_is_exact_and_a_no_op_when_already_met():
+    n = 6
+    V = smooth_grid(n, seed=2, amp=0.4)
+    F = grid_faces(n)
+    r0 = row_vertices(n, 0)
+    C = Constraints().add_plane(r0, [0, 1, 0], V[r0, 1].mean() - 0.05, "y")
+    C.add_point(n * (n + 1) + n, V[-1] + [0.05, 0.02, 0.1], "p")
+    P = project(V, F, C.check(len(V)), smooth=1.0, lines=line_triples(n))
+    assert C.residual(P.V).max() == 0.0  # axis constraints: exact, not approximately
+    assert P.feature_rms < 1e-2
+    Q = project(V, F, Constraints().add_point(5, V[5], "q"))
+    assert np.abs(Q.V - V).max() < 1e-12
+
+
+def test_smooth_projection_spreads_a_squeeze():
+    """Corners squeezed together: without the smoothness term the corner quads take the change."""
+    from shapemesh.constrain import roughness
+
+    n = 4
+    V = smooth_grid(n, seed=3, amp=0.3)
+    last = (n + 1) ** 2 - 1
+    C = Constraints().add_point(0, V[0] + [0.3, 0.3, 0], "a").add_point(last, V[last] - [0.3, 0.3, 0], "b")
+    P = {s: project(V, grid_faces(n), C, smooth=s, lines=line_triples(n)) for s in (0.0, 1.0)}
+    assert all(C.residual(p.V).max() == 0 for p in P.values())
+    assert roughness(P[1.0].V, n) < 0.8 * roughness(P[0.0].V, n)
+    assert P[1.0].feature_rms > P[0.0].feature_rms       # the price: lengths and angles kept less closely
+
+
+def test_edge_cases_every_vertex_fixed_no_freedom_in_z_and_no_constraints():
+    n = 4
+    V, F = smooth_grid(n, seed=4), grid_faces(n)
+    target = V + 0.01 * np.random.default_rng(1).normal(size=V.shape)
+    C = Constraints()
+    for i, p in enumerate(target):
+        C.add_point(i, p, f"p{i}")
+    r = constrain_mesh(V, F, None, C)
+    assert np.array_equal(r.V, target) and r.report["projection"]["iterations"] == 0
+    assert r.report["distortion"]["edge_ratio_max"] > 1            # reported, against the input
+    # Every vertex on z = 0: nothing free in z, the rest still fitted.
+    r = constrain_mesh(V, F, None, Constraints().add_plane(np.arange(len(V)), [0, 0, 1], 0.0, "flat"))
+    assert np.array_equal(r.V[:, 2], np.zeros(len(V))) and np.isfinite(r.V).all()
+    # No constraints: the input back.
+    r = constrain_mesh(V, F, None, Constraints())
+    assert np.abs(r.V - V).max() < 1e-12 and r.status == "met"
+
+
+# -- distortion ------------------------------------------------------------------------------
+
+
+def test_distortion_is_blind_to_rigid_motions_and_sees_scale():
+    n = 5
+    V, F = smooth_grid(n, seed=6, amp=0.5), grid_faces(n)
+    R = random_rotation(np.random.default_rng(2))
+    d = distortion(V, V @ R.T + 7, F)
+    assert abs(d["edge_ratio_min"] - 1) < 1e-12 and abs(d["edge_ratio_max"] - 1) < 1e-12
+    assert d["dihedral_change_max_degrees"] < 1e-9 and d["feature_rms"] < 1e-12
+    assert abs(d["bending_energy_after"] - d["bending_energy_before"]) < 1e-9 * d["bending_energy_before"]
+    d = distortion(V, 2.0 * V, F)
+    assert np.isclose(d["edge_ratio_min"], 2) and np.isclose(d["stretch"], 2)
+    assert np.isclose(distortion(V, 2.0 * V, F, scale=2.0)["stretch"], 1)
+    assert bending_energy(flat_grid(n), F) == 0.0
+    assert np.isclose(bending_energy(3 * V, F), bending_energy(V, F))   # dimensionless
+
+
+# -- the user's mesh: frame, numbering, the hypar cases of the issue ---------------------------
+
+
+def _hypar():
+    mesh, F = load_quad_mesh(DATA / "hypar.obj")
+    return mesh.V, F, recognise_grid(F, len(mesh.V))
+
+
+@pytest.mark.parametrize("kw", [dict(fix_point=["0=-10,0,3"]), dict(fix_plane=["x=1000"], row=0),
+                                dict(fix_plane=["x=-1"], row=0)])
+def test_hypar_constraints_a_motion_meets_give_that_motion(kw):
+    """The issue's cases: a translation meets them, so edge lengths are kept (they were 0.12 to 422x)."""
+    V, F, g = _hypar()
+    r = constrain_mesh(V, F, None, build_constraints(V, g, **kw))
+    assert r.status == "met" and r.report["residual_max_over_diagonal"] == 0
+    assert np.abs(edge_ratios(V, r.V, F) - 1).max() < 1e-6
+    assert r.report["rigid_motion"]["rotation_degrees"] < 1e-6
+
+
+def test_hypar_invariant_to_numbering_and_frame():
+    """The same design renumbered and moved, with the constraints mapped: the same result, mapped."""
+    V, F, g = _hypar()
+    n = g.n
+    corners = g.perm[[(n + 1) ** 2 - 1, (n + 1) ** 2 - 1 - n]]  # the last row's ends; row 0 goes on a plane
+    mid = g.perm[(n // 2) * (n + 2)]
+    C = Constraints()
+    for c in corners:
+        C.add_point(c, V[c], "corner")
+    C.add_point(mid, V[mid] + [0, 0, 0.4], "crown")
+    C.add_plane(g.row(0), [1, 0, 0], -0.2, "row 0")
+    a = constrain_mesh(V, F, None, C)
+    rng = np.random.default_rng(3)
+    perm = rng.permutation(len(V))
+    R, t = random_rotation(rng), np.array([100.0, -40.0, 7.0])
+    U = np.empty_like(V)
+    U[perm] = V @ R.T + t
+    b = constrain_mesh(U, perm[F], None, C.renumbered(perm).moved(1.0, R, t))
+    assert np.abs(b.V[perm] - (a.V @ R.T + t)).max() < 1e-6 * diagonal(V)
+    assert a.status == b.status and np.isclose(a.report["distortion"]["stretch"], b.report["distortion"]["stretch"])
+
+
+def test_latent_method_invariant_to_numbering_and_frame(tiny_models, tiny_dataset):
     from shapemesh.data.store import open_dataset
 
     ae = load_model(tiny_models[1])
     with open_dataset(tiny_dataset) as ds:
-        V = ds.vertices([0])[0]
-    C = Constraints()
-    C.add(0, [True] * 3, V[0] + [0.3, 0, 0], "point", "p")
-    r = constrain_mesh(V, grid_faces(4), ae, C, project_exactly=False, keep_detail=False, weight=100)
-    assert "projection" not in r.report and np.array_equal(r.V, r.V_latent)
-    assert r.report["latent"]["residual_max"] > 0
+        V = ds.vertices([ds.split("val")[0]])[0]
+    F = grid_faces(4)
+    C = Constraints().add_point(24, V[24] + [0.1, -0.1, 0.2], "corner").add_plane(row_vertices(4, 0), [0, 1, 0],
+                                                                                  V[0, 1] - 0.1, "row")
+    a = constrain_mesh(V, F, ae, C, method="latent")
+    U, FU, perm = user_copy(V, F, seed=7, scale=1.0)
+    rng = np.random.default_rng(7)
+    rng.permutation(len(V))
+    R = random_rotation(rng)
+    b = constrain_mesh(U, FU, ae, C.renumbered(perm).moved(1.0, R, np.array([30, -10, 4])), method="latent")
+    # float32 networks and L-BFGS stopping points: invariant to 1e-4 (the projection alone: 1e-6, above)
+    assert np.abs(b.V[perm] - (a.V @ R.T + [30, -10, 4])).max() < 1e-4 * diagonal(V)
 
 
 def test_keep_detail_starts_from_the_input_itself(tiny_models, tiny_dataset):
-    """decode(l) + V_in - decode(l0) is V_in at l0: a constraint that already holds changes nothing.
+    """decode(l) + V_in - decode(l0) is V_in at l0: a constraint that already holds changes nothing, exactly.
 
     The thesis's search (keep_detail=False) returns the autoencoder's
     reconstruction instead, which differs from the input by its error.
@@ -128,79 +264,27 @@ def test_keep_detail_starts_from_the_input_itself(tiny_models, tiny_dataset):
     with open_dataset(tiny_dataset) as ds:
         V = ds.vertices([ds.split("val")[0]])[0]
     U, FU, perm = user_copy(V, grid_faces(4), seed=2, scale=3.0)
-    C = Constraints()
-    C.add(int(perm[0]), [True] * 3, U[perm[0]], "point", "already there")
-    diag = np.linalg.norm(U.max(0) - U.min(0))
-    ours = constrain_mesh(U, FU, ae, C)
-    assert np.abs(ours.V_latent - U).max() < 1e-5 * diag    # float32 networks
-    assert np.abs(ours.V - U).max() < 1e-5 * diag
-    thesis = constrain_mesh(U, FU, ae, C, keep_detail=False, project_exactly=False)
+    C = Constraints().add_point(int(perm[0]), U[perm[0]], "already there")
+    diag = diagonal(U)
+    ours = constrain_mesh(U, FU, ae, C, method="latent")
+    assert np.abs(ours.V_latent - U).max() < 1e-12 * diag
+    assert np.abs(ours.V - U).max() < 1e-12 * diag
+    thesis = constrain_mesh(U, FU, ae, C, method="latent", keep_detail=False, project_exactly=False, motion="none")
     assert np.abs(thesis.V_latent - U).max() > 1e-3 * diag
+    assert thesis.status in ("approximate", "distorted")
 
 
-@pytest.mark.parametrize("extra, message", [
-    (["--fix-plane", "x=0", "--row", 9], "--row 9 is out of range"),
-    (["--fix-plane", "q=0", "--row", 0], "unknown axis 'q'"),
-    (["--fix-plane", "x=0"], "exactly one of --row"),
-    (["--fix-plane", "x=0", "--row", 0, "--column", 1], "exactly one of --row"),
-    (["--fix-plane", "x=0", "--column", 5], "--column 5 is out of range"),
-    (["--row", 0], "go with --fix-plane"),
-    (["--column", 0], "go with --fix-plane"),
-    (["--move-point", "25=0,0,0"], "vertex 25 is out of range"),
-    (["--move-point", "1=0,0"], "--move-point '1=0,0': expected I=x,y,z"),
-    (["--move-point", "1=0.1,0,0", "--fix-point", "1=0,0,0"], "contradictory constraints"),
-    (["--fix-point", "99=0,0,0"], "vertex 99 is out of range"),
-    (["--fix-point", "1=0,0"], "expected I=x,y,z"),
-    (["--fix-point", "1=0,0,0", "--fix-point", "1=1,0,0"], "contradictory constraints"),
-    ([], "no constraints"),
-    (["--fix-point", "1=0,0,0", "--weight", "-1"], "--weight must be a positive number"),
-    (["--fix-point", "1=0,0,0", "--smooth", "-1"], "--smooth must be a number >= 0"),
-])
-def test_bad_constraints(tmp_path, tiny_models, extra, message):
-    write_obj(tmp_path / "in.obj", smooth_grid(4), grid_faces(4))
-    r = run("constrain", tmp_path / "in.obj", "--model", tiny_models[1], "-o", tmp_path / "o.obj", *extra)
-    assert r.exit_code == 2, r.output
-    assert message in r.output and "Traceback" not in r.output
-    assert not (tmp_path / "o.obj").exists()
-
-
-def test_wrong_mesh_or_model(tmp_path, tiny_models):
-    r = run("constrain", DATA / "hypar.obj", "--model", tiny_models[1], "--fix-point", "0=0,0,0",
-            "-o", tmp_path / "o.obj")
-    assert r.exit_code == 2 and "8x8 grid but the model was trained on 4x4" in r.output
-    # A 1 x 4 strip of quads: manifold, but no square grid.
-    strip = [[j, j + 1, 6 + j, 5 + j] for j in range(4)]
-    write_obj(tmp_path / "strip.obj", smooth_grid(4)[:10], strip)
-    r = run("constrain", tmp_path / "strip.obj", "--model", tiny_models[1], "--fix-point", "0=0,0,0",
-            "-o", tmp_path / "o.obj")
-    assert r.exit_code == 2 and "not an n x n quad grid" in r.output
-    write_obj(tmp_path / "in.obj", smooth_grid(4), grid_faces(4))
-    r = run("constrain", tmp_path / "in.obj", "--model", tiny_models[0], "--fix-point", "0=0,0,0",
-            "-o", tmp_path / "o.obj")
-    assert r.exit_code == 2 and "constrain needs an autoencoder" in r.output
-
-
-def test_move_point_and_column_in_the_users_numbering(tiny_dataset, tiny_models, tmp_path):
-    """--move-point is relative to where the vertex is; --column C is the grid line 'info' calls column C."""
+def test_no_project_is_the_thesis_method(tiny_models, tiny_dataset):
     from shapemesh.data.store import open_dataset
-    from shapemesh.mesh.topology import recognise_grid
 
+    ae = load_model(tiny_models[1])
     with open_dataset(tiny_dataset) as ds:
-        V = ds.vertices([ds.split("val")[1]])[0]
-    U, FU, perm = user_copy(V, grid_faces(4), seed=4, scale=0.5)
-    write_obj(tmp_path / "in.obj", U, FU)
-    grid = recognise_grid(FU, len(U))
-    col, corner = grid.column(2), int(grid.row(4)[4])
-    c = float(U[col, 1].mean() - 0.05)
-    out, png = tmp_path / "out.obj", tmp_path / "p.png"
-    r = run("constrain", tmp_path / "in.obj", "--model", tiny_models[1], "--move-point", f"{corner}=0.02,-0.01,0.03",
-            "--fix-plane", f"y={c}", "--column", 2, "-o", out, "--png", png)
-    assert r.exit_code == 0, r.output
-    W = read_obj(out).V
-    diag = np.linalg.norm(U.max(0) - U.min(0))
-    assert np.abs(W[col, 1] - c).max() < 1e-9 * diag
-    assert np.abs(W[corner] - (U[corner] + [0.02, -0.01, 0.03])).max() < 1e-9 * diag
-    assert png.stat().st_size > 1000
+        V = ds.vertices([0])[0]
+    C = Constraints().add_point(0, V[0] + [0.3, 0, 0], "p")
+    r = constrain_mesh(V, grid_faces(4), ae, C, method="latent", project_exactly=False, keep_detail=False,
+                       weight=100, motion="none")
+    assert "projection" not in r.report and np.array_equal(r.V, r.V_latent)
+    assert r.report["latent"]["residual_max"] > 0
 
 
 def test_latent_search_does_not_import_dynamo(tiny_models, tiny_dataset):
@@ -215,26 +299,189 @@ def test_latent_search_does_not_import_dynamo(tiny_models, tiny_dataset):
             "from shapemesh.data.store import open_dataset\n"
             f"ae = load_model({str(tiny_models[1])!r})\n"
             f"ds = open_dataset({str(tiny_dataset)!r}); V = ds.vertices([0])[0]\n"
-            "C = Constraints(); C.add(0, [True]*3, V[0] + [0.1, 0, 0], 'point', 'p')\n"
-            "constrain_mesh(V, grid_faces(4), ae, C)\n"
+            "C = Constraints().add_point(0, V[0] + [0.1, 0, 0], 'p').add_point(24, V[24], 'q')\n"
+            "constrain_mesh(V, grid_faces(4), ae, C, method='latent')\n"
             "print('torch._dynamo' in sys.modules)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
 
 
-def test_smooth_projection_spreads_a_squeeze():
-    """Corners squeezed together: without the smoothness term the corner quads take the change."""
-    from shapemesh.constrain import roughness
-    from shapemesh.mesh.grid import line_triples
+# -- the command line -----------------------------------------------------------------------
 
-    n = 4
-    V = smooth_grid(n, seed=3, amp=0.3)
-    last = (n + 1) ** 2 - 1
-    C = Constraints()
-    C.add(0, [True] * 3, V[0] + [0.3, 0.3, 0], "point", "a")
-    C.add(last, [True] * 3, V[last] - [0.3, 0.3, 0], "point", "b")
-    C.check(len(V))
-    P = {s: project(V, grid_faces(n), C, smooth=s, lines=line_triples(n)) for s in (0.0, 1.0)}
-    assert all(C.residual(p.V).max() == 0 for p in P.values())
-    assert roughness(P[1.0].V, n) < 0.8 * roughness(P[0.0].V, n)
-    assert P[1.0].feature_rms > P[0.0].feature_rms       # the price: lengths and angles kept less closely
+
+def test_the_usage_line_works_as_written(tmp_path):
+    """`shapemesh constrain --fix-plane x=0.3 --row 0 in.obj`: no model needed, output beside the input."""
+    src = tmp_path / "hypar.obj"
+    src.write_bytes((DATA / "hypar.obj").read_bytes())
+    r = run("constrain", "--fix-plane", "x=0.3", "--row", 0, src)
+    assert r.exit_code == 0, r.output
+    assert "met (project); residual 0.0e+00" in r.output and "edge ratios 1.000..1.000" in r.output
+    W = read_obj(tmp_path / "hypar.constrained.obj").V
+    V, F, g = _hypar()
+    assert np.array_equal(W[g.row(0), 0], np.full(g.n + 1, 0.3))
+
+
+def test_two_planes_and_a_general_plane_in_one_call(tmp_path):
+    V, F, g = _hypar()
+    out, rep = tmp_path / "o.obj", tmp_path / "r.json"
+    r = run("constrain", DATA / "hypar.obj", "--fix-plane", "x=-0.5:row=0", "--fix-plane", f"y=5.4:column={g.n}",
+            "--fix-plane", "0,1,1=9", "--vertices", str(g.perm[-1]), "-o", out, "--report", rep)
+    assert r.exit_code in (0, 3), r.output
+    W = read_obj(out).V
+    assert np.abs(W[g.row(0), 0] + 0.5).max() == 0 and np.abs(W[g.column(g.n), 1] - 5.4).max() == 0
+    assert abs(W[g.perm[-1], 1] + W[g.perm[-1], 2] - 9) < 1e-12
+    report = json.loads(rep.read_text())
+    labels = {c["constraint"] for c in report["projection"]["constraints"]}
+    assert labels == {"--fix-plane x=-0.5:row=0", f"--fix-plane y=5.4:column={g.n}",
+                      f"--fix-plane 0,1,1=9 --vertices {g.perm[-1]}"}
+    assert {"edge_ratio_min", "edge_ratio_max", "dihedral_change_max_degrees", "bending_energy_before",
+            "bending_energy_after", "feature_rms"} <= set(report["distortion"])
+    assert {"rotation_degrees", "translation"} <= set(report["rigid_motion"])
+
+
+def test_distorting_result_is_written_and_exits_3(tmp_path):
+    """Corners held and the crown pulled far up: met exactly, but only by stretching, so exit 3."""
+    V, F, g = _hypar()
+    n = g.n
+    corners = g.perm[[0, n, (n + 1) ** 2 - 1, (n + 1) ** 2 - 1 - n]]
+    mid = g.perm[(n // 2) * (n + 2)]
+    pts = [f"--fix-point={c}={V[c][0]},{V[c][1]},{V[c][2]}" for c in corners]
+    out, rep = tmp_path / "o.obj", tmp_path / "r.json"
+    r = run("constrain", DATA / "hypar.obj", *pts, "--move-point", f"{mid}=0,0,3", "-o", out, "--report", rep)
+    assert r.exit_code == 3, r.output
+    assert "constraints met only by distorting the mesh: edge" in r.output and "(limit 1.25)" in r.output
+    report = json.loads(rep.read_text())
+    assert report["status"] == "distorted" and report["distortion"]["stretch"] > 1.25
+    assert report["residual_max_over_diagonal"] == 0 and out.exists()
+    i, j = report["distortion"]["worst_edge"]
+    assert f"edge {i}-{j}" in r.output
+    # A looser tolerance accepts it.
+    r = run("constrain", DATA / "hypar.obj", *pts, "--move-point", f"{mid}=0,0,3", "-o", out, "--max-stretch", 3)
+    assert r.exit_code == 0, r.output
+
+
+def test_points_pulled_apart_beyond_reach_are_not_success(tmp_path):
+    V, F, g = _hypar()
+    a, b = g.perm[0], g.perm[-1]
+    r = run("constrain", DATA / "hypar.obj", "--fix-point", f"{a}=-20,-20,0", "--fix-point", f"{b}=20,20,0",
+            "-o", tmp_path / "o.obj")
+    assert r.exit_code == 3 and "met only by distorting" in r.output
+    assert "the learned space was not tried: no 8x8 model (shapemesh models build --size 8" in r.output
+
+
+def test_auto_tries_the_learned_space_only_when_the_projection_distorts(tiny_models, tiny_dataset):
+    from shapemesh.data.store import open_dataset
+
+    ae = load_model(tiny_models[1])
+    calls = []
+
+    def loader():
+        calls.append(1)
+        return ae
+
+    with open_dataset(tiny_dataset) as ds:
+        V = ds.vertices([ds.split("val")[0]])[0]
+    F = grid_faces(4)
+    easy = constrain_mesh(V, F, loader, Constraints().add_point(0, V[0] + [1, 2, 3], "moved"))
+    assert easy.report["method"] == "project" and easy.status == "met" and not calls
+    hard = Constraints().add_point(0, V[0] + [0.6, 0.6, 0], "a").add_point(24, V[24] - [0.6, 0.6, 0], "b")
+    r = constrain_mesh(V, F, loader, hard, max_stretch=1.01)
+    assert calls and set(r.report["stretch_tried"]) == {"project", "latent"}
+    assert r.report["distortion"]["stretch"] == min(r.report["stretch_tried"].values())
+
+
+def test_constrain_in_a_user_frame_with_a_model(tiny_dataset, tiny_models, tmp_path):
+    from shapemesh.data.store import open_dataset
+
+    with open_dataset(tiny_dataset) as ds:
+        V = ds.vertices([ds.split("val")[0]])[0]
+    U, FU, perm = user_copy(V, grid_faces(4), seed=1)
+    write_obj(tmp_path / "in.obj", U, FU)
+    g = recognise_grid(FU, len(U))
+    row0 = g.row(0)
+    c = float(U[row0, 0].mean() + 0.3)
+    out, rep, png = tmp_path / "out.obj", tmp_path / "r.json", tmp_path / "p.png"
+    r = run("constrain", tmp_path / "in.obj", "--method", "latent", "--model", tiny_models[1], "--fix-plane", f"x={c}",
+            "--row", 0, "--fix-point", f"{row0[0]}={c},{U[row0[0], 1]},{U[row0[0], 2] + 0.2}",
+            "-o", out, "--report", rep, "--png", png)
+    assert r.exit_code in (0, 3), r.output
+    W = read_obj(out).V
+    assert np.abs(W[row0, 0] - c).max() == 0                     # the plane, in the user's frame
+    assert np.abs(W[row0[0]] - [c, U[row0[0], 1], U[row0[0], 2] + 0.2]).max() < 1e-12 * diagonal(U)
+    assert [list(f) for f in read_obj(out).faces] == FU.tolist()  # numbering and faces kept
+    report = json.loads(rep.read_text())
+    assert report["method"] == "latent" and report["projection"]["residual_max_over_diagonal"] < 1e-12
+    assert len(report["projection"]["constraints"]) == len(row0) + 1
+    from PIL import Image
+
+    assert Image.open(png).size[0] > 2 * Image.open(png).size[1]  # three panels side by side
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--fix-plane", "x=0", "--row", 9], "--row 9 is out of range"),
+    (["--fix-plane", "q=0", "--row", 0], "unknown axis 'q'"),
+    (["--fix-plane", "x=0"], "exactly one of --row"),
+    (["--fix-plane", "x=0", "--row", 0, "--column", 1], "exactly one of --row"),
+    (["--fix-plane", "x=0", "--column", 5], "--column 5 is out of range"),
+    (["--fix-plane", "x=0", "--fix-plane", "y=0", "--row", 0], "2 --fix-plane options have no selection"),
+    (["--fix-plane", "x=0:row=0", "--row", 0], "go with a --fix-plane AXIS=VALUE that has no selection"),
+    (["--fix-plane", "x=0:row=0", "--fix-plane", "x=1:column=0"], "vertex 0 x is fixed to 0 by"),
+    (["--fix-plane", "1,1,0=0:row=0", "--fix-plane", "2,2,0=1:column=0"], "on two parallel planes"),
+    (["--row", 0], "go with a --fix-plane"),
+    (["--column", 0], "go with a --fix-plane"),
+    (["--move-point", "25=0,0,0"], "vertex 25 is out of range"),
+    (["--move-point", "1=0,0"], "--move-point '1=0,0': expected I=x,y,z"),
+    (["--move-point", "1=0.1,0,0", "--fix-point", "1=0,0,0"], "contradictory constraints"),
+    (["--fix-point", "99=0,0,0"], "vertex 99 is out of range"),
+    (["--fix-point", "1=0,0,0", "--fix-point", "1=1,0,0"], "contradictory constraints"),
+    (["--fix-point", "1=0,0,0", "--weight", "-1"], "--weight must be a positive number"),
+    (["--fix-point", "1=0,0,0", "--smooth", "-1"], "--smooth must be a number >= 0"),
+    (["--fix-point", "1=0,0,0", "--max-stretch", "0.5"], "--max-stretch must be a number >= 1"),
+    (["--fix-point", "1=0,0,0", "--motion", "twist"], "--motion must be one of rigid, translation, none"),
+    (["--fix-point", "1=0,0,0", "--method", "magic"], "--method must be one of auto, project, latent"),
+    (["--fix-point", "1=0,0,0", "--no-project"], "go with --method latent"),
+])
+def test_bad_constraints(tmp_path, extra, message):
+    write_obj(tmp_path / "in.obj", smooth_grid(4), grid_faces(4))
+    r = run("constrain", tmp_path / "in.obj", "-o", tmp_path / "o.obj", *extra)
+    assert r.exit_code == 2, r.output
+    assert message in r.output and "Traceback" not in r.output
+    assert not (tmp_path / "o.obj").exists()
+
+
+def test_wrong_mesh_or_model(tmp_path, tiny_models):
+    r = run("constrain", DATA / "hypar.obj", "--model", tiny_models[1], "--fix-point", "0=0,0,0",
+            "-o", tmp_path / "o.obj")
+    assert r.exit_code == 2 and "8x8 grid but the model was trained on 4x4" in r.output
+    strip = [[j, j + 1, 6 + j, 5 + j] for j in range(4)]
+    write_obj(tmp_path / "strip.obj", smooth_grid(4)[:10], strip)
+    r = run("constrain", tmp_path / "strip.obj", "--fix-point", "0=0,0,0", "-o", tmp_path / "o.obj")
+    assert r.exit_code == 2 and "not an n x n quad grid" in r.output
+    write_obj(tmp_path / "in.obj", smooth_grid(4), grid_faces(4))
+    r = run("constrain", tmp_path / "in.obj", "--model", tiny_models[0], "--fix-point", "0=0,0,0",
+            "-o", tmp_path / "o.obj")
+    assert r.exit_code == 2 and "an integrator model; --method auto needs an autoencoder" in r.output
+
+
+def test_latent_without_a_model_names_the_build_command(tmp_path, monkeypatch):
+    monkeypatch.setenv("SHAPEMESH_HOME", str(tmp_path / "home"))
+    r = run("constrain", DATA / "hypar.obj", "--method", "latent", "--fix-point", "0=0,0,3.2", "-o", tmp_path / "o.obj")
+    assert r.exit_code == 2
+    assert "no 8x8 model in the model store" in r.output and "'shapemesh models build --size 8'" in r.output
+
+
+def test_move_point_and_column_in_the_users_numbering(tmp_path):
+    """--move-point is relative to where the vertex is; --column C is the grid line 'info' calls column C."""
+    V = smooth_grid(4, seed=8)
+    U, FU, perm = user_copy(V, grid_faces(4), seed=4, scale=0.5)
+    write_obj(tmp_path / "in.obj", U, FU)
+    grid = recognise_grid(FU, len(U))
+    col, corner = grid.column(2), int(grid.row(4)[4])
+    c = float(U[col, 1].mean() - 0.05)
+    out, png = tmp_path / "out.obj", tmp_path / "p.png"
+    r = run("constrain", tmp_path / "in.obj", "--move-point", f"{corner}=0.02,-0.01,0.03",
+            "--fix-plane", f"y={c}", "--column", 2, "-o", out, "--png", png)
+    assert r.exit_code in (0, 3), r.output
+    W = read_obj(out).V
+    assert np.abs(W[col, 1] - c).max() == 0
+    assert np.abs(W[corner] - (U[corner] + [0.02, -0.01, 0.03])).max() < 1e-12 * diagonal(U)

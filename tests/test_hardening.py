@@ -398,10 +398,15 @@ CASES = [
     C("constrain", "grid size not the model's", "constrain {b}/g5.obj --model {a} --fix-point 0=0,0,0 -o {o}/c.obj",
       "the mesh is a 5x5 grid but the model was trained on 4x4 grids"),
     C("constrain", "an integrator as --model", "constrain {b}/g4.obj --model {i} --fix-point 0=0,0,0 -o {o}/c.obj",
-      "constrain needs an autoencoder"),
+      "an integrator model; --method auto needs an autoencoder"),
     C("constrain", "--model carrying code", "constrain {b}/g4.obj --model {b}/code.pt --fix-point 0=0,0,0 "
       "-o {o}/c.obj", "is refused"),
-    C("constrain", "no constraints", "constrain {b}/g4.obj --model {a} -o {o}/c.obj", "no constraints"),
+    C("constrain", "two planes without selections", "constrain {b}/g4.obj --fix-plane x=0 --fix-plane y=1 --row 0 "
+      "-o {o}/c.obj", "2 --fix-plane options have no selection of their own"),
+    C("constrain", "vertex on two parallel planes", "constrain {b}/g4.obj --fix-plane 1,1,0=0:row=0 "
+      "--fix-plane 1,1,0=1:column=0 -o {o}/c.obj", "vertex 0 is on two parallel planes"),
+    C("constrain", "--method latent without a model", "constrain {b}/g4.obj --method latent --fix-point 0=0,0,1 "
+      "-o {o}/c.obj", "no 4x4 model in the model store"),
     C("constrain", "--fix-point two numbers", "constrain {b}/g4.obj --model {a} --fix-point 0=0,0 -o {o}/c.obj",
       "--fix-point '0=0,0': expected I=x,y,z"),
     C("constrain", "--fix-point not numbers", "constrain {b}/g4.obj --model {a} --fix-point 0=a,b,c -o {o}/c.obj",
@@ -446,7 +451,7 @@ CASES = [
     C("constrain", "--vertices syntax", "constrain {b}/g4.obj --model {a} --fix-plane x=1 --vertices 1;2 -o {o}/c.obj",
       "--vertices '1;2': expected comma-separated vertex indices"),
     C("constrain", "--row without --fix-plane", "constrain {b}/g4.obj --model {a} --row 0 -o {o}/c.obj",
-      "go with --fix-plane AXIS=VALUE"),
+      "go with a --fix-plane AXIS=VALUE"),
     C("constrain", "--weight negative", "constrain {b}/g4.obj --model {a} --fix-point 0=0,0,0 --weight -1 -o {o}/c.obj",
       "--weight must be a positive number"),
     C("constrain", "--weight nan", "constrain {b}/g4.obj --model {a} --fix-point 0=0,0,0 --weight nan -o {o}/c.obj",

@@ -39,6 +39,9 @@ from shapemesh.cli.train import train_app  # noqa: E402
 
 app.add_typer(train_app, name="train")
 from shapemesh.cli import integrate, report, shape  # noqa: E402,F401
+from shapemesh.cli.models import models_app  # noqa: E402
+
+app.add_typer(models_app, name="models")
 
 
 

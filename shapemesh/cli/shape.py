@@ -22,6 +22,13 @@ def load_any_model(path: Path | None, device: str):
     return load_model(path, resolve_device(device))
 
 
+def default_model(size: int, device: str):
+    """The model store's autoencoder for ``size`` x ``size`` grids (a one-line error if there is none)."""
+    from shapemesh.store import default_autoencoder
+
+    return load_any_model(default_autoencoder(size), device)
+
+
 @command(app)
 def interp(
     a: Path = typer.Argument(..., help="First mesh (.obj, an n x n grid in any numbering and frame)."),
@@ -80,43 +87,78 @@ def interp(
 @command(app)
 def constrain(
     src: Path = typer.Argument(..., help="The mesh to constrain (.obj, an n x n grid in any numbering and frame)."),
-    model: Path = typer.Option(..., "--model", help="Autoencoder model file (shapemesh train autoencoder)."),
     fix_point: list[str] = typer.Option(None, "--fix-point", help="I=x,y,z: vertex I (0-based, the OBJ's) to "
                                         "the point (x, y, z) in the OBJ's coordinates. Repeatable."),
     move_point: list[str] = typer.Option(None, "--move-point", help="I=dx,dy,dz: vertex I to where it is now "
                                          "plus (dx, dy, dz), in the OBJ's coordinates. Repeatable."),
-    fix_plane: str = typer.Option(None, "--fix-plane", help="AXIS=VALUE, e.g. x=0.3: put --row R or --vertices "
-                                  "on that plane (OBJ coordinates)."),
-    row: int = typer.Option(None, "--row", help="Grid row for --fix-plane (rows as 'shapemesh info' numbers them)."),
-    column: int = typer.Option(None, "--column", help="Grid column for --fix-plane (as 'shapemesh info' numbers "
-                               "them)."),
-    vertices: str = typer.Option(None, "--vertices", help="I,J,...: vertices (the OBJ's indices) for --fix-plane."),
-    weight: float = typer.Option(1e4, "--weight", help="The thesis's w: constraint weight of the latent search "
-                                 "(larger: constraints met more closely by the learned shape itself)."),
+    fix_plane: list[str] = typer.Option(None, "--fix-plane", help="A plane and the vertices to put on it: "
+                                        "AXIS=VALUE (e.g. x=0.3) or A,B,C=D (the plane A x + B y + C z = D), "
+                                        "then :row=R, :column=C or :vertices=I,J,... (e.g. x=0:row=0), or one "
+                                        "--fix-plane with --row/--column/--vertices. Repeatable."),
+    row: int = typer.Option(None, "--row", help="Grid row for a --fix-plane without its own selection (rows "
+                            "as 'shapemesh info' numbers them)."),
+    column: int = typer.Option(None, "--column", help="Grid column for a --fix-plane without its own selection."),
+    vertices: str = typer.Option(None, "--vertices", help="I,J,...: vertices (the OBJ's indices) for a "
+                                 "--fix-plane without its own selection."),
+    method: str = typer.Option("auto", "--method", help="How the shape changes: 'project' (keep the input's "
+                               "lengths and angles, change smoothly, meet the constraints exactly; needs no "
+                               "model), 'latent' (the thesis's latent-space search with an autoencoder, then "
+                               "the same exact projection), or 'auto': project, and where that distorts and a "
+                               "model is at hand, latent too, keeping the less stretched (measured best, "
+                               "docs/results.md)."),
+    model: Path = typer.Option(None, "--model", help="Autoencoder for --method latent and auto [default: the "
+                               "model store's for the mesh's grid size, 'shapemesh models list']."),
+    motion: str = typer.Option("rigid", "--motion", help="What the mesh may do for free: 'rigid' (rotate and "
+                               "move: constraints a rigid motion can meet are met by one), 'translation' (move "
+                               "only) or 'none'."),
+    allow_scale: bool = typer.Option(False, "--allow-scale", help="Also a free uniform scale; distortion is then "
+                                     "measured against the scaled input."),
+    max_stretch: float = typer.Option(1.25, "--max-stretch", help="An edge longer or shorter than the input's by "
+                                      "more than this factor makes the result 'distorted': the output is still "
+                                      "written, and the command exits with code 3."),
+    weight: float = typer.Option(1e4, "--weight", help="--method latent: the thesis's w, the constraints' "
+                                 "weight in the latent search."),
     smooth: float = typer.Option(1.0, "--smooth", help="Projection: weight of a smooth change (second "
-                                 "differences along grid lines) against the decoded lengths and angles; 0: "
-                                 "those only."),
-    no_detail: bool = typer.Option(False, "--no-detail", help="Search the decoded shapes themselves, as the "
-                                   "thesis does: the result is the autoencoder's version of the mesh, without "
-                                   "what it cannot reproduce of the input."),
-    no_project: bool = typer.Option(False, "--no-project", help="Stop after the latent search (the thesis's "
-                                    "method): constraints met only approximately."),
+                                 "differences along grid lines) against the lengths and angles; 0: those only."),
+    no_detail: bool = typer.Option(False, "--no-detail", help="--method latent: search the decoded shapes "
+                                   "themselves, as the thesis does (the result is the autoencoder's version of "
+                                   "the mesh)."),
+    no_project: bool = typer.Option(False, "--no-project", help="--method latent: stop after the latent search "
+                                    "(the thesis's method): constraints met only approximately."),
     out: Path = typer.Option(None, "-o", "--out", help="Output OBJ [default: IN.constrained.obj]."),
-    report: Path = typer.Option(None, "--report", help="Write a JSON report."),
-    png: Path = typer.Option(None, "--png", help="Write a picture of input, latent search and projection: "
-                             "targets green, achieved positions red."),
-    device: str = typer.Option("cpu", "--device", help="auto, cpu or cuda."),
+    report: Path = typer.Option(None, "--report", help="Write a JSON report: residuals, distortion, the rigid "
+                                "motion taken, times."),
+    png: Path = typer.Option(None, "--png", help="Write a picture of the stages: targets green, achieved "
+                             "positions red."),
+    device: str = typer.Option("cpu", "--device", help="auto, cpu or cuda (--method latent)."),
 ):
-    """Fix vertices to points or rows to planes: latent-space L-BFGS, then an exact projection."""
+    """Fix vertices to points and rows to planes, keeping the shape; constraints met exactly.
+
+    Exit codes: 0 met within --max-stretch; 3 met only by distorting beyond it (the output and report are
+    written); 2 bad input.
+    """
     import json
 
     from shapemesh.cli.common import check_output
-    from shapemesh.constrain import Constraints, constrain_mesh, parse_fix_plane, parse_fix_point, parse_vertices
+    from shapemesh.constrain import METHODS, MOTIONS, build_constraints, constrain_mesh
     from shapemesh.data.featurize import load_quad_mesh
     from shapemesh.fileio import atomic_path
     from shapemesh.mesh.obj import write_obj
     from shapemesh.mesh.topology import recognise_grid
 
+    if method not in METHODS:
+        raise ShapemeshError(f"--method must be one of {', '.join(METHODS)} (got {method!r})")
+    if motion not in MOTIONS:
+        raise ShapemeshError(f"--motion must be one of {', '.join(MOTIONS)} (got {motion!r})")
+    for flag, value, ok in (("--weight", weight, weight > 0), ("--smooth", smooth, smooth >= 0),
+                            ("--max-stretch", max_stretch, max_stretch >= 1)):
+        if not (ok and np.isfinite(value)):
+            what = {"--weight": "a positive number", "--smooth": "a number >= 0", "--max-stretch": "a number >= 1"}
+            raise ShapemeshError(f"{flag} must be {what[flag]} (got {value})")
+    if method != "latent" and (no_detail or no_project):
+        raise ShapemeshError("--no-detail and --no-project go with --method latent")
+    if method == "project" and model is not None:
+        raise ShapemeshError("--model goes with --method latent or auto; --method project uses no model")
     out = out or src.with_name(src.stem + ".constrained.obj")
     check_output(out, src, force_suffix=(".obj",))
     if report:
@@ -125,65 +167,72 @@ def constrain(
         check_output(png, src, force_suffix=(".png",))
     mesh, F = load_quad_mesh(src)
     grid = recognise_grid(F, len(mesh.V))
-    C = Constraints()
-    for text in fix_point or []:
-        i, p = parse_fix_point(text)
-        C.add(i, [True, True, True], p, "point", f"--fix-point {text}")
-    for text in move_point or []:
-        i, d = parse_fix_point(text, option="--move-point")
-        if not 0 <= i < len(mesh.V):
-            raise ShapemeshError(f"--move-point {text}: vertex {i} is out of range (the mesh has {len(mesh.V)})")
-        C.add(i, [True, True, True], mesh.V[i] + d, "point", f"--move-point {text}")
-    planes = []
-    lines = [(name, k) for name, k in (("row", row), ("column", column)) if k is not None]
-    if fix_plane is not None:
-        axis, value = parse_fix_plane(fix_plane)
-        if len(lines) + (vertices is not None) != 1:
-            raise ShapemeshError("--fix-plane needs exactly one of --row R, --column C or --vertices I,J,...")
-        if lines:
-            name, k = lines[0]
-            if not 0 <= k <= grid.n:
-                raise ShapemeshError(f"--{name} {k} is out of range: the mesh has {name}s 0..{grid.n}")
-            idx = grid.row(k) if name == "row" else grid.column(k)
-            what = f"--{name} {k}"
-        else:
-            idx = parse_vertices(vertices)
-            what = f"--vertices {vertices}"
-        mask = np.zeros(3, bool)
-        mask[axis] = True
-        val = np.zeros(3)
-        val[axis] = value
-        C.add(idx, mask, val, "plane", f"--fix-plane {fix_plane} {what}")
-        planes.append(("xyz"[axis], value))
-    elif lines or vertices is not None:
-        raise ShapemeshError("--row, --column and --vertices go with --fix-plane AXIS=VALUE")
-    C.check(len(mesh.V))
-    net = load_any_model(model, device)
-    if net.kind != "autoencoder":
-        raise ShapemeshError(f"{model} is an {net.kind} model; constrain needs an autoencoder "
-                             "(shapemesh train autoencoder DATA.h5 --integrator INT.pt -o AE.pt)")
-    if not (np.isfinite(smooth) and smooth >= 0):
-        raise ShapemeshError(f"--smooth must be a number >= 0 (got {smooth})")
-    r = constrain_mesh(mesh.V, F, net, C, weight=weight, smooth=smooth, project_exactly=not no_project,
-                       keep_detail=not no_detail)
+    C = build_constraints(mesh.V, grid, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
+                          column=column, vertices=vertices)
+    def autoencoder():
+        """The model, loaded only when the method needs it."""
+        if model is None and method == "auto":
+            from shapemesh.store import entry_path
+
+            if not (entry_path(grid.n) / "autoencoder.pt").is_file():
+                return None  # auto without a model: the projection alone
+        net = load_any_model(model, device) if model is not None else default_model(grid.n, device)
+        if net.kind != "autoencoder":
+            raise ShapemeshError(f"{model} is an {net.kind} model; --method {method} needs an autoencoder "
+                                 "(shapemesh train autoencoder DATA.h5 --integrator INT.pt -o AE.pt)")
+        if net.size != grid.n:
+            raise ShapemeshError(f"the mesh is a {grid.n}x{grid.n} grid but the model was trained on "
+                                 f"{net.size}x{net.size} grids")
+        return net
+
+    if method == "latent" or model is not None:
+        net = autoencoder()  # check it before the work
+        autoencoder = lambda: net  # noqa: E731
+    r = constrain_mesh(mesh.V, F, autoencoder, C, method=method, weight=weight, smooth=smooth,
+                       project_exactly=not no_project, keep_detail=not no_detail, motion=motion,
+                       allow_scale=allow_scale, max_stretch=max_stretch)
     if not np.isfinite(r.V).all():
         raise ShapemeshError("the constrained mesh came out with non-finite coordinates: the targets are too far "
                              "from the mesh for the model; move them closer")
-    write_obj(out, r.V, F, header=f"shapemesh constrain {src.name}")
+    if model is not None or r.report["method"] == "latent":
+        r.report["model"] = str(model) if model is not None else "model store"
+    write_obj(out, r.V, F, header=f"shapemesh constrain {src.name} ({r.status})")
     if report:
         with atomic_path(report) as tmp:
             tmp.write_text(json.dumps(r.report, indent=2) + "\n")
     if png:
         from shapemesh.render import render_constrained
 
-        pts = C.mask.all(1)
-        stages = {"input": mesh.V, "latent search": r.V_latent}
-        if not no_project:
-            stages["projected (exact)"] = r.V
-        render_constrained(stages, F, png, index=C.index, targets=C.value[pts] if pts.any() else None,
-                           planes=planes or None, title=f"{src.name}: constrained")
-    stage = r.report["projection" if not no_project else "latent"]
-    say(f"wrote {out}: {len(C)} constrained vertices, max residual {stage['residual_max']:.2e} "
-        f"({stage['residual_max_over_diagonal']:.1e} of the bounding-box diagonal), moved at most "
-        f"{stage['moved_max']:.3g}, in {r.report['seconds']:.2f} s"
-        + (f"; {report}" if report else "") + (f"; {png}" if png else ""))
+        index, targets = C.points
+        stages = {"input": mesh.V}
+        if r.V_latent is not None:
+            stages["latent search"] = r.V_latent
+        if r.V_latent is None or not no_project:
+            stages[f"result ({r.status})"] = r.V
+        render_constrained(stages, F, png, index=C.index, targets=targets if len(targets) else None,
+                           points_index=index, planes=[_drawn_plane(n, d) for n, d in C.planes] or None,
+                           title=f"{src.name}: constrained")
+    say(summary_line(out, r) + (f"; {report}" if report else "") + (f"; {png}" if png else "")
+        + ("" if len(C) else " (no constraints given: the output is the input)"))
+    verdict = r.verdict()
+    if r.status == "distorted":
+        from shapemesh.constrain import Distorted
+
+        raise Distorted(verdict)
+
+
+def _drawn_plane(normal: np.ndarray, offset: float):
+    """A plane as the renderer takes it: ('x', value) for an axis plane, else (normal, offset)."""
+    k = np.flatnonzero(np.abs(normal) == 1.0)
+    return ("xyz"[k[0]], offset * normal[k[0]]) if len(k) else (tuple(normal), offset)
+
+
+def summary_line(out: Path, r) -> str:
+    """The one line ``constrain`` prints: what was met, how the shape fared, the rigid motion taken."""
+    d, m = r.report["distortion"], r.report["rigid_motion"]
+    moved = f"translation {np.linalg.norm(m['translation']):.3g}, rotation {m['rotation_degrees']:.1f} deg"
+    return (f"wrote {out}: {r.status} ({r.report['method']}); residual "
+            f"{r.report['residual_max_over_diagonal']:.1e} of the diagonal; edge ratios "
+            f"{d['edge_ratio_min']:.3f}..{d['edge_ratio_max']:.3f}, dihedral change up to "
+            f"{d['dihedral_change_max_degrees']:.1f} deg, bending energy {d['bending_energy_before']:.3g} -> "
+            f"{d['bending_energy_after']:.3g}; rigid motion: {moved}; {r.report['seconds']:.2f} s")

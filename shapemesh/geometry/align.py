@@ -9,7 +9,7 @@ from shapemesh.errors import ShapemeshError
 ALIGN_CHOICES = ("grid", "pca")
 
 
-def _proper_rotation(H: np.ndarray) -> np.ndarray:
+def proper_rotation(H: np.ndarray) -> np.ndarray:
     """The rotation R maximising trace(R H) for (..., 3, 3) H (Kabsch)."""
     U, _, Vt = np.linalg.svd(H)
     d = np.where(np.linalg.det(U @ Vt) < 0, -1.0, 1.0)
@@ -50,7 +50,7 @@ def kabsch(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
     Y = np.broadcast_to(Y, X.shape)
     mx, my = X.mean(-2, keepdims=True), Y.mean(-2, keepdims=True)
     Xc, Yc = X - mx, Y - my
-    R = _proper_rotation(np.swapaxes(Xc, -1, -2) @ Yc)
+    R = proper_rotation(np.swapaxes(Xc, -1, -2) @ Yc)
     return Xc @ np.swapaxes(R, -1, -2) + my
 
 
@@ -69,7 +69,7 @@ def similarity(X: np.ndarray, Y: np.ndarray):
     """
     mx, my = X.mean(0), Y.mean(0)
     Xc, Yc = X - mx, Y - my
-    R = _proper_rotation(Xc.T @ Yc)
+    R = proper_rotation(Xc.T @ Yc)
     var = (Xc * Xc).sum()
     if var <= 0:
         raise ShapemeshError("the mesh has zero extent: all vertices coincide")

@@ -74,3 +74,15 @@ def line_triples(n: int) -> np.ndarray:
     along_rows = np.stack([G[:, :-2], G[:, 1:-1], G[:, 2:]], -1).reshape(-1, 3)
     along_columns = np.stack([G[:-2], G[1:-1], G[2:]], -1).reshape(-1, 3)
     return np.concatenate([along_rows, along_columns])
+
+
+def square_symmetries(n: int) -> np.ndarray:
+    """The 8 renumberings of an n x n grid by the square's symmetries: (8, (n+1)^2) int64.
+
+    Row ``k``: vertex ``v`` of the renumbered grid is vertex ``perms[k, v]``
+    of the original. Row 0 is the identity; then the reflections and quarter
+    turns of (row, column).
+    """
+    i, j = np.divmod(np.arange(grid_vertex_count(n)), n + 1)
+    images = [(i, j), (i, n - j), (n - i, j), (n - i, n - j), (j, i), (j, n - i), (n - j, i), (n - j, n - i)]
+    return np.stack([vertex_index(n, a, b) for a, b in images]).astype(np.int64)

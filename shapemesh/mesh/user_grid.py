@@ -74,7 +74,7 @@ class UserGrid:
 
 
 def fit_user_grid(V: np.ndarray, F: np.ndarray, *, size: int, layout: FeatureLayout,
-                  mean_length: float, align: str = "grid") -> UserGrid:
+                  mean_length: float, align: str = "grid", grid: GridMap | None = None) -> UserGrid:
     """Recognise ``(V, F)`` as a grid of ``size`` and fit it into a model's frame.
 
     The scale makes the mesh's mean feature length equal ``mean_length`` (the
@@ -91,8 +91,11 @@ def fit_user_grid(V: np.ndarray, F: np.ndarray, *, size: int, layout: FeatureLay
         Mean of the length features over the training data.
     align : str
         The model's canonical frame ('grid' or 'pca').
+    grid : GridMap, optional
+        The grid numbering to use, if already known (recognised, or renumbered
+        by a symmetry); default: :func:`recognise_grid`'s.
     """
-    g = recognise_grid(F, len(V))
+    g = grid if grid is not None else recognise_grid(F, len(V))
     if g.n != size:
         raise ShapemeshError(f"the mesh is a {g.n}x{g.n} grid but the model was trained on {size}x{size} grids")
     Xc = g.to_canonical(np.asarray(V, dtype=np.float64))

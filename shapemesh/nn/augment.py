@@ -21,7 +21,7 @@ import torch
 
 from shapemesh.geometry.align import canonical_frame
 from shapemesh.geometry.features import FeatureLayout, compute_features
-from shapemesh.mesh.grid import flat_grid, vertex_index
+from shapemesh.mesh.grid import flat_grid, square_symmetries
 
 
 @dataclass
@@ -69,8 +69,6 @@ def grid_symmetries(n: int, layout: FeatureLayout) -> GridSymmetries:
     ValueError
         The layout is not that of an n x n grid in the canonical numbering.
     """
-    i, j = np.divmod(np.arange((n + 1) ** 2), n + 1)
-    square = [(i, j), (i, n - j), (n - i, j), (n - i, n - j), (j, i), (j, n - i), (n - j, i), (n - j, n - i)]
     G = flat_grid(n)
     Z = np.diag([1.0, 1.0, -1.0])
     pair_code = {(int(a), int(b)): k for k, (a, b) in enumerate(layout.pairs)}
@@ -78,8 +76,7 @@ def grid_symmetries(n: int, layout: FeatureLayout) -> GridSymmetries:
     probe = G + np.random.default_rng(0).normal(scale=0.05, size=G.shape)  # generic: no accidental equalities
     X = compute_features(probe, layout)
     perms, Ms, idx, sgn = [], [], [], []
-    for a, b in square:
-        perm = vertex_index(n, a, b).astype(np.int64)
+    for perm in square_symmetries(n):
         A, *_ = np.linalg.lstsq(G[perm], G, rcond=None)  # G[perm] @ A = G: undo the in-plane move
         A[2, 2] = 1.0
         for M in (A, A @ Z):

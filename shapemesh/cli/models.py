@@ -1,0 +1,85 @@
+"""``shapemesh models ...``: the model store (thin over :mod:`shapemesh.store`)."""
+
+from __future__ import annotations
+
+import json
+
+import typer
+
+from shapemesh.cli.common import command, say
+from shapemesh.errors import ShapemeshError
+
+models_app = typer.Typer(help="The model store: default models built here, used when a command gets no --model.",
+                         no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False)
+
+
+def parse_size(text: str) -> int:
+    """``'8'`` or ``'8x8'`` -> 8."""
+    a, _, b = text.lower().partition("x")
+    if not a.strip().isdigit() or (b and (not b.strip().isdigit() or int(b) != int(a))):
+        raise ShapemeshError(f"--size {text!r}: expected N or NxN (square grids), e.g. --size 8")
+    return int(a)
+
+
+@command(models_app, "list")
+def list_models(as_json: bool = typer.Option(False, "--json", help="Print the entries as JSON on stdout.")):
+    """What the store holds: grid, recipe, data, size on disk, validation figures."""
+    from rich.table import Table
+
+    from shapemesh.cli.common import out_console
+    from shapemesh.store import entries, home
+
+    es = entries()
+    if as_json:
+        typer.echo(json.dumps(es, indent=2))
+        return
+    if not es:
+        say(f"the model store ({home()}) is empty; build a model with 'shapemesh models build --size 8'")
+        return
+    t = Table(title=f"model store: {home()}")
+    for c in ("model", "grid", "data", "integrator val MSE", "autoencoder val vertex MSE", "on disk", "built in",
+              "built"):
+        t.add_column(c)
+    for e in es:
+        r = e["recipe"]
+        t.add_row(e["name"], f"{e['size']}x{e['size']}", f"{r['count']} {e['family']}, seed {e['seed']}",
+                  f"{e['integrator']['val_mse']:.3g}", f"{e['autoencoder']['val_vertex_mse']:.3g}",
+                  f"{e['bytes'] / 2 ** 20:.1f} MiB", f"{e['seconds']:.0f} s", e["built"])
+    out_console.print(t)
+
+
+@command(models_app, "build")
+def build_model(
+    size: str = typer.Option(..., "--size", help="Grid size: N or NxN (square grids)."),
+    family: str = typer.Option("eigen", "--family", help="Dataset family (gen's): eigen."),
+    seed: int = typer.Option(0, "--seed", help="Seeds the data and both trainings: the same seed, the same model."),
+    count: int = typer.Option(None, "--count", help="Meshes to generate [default: 4000]."),
+    int_epochs: int = typer.Option(None, "--int-epochs", help="Integration network epochs [default: 200]."),
+    ae_epochs: int = typer.Option(None, "--ae-epochs", help="Autoencoder epochs [default: 250]."),
+    device: str = typer.Option("auto", "--device", help="auto, cpu or cuda."),
+    force: bool = typer.Option(False, "--force", help="Rebuild an entry that exists."),
+):
+    """Build the default model for a grid size: data, integration network, autoencoder (minutes)."""
+    from shapemesh.store import BuildRecipe, build
+
+    n = parse_size(size)
+    defaults = BuildRecipe()
+    recipe = BuildRecipe(count=count or defaults.count, int_epochs=int_epochs or defaults.int_epochs,
+                         ae_epochs=ae_epochs or defaults.ae_epochs)
+    if recipe.count <= recipe.val + 10 or recipe.int_epochs < 1 or recipe.ae_epochs < 1:
+        raise ShapemeshError(f"--count must exceed {recipe.val + 10} and the epochs must be at least 1")
+    try:
+        e = build(n, family=family, recipe=recipe, seed=seed, device=device, force=force, say=say)
+    except KeyboardInterrupt:
+        raise ShapemeshError("interrupted; the store was not changed") from None
+    say(f"{e['name']}: integrator validation MSE {e['integrator']['val_mse']:.3g} (mean shape "
+        f"{e['integrator']['mean_shape_mse']:.3g}), autoencoder vertex MSE {e['autoencoder']['val_vertex_mse']:.3g}; "
+        f"built in {e['seconds']:.0f} s; {e['path']}")
+
+
+@command(models_app, "path")
+def model_path(size: str = typer.Option(None, "--size", help="Print the autoencoder file of this grid size.")):
+    """Where the store is (or, with --size, the autoencoder file commands use for that grid size)."""
+    from shapemesh.store import default_autoencoder, home
+
+    typer.echo(str(default_autoencoder(parse_size(size))) if size else str(home()))

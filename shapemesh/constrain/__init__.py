@@ -1,0 +1,27 @@
+"""Constrained shapes: fix vertices to points and rows to planes, keeping the shape.
+
+The pipeline reads in the order of its modules:
+
+- :mod:`~shapemesh.constrain.constraints`: constraints as linear rows, and the
+  command line's spellings of them;
+- :mod:`~shapemesh.constrain.rigid`: the free rigid motion;
+- :mod:`~shapemesh.constrain.latent`: the thesis's latent-space search;
+- :mod:`~shapemesh.constrain.project`: the exact projection;
+- :mod:`~shapemesh.constrain.distortion`: what the result did to the shape;
+- :mod:`~shapemesh.constrain.pipeline`: the whole job, :func:`constrain_mesh`.
+"""
+
+from shapemesh.constrain.constraints import (AXES, Constraints, PlaneSpec, build_constraints, parse_fix_plane,
+                                             parse_fix_point, parse_vertices)
+from shapemesh.constrain.distortion import MAX_STRETCH, bending_energy, distortion, mesh_edges
+from shapemesh.constrain.latent import WEIGHT, LatentSearch, latent_search
+from shapemesh.constrain.pipeline import (METHOD, METHODS, ConstrainResult, Distorted, best_numbering,
+                                          constrain_mesh, roughness)
+from shapemesh.constrain.project import ANCHOR, SMOOTH, BandedSPD, Projection, project
+from shapemesh.constrain.rigid import MOTIONS, Motion, fit_motion
+
+__all__ = ["AXES", "ANCHOR", "BandedSPD", "ConstrainResult", "Constraints", "Distorted", "LatentSearch",
+           "MAX_STRETCH", "METHOD", "METHODS", "MOTIONS", "Motion", "PlaneSpec", "Projection", "SMOOTH", "WEIGHT",
+           "bending_energy", "best_numbering", "build_constraints", "constrain_mesh", "distortion", "fit_motion",
+           "latent_search", "mesh_edges", "parse_fix_plane", "parse_fix_point", "parse_vertices", "project",
+           "roughness"]

@@ -1,0 +1,416 @@
+"""Constraints as linear equations on vertices, and how users write them.
+
+Every constraint a user can give is linear in the vertex positions: a fixed
+point is three equations ``e_c . v = p_c``, a plane one equation ``n . v = d``
+per vertex on it. :class:`Constraints` stores them as rows
+``(vertex, unit normal, offset)``, so points, axis planes and general planes
+are one kind of thing for the solvers, and keeps, per row, which *item*
+(one vertex of one constraint as the user wrote it) it belongs to, for reports.
+
+The command-line spellings parsed here:
+
+``--fix-point I=x,y,z``
+    vertex I at (x, y, z).
+``--fix-plane x=0.3`` (with ``--row R``, ``--column C`` or ``--vertices I,J``)
+    the thesis's axis plane; the selection may also follow the plane after a
+    colon, so several planes fit in one call: ``--fix-plane x=0:row=0
+    --fix-plane y=8:column=8``.
+``--fix-plane 1,1,0=2.5:vertices=0,1,2``
+    a general plane ``a x + b y + c z = d``.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from shapemesh.errors import ShapemeshError
+from shapemesh.mesh.obj import MAX_COORDINATE
+
+AXES = {"x": 0, "y": 1, "z": 2}
+_NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+# Rows of one vertex that a least-squares solve leaves this far from their
+# offsets (relative to the offsets' size) contradict each other.
+_CONSISTENT = 1e-9
+
+
+@dataclass
+class Constraints:
+    """Linear constraints ``normal . V[vertex] = offset``, in the user's frame and numbering.
+
+    Attributes
+    ----------
+    vertex : (r,) int array
+        The vertex of each row (0-based, the input OBJ's indices).
+    normal : (r, 3) float array
+        Unit normals.
+    offset : (r,) float array
+    item : (r,) int array
+        The item (one vertex of one user constraint) each row belongs to.
+    items : list of dict
+        Per item: ``label`` (as the user wrote the constraint), ``kind``
+        ('point' or 'plane'), ``vertex``, and ``point`` (3,) or ``plane``
+        ``(normal, offset)``.
+    """
+
+    vertex: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    normal: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    offset: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    item: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    items: list = field(default_factory=list)
+
+    def __len__(self) -> int:
+        """Number of items (constrained vertex, constraint) pairs."""
+        return len(self.items)
+
+    # -- building -----------------------------------------------------------
+
+    def _rows(self, vertex, normal, offset, items):
+        self.vertex = np.r_[self.vertex, np.asarray(vertex, np.int64)]
+        self.normal = np.r_[self.normal, np.asarray(normal, float).reshape(-1, 3)]
+        self.offset = np.r_[self.offset, np.asarray(offset, float)]
+        first = len(self.items)
+        self.items += items
+        return first
+
+    def add_point(self, index, point, label: str) -> "Constraints":
+        """Vertices ``index`` (one or several) at ``point`` (3,) each."""
+        index = np.atleast_1d(np.asarray(index, np.int64))
+        p = np.asarray(point, float)
+        first = len(self.items)
+        self._rows(np.repeat(index, 3), np.tile(np.eye(3), (len(index), 1)), np.tile(p, len(index)),
+                   [{"label": label, "kind": "point", "vertex": int(i), "point": p} for i in index])
+        self.item = np.r_[self.item, np.repeat(np.arange(first, first + len(index)), 3)]
+        return self
+
+    def add_plane(self, index, normal, offset: float, label: str) -> "Constraints":
+        """Vertices ``index`` on the plane ``normal . v = offset`` (normal of any non-zero length)."""
+        index = np.atleast_1d(np.asarray(index, np.int64))
+        n = np.asarray(normal, float)
+        size = float(np.linalg.norm(n))
+        if not size > 0:
+            raise ShapemeshError(f"'{label}': the plane's normal is zero")
+        n, d = n / size, float(offset) / size
+        first = len(self.items)
+        self._rows(index, np.tile(n, (len(index), 1)), np.full(len(index), d),
+                   [{"label": label, "kind": "plane", "vertex": int(i), "plane": (n, d)} for i in index])
+        self.item = np.r_[self.item, np.arange(first, first + len(index))]
+        return self
+
+    def add(self, index, mask, value, kind: str, label: str) -> "Constraints":
+        """Coordinates ``mask`` (3,) of vertices ``index`` fixed to ``value`` (3,).
+
+        All three: a point; one: an axis plane. Kept for the many callers that
+        think in coordinates.
+        """
+        mask = np.asarray(mask, bool)
+        value = np.asarray(value, float)
+        if mask.all():
+            return self.add_point(index, value, label)
+        for c in np.flatnonzero(mask):
+            self.add_plane(index, np.eye(3)[c], value[c], label)
+        return self
+
+    # -- reading ------------------------------------------------------------
+
+    @property
+    def index(self) -> np.ndarray:
+        """(k,) the vertex of each item."""
+        return np.array([it["vertex"] for it in self.items], dtype=np.int64)
+
+    @property
+    def points(self) -> tuple[np.ndarray, np.ndarray]:
+        """Point targets: (vertex indices (p,), targets (p, 3))."""
+        pts = [it for it in self.items if it["kind"] == "point"]
+        return (np.array([it["vertex"] for it in pts], dtype=np.int64),
+                np.array([it["point"] for it in pts], dtype=float).reshape(-1, 3))
+
+    @property
+    def planes(self) -> list[tuple[np.ndarray, float]]:
+        """The distinct target planes ``(unit normal, offset)``, for pictures."""
+        seen, out = set(), []
+        for it in self.items:
+            if it["kind"] == "plane" and it["label"] not in seen:
+                seen.add(it["label"])
+                out.append(it["plane"])
+        return out
+
+    def residual(self, V: np.ndarray) -> np.ndarray:
+        """(k,) per item: the distance of its vertex from its target (point or plane)."""
+        r = np.einsum("rc,rc->r", self.normal, np.asarray(V)[self.vertex]) - self.offset
+        return np.sqrt(np.bincount(self.item, r * r, minlength=len(self.items)))
+
+    def moved(self, scale: float, R: np.ndarray, t: np.ndarray) -> "Constraints":
+        """The same constraints in the frame ``X' = scale * X @ R.T + t`` (normals rotate, offsets follow)."""
+        n = self.normal @ R.T
+        return Constraints(vertex=self.vertex.copy(), normal=n, offset=scale * self.offset + n @ t,
+                           item=self.item.copy(), items=self.items)
+
+    def renumbered(self, new_index: np.ndarray) -> "Constraints":
+        """The same constraints with vertex ``v`` renamed ``new_index[v]``."""
+        return Constraints(vertex=np.asarray(new_index)[self.vertex], normal=self.normal.copy(),
+                           offset=self.offset.copy(), item=self.item.copy(), items=self.items)
+
+    # -- per-vertex systems ---------------------------------------------------
+
+    def by_vertex(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Each constrained vertex's rows, padded with zero rows.
+
+        Returns
+        -------
+        verts : (m,) int array
+            The constrained vertices, sorted.
+        A : (m, kmax, 3) array, b : (m, kmax) array
+            Their rows (normals and offsets).
+        rows : (m, kmax) int array
+            Row indices into this object, -1 for padding.
+        """
+        order = np.argsort(self.vertex, kind="stable")
+        verts, start, count = np.unique(self.vertex[order], return_index=True, return_counts=True)
+        kmax = int(count.max(initial=1))
+        slot = np.arange(len(order)) - np.repeat(start, count)
+        at = np.repeat(np.arange(len(verts)), count)
+        A = np.zeros((len(verts), kmax, 3))
+        b = np.zeros((len(verts), kmax))
+        rows = np.full((len(verts), kmax), -1)
+        A[at, slot] = self.normal[order]
+        b[at, slot] = self.offset[order]
+        rows[at, slot] = order
+        return verts, A, b, rows
+
+    def check(self, nv: int) -> "Constraints":
+        """Indices in range, and no vertex asked to be in two places (two values, parallel planes)."""
+        if len(self) == 0:
+            return self
+        bad = (self.vertex < 0) | (self.vertex >= nv)
+        if bad.any():
+            raise ShapemeshError(f"vertex {self.vertex[bad][0]} is out of range: the mesh has {nv} vertices "
+                                 f"(0..{nv - 1})")
+        verts, A, b, rows = self.by_vertex()
+        x = np.einsum("mck,mk->mc", np.linalg.pinv(A), b)
+        gap = np.abs(np.einsum("mkc,mc->mk", A, x) - b).max(1)
+        bad = gap > _CONSISTENT * (1 + np.abs(b).max(1))
+        if bad.any():
+            m = int(np.flatnonzero(bad)[0])
+            raise ShapemeshError(self._contradiction(int(verts[m]), rows[m][rows[m] >= 0]))
+        return self
+
+    def _contradiction(self, v: int, rows: np.ndarray) -> str:
+        """The message for vertex ``v`` whose ``rows`` can't all hold: the first row that breaks them."""
+        for k in range(2, len(rows) + 1):
+            A, b = self.normal[rows[:k]], self.offset[rows[:k]]
+            x = np.linalg.lstsq(A, b, rcond=None)[0]
+            if np.abs(A @ x - b).max() > _CONSISTENT * (1 + np.abs(b).max()):
+                last = self.items[self.item[rows[k - 1]]]["label"]
+                n, d = self.normal[rows[k - 1]], self.offset[rows[k - 1]]
+                for j in rows[:k - 1]:  # a single earlier row it clashes with, if there is one
+                    if abs(abs(self.normal[j] @ n) - 1) < 1e-12:
+                        other = self.items[self.item[j]]["label"]
+                        axis = np.flatnonzero(np.abs(n) == 1.0)
+                        if len(axis):
+                            c = axis[0]
+                            return (f"contradictory constraints: vertex {v} {'xyz'[c]} is fixed to "
+                                    f"{self.offset[j] * self.normal[j, c]:g} by '{other}' and to {d * n[c]:g} "
+                                    f"by '{last}'")
+                        gap = abs(d - np.sign(self.normal[j] @ n) * self.offset[j])
+                        return (f"contradictory constraints: vertex {v} is on two parallel planes {gap:g} apart, "
+                                f"by '{other}' and '{last}'")
+                others = sorted({self.items[self.item[j]]["label"] for j in rows[:k - 1]})
+                return (f"contradictory constraints: vertex {v} cannot meet '{last}' together with "
+                        + ", ".join(f"'{o}'" for o in others))
+        return f"contradictory constraints on vertex {v}"  # pragma: no cover (check found a gap)
+
+    def meet(self, V: np.ndarray) -> np.ndarray:
+        """``V`` with every constrained vertex moved the least way onto its constraints (exactly).
+
+        Coordinates fixed by an axis row are set to their value exactly, so
+        they hold to the last bit, not to round-off.
+        """
+        W = np.array(V, dtype=np.float64)
+        verts, A, b, rows = self.by_vertex()
+        if len(verts) == 0:
+            return W
+        gap = b - np.einsum("mkc,mc->mk", A, W[verts])
+        W[verts] += np.einsum("mck,mk->mc", np.linalg.pinv(A), gap)
+        axis = np.abs(self.normal) == 1.0
+        r, c = np.nonzero(axis)
+        W[self.vertex[r], c] = self.offset[r] * self.normal[r, c]
+        return W
+
+    def free_basis(self, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The directions each vertex may still move in, as a sparse map ``dx = T dy``.
+
+        Returns
+        -------
+        rows, cols, vals : arrays
+            The non-zeros of ``T`` (3 nv, f): column ``j`` is a unit direction
+            of one vertex left free by its constraints (an axis plane leaves
+            the other two axes, a general plane two directions in it, a point
+            none). Unconstrained vertices keep x, y and z.
+        """
+        basis = np.tile(np.eye(3), (nv, 1, 1))            # (nv, 3 directions, 3 coords)
+        keep = np.ones((nv, 3), bool)
+        verts, A, _, _ = self.by_vertex()
+        if len(verts):
+            _, S, Vt = np.linalg.svd(A, full_matrices=True)   # Vt (m, 3, 3): rows beyond the rank are free
+            basis[verts] = Vt
+            keep[verts] = np.arange(3)[None] >= (S > 1e-9).sum(1)[:, None]
+            # A vertex held by axis rows only keeps the free axes themselves,
+            # exact zeros elsewhere, so its fixed coordinates never move by
+            # round-off.
+            axis_row = (np.abs(A) == 1.0).sum(2) == 1
+            axis_only = (axis_row | (A == 0).all(2)).all(1)
+            basis[verts[axis_only]] = np.eye(3)
+            keep[verts[axis_only]] = ~(np.abs(A[axis_only]) == 1.0).any(1)
+        v, d = np.nonzero(keep)
+        cols = np.repeat(np.arange(len(v)), 3)
+        rows = (3 * v[:, None] + np.arange(3)).reshape(-1)
+        return rows, cols, basis[v, d].reshape(-1)
+
+
+# --------------------------------------------------------------------------
+# parsing what users type
+
+
+def parse_fix_point(text: str, option: str = "--fix-point") -> tuple[int, np.ndarray]:
+    """``'12=1.5,0,-2'`` -> (12, [1.5, 0, -2]); ``option`` names the flag in the error."""
+    m = re.fullmatch(rf"\s*(\d+)\s*=\s*({_NUM})\s*,\s*({_NUM})\s*,\s*({_NUM})\s*", text)
+    if not m:
+        raise ShapemeshError(f"{option} {text!r}: expected I=x,y,z, e.g. {option} 12=0.5,1.0,0.2")
+    return _vertex(m.group(1), option, text), np.array([_value(m.group(k), option, text) for k in (2, 3, 4)])
+
+
+def _vertex(digits: str, option: str, text: str) -> int:
+    i = int(digits)
+    if i >= 2 ** 62:  # beyond any mesh, and beyond int64 arithmetic
+        raise ShapemeshError(f"{option} {text!r}: vertex {digits} is out of range")
+    return i
+
+
+def _value(number: str, option: str, text: str) -> float:
+    """A coordinate, finite and within what an OBJ file may hold."""
+    v = float(number)
+    if not abs(v) <= MAX_COORDINATE:
+        raise ShapemeshError(f"{option} {text!r}: {number} is out of range (coordinates up to "
+                             f"{MAX_COORDINATE:g} in magnitude)")
+    return v
+
+
+@dataclass
+class PlaneSpec:
+    """One ``--fix-plane`` as parsed: the plane and, if written after it, the selection.
+
+    Attributes
+    ----------
+    normal : (3,) array, offset : float
+        ``normal . v = offset`` (an axis plane: a unit axis).
+    select : tuple (kind, value) or None
+        ('row', R), ('column', C) or ('vertices', array); None when the
+        selection comes from ``--row``/``--column``/``--vertices``.
+    text : str
+    """
+
+    normal: np.ndarray
+    offset: float
+    select: tuple | None
+    text: str
+
+
+def parse_fix_plane(text: str) -> PlaneSpec:
+    """``'x=0.3'``, ``'x=0.3:row=0'``, ``'1,1,0=2.5:vertices=0,4'`` -> :class:`PlaneSpec`."""
+    plane, _, selection = text.partition(":")
+    m = re.fullmatch(rf"\s*([A-Za-z]+|{_NUM}\s*,\s*{_NUM}\s*,\s*{_NUM})\s*=\s*({_NUM})\s*", plane)
+    if not m:
+        raise ShapemeshError(f"--fix-plane {text!r}: expected AXIS=VALUE or A,B,C=D (the plane A x + B y + C z = "
+                             "D), optionally followed by :row=R, :column=C or :vertices=I,J,..., "
+                             "e.g. --fix-plane x=0.3:row=0")
+    lhs = m.group(1)
+    if "," in lhs:
+        normal = np.array([_value(s, "--fix-plane", text) for s in lhs.split(",")])
+        if not np.linalg.norm(normal) > 0:
+            raise ShapemeshError(f"--fix-plane {text!r}: the normal (A, B, C) must not be zero")
+    else:
+        axis = lhs.lower()
+        if axis not in AXES:
+            raise ShapemeshError(f"--fix-plane {text!r}: unknown axis {lhs!r}; use x, y or z, or A,B,C=D for a "
+                                 "general plane")
+        normal = np.eye(3)[AXES[axis]]
+    offset = _value(m.group(2), "--fix-plane", text)
+    select = None
+    if selection.strip():
+        s = re.fullmatch(r"\s*(row|column|vertices)\s*=\s*(.+?)\s*", selection)
+        if not s:
+            raise ShapemeshError(f"--fix-plane {text!r}: after ':' expected row=R, column=C or vertices=I,J,...")
+        if s.group(1) == "vertices":
+            select = ("vertices", parse_vertices(s.group(2)))
+        else:
+            if not re.fullmatch(r"\d+", s.group(2)):
+                raise ShapemeshError(f"--fix-plane {text!r}: {s.group(1)} must be a whole number")
+            select = (s.group(1), _vertex(s.group(2), "--fix-plane", text))
+    return PlaneSpec(normal=normal, offset=offset, select=select, text=text)
+
+
+def parse_vertices(text: str) -> np.ndarray:
+    """``'1,2,5'`` -> [1, 2, 5]."""
+    if not re.fullmatch(r"\s*\d+\s*(,\s*\d+\s*)*", text or ""):
+        raise ShapemeshError(f"--vertices {text!r}: expected comma-separated vertex indices, e.g. 0,1,2")
+    return np.array([_vertex(t.strip(), "--vertices", text) for t in text.split(",")], dtype=np.int64)
+
+
+def build_constraints(V: np.ndarray, grid, *, fix_point=(), move_point=(), fix_plane=(), row=None, column=None,
+                      vertices=None) -> Constraints:
+    """The constraints of a ``constrain`` command line, checked against the mesh.
+
+    Parameters
+    ----------
+    V : (nv, 3) array
+        The input mesh (for ``--move-point``, relative to where a vertex is).
+    grid : GridMap
+        Its grid numbering (rows and columns as ``shapemesh info`` prints them).
+    fix_point, move_point, fix_plane : lists of str
+        As typed.
+    row, column : int or None, vertices : str or None
+        The selection for the one ``--fix-plane`` written without its own.
+    """
+    nv = len(V)
+    C = Constraints()
+    for text in fix_point or []:
+        i, p = parse_fix_point(text)
+        C.add_point(i, p, f"--fix-point {text}")
+    for text in move_point or []:
+        i, d = parse_fix_point(text, option="--move-point")
+        if not 0 <= i < nv:
+            raise ShapemeshError(f"--move-point {text}: vertex {i} is out of range (the mesh has {nv})")
+        C.add_point(i, V[i] + d, f"--move-point {text}")
+    specs = [parse_fix_plane(t) for t in fix_plane or []]
+    loose = [s for s in specs if s.select is None]
+    given = [(name, k) for name, k in (("row", row), ("column", column)) if k is not None]
+    if vertices is not None:
+        given.append(("vertices", parse_vertices(vertices)))
+    if loose:
+        if len(loose) > 1:
+            raise ShapemeshError(f"{len(loose)} --fix-plane options have no selection of their own; write each "
+                                 "as AXIS=VALUE:row=R (or :column=C, :vertices=I,J,...)")
+        if len(given) != 1:
+            raise ShapemeshError("--fix-plane needs exactly one of --row R, --column C or --vertices I,J,... "
+                                 "(or its own, as --fix-plane x=0.3:row=0)")
+        loose[0].select = given[0]
+    elif given:
+        raise ShapemeshError("--row, --column and --vertices go with a --fix-plane AXIS=VALUE that has no "
+                             "selection of its own")
+    for s in specs:
+        kind, k = s.select
+        if kind == "vertices":
+            idx = k
+        else:
+            if not 0 <= k <= grid.n:
+                raise ShapemeshError(f"--{kind} {k} is out of range: the mesh has {kind}s 0..{grid.n}")
+            idx = grid.row(k) if kind == "row" else grid.column(k)
+        if ":" in s.text:
+            label = f"--fix-plane {s.text}"
+        else:
+            label = f"--fix-plane {s.text} --{kind} " + (vertices if kind == "vertices" else str(k))
+        C.add_plane(idx, s.normal, s.offset, label)
+    return C.check(nv)

@@ -1,0 +1,96 @@
+"""How much a result changed the shape of its input, rigid motions aside.
+
+Every measure here is blind to rigid motions (and the ratios to a common
+scale only through ``scale``), so a mesh that was only moved scores as
+undistorted: edge-length ratios 1, dihedral change 0, the same bending
+energy, feature RMS 0.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from shapemesh.geometry.features import FeatureLayout, compute_features, dihedral_angles, feature_layout
+from shapemesh.integrate.residuals import default_angle_weight, residuals
+from shapemesh.mesh.topology import interior_edge_faces
+
+# ``--max-stretch``: an edge that grows or shrinks by more than this factor
+# (1.25: a quarter longer, or a fifth shorter) makes a result "met by
+# distorting" rather than "met".
+MAX_STRETCH = 1.25
+
+
+def mesh_edges(F: np.ndarray) -> np.ndarray:
+    """(E, 2) the unique sides of the faces, each pair sorted."""
+    F = np.asarray(F, dtype=np.int64)
+    E = np.stack([F, np.roll(F, -1, axis=1)], -1).reshape(-1, 2)
+    return np.unique(np.sort(E, axis=1), axis=0)
+
+
+def bending_energy(V: np.ndarray, F: np.ndarray) -> float:
+    """Discrete-shells bending energy of a quad mesh: ``sum_e 3 theta_e^2 |e|^2 / (A_1 + A_2)``.
+
+    ``theta_e`` is the angle between the normals of the two faces at
+    interior edge ``e`` (a quad's normal: the cross product of its
+    diagonals), ``A`` their areas (Grinspun et al. 2003). Dimensionless, so
+    the same shape at any size scores the same; 0 for a plane.
+
+    Parameters
+    ----------
+    V : (nv, 3) array, F : (m, 4) int array (consistently oriented)
+    """
+    V = np.asarray(V, float)
+    F = np.asarray(F, dtype=np.int64)
+    N = np.cross(V[F[:, 2]] - V[F[:, 0]], V[F[:, 3]] - V[F[:, 1]])
+    area = 0.5 * np.linalg.norm(N, axis=1)
+    f1, k1, f2, _ = interior_edge_faces(F)
+    n1, n2 = N[f1], N[f2]
+    theta = np.arctan2(np.linalg.norm(np.cross(n1, n2), axis=1), np.einsum("ec,ec->e", n1, n2))
+    c, d = F[f1, k1], F[f1, (k1 + 1) % F.shape[1]]
+    e2 = ((V[d] - V[c]) ** 2).sum(1)
+    return float((3 * theta ** 2 * e2 / np.maximum(area[f1] + area[f2], 1e-300)).sum())
+
+
+def distortion(V_in: np.ndarray, V_out: np.ndarray, F: np.ndarray, *, layout: FeatureLayout | None = None,
+               scale: float = 1.0) -> dict:
+    """How far ``V_out`` is from a rigid motion (times ``scale``) of ``V_in``.
+
+    Parameters
+    ----------
+    V_in, V_out : (nv, 3) arrays
+        Same numbering and faces.
+    F : (m, 4) int array
+    layout : FeatureLayout, optional
+        Default: ``feature_layout(F)``.
+    scale : float
+        A uniform scale the user allowed (``--allow-scale``): lengths are
+        compared with the input's times ``scale``.
+
+    Returns
+    -------
+    dict
+        ``edge_ratio_min``, ``edge_ratio_max`` (output over input length of
+        each face side), ``stretch`` (the largest ``max(ratio, 1/ratio)``)
+        and ``worst_edge`` (its two vertices, in ``F``'s numbering),
+        ``dihedral_change_max_degrees`` (over the feature layout's hinges),
+        ``bending_energy_before`` and ``_after``, ``feature_rms`` (length and
+        angle residuals against the input's, as in the projection, over the
+        input's median length).
+    """
+    layout = layout or feature_layout(F)
+    E = mesh_edges(F)
+    length = lambda V: np.linalg.norm(V[E[:, 1]] - V[E[:, 0]], axis=1)  # noqa: E731
+    ratio = length(V_out) / (scale * length(V_in))
+    stretch = np.maximum(ratio, 1 / ratio)
+    worst = int(np.argmax(stretch))
+    dtheta = dihedral_angles(V_out, layout.hinges) - dihedral_angles(V_in, layout.hinges)
+    dtheta = np.abs(np.arctan2(np.sin(dtheta), np.cos(dtheta)))
+    X_in = compute_features(V_in * scale, layout)
+    w = default_angle_weight(X_in[None], layout)
+    r = residuals(np.asarray(V_out, float)[None], X_in[None], layout, w)[0]
+    return {"edge_ratio_min": float(ratio.min()), "edge_ratio_max": float(ratio.max()),
+            "stretch": float(stretch[worst]), "worst_edge": [int(E[worst, 0]), int(E[worst, 1])],
+            "worst_edge_ratio": float(ratio[worst]),
+            "dihedral_change_max_degrees": float(np.degrees(dtheta.max(initial=0.0))),
+            "bending_energy_before": bending_energy(V_in, F), "bending_energy_after": bending_energy(V_out, F),
+            "feature_rms": float(np.sqrt((r @ r) / len(r)) / w[0])}

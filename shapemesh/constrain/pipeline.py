@@ -1,0 +1,295 @@
+"""The whole ``constrain`` job: a free rigid motion, the shape change, an exact projection, a verdict.
+
+1. *Rigid motion.* Lengths and angles don't see rigid motions, so the
+   motion of the input that best meets the constraints comes first, for
+   free (:func:`~shapemesh.constrain.rigid.fit_motion`). Constraints that a
+   rigid motion can meet are met by one, exactly.
+2. *Shape change*, by one of two methods:
+
+   - ``project``: the exact projection from the (moved) input itself: keep
+     its lengths and angles, change smoothly, meet the constraints exactly;
+   - ``latent``: the thesis's latent-space L-BFGS (the rigid motion free
+     there too), then the projection from the latent mesh.
+
+3. *Verdict.* The result is measured against the input, rigid motions aside
+   (:func:`~shapemesh.constrain.distortion.distortion`): beyond
+   ``max_stretch`` on any edge it is "distorted", never "met".
+
+Everything runs in the user's frame and numbering; the latent search alone
+works in the model's frame, in a grid numbering chosen from the shape (the
+symmetry of the grid whose features the autoencoder reconstructs best), so
+the result does not depend on how the file numbers its vertices.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from shapemesh.constrain.constraints import Constraints
+from shapemesh.constrain.distortion import MAX_STRETCH, distortion
+from shapemesh.constrain.latent import WEIGHT, latent_search
+from shapemesh.constrain.project import ANCHOR, SMOOTH, project
+from shapemesh.constrain.rigid import MOTIONS, Motion, fit_motion
+from shapemesh.errors import ShapemeshError
+from shapemesh.geometry.align import proper_rotation
+from shapemesh.geometry.features import compute_features
+from shapemesh.mesh.grid import grid_faces, line_triples, square_symmetries
+from shapemesh.mesh.topology import GridMap, recognise_grid
+
+METHODS = ("auto", "project", "latent")
+# The default, from the scenario set of benchmarks/bench_constrain.py
+# (docs/results.md, "Does the learned space earn its place?"): the projection
+# from the input keeps the shape best on raised crowns, planes and sides, and
+# in 0.02-0.2 s; the learned space bends a squeezed mesh better (edge ratios
+# 0.87-1.02 where the projection stretched to 1.55). 'auto' runs the
+# projection and, only when that distorts and a model is at hand, the latent
+# search too, keeping the result with the smaller stretch.
+METHOD = "auto"
+# A residual below this fraction of the bounding-box diagonal counts as met
+# (the projection gives round-off, ~1e-16).
+MET = 1e-9
+
+
+class Distorted(ShapemeshError):
+    """The constraints were met, but only by stretching the mesh beyond ``max_stretch``."""
+
+    exit_code = 3
+
+
+@dataclass
+class ConstrainResult:
+    """A constrained mesh and what it took.
+
+    Attributes
+    ----------
+    V : (nv, 3) array
+        The result, in the input's coordinates and numbering.
+    V_latent : (nv, 3) array or None
+        The latent search's mesh (method 'latent'), same frame.
+    report : dict
+        Plain values: method, per-constraint residuals per stage, the rigid
+        motion, the distortion against the input, ``status`` ('met',
+        'distorted' or 'approximate': not met exactly, as without the
+        projection), times.
+    """
+
+    V: np.ndarray
+    V_latent: np.ndarray | None
+    report: dict
+
+    @property
+    def status(self) -> str:
+        return self.report["status"]
+
+    def verdict(self) -> str | None:
+        """One line on what is wrong with the result, or None when it is met within tolerance."""
+        d = self.report["distortion"]
+        if self.status == "distorted":
+            i, j = d["worst_edge"]
+            grow = "stretched" if d["worst_edge_ratio"] > 1 else "shrunk"
+            hint = ""
+            if self.report.get("stretch_tried", {}).get("latent", 0) is None:
+                n = self.report["mesh"]["grid"].split("x")[0]
+                hint = (f"; the learned space was not tried: no {n}x{n} model (shapemesh models build --size {n}, "
+                        "or --model AE.pt)")
+            return (f"constraints met only by distorting the mesh: edge {i}-{j} {grow} by a factor of "
+                    f"{d['stretch']:.3g} (limit {self.report['max_stretch']:g}); the output is written, see the "
+                    f"report's 'distortion', or relax the constraints{hint}")
+        if self.status == "approximate":
+            s = self.report["latent"]
+            return f"constraints met only approximately: residual up to {s['residual_max_over_diagonal']:.2e} of the diagonal"
+        return None
+
+
+def _stage(constraints: Constraints, V_in: np.ndarray, W: np.ndarray, diag: float, grid: GridMap) -> dict:
+    r = constraints.residual(W)
+    d = np.linalg.norm(W - V_in, axis=1)
+    items = [{"constraint": it["label"], "kind": it["kind"], "vertex": it["vertex"],
+              "target": (it["point"].tolist() if it["kind"] == "point" else None),
+              "plane": (None if it["kind"] == "point" else [*it["plane"][0].tolist(), it["plane"][1]]),
+              "achieved": W[it["vertex"]].tolist(), "residual": float(ri)}
+             for it, ri in zip(constraints.items, r)]
+    top = float(r.max(initial=0.0))
+    return {"constraints": items, "residual_max": top, "residual_mean": float(r.mean()) if len(r) else 0.0,
+            "residual_max_over_diagonal": top / diag, "moved_max": float(d.max()),
+            "moved_rms": float(np.sqrt((d ** 2).mean())), "roughness": roughness(grid.to_canonical(W), grid.n)}
+
+
+def rigid_part(V_in: np.ndarray, V_out: np.ndarray) -> Motion:
+    """The rigid motion that best maps ``V_in`` onto ``V_out`` (least squares), about ``V_in``'s centroid."""
+    c, m = V_in.mean(0), V_out.mean(0)
+    R = proper_rotation((V_in - c).T @ (V_out - m))
+    return Motion(R, m - c, 1.0, c)
+
+
+def roughness(V: np.ndarray, n: int) -> float:
+    """RMS second difference along grid rows and columns over the mean edge length.
+
+    A straight, evenly spaced grid line scores 0; a kink adds its turning.
+    ``V`` in canonical numbering, ((n+1)^2, 3).
+    """
+    t = line_triples(n)
+    d2 = V[t[:, 0]] - 2 * V[t[:, 1]] + V[t[:, 2]]
+    h = np.linalg.norm(V[t[:, 1]] - V[t[:, 0]], axis=1).mean()
+    return float(np.sqrt((d2 ** 2).sum(1).mean()) / h)
+
+
+def best_numbering(model, V: np.ndarray, F: np.ndarray, grid: GridMap):
+    """The grid numbering, of the square's 8, whose features the autoencoder reconstructs best.
+
+    Recognition numbers a grid from the file's vertex order; this picks the
+    numbering from the shape itself, so a renumbered file gives the same
+    latent search.
+
+    Returns
+    -------
+    UserGrid
+        The mesh in the model's frame, in that numbering.
+    """
+    import torch
+
+    from shapemesh.mesh.user_grid import fit_user_grid
+
+    fits = [fit_user_grid(V, F, size=model.size, layout=model.layout, mean_length=float(model.extra["mean_length"]),
+                          align=model.align, grid=GridMap(grid.n, grid.perm[p])) for p in square_symmetries(grid.n)]
+    X = np.stack([compute_features(g.model_vertices, model.layout) for g in fits])
+    with torch.inference_mode():
+        Xt = torch.as_tensor(X, dtype=torch.float32, device=model.device)
+        err = ((model.module(Xt) - model.module.normalise(Xt)) ** 2).mean(1).double().cpu().numpy()
+    # Ties (a symmetric shape) give the same features, hence the same search.
+    return fits[int(np.argmin(err))]
+
+
+def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints, *, method: str = METHOD,
+                   weight: float = WEIGHT, project_exactly: bool = True, anchor: float = ANCHOR,
+                   smooth: float = SMOOTH, keep_detail: bool = True, motion: str = "rigid",
+                   allow_scale: bool = False, max_stretch: float = MAX_STRETCH,
+                   max_iter: int = 200) -> ConstrainResult:
+    """Constrain a user's grid mesh: free rigid motion, then the shape change, then exactness.
+
+    Parameters
+    ----------
+    V : (nv, 3) array, F : (m, 4) int array
+        The input mesh, in the user's frame and numbering (an n x n grid).
+    model : LoadedModel, callable() -> LoadedModel, or None
+        An autoencoder (its integrator embedded); needed for ``method='latent'``,
+        used by 'auto' when there is one. A callable is called only when the
+        model is needed (loading takes a moment).
+    constraints : Constraints
+        In the user's coordinates and numbering.
+    method : {'auto', 'project', 'latent'}
+        The shape change: the projection from the input; the latent search
+        followed by the projection; or 'auto', the projection and, when it
+        distorts beyond ``max_stretch`` and there is a model, the latent
+        search too, keeping the less stretched result.
+    weight : float
+        The latent search's ``w``.
+    project_exactly : bool
+        Run the projection after the latent search (method 'latent').
+    anchor, smooth : float
+        The projection's weights (:func:`~shapemesh.constrain.project.project`).
+    keep_detail : bool
+        Latent search over the input moved by the learned change (True) or
+        over the decoded shapes themselves (the thesis).
+    motion : {'rigid', 'translation', 'none'}
+        What the mesh may do for free.
+    allow_scale : bool
+        Also a free uniform scale (the distortion is then measured against
+        the scaled input).
+    max_stretch : float
+        The edge-length ratio (or its inverse) beyond which the result is
+        'distorted'.
+    """
+    if method not in METHODS:
+        raise ShapemeshError(f"method must be one of {', '.join(METHODS)} (got {method!r})")
+    if motion not in MOTIONS:
+        raise ShapemeshError(f"motion must be one of {', '.join(MOTIONS)} (got {motion!r})")
+    if not (weight > 0 and np.isfinite(weight)):
+        raise ShapemeshError(f"weight must be a positive number (got {weight})")
+    if not (smooth >= 0 and np.isfinite(smooth)):
+        raise ShapemeshError(f"smooth must be a number >= 0 (got {smooth})")
+    if not (max_stretch >= 1 and np.isfinite(max_stretch)):
+        raise ShapemeshError(f"max_stretch must be a number >= 1 (got {max_stretch})")
+    kw = dict(weight=weight, project_exactly=project_exactly, anchor=anchor, smooth=smooth, keep_detail=keep_detail,
+              motion=motion, allow_scale=allow_scale, max_stretch=max_stretch, max_iter=max_iter)
+    if method == "auto":
+        t_all = time.perf_counter()
+        first = constrain_mesh(V, F, None, constraints, method="project", **kw)
+        tried = {"project": first.report["distortion"]["stretch"]}
+        best = first
+        if first.status == "distorted":
+            net = model() if callable(model) else model
+            if net is not None and net.kind == "autoencoder" and net.size == recognise_grid(F, len(V)).n:
+                second = constrain_mesh(V, F, net, constraints, method="latent", **kw)
+                tried["latent"] = second.report["distortion"]["stretch"]
+                if tried["latent"] < tried["project"]:  # both exact: the less stretched wins
+                    best = second
+            else:
+                tried["latent"] = None  # no model for this grid: the learned space was not tried
+        best.report.update(method_asked="auto", stretch_tried=tried, seconds=time.perf_counter() - t_all)
+        return best
+    if callable(model):
+        model = model()
+    V = np.asarray(V, dtype=np.float64)
+    if len(constraints):
+        constraints.check(len(V))
+    t_all = time.perf_counter()
+    grid = recognise_grid(F, len(V))
+    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
+    first = fit_motion(V, constraints, kind=motion, allow_scale=allow_scale)
+    V1 = first(V)
+    report = {"mesh": {"vertices": len(V), "grid": f"{grid.n}x{grid.n}", "bbox_diagonal": diag},
+              "method": method, "motion": motion, "allow_scale": allow_scale, "max_stretch": max_stretch}
+    V_latent = None
+    Y = V1
+    if method == "latent":
+        if model is None or model.kind != "autoencoder":
+            raise ShapemeshError("method 'latent' needs an autoencoder model")
+        if grid.n != model.size:
+            raise ShapemeshError(f"the mesh is a {grid.n}x{grid.n} grid but the model was trained on "
+                                 f"{model.size}x{model.size} grids")
+        V_latent, report["latent"] = _latent(V1, F, model, grid, constraints, weight=weight,
+                                             keep_detail=keep_detail, rigid=motion == "rigid", max_iter=max_iter)
+        report["latent"].update(_stage(constraints, V, V_latent, diag, grid))
+        report["weight"], report["keep_detail"] = weight, keep_detail
+        Y = V_latent
+    V_out = Y
+    if method == "project" or project_exactly:
+        t = time.perf_counter()
+        P = project(Y, F, constraints, anchor=anchor, smooth=smooth, lines=grid.perm[line_triples(grid.n)],
+                    motion=motion)
+        V_out = P.V
+        report["projection"] = {"iterations": P.iterations, "seconds": time.perf_counter() - t, "smooth": smooth,
+                                "anchor": anchor, "feature_rms": P.feature_rms,
+                                **_stage(constraints, V, V_out, diag, grid)}
+    n, Fc = grid.n, grid_faces(grid.n)
+    Vc, Wc = grid.to_canonical(V), grid.to_canonical(V_out)
+    dist = distortion(Vc, Wc, Fc, scale=first.scale)
+    dist["worst_edge"] = [int(grid.perm[k]) for k in dist["worst_edge"]]  # the user's vertex indices
+    report["distortion"] = dist
+    report["rigid_motion"] = rigid_part(V, V_out).report() | {"scale": first.scale}
+    report["input_roughness"], report["roughness"] = roughness(Vc, n), roughness(Wc, n)
+    residual = float(constraints.residual(V_out).max(initial=0.0))
+    report["residual_max_over_diagonal"] = residual / diag
+    report["status"] = ("distorted" if dist["stretch"] > max_stretch else
+                        "approximate" if residual > MET * diag else "met")
+    report["seconds"] = time.perf_counter() - t_all
+    return ConstrainResult(V=V_out, V_latent=V_latent, report=report)
+
+
+def _latent(V1, F, model, grid, constraints, *, weight, keep_detail, rigid, max_iter):
+    """The latent search from ``V1`` (user frame), back in the user's frame: (V, report)."""
+    from shapemesh.nn.autoencoder import decoder_to_vertices, encode_features, integrator_of
+
+    t = time.perf_counter()
+    ug = best_numbering(model, V1, F, grid)
+    z0 = encode_features(model, compute_features(ug.model_vertices, model.layout)[None])[0]
+    rows = constraints.renumbered(ug.grid.inverse).moved(ug.scale, ug.R, ug.t)
+    decode = decoder_to_vertices(model, integrator_of(model))
+    ls = latent_search(lambda z: decode(z)[1], z0, ug.model_vertices, rows.vertex, rows.normal, rows.offset,
+                       weight=weight, keep_detail=keep_detail, rigid=rigid, max_iter=max_iter)
+    return ug.to_user_mesh(ls.V), {"iterations": ls.iterations, "evaluations": ls.evaluations, "cost": ls.cost,
+                                   "seconds": time.perf_counter() - t}

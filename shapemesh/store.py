@@ -1,0 +1,223 @@
+"""The model store: default models, built here, for commands run without ``--model``.
+
+Nothing can be downloaded, so the toolkit carries a recipe instead of
+weights: ``shapemesh models build --size 8`` makes a dataset, trains the
+integration network and the autoencoder, and keeps the two model files and
+their figures in the store. Commands that need a model and get no
+``--model`` take the store's for the mesh's grid size.
+
+Layout (one home for it)::
+
+    $SHAPEMESH_HOME/                       default: the platform's cache folder + /shapemesh
+        models/
+            8x8-eigen/
+                autoencoder.pt             the autoencoder (its integrator embedded)
+                integrator.pt              the integration network alone
+                info.json                  recipe, seed, figures, sizes, times
+                *.losses.png               training curves
+            8x8-eigen.lock                 held while a build of 8x8-eigen runs
+
+A build runs in a temporary folder beside the entry and is renamed into place
+when complete, under the lock, so an interrupted build leaves nothing and two
+builds of one entry at once do the work once.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import os
+import shutil
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from shapemesh.errors import ShapemeshError
+
+FAMILIES = ("eigen",)
+
+
+@dataclass
+class BuildRecipe:
+    """The default recipe: sizes and epochs measured to build an 8x8 model in about 3 minutes on 2 cores.
+
+    Attributes
+    ----------
+    count : int
+        Meshes generated (``val`` of them held out).
+    int_epochs : int
+        Epochs of the integration network (the 'improved' recipe).
+    ae_epochs : int
+        Epochs of the autoencoder (cosine schedule).
+    """
+
+    count: int = 4000
+    val: int = 200
+    int_epochs: int = 200
+    ae_epochs: int = 250
+    latent: int = 256
+
+
+def home() -> Path:
+    """The store's folder: ``$SHAPEMESH_HOME``, else the platform's user cache folder + ``shapemesh``."""
+    env = os.environ.get("SHAPEMESH_HOME")
+    if env:
+        return Path(env).expanduser()
+    if sys.platform == "darwin":
+        base = Path.home() / "Library" / "Caches"
+    elif os.name == "nt":
+        base = Path(os.environ.get("LOCALAPPDATA", Path.home() / "AppData" / "Local"))
+    else:
+        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "shapemesh"
+
+
+def entry_name(size: int, family: str = "eigen") -> str:
+    return f"{size}x{size}-{family}"
+
+
+def entry_path(size: int, family: str = "eigen", root: Path | None = None) -> Path:
+    return (root or home()) / "models" / entry_name(size, family)
+
+
+def build_command(size: int) -> str:
+    return f"shapemesh models build --size {size}"
+
+
+def entries(root: Path | None = None) -> list[dict]:
+    """What the store holds: one dict per built entry (its info.json, plus ``path`` and ``bytes``)."""
+    folder = (root or home()) / "models"
+    out = []
+    for d in sorted(folder.glob("*x*-*")) if folder.is_dir() else []:
+        info = d / "info.json"
+        if d.is_dir() and info.is_file():
+            try:
+                meta = json.loads(info.read_text())
+            except (OSError, ValueError):
+                continue  # a damaged entry is not offered; `models build` replaces it
+            meta["path"] = str(d)
+            meta["bytes"] = sum(f.stat().st_size for f in d.iterdir() if f.is_file())
+            out.append(meta)
+    return out
+
+
+def default_autoencoder(size: int, family: str = "eigen", root: Path | None = None) -> Path:
+    """The store's autoencoder for ``size`` x ``size`` grids, or a one-line error naming the build command."""
+    p = entry_path(size, family, root) / "autoencoder.pt"
+    if not p.is_file():
+        raise ShapemeshError(f"no {size}x{size} model in the model store ({p.parent.parent}): build one with "
+                             f"'{build_command(size)}' (a few minutes), or give --model AE.pt")
+    return p
+
+
+def default_integrator(size: int, family: str = "eigen", root: Path | None = None) -> Path:
+    """The store's integration network for ``size`` x ``size`` grids, or a one-line error."""
+    p = entry_path(size, family, root) / "integrator.pt"
+    if not p.is_file():
+        raise ShapemeshError(f"no {size}x{size} model in the model store ({p.parent.parent}): build one with "
+                             f"'{build_command(size)}' (a few minutes), or give --model INT.pt")
+    return p
+
+
+@contextlib.contextmanager
+def _lock(path: Path, on_wait=None):
+    """An exclusive lock file; ``on_wait()`` is called once if another process holds it."""
+    with open(path, "a") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            if on_wait:
+                on_wait()
+            fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def build(size: int, *, family: str = "eigen", recipe: BuildRecipe | None = None, seed: int = 0,
+          device: str = "auto", force: bool = False, progress: bool = True, root: Path | None = None,
+          say=None) -> dict:
+    """Build the store's model for ``size`` x ``size`` grids (data, integrator, autoencoder).
+
+    Parameters
+    ----------
+    size : int
+    family : str
+        The dataset family (``gen``'s); only 'eigen' so far.
+    recipe : BuildRecipe, optional
+    seed : int
+        Seeds the data and both trainings: the same seed gives the same model.
+    force : bool
+        Rebuild an entry that exists.
+    say : callable(str), optional
+        Where the stage lines go.
+
+    Returns
+    -------
+    dict
+        The entry's info (as :func:`entries` lists it).
+    """
+    from shapemesh.data.featurize import featurize_dataset
+    from shapemesh.data.generate import GenSettings, write_dataset
+    from shapemesh.nn.autoencoder import train_autoencoder
+    from shapemesh.nn.train import train_integrator
+
+    if family not in FAMILIES:
+        raise ShapemeshError(f"unknown family {family!r}; the store builds {', '.join(FAMILIES)}")
+    if not 2 <= size <= 64:
+        raise ShapemeshError(f"--size must be between 2 and 64 for the store's recipe (got {size})")
+    recipe = recipe or BuildRecipe()
+    say = say or (lambda s: None)
+    final = entry_path(size, family, root)
+    try:
+        final.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ShapemeshError(f"cannot create the model store at {final.parent}: {e.strerror or e} "
+                             "(set SHAPEMESH_HOME to a writable folder)") from None
+    lock = final.parent / f"{final.name}.lock"
+    with _lock(lock, on_wait=lambda: say(f"another build of {final.name} is running; waiting for it")):
+        if (final / "info.json").is_file() and not force:
+            say(f"{final.name} is already built ({final}); --force rebuilds it")
+            return next(e for e in entries(root) if e["path"] == str(final))
+        tmp = final.parent / f".build-{final.name}-{os.getpid()}"
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir()
+        t0 = time.perf_counter()
+        try:
+            data = tmp / "data.h5"
+            say(f"[1/3] {recipe.count} eigen-deformed {size}x{size} grids and their features")
+            write_dataset(data, GenSettings(size=size, count=recipe.count, val=recipe.val, seed=seed))
+            featurize_dataset(data)
+            say(f"[2/3] integration network, improved recipe, {recipe.int_epochs} epochs")
+            si = train_integrator(data, tmp / "integrator.pt", epochs=recipe.int_epochs, recipe="improved",
+                                  seed=seed, device=device, progress=progress)
+            say(f"[3/3] autoencoder, latent {recipe.latent}, {recipe.ae_epochs} epochs, cosine schedule")
+            sa = train_autoencoder(data, tmp / "integrator.pt", tmp / "autoencoder.pt", epochs=recipe.ae_epochs,
+                                   latent=recipe.latent, schedule="cosine", seed=seed, device=device,
+                                   progress=progress)
+            for f in tmp.iterdir():  # keep the models and their curves; the data and checkpoints go
+                if f.suffix in (".h5", ".ckpt", ".csv") or f.name.startswith("."):
+                    f.unlink()
+            import torch
+
+            from shapemesh import __version__
+
+            info = {"name": final.name, "size": size, "family": family, "seed": seed, "recipe": asdict(recipe),
+                    "integrator": {"val_mse": si["val_mse"], "val_mse_rigid": si["val_mse_rigid"],
+                                   "mean_shape_mse": si["mean_shape_mse"], "seconds": si["seconds"]},
+                    "autoencoder": {"val_feature_mse": sa["val_feature_mse"],
+                                    "val_vertex_mse": sa.get("val_vertex_mse"), "seconds": sa["seconds"]},
+                    "seconds": time.perf_counter() - t0, "built": time.strftime("%Y-%m-%d %H:%M:%S"),
+                    "shapemesh": __version__, "torch": torch.__version__}
+            (tmp / "info.json").write_text(json.dumps(info, indent=2) + "\n")
+            old = final.parent / f".old-{final.name}-{os.getpid()}"
+            if final.exists():
+                os.replace(final, old)
+            os.replace(tmp, final)
+            shutil.rmtree(old, ignore_errors=True)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return next(e for e in entries(root) if e["path"] == str(final))
