@@ -18,7 +18,10 @@ Makefile's targets make these files)::
     aN.obj, bN.obj                validation meshes 0 and 1, integrated by gn
     interpN/step_*.obj, strip.png interp aN bN, feature space, net+gn
     interpN-latent/...            interp aN bN --space latent
-    constrainN/CASE.{obj,json,png} constrain aN: point_dxD, squeezeS, plane_xC
+    constrainN/CASE.{obj,json,png} constrain aN (default, auto): point_dxD, squeezeS, plane_xC
+    constrainN-latent/...         the same, --method latent
+    constrainN-thesis/...         the same, the thesis's search
+    scenariosN.json               benchmarks/bench_constrain.py: design scenarios, every pipeline
 """
 
 from __future__ import annotations
@@ -71,19 +74,25 @@ DEPARTURES = [
     '**Frozen integrator, standardised autoencoder loss.** The autoencoder trains over a frozen integration '
     'network (so it stays the map from consistent features to vertices) with MSE on standardised features '
     "(the thesis's raw MSE weighs lengths and angles by their units).",
-    "**Constraints that hold.** After the thesis's latent-space L-BFGS, a projection eliminates the "
-    "constrained coordinates and fits the decoded shape's lengths and angles: constraints hold to round-off. "
-    "`--no-project` gives the thesis's result alone.",
+    "**Constraints that hold, shapes that keep.** Constraints are linear rows (points, axis planes, general "
+    "planes, several in one call); a projection moves each constrained vertex only where its constraints "
+    "leave it free and fits lengths, angles and a smooth change, so constraints hold to round-off. Rigid "
+    "motions are free in every stage (first the motion that best meets the constraints, then the shape "
+    "change), so constraints a motion can meet are met by one. Every result is measured against the input "
+    "(edge-length ratios, dihedral change, bending energy); beyond `--max-stretch` (1.25) it is reported "
+    "as distorted and `constrain` exits with code 3. `--no-project` gives the thesis's result alone.",
+    "**The default is what measured best.** Every pipeline is measured against the projection alone on the "
+    "design scenarios below; `constrain`'s default, `--method auto`, is the projection, with the latent "
+    "pipeline tried where the projection distorts (the less stretched kept): on our 8x8 runs the projection "
+    "kept raised crowns, planes and sides better, the learned space squeezes.",
     "**Grid lines.** In our canonical numbering row 0 runs along x, so 'row 0 onto a plane x = c' would "
     'collapse the row; the plane experiment uses column 0, the grid line of constant x.',
-    '**Constraint projection, smooth.** The projection also weighs the smoothness of the change (second '
-    'differences along grid lines, `constrain --smooth`, default 1) and a small pull towards the decoded '
-    'mesh, so a large squeeze is spread over the grid rather than taken by the corner quads, and the mesh '
-    'does not swing about its constraints.',
-    "**Latent search over the input's change.** `constrain` searches `decode(l) + V_in - decode(l0)` "
-    "rather than `decode(l)`: at the start the mesh is the input itself, not its reconstruction, and what "
-    "the autoencoder cannot express of it stays (`--no-detail` is the thesis's search). The thesis gives no "
-    "w; ours is 1e4 (the thesis rows on this page use 100).",
+    "**Latent search over the input's change.** `constrain --method latent` searches "
+    "`decode(l) + V_in - decode(l0)` rather than `decode(l)`: at the start the mesh is the input itself, "
+    "not its reconstruction, and what the autoencoder cannot express of it stays (`--no-detail` is the "
+    "thesis's search). The thesis gives no w; ours is 1e4 (the thesis rows on this page use 100). The "
+    "grid numbering it searches in is chosen from the shape (the symmetry the autoencoder reconstructs "
+    "best), so a renumbered file gives the same search.",
     "**16x16 autoencoder: 250 epochs**, as the thesis's Figure 6.9 says it trained it; 4x4 and 8x8 train the "
     'stated 400.',
     "**Absolute figures.** The thesis does not give its generator's constants, so our data are not its data: "
@@ -307,52 +316,131 @@ def _cases(folder: Path) -> list[tuple[str, float, Path]]:
 
 def _constrain_section(run: Path, sizes: list[int], figs: _Figures) -> list[str]:
     out = ["## Constraints: the thesis's Figures 6.10-6.18", "",
-           "Validation mesh 0 of each size, constrained with that size's autoencoder (`shapemesh constrain`). "
-           "Residual: the largest distance of a constrained vertex from its target (point or plane) over the "
-           "mesh's bounding-box diagonal. *Thesis*: its latent-space L-BFGS over the decoded shape, w = 100 "
-           "(`--no-detail --weight 100`; the thesis gives no w). *Ours*: the same cost with w = 1e4 over the "
-           "decoded change applied to the input (`decode(l) + V_in - decode(l0)`, so the mesh starts as "
-           "itself, not as its reconstruction), then the exact projection. Roughness measures smoothness: "
-           "the RMS second difference of vertex positions along grid lines over the mean edge length (the "
-           "input's is given for scale; smaller is smoother). Each picture shows the input, our latent "
-           "search and our projection; targets green, constrained vertices red.", ""]
+           "Validation mesh 0 of each size, constrained three ways (`shapemesh constrain`). *Thesis*: its "
+           "latent-space L-BFGS over the decoded shape, w = 100, no free rigid motion, no projection "
+           "(`--method latent --no-detail --weight 100 --motion none --no-project`; the thesis gives no w). "
+           "*Latent*: shapemesh's latent search (the input moved by the decoded change, w = 1e4, the rigid "
+           "motion free), then the exact projection (`--method latent`). *Default*: `--method auto`, the "
+           "projection from the input and, where it distorts, the latent pipeline too, the less stretched "
+           "kept. Residual: the largest distance of a constrained vertex from its target over the "
+           "bounding-box diagonal. Stretch: the largest factor by which an edge grew or shrank against the "
+           "input (rigid motions aside; above 1.25 the result is 'distorted', exit code 3). Roughness: RMS "
+           "second difference along grid lines over the mean edge length (smaller is smoother). One point "
+           "moved is met by a translation: the shape is free to move, so nothing bends.", ""]
     worst = 0.0
     for n in sizes:
-        ours, thesis = _cases(run / f"constrain{n}"), {(k, v): p for k, v, p in _cases(run / f"constrain{n}-thesis")}
+        ours = _cases(run / f"constrain{n}")
+        latent = {(k, v): p for k, v, p in _cases(run / f"constrain{n}-latent")}
+        thesis = {(k, v): p for k, v, p in _cases(run / f"constrain{n}-thesis")}
         rows, pictures = [], []
         for kind, value, path in ours:
             r = _load_json(path)
-            lat, pro = r["latent"], r["projection"]
             th = _load_json(thesis[(kind, value)]) if (kind, value) in thesis else None
-            worst = max(worst, pro["residual_max_over_diagonal"])
+            la = _load_json(latent[(kind, value)]) if (kind, value) in latent else None
+            worst = max(worst, r["residual_max_over_diagonal"])
             label = EXPERIMENTS[kind][0]
+            d = r["distortion"]
             rows.append([label, f"{value:+g}",
-                         _sci(th["latent"]["residual_max_over_diagonal"]) if th else "-",
-                         f"{th['latent']['roughness']:.3f}" if th else "-",
-                         _sci(lat["residual_max_over_diagonal"]), _sci(pro["residual_max_over_diagonal"]),
-                         f"{r['input_roughness']:.3f} / {lat['roughness']:.3f} / {pro['roughness']:.3f}",
-                         f"{pro['moved_max']:.3f}", f"{r['seconds']:.2f}"])
+                         _sci(th["residual_max_over_diagonal"]) if th else "-",
+                         f"{th['distortion']['stretch']:.3f}" if th else "-",
+                         f"{la['distortion']['stretch']:.3f} / {la['roughness']:.3f}" if la else "-",
+                         f"{r['method']}, {r['status']}", _sci(r["residual_max_over_diagonal"]),
+                         f"{d['stretch']:.3f}", f"{d['dihedral_change_max_degrees']:.1f}",
+                         f"{d['bending_energy_after'] / max(d['bending_energy_before'], 1e-12):.2f}",
+                         f"{r['input_roughness']:.3f} / {r['roughness']:.3f}", f"{r['seconds']:.2f}"])
             png = path.with_suffix(".png")
+            if la is not None and latent[(kind, value)].with_suffix(".png").exists():
+                png = latent[(kind, value)].with_suffix(".png")  # it shows the latent search's stage too
             if png.exists():
                 pictures.append((label, value, figs.copy(png, f"constrain{n}_{path.stem}.png")))
         out += [f"### {n}x{n}", "",
-                _table(["experiment", "value", "thesis: latent residual", "thesis: roughness",
-                        "ours: latent residual", "ours: after projection", "ours: roughness input / latent / "
-                        "projected", "moved max", "ours: s"], rows), ""]
+                _table(["experiment", "value", "thesis: residual", "thesis: stretch", "latent: stretch / roughness",
+                        "default: method, status", "residual", "stretch", "dihedral change (deg)",
+                        "bending after / before", "roughness input / result", "s"], rows), ""]
         # One picture per experiment inline (the largest value), the rest linked.
         shown = {}
         for label, value, link in pictures:
             if label not in shown or abs(value) > abs(shown[label][0]):
                 shown[label] = (value, link)
         for label, (value, link) in shown.items():
-            out += [f"![{n}x{n} {label}, {value:+g}]({link})", ""]
+            out += [f"![{n}x{n} {label}, {value:+g}: input, latent search, result]({link})", ""]
         others = [f"[{label} {value:+g}]({link})" for label, value, link in pictures
                   if shown[label][1] != link]
         if others:
             out += ["Other cases: " + ", ".join(others) + ".", ""]
-    out += [f"Largest residual after projection, over every case and size: {_sci(worst)} of the diagonal "
-            f"(goal: below 1e-9). Time: the whole `constrain` after the model is loaded, while `make -j2` ran "
+    out += [f"Largest residual of the default, over every case and size: {_sci(worst)} of the diagonal "
+            f"(goal: below 1e-9). Time: the whole `constrain`, model loading included, while `make -j2` ran "
             "other jobs; docs/benchmarks.md has it on quiet cores.", ""]
+    return out
+
+
+PIPELINE_NAMES = {"project": "projection alone (a)", "thesis": "thesis's latent search (b)",
+                  "latent": "latent search + projection (c)", "auto": "default: auto"}
+
+
+def _verdict(summary: dict) -> str:
+    """What the figures say about the default, in words (computed, so it cannot go stale)."""
+    a, c, auto = (summary[k]["within_goal"] for k in ("project", "latent", "auto"))
+    if auto >= max(a, c):
+        return (f"The default, auto, kept {auto}: as many as the better of the two or more, at the projection's "
+                "speed where the projection suffices.")
+    return (f"The default, auto, kept {auto}, fewer than the better pipeline ({max(a, c)}): here the default "
+            "should be revisited.")
+
+
+def _scenario_section(run: Path, sizes: list[int]) -> list[str]:
+    """The design scenarios of benchmarks/bench_constrain.py: does the learned space beat the projection?"""
+    out = ["## Does the learned space earn its place?", "",
+           "Design scenarios (`benchmarks/bench_constrain.py`, run by `make reproduce`) on validation meshes "
+           "and the Rhino examples of each size, each mesh in a user frame (renumbered, rotated, scaled by 3.7, "
+           "moved far off the origin): the four corners held and the middle raised by 5, 10 and 20% of the "
+           "diagonal; grid row 0 onto the ground plane; two sides onto two planes 5% outside the mesh; two "
+           "corners squeezed together by 5 and 10% of the diagonal. Pipelines: (a) the projection alone, from "
+           "the input; (b) the thesis's latent search; (c) shapemesh's latent search then the projection; and "
+           "the default, `auto`. 'Within goal': exact and every edge ratio within [0.8, 1.25]. Medians over "
+           "the scenarios; bending: the discrete-shells bending energy after over before.", ""]
+    for n in sizes:
+        path = run / f"scenarios{n}.json"
+        if not path.exists():
+            continue
+        data = _load_json(path)
+        summary, rows = data["summary"], data["rows"]
+        table = [[PIPELINE_NAMES.get(p, p), f"{s['met']} / {s['cases']}", str(s["distorted"]), str(s["approximate"]),
+                  str(s["within_goal"]), f"{s['median_stretch']:.3f}", f"{s['median_bending_ratio']:.2f}",
+                  f"{s['median_dihedral']:.1f}", f"{s['median_seconds']:.2f}"] for p, s in summary.items()]
+        out += [f"### {n}x{n}", "",
+                _table(["pipeline", "met", "distorted", "not met exactly", "within goal", "stretch",
+                        "bending after / before", "dihedral change (deg)", "s"], table), ""]
+        # Per scenario: where the learned space beat the projection, and where not.
+        by = {}
+        for r in rows:
+            if not r["scenario"].startswith("thesis"):
+                by.setdefault((r["mesh"], r["scenario"], r["case"]), {})[r["pipeline"]] = r
+        better = [k for k, v in by.items() if v["latent"]["stretch"] < v["project"]["stretch"] - 1e-3]
+        worse = [k for k, v in by.items() if v["latent"]["stretch"] > v["project"]["stretch"] + 1e-3]
+        smoother = [k for k, v in by.items() if v["latent"]["bending_ratio"] < v["project"]["bending_ratio"] - 1e-2]
+        cases = [[m, f"{sc} {c}", f"{v['project']['stretch']:.3f}", f"{v['latent']['stretch']:.3f}",
+                  f"{v['auto']['stretch']:.3f} ({v['auto']['status']})",
+                  f"{v['project']['bending_ratio']:.2f}", f"{v['latent']['bending_ratio']:.2f}",
+                  f"{v['project']['dihedral_max']:.1f}", f"{v['latent']['dihedral_max']:.1f}"]
+                 for (m, sc, c), v in by.items()]
+        out += [_table(["mesh", "scenario", "stretch (a)", "stretch (c)", "stretch, default", "bending (a)",
+                        "bending (c)", "dihedral (a)", "dihedral (c)"], cases), ""]
+
+        def names(keys):
+            kinds = sorted({f"{sc} {c}" for _, sc, c in keys})
+            return ", ".join(kinds) if kinds else "none"
+
+        sa, sc_ = summary["project"], summary["latent"]
+        out += [f"**In words, {n}x{n}.** The projection alone kept {sa['within_goal']} of {sa['cases']} scenarios "
+                f"within the goal, the learned space (c) {sc_['within_goal']}, the default "
+                f"{summary['auto']['within_goal']}; the thesis's search alone met none exactly "
+                f"({summary['thesis']['met']} met). The learned space stretched the mesh less than the projection "
+                f"in {len(better)} cases ({names(better)}) and more in {len(worse)} ({names(worse)}); it bent it "
+                f"less (lower bending energy) in {len(smoother)} of {len(by)}. Its median dihedral change is "
+                f"{sc_['median_dihedral']:.1f} deg against the projection's {sa['median_dihedral']:.1f}, and it "
+                f"takes {sc_['median_seconds']:.2f} s against {sa['median_seconds']:.2f} s. "
+                + _verdict(summary), ""]
     return out
 
 
@@ -415,6 +503,7 @@ def write_report(run, sizes, out, figures, *, progress=None) -> Path:
     page += _interp_section(run, sizes, figs)
     say("constraints")
     page += _constrain_section(run, sizes, figs)
+    page += _scenario_section(run, sizes)
     page += ["## Where shapemesh departs from the thesis", ""] + [f"- {d}" for d in DEPARTURES] + [""]
     with atomic_path(out) as tmp:
         tmp.write_text("\n".join(page))

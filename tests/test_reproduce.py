@@ -21,7 +21,7 @@ def test_reproduce_quick_writes_the_results_page(tmp_path):
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     page = (quick / "results.md").read_text()
     for heading in ("Figure 6.2", "Figures 6.1 and 6.9", "Figures 6.3-6.5", "Figures 6.6-6.8", "Figures 6.10-6.18",
-                    "departs from the thesis"):
+                    "Does the learned space earn its place?", "In words, 4x4", "departs from the thesis"):
         assert heading in page
     # Every picture the page shows exists.
     links = re.findall(r"\]\(([^)]+\.png)\)", page)
@@ -31,7 +31,7 @@ def test_reproduce_quick_writes_the_results_page(tmp_path):
     # The exact methods are exact, and every constraint holds after projection.
     gn = re.search(r"\| ours: gn \(exact\) \| ([0-9.e+-]+) \|", page)
     assert gn and float(gn.group(1)) < 1e-12
-    worst = re.search(r"Largest residual after projection, over every case and size: (\S+) of the diagonal", page)
+    worst = re.search(r"Largest residual of the default, over every case and size: (\S+) of the diagonal", page)
     assert worst and float(worst.group(1)) < 1e-9
     # A re-run finds everything up to date and does nothing.
     again = subprocess.run(["make", "-s", "-q", f"{quick}/results.md", f"R={quick}", "SIZES=4", f"RESULTS_MD={quick}/results.md",

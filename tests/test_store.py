@@ -1,0 +1,102 @@
+"""The model store: build, list, find; atomic, and safe to build twice at once."""
+
+import json
+import threading
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from shapemesh.cli import app
+from shapemesh.errors import ShapemeshError
+from shapemesh.store import BuildRecipe, build, default_autoencoder, entries, entry_path, home
+from tests.conftest import DATA
+
+runner = CliRunner()
+TINY = BuildRecipe(count=120, val=20, int_epochs=2, ae_epochs=2, latent=8)
+
+
+def test_home_follows_the_environment(tmp_path, monkeypatch):
+    monkeypatch.setenv("SHAPEMESH_HOME", str(tmp_path / "h"))
+    assert home() == tmp_path / "h"
+    monkeypatch.delenv("SHAPEMESH_HOME")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    assert home() == tmp_path / "cache" / "shapemesh"
+
+
+def test_build_list_and_use(tmp_path, monkeypatch):
+    monkeypatch.setenv("SHAPEMESH_HOME", str(tmp_path))
+    with pytest.raises(ShapemeshError, match="no 3x3 model in the model store .* 'shapemesh models build --size 3'"):
+        default_autoencoder(3)
+    e = build(3, recipe=TINY, seed=1, progress=False)
+    folder = entry_path(3)
+    assert sorted(p.name for p in folder.iterdir()) == ["autoencoder.losses.png", "autoencoder.pt", "info.json",
+                                                       "integrator.losses.png", "integrator.pt"]
+    assert e["size"] == 3 and e["recipe"]["count"] == 120 and e["integrator"]["val_mse"] > 0
+    assert [x["name"] for x in entries()] == ["3x3-eigen"]
+    assert default_autoencoder(3) == folder / "autoencoder.pt"
+    # Nothing left behind: no temporary folders beside the entry.
+    assert sorted(p.name for p in folder.parent.iterdir()) == ["3x3-eigen", "3x3-eigen.lock"]
+    # A second build of the same entry does nothing; --force rebuilds, and the same seed gives the same model.
+    before = (folder / "autoencoder.pt").read_bytes()
+    assert build(3, recipe=TINY, seed=1, progress=False)["built"] == e["built"]
+    import torch
+
+    w0 = torch.load(folder / "autoencoder.pt", weights_only=True)
+    build(3, recipe=TINY, seed=1, progress=False, force=True)
+    w1 = torch.load(folder / "autoencoder.pt", weights_only=True)
+    assert all(torch.equal(w0["state_dict"][k], w1["state_dict"][k]) for k in w0["state_dict"])
+    assert len(before) > 0
+    r = runner.invoke(app, ["models", "list", "--json"])
+    assert r.exit_code == 0 and json.loads(r.stdout)[0]["name"] == "3x3-eigen"
+    r = runner.invoke(app, ["models", "path", "--size", "3"])
+    assert r.exit_code == 0 and r.stdout.strip() == str(folder / "autoencoder.pt")
+
+
+def test_two_builds_at_once_do_the_work_once(tmp_path, monkeypatch):
+    monkeypatch.setenv("SHAPEMESH_HOME", str(tmp_path))
+    said, results = [], []
+
+    def one():
+        results.append(build(2, recipe=TINY, progress=False, say=said.append))
+
+    threads = [threading.Thread(target=one) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(results) == 2 and results[0]["built"] == results[1]["built"]
+    assert sum("already built" in s for s in said) == 1
+    assert sum(s.startswith("[1/3]") for s in said) == 1
+
+
+def test_constrain_latent_takes_the_store_model(tmp_path, monkeypatch):
+    """`models build --size 8` then `constrain --method latent` on hypar.obj needs no --model."""
+    monkeypatch.setenv("SHAPEMESH_HOME", str(tmp_path / "home"))
+    r = runner.invoke(app, ["models", "build", "--size", "8", "--count", "240", "--int-epochs", "1",
+                            "--ae-epochs", "1"])
+    assert r.exit_code == 0, r.output
+    out = tmp_path / "o.obj"
+    r = runner.invoke(app, ["constrain", "--method", "latent", "--fix-plane", "x=0.3", "--row", "0",
+                            str(DATA / "hypar.obj"), "-o", str(out), "--report", str(tmp_path / "r.json")])
+    assert r.exit_code in (0, 3), r.output
+    rep = json.loads((tmp_path / "r.json").read_text())
+    assert rep["method"] == "latent" and rep["model"] == "model store" and rep["residual_max_over_diagonal"] == 0
+
+
+@pytest.mark.parametrize("args, message", [
+    (["models", "build", "--size", "8x9"], "expected N or NxN (square grids)"),
+    (["models", "build", "--size", "eight"], "expected N or NxN"),
+    (["models", "build", "--size", "1"], "--size must be between 2 and 64"),
+    (["models", "build", "--size", "4", "--family", "shells"], "unknown family 'shells'"),
+    (["models", "build", "--size", "4", "--count", "100"], "--count must exceed 210"),
+    (["models", "path", "--size", "5"], "no 5x5 model in the model store"),
+])
+def test_bad_store_commands(args, message):
+    r = runner.invoke(app, args)
+    assert r.exit_code == 2 and message in r.output, r.output
+
+
+def test_empty_store_lists_how_to_build():
+    r = runner.invoke(app, ["models", "list"])
+    assert r.exit_code == 0 and "is empty; build a model with 'shapemesh models build --size 8'" in r.output
