@@ -4,7 +4,8 @@ For two meshes A and B (OBJ files of the model's grid size) and an integrator
 (and optionally an autoencoder), runs ``shapemesh.interp.interpolate`` once
 untimed (the Gauss-Newton solver plans itself once per layout and process),
 then times each method and prints ms per step, the largest length deviation
-of our steps and of a vertex blend, and the ends' error against A and B.
+of our steps and of a vertex blend, the ends' error against A and B, and the
+worst step over the median step (a jump between fold basins shows above 2).
 
     python benchmarks/bench_interp.py --a A.obj --b B.obj --model INT.pt [--ae AE.pt] [--steps 8]
     python benchmarks/bench_interp.py --quick      # tiny 4x4 model trained here (make bench)
@@ -19,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from shapemesh.interp import interpolate, length_deviation
+from shapemesh.interp import interpolate, jump_ratio, length_deviation
 from shapemesh.mesh.obj import read_obj, write_obj
 from shapemesh.nn.checkpoint import load_model
 
@@ -54,13 +55,15 @@ def main():
         ap.error("--a, --b and --model are needed (or --quick)")
     A, B = read_obj(a.a), read_obj(a.b)
     net = load_model(a.model)
-    runs = [("features", "net", net), ("features", "net+gn", net), ("features", "gn", None)]
+    runs = [("features", "net", net), ("features", "gn", None)]
     if a.ae:
-        runs.append(("latent", "net+gn", load_model(a.ae)))
+        ae = load_model(a.ae)
+        runs += [("latent", "net", ae), ("latent", "gn", ae)]
     interpolate(A.V, A.quads(), B.V, B.quads(), steps=2, method="gn")  # plan the solver, untimed
     diag = float(np.linalg.norm(A.V.max(0) - A.V.min(0)))
     print(f"{len(A.V)} vertices, {a.steps} steps; best of {a.repeats}")
-    print(f"{'space':<9} {'method':<7} {'ms/step':>8} {'len dev':>8} {'blend':>8} {'ends/diag':>10}")
+    print(f"{'space':<9} {'method':<7} {'ms/step':>8} {'len dev':>8} {'blend':>8} {'ends/diag':>10} "
+          f"{'jump':>6} {'blend jump':>10}")
     for space, method, model in runs:
         best = np.inf
         for _ in range(a.repeats):
@@ -69,8 +72,9 @@ def main():
             best = min(best, time.perf_counter() - t)
         dev = length_deviation(r.V, A.quads(), r.t).max()
         blend = length_deviation(r.V_vertex, A.quads(), r.t).max()
-        ends = max(np.abs(r.V[0] - A.V).max(), np.abs(r.V[-1] - B.V).max()) / diag
-        print(f"{space:<9} {method:<7} {1e3 * best / a.steps:>8.1f} {dev:>8.2e} {blend:>8.2e} {ends:>10.1e}")
+        ends = max(np.abs(r.V[0] - A.V).max(), np.abs(r.V[-1] - B.V[r.b_index]).max()) / diag
+        print(f"{space:<9} {method:<7} {1e3 * best / a.steps:>8.1f} {dev:>8.2e} {blend:>8.2e} {ends:>10.1e} "
+              f"{jump_ratio(r.V):>6.2f} {jump_ratio(r.V_vertex):>10.2f}")
 
 
 if __name__ == "__main__":

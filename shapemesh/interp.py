@@ -6,26 +6,42 @@ linear blend of vertex positions, which shortens every edge that turns
 between the two shapes (a bending shape shrinks), this keeps lengths on the
 straight line between A's and B's.
 
-A and B may come from anywhere: both are recognised as grids, put in the
-model's frame (B with A's scale, so their relative size is kept), and the steps
-come back in A's frame and numbering.
+What makes it right for any pair of files:
+
+1. *Correspondence.* Each file numbers its grid its own way; B is matched to
+   A by the symmetry of the grid (8 for a square) whose features are closest
+   to A's, so the same geometry renumbered interpolates to itself.
+2. *Continuous paths.* In-between features are no mesh's exactly, and a
+   least-squares fit can land in either of two fold basins, jumping midway.
+   Each step is fitted starting from the previous step's mesh (continuation),
+   so the path follows one branch.
+3. *Exact ends.* Whatever integrated the steps (the network, a decoded
+   latent, a branch that ends beside B rather than on it), each end's
+   difference from its integrated image is blended out along the path: the
+   first step is A and the last B, in place.
+4. *Placement.* Each step is put (rigidly) where the vertex blend of A and B
+   is at its t, so a path between two placed designs moves from A's place to
+   B's, in A's numbering.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from shapemesh.errors import ShapemeshError
+from shapemesh.geometry.align import kabsch
 from shapemesh.geometry.features import compute_features, edge_lengths, feature_layout
 from shapemesh.integrate.api import integrate
-from shapemesh.mesh.grid import grid_faces
-from shapemesh.mesh.topology import recognise_grid
+from shapemesh.integrate.residuals import default_angle_weight
+from shapemesh.mesh.grid import grid_faces, square_symmetries
+from shapemesh.mesh.topology import GridMap, recognise_grid
 from shapemesh.mesh.user_grid import fit_user_grid
 
 SPACES = ("features", "latent")
+MATCHES = ("auto", "none")
 
 
 @dataclass
@@ -37,14 +53,19 @@ class Interpolation:
     t : (K,) array
         Interpolation parameters, 0 to 1 inclusive.
     V : (K, nv, 3) array
-        The steps, in A's coordinates and vertex numbering.
+        The steps, in A's numbering; the first is A, the last B (matched), in place.
     V_vertex : (K, nv, 3) array
-        The thesis's alternative, a linear blend of vertex positions (B rigidly
-        aligned to A first), for comparison.
+        The thesis's alternative, a linear blend of vertex positions, for comparison.
     residual : (K,) array or None
-        Integration residual of each step (None for the network alone).
+        Least-squares residual of each step's integration (None for the network alone).
     seconds : float
         Time of the integrations (and encoding/decoding).
+    b_index : (nv,) int array
+        The correspondence: A's vertex ``i`` is B's vertex ``b_index[i]``.
+    match : dict
+        How B was matched to A: ``symmetry`` (0 is the identity of the
+        canonical numberings), ``feature_distance`` (RMS, over A's median
+        length), and the mode.
     """
 
     t: np.ndarray
@@ -52,6 +73,49 @@ class Interpolation:
     V_vertex: np.ndarray
     residual: np.ndarray | None
     seconds: float
+    b_index: np.ndarray
+    match: dict = field(default_factory=dict)
+
+
+def _weighted(X: np.ndarray, n_lengths: int, w: float) -> np.ndarray:
+    """Features as one length-unit vector: lengths, then angles times ``w``."""
+    return np.concatenate([X[..., :n_lengths], w * X[..., n_lengths:]], -1)
+
+
+def match_grids(VA: np.ndarray, gA: GridMap, VB: np.ndarray, gB: GridMap, layout, mode: str = "auto"):
+    """B's grid numbering that corresponds to A's.
+
+    Parameters
+    ----------
+    VA, VB : (nv, 3) arrays
+    gA, gB : GridMap
+    layout : FeatureLayout
+        Of the canonical grid.
+    mode : {'auto', 'none'}
+        'auto': the grid symmetry whose features are closest to A's; 'none':
+        B's vertex ``i`` is A's vertex ``i`` (the files share a numbering).
+
+    Returns
+    -------
+    GridMap, dict
+        B's canonical numbering matched to A's, and what was chosen.
+    """
+    XA = compute_features(gA.to_canonical(VA), layout)
+    w = float(default_angle_weight(XA[None], layout)[0])
+    if mode == "none":
+        g = GridMap(gA.n, gA.perm.copy())
+        XB = compute_features(g.to_canonical(VB), layout)
+        d = float(np.sqrt(np.mean((_weighted(XB - XA, layout.n_lengths, w)) ** 2)) / w)
+        return g, {"mode": "none", "symmetry": None, "feature_distance": d}
+    perms = square_symmetries(gA.n)
+    cands = np.stack([gB.to_canonical(VB)[p] for p in perms])
+    XB = compute_features(cands, layout)
+    diff = XB - XA
+    diff[:, layout.n_lengths:] = np.arctan2(np.sin(diff[:, layout.n_lengths:]), np.cos(diff[:, layout.n_lengths:]))
+    d = np.sqrt(np.mean(_weighted(diff, layout.n_lengths, w) ** 2, axis=1)) / w
+    k = int(np.argmin(d))
+    return GridMap(gA.n, gB.perm[perms[k]]), {"mode": "auto", "symmetry": k, "feature_distance": float(d[k]),
+                                              "distances": d.tolist()}
 
 
 def _mean_length(model, layout, fallback_mesh) -> float:
@@ -61,8 +125,32 @@ def _mean_length(model, layout, fallback_mesh) -> float:
     return float(edge_lengths(fallback_mesh, layout.pairs).mean())
 
 
+def _continue(X: np.ndarray, layout, nv: int, start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Integrate the steps ``X (K, D)`` one after another, each from the previous one's mesh.
+
+    Continuation: a step's best fit is sought next to the last step's, so the
+    path stays on one branch (a fresh start per step may land in the other
+    fold basin: the jump of the thesis's interpolations).
+
+    Returns
+    -------
+    V : (K, nv, 3) array
+        The meshes, each rigidly aligned to the one before.
+    residual : (K,) array
+    """
+    from shapemesh.integrate.gn import integrate_gn
+
+    V, res = np.empty((len(X), nv, 3)), np.empty(len(X))
+    prev = np.asarray(start, float)
+    for k, x in enumerate(X):
+        r = integrate_gn(x[None], layout, nv, starts=[prev[None]], constructive=False, multistart=False, ftol=1e-6)
+        V[k], res[k] = kabsch(r.V[0], prev), r.residual[0]
+        prev = V[k]
+    return V, res
+
+
 def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", method: str = "net+gn",
-                model=None, workers: int = 1) -> Interpolation:
+                model=None, workers: int = 1, match: str = "auto") -> Interpolation:
     """Interpolate from mesh A to mesh B.
 
     Parameters
@@ -76,9 +164,14 @@ def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", meth
     space : {'features', 'latent'}
         'latent' needs an autoencoder ``model``.
     method : {'gn', 'net', 'net+gn'}
-        How each step is integrated.
+        How each step is integrated: 'gn' by continuation (each step from the
+        previous one, A's mesh the first start); 'net' the network alone;
+        'net+gn' is 'gn' here (continuation needs no network start; the name
+        stays for scripts).
     model : LoadedModel, optional
         An integrator (or, for 'latent', an autoencoder).
+    match : {'auto', 'none'}
+        How B's vertices correspond to A's (:func:`match_grids`).
 
     Returns
     -------
@@ -90,6 +183,8 @@ def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", meth
         raise ShapemeshError(f"unknown --space {space!r}; choose one of {', '.join(SPACES)}")
     if method not in ("gn", "net", "net+gn"):
         raise ShapemeshError(f"--method must be gn, net or net+gn for interpolation (got {method!r})")
+    if match not in MATCHES:
+        raise ShapemeshError(f"--match must be one of {', '.join(MATCHES)} (got {match!r})")
     if space == "latent" and (model is None or model.kind != "autoencoder"):
         raise ShapemeshError("--space latent needs an autoencoder model (shapemesh train autoencoder)")
     if space == "features" and model is not None and model.kind == "autoencoder":
@@ -98,19 +193,25 @@ def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", meth
         model = integrator_of(model)
     if method != "gn" and model is None:
         raise ShapemeshError(f"--method {method} needs --model (an integration network or autoencoder)")
-    n = model.size if model is not None else recognise_grid(FA, len(VA)).n
-    layout = feature_layout(grid_faces(n))
-    align = model.align if model is not None else "grid"
+    VA, VB = np.asarray(VA, float), np.asarray(VB, float)
     gA = recognise_grid(FA, len(VA))
-    target = _mean_length(model, layout, gA.to_canonical(np.asarray(VA, float)))
-    A = fit_user_grid(VA, FA, size=n, layout=layout, mean_length=target, align=align)
+    n = model.size if model is not None else gA.n
+    if gA.n != n:
+        raise ShapemeshError(f"A is a {gA.n}x{gA.n} grid but the model was trained on {n}x{n} grids")
     gB = recognise_grid(FB, len(VB))
     if gB.n != n:
         raise ShapemeshError(f"B is a {gB.n}x{gB.n} grid but A (and the model) are {n}x{n}")
-    lenB = float(edge_lengths(gB.to_canonical(np.asarray(VB, float)), layout.pairs).mean())
-    B = fit_user_grid(VB, FB, size=n, layout=layout, mean_length=A.scale * lenB, align=align)
-    XA, XB = compute_features(A.model_vertices, layout), compute_features(B.model_vertices, layout)
+    layout = model.layout if model is not None else feature_layout(grid_faces(n))
+    align = model.align if model is not None else "grid"
+    gB, matched = match_grids(VA, gA, VB, gB, layout, match)
+    target = _mean_length(model, layout, gA.to_canonical(VA))
+    A = fit_user_grid(VA, FA, size=n, layout=layout, mean_length=target, align=align, grid=gA)
+    lenB = float(edge_lengths(gB.to_canonical(VB), layout.pairs).mean())
+    B = fit_user_grid(VB, FB, size=n, layout=layout, mean_length=A.scale * lenB, align=align, grid=gB)
+    MA, MB = A.model_vertices, B.model_vertices
+    XA, XB = compute_features(MA, layout), compute_features(MB, layout)
     t = np.linspace(0.0, 1.0, steps)
+    nv = (n + 1) ** 2
     t0 = time.perf_counter()
     if space == "features":
         X = (1 - t)[:, None] * XA + t[:, None] * XB
@@ -121,12 +222,39 @@ def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", meth
         Z = encode_features(model, np.stack([XA, XB]))
         X = decode_features(model, (1 - t)[:, None] * Z[0] + t[:, None] * Z[1])
         integrator = integrator_of(model)
-    r = integrate(X, layout, (n + 1) ** 2, method=method, size=n, align=align, model=integrator, workers=workers,
-                  inconsistent=True)
+    residual = None
+    if method == "net":
+        W = integrate(X, layout, nv, method="net", size=n, align=align, model=integrator).V
+    else:
+        # From A itself: exact at t = 0 in feature space, the nearest start for a decoded latent.
+        W, residual = _continue(X, layout, nv, MA)
     seconds = time.perf_counter() - t0
-    blend = (1 - t)[:, None, None] * A.model_vertices + t[:, None, None] * B.model_vertices
-    return Interpolation(t=t, V=A.to_user_mesh(r.V), V_vertex=A.to_user_mesh(blend), residual=r.residual,
-                         seconds=seconds)
+    # Exact ends: blend out each end's difference from its integrated image.
+    DA = kabsch(MA, W[0]) - W[0]
+    DB = kabsch(MB, W[-1]) - W[-1]
+    W = W + (1 - t)[:, None, None] * DA + t[:, None, None] * DB
+    # Place each step where the vertex blend of A and B (user frame, A's numbering) is.
+    UA = gA.to_canonical(VA)
+    UB = gB.to_canonical(VB)
+    blend = (1 - t)[:, None, None] * UA + t[:, None, None] * UB
+    placed = kabsch(W / A.scale, blend)
+    placed[0], placed[-1] = UA, UB  # the ends are A and B themselves, to the last bit
+    b_index = gB.perm[gA.inverse]
+    return Interpolation(t=t, V=gA.to_input(placed), V_vertex=gA.to_input(blend), residual=residual,
+                         seconds=seconds, b_index=b_index, match=matched)
+
+
+def step_moves(V: np.ndarray) -> np.ndarray:
+    """(K - 1,) the largest vertex move from each step to the next, rigid motions aside."""
+    moves = [np.linalg.norm(kabsch(V[k + 1], V[k]) - V[k], axis=1).max() for k in range(len(V) - 1)]
+    return np.asarray(moves)
+
+
+def jump_ratio(V: np.ndarray) -> float:
+    """The largest step-to-step move over the median one (1 for an even path; a jump shows as > 2)."""
+    m = step_moves(V)
+    med = float(np.median(m))
+    return float(m.max() / med) if med > 0 else 1.0
 
 
 def length_deviation(V: np.ndarray, F: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -145,4 +273,3 @@ def length_deviation(V: np.ndarray, F: np.ndarray, t: np.ndarray) -> np.ndarray:
     L = edge_lengths(V, layout.pairs)
     line = (1 - t)[:, None] * L[0] + t[:, None] * L[-1]
     return np.abs(L - line).max(1) / L[0].mean()
-

@@ -270,12 +270,13 @@ def _interp_section(run: Path, sizes: list[int], figs: _Figures) -> list[str]:
 
     out = ["## Interpolation: the thesis's Figures 6.6-6.8", "",
            "Validation meshes 0 and 1 of each size, 6 steps. Top row of each strip: ours (linear in lengths "
-           "and angles, each step integrated by net+gn; or linear between autoencoder encodings); bottom row: "
+           "and angles, each step integrated by Gauss-Newton from the previous step, or by the network alone; "
+           "or linear between autoencoder encodings); bottom row: "
            "the thesis's alternative, vertex positions blended directly. Length deviation: the largest distance "
            "of a step's edge lengths from the straight line between A's and B's, over the mean length (a "
            "vertex blend shortens every edge that turns, so a bending shape shrinks).", ""]
     rows = []
-    kinds = (("features, net+gn", ""), ("features, net alone", "-net"), ("latent, net+gn", "-latent"))
+    kinds = (("features, gn", ""), ("features, net alone", "-net"), ("latent, gn", "-latent"))
     for n in sizes:
         A, B = read_obj(_need(run / f"a{n}.obj")), read_obj(_need(run / f"b{n}.obj"))
         diag = float(np.linalg.norm(A.V.max(0) - A.V.min(0)))
@@ -285,17 +286,22 @@ def _interp_section(run: Path, sizes: list[int], figs: _Figures) -> list[str]:
             steps = sorted(folder.glob("step_*.obj"))
             V0, V1 = read_obj(steps[0]).V, read_obj(steps[-1]).V
             ends = max(np.abs(V0 - A.V).max(), np.abs(V1 - B.V).max()) / diag
+            jumps = info.get("jump_ratio", {})
             rows.append([f"{n}x{n}", label, _sci(ends), _sci(max(info["length_deviation"])),
-                         _sci(max(info["vertex_blend_length_deviation"])), f"{info['ms_per_step']:.1f}"])
+                         _sci(max(info["vertex_blend_length_deviation"])),
+                         f"{jumps.get('ours', float('nan')):.2f} / {jumps.get('vertex_blend', float('nan')):.2f}",
+                         f"{info['ms_per_step']:.1f}"])
             if suffix != "-net":
                 name = f"interp{n}{suffix}.png"
                 out += [f"![{n}x{n} interpolation, {label}]({figs.copy(folder / 'strip.png', name)})", ""]
     out += [_table(["grid", "interpolation", "ends vs A and B (max error / diagonal)", "max length deviation",
-                    "vertex blend's", "ms per step"], rows), "",
-            "In feature space with net+gn the ends are A and B to the precision of gn. With the network alone "
-            "they carry its error, which grows where A's mean edge length is off the training data's: both "
-            "meshes are first scaled so that A's matches it (so meshes in any units work), and the network is "
-            "not scale-free. In latent space the ends are the autoencoder's reconstructions of A and B. Time: "
+                    "vertex blend's", "worst step / median step: ours / vertex blend", "ms per step"], rows), "",
+            "Every method and space returns A and B themselves as the first and last steps: each end's "
+            "difference from its integrated image (the network's error, the autoencoder's reconstruction "
+            "error) is blended out along the path. Worst step over median step: the largest step-to-step "
+            "vertex move (rigid motions aside) over the median one; a jump between fold basins shows as a "
+            "ratio well above 2, and Gauss-Newton from the previous step (continuation) keeps to one branch. "
+            "B is matched to A by the grid symmetry whose features are closest to A's (`--match auto`). Time: "
             "the integrations (and encoding and decoding) of all steps, on this machine, over the number of "
             "steps.", ""]
     return out

@@ -368,7 +368,7 @@ CASES = [
     C("interp", "B of another size", "interp {b}/g4.obj {b}/g5.obj --model {i} -o {o}/s",
       "B is a 5x5 grid but A (and the model) are 4x4"),
     C("interp", "grid size not the model's", "interp {b}/g5.obj {b}/g5.obj --model {i} -o {o}/s",
-      "the mesh is a 5x5 grid but the model was trained on 4x4 grids"),
+      "A is a 5x5 grid but the model was trained on 4x4 grids"),
     C("interp", "--steps 1", "interp {b}/g4.obj {b}/g4.obj --model {i} --steps 1 -o {o}/s",
       "--steps must be at least 2 (A and B themselves), got 1"),
     C("interp", "--steps 0", "interp {b}/g4.obj {b}/g4.obj --model {i} --steps 0 -o {o}/s", "--steps must be at least 2"),

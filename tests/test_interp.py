@@ -95,3 +95,66 @@ def test_latent_space_interpolation_with_an_autoencoder(tiny_models, tiny_datase
     assert r.residual is not None and np.isfinite(r.residual).all()
     with pytest.raises(ShapemeshError, match="latent needs an autoencoder"):
         interpolate(V[0], F, V[1], F, steps=3, space="latent", model=load_model(tiny_models[0]))
+
+
+def _renumbered(V, F, seed):
+    perm = np.random.default_rng(seed).permutation(len(V))
+    U = np.empty_like(V)
+    U[perm] = V
+    return U, perm[F], perm
+
+
+def test_the_same_mesh_renumbered_interpolates_to_itself():
+    """hypar.obj against itself in another vertex order: every step is A (it morphed into a flip, 3 m off)."""
+    from shapemesh.data.featurize import load_quad_mesh
+    from tests.conftest import DATA
+
+    m, F = load_quad_mesh(DATA / "hypar.obj")
+    U, FU, perm = _renumbered(m.V, F, seed=5)
+    r = interpolate(m.V, F, U, FU, steps=5, method="gn")
+    diag = np.linalg.norm(m.V.max(0) - m.V.min(0))
+    assert np.abs(r.V - m.V[None]).max() < 1e-9 * diag
+    assert np.array_equal(r.b_index, perm) and r.match["feature_distance"] < 1e-12
+    # --match none takes B's numbering as given: here a wrong correspondence, and a long way from A.
+    r = interpolate(m.V, F, U, FU, steps=3, method="gn", match="none")
+    assert np.abs(r.V[-1] - U).max() == 0 and np.abs(r.V[1] - m.V).max() > 0.1 * diag
+
+
+def test_ends_are_a_and_b_themselves_for_every_method_and_space(tiny_models, tiny_dataset):
+    from shapemesh.data.store import open_dataset
+    from shapemesh.nn.checkpoint import load_model
+
+    with open_dataset(tiny_dataset) as ds:
+        V = ds.vertices(ds.split("val")[:2])
+    F = grid_faces(4)
+    VA, FA = user_copy(V[0], F, seed=1)
+    VB, FB = user_copy(V[1], F, seed=2)
+    integ, ae = load_model(tiny_models[0]), load_model(tiny_models[1])
+    for space, method, model in [("features", "gn", None), ("features", "net", integ),
+                                 ("latent", "gn", ae), ("latent", "net", ae)]:
+        r = interpolate(VA, FA, VB, FB, steps=4, space=space, method=method, model=model)
+        assert np.array_equal(r.V[0], VA), (space, method)
+        assert np.array_equal(r.V[-1], VB[r.b_index]), (space, method)
+
+
+def test_far_apart_pair_has_no_jump():
+    """Two grids bent opposite ways: a fresh start per step jumped between fold basins; continuation does not."""
+    from shapemesh.interp import jump_ratio
+    from shapemesh.mesh.grid import flat_grid
+
+    n = 6
+    G = flat_grid(n)
+    A, B = G.copy(), G.copy()
+    A[:, 2] = 0.5 * (1 - G[:, 0] ** 2)           # an arch up
+    B[:, 2] = -0.5 * (1 - G[:, 1] ** 2)          # a trough down, the other way
+    F = grid_faces(n)
+    r = interpolate(A, F, B, F, steps=9, method="gn")
+    assert jump_ratio(r.V) <= 2.0
+    assert np.array_equal(r.V[0], A) and np.array_equal(r.V[-1], B[r.b_index])
+
+
+def test_bad_match():
+    F = grid_faces(3)
+    V = smooth_grid(3)
+    with pytest.raises(ShapemeshError, match="--match must be one of auto, none"):
+        interpolate(V, F, V, F, steps=3, method="gn", match="nearest")

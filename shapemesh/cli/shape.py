@@ -38,18 +38,24 @@ def interp(
     model: Path = typer.Option(None, "--model", help="Integration network or autoencoder (.pt)."),
     steps: int = typer.Option(8, "--steps", help="Meshes from A to B inclusive (at least 2)."),
     space: str = typer.Option("features", "--space", help="features (lengths and angles) or latent (autoencoder)."),
-    method: str = typer.Option("net+gn", "--method", help="Integration of each step: net, net+gn or gn."),
+    method: str = typer.Option("gn", "--method", help="Integration of each step: gn (Gauss-Newton, each step "
+                               "from the previous one, so the path cannot jump; needs no model), net (the "
+                               "integration network alone) or net+gn (here the same as gn)."),
+    match: str = typer.Option("auto", "--match", help="How B's vertices correspond to A's: auto (the grid "
+                              "symmetry whose lengths and angles are closest to A's: files may number their "
+                              "vertices differently) or none (vertex i of B is vertex i of A)."),
     png: bool = typer.Option(False, "--png", help="Also write OUT/strip.png: ours above a vertex-space blend."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda."),
 ):
-    """Interpolate from A to B in feature space (or latent space); steps come back in A's frame and numbering.
+    """Interpolate from A to B in feature space (or latent space); step 0 is A, the last step B, in A's numbering.
 
-    Writes OUT/step_000.obj ... and OUT/interp.json (parameters, time per step, each step's length deviation
-    from the straight line between A's and B's lengths, and the same for a vertex blend).
+    Writes OUT/step_000.obj ... and OUT/interp.json (parameters, the match of B to A, time per step, each
+    step's length deviation from the straight line between A's and B's lengths, the path's worst step over its
+    median step, and the same for a vertex blend).
     """
     import json
     from shapemesh.data.featurize import load_quad_mesh
-    from shapemesh.interp import interpolate, length_deviation
+    from shapemesh.interp import interpolate, jump_ratio, length_deviation
     from shapemesh.mesh.obj import write_obj
 
     if steps < 2:
@@ -59,12 +65,15 @@ def interp(
     ma, FA = load_quad_mesh(a)
     mb, FB = load_quad_mesh(b)
     net = load_any_model(model, device)
-    r = interpolate(ma.V, FA, mb.V, FB, steps=steps, space=space, method=method, model=net, workers=1)
+    r = interpolate(ma.V, FA, mb.V, FB, steps=steps, space=space, method=method, model=net, match=match)
     out.mkdir(parents=True, exist_ok=True)
     for k, V in enumerate(r.V):
         write_obj(out / f"step_{k:03d}.obj", V, FA, header=f"shapemesh interp t={r.t[k]:.6g} ({space}, {method})")
     dev = length_deviation(r.V, FA, r.t)
+    jumps = {"ours": jump_ratio(r.V) if steps > 2 else 1.0,
+             "vertex_blend": jump_ratio(r.V_vertex) if steps > 2 else 1.0}
     summary = {"a": str(a), "b": str(b), "space": space, "method": method, "steps": steps, "t": r.t.tolist(),
+               "match": r.match, "b_index": r.b_index.tolist(), "jump_ratio": jumps,
                "seconds": r.seconds, "ms_per_step": 1e3 * r.seconds / steps,
                "length_deviation": dev.tolist(),
                "vertex_blend_length_deviation": length_deviation(r.V_vertex, FA, r.t).tolist(),
@@ -80,7 +89,8 @@ def interp(
                      row_labels=[f"{space} ({method})", "vertex blend (thesis)"],
                      titles=[f"t = {x:.2f}" for x in r.t])
     say(f"wrote {steps} steps to {out}/ in {r.seconds:.2f} s ({1e3 * r.seconds / steps:.1f} ms per step); "
-        f"max length deviation from the straight line {dev.max():.2e} of the mean length"
+        f"max length deviation from the straight line {dev.max():.2e} of the mean length; worst step "
+        f"{jumps['ours']:.2f} x the median (vertex blend {jumps['vertex_blend']:.2f})"
         + (f"; {out / 'strip.png'}" if png else ""))
 
 

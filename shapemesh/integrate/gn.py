@@ -463,10 +463,12 @@ def _integrate_chunk(F, layout, nv, starts, flat, opts, progress=None):
     prob = _Problem(F, layout, nv, w)
     solve = dict(max_iter=opts["max_iter"], tol=opts["tol"], ftol=opts["ftol"], xtol=opts["xtol"])
     roots = corner_roots(layout, nv, 4)
-    X0 = constructive_layout(F, layout, nv, root=roots[0], angle_weight=w)
+    if opts["constructive"]:
+        X0, names = constructive_layout(F, layout, nv, root=roots[0], angle_weight=w), [f"constructive@{roots[0]}"]
+    else:  # the caller's first start instead (continuation from a neighbouring solution)
+        (X0, *starts), names = starts, ["starts[0]"]
     X, cost, its, conv = _solve_batch(prob, X0, np.arange(N), lam0=1e-6, **solve)
     start = np.zeros(N, dtype=np.int64)
-    names = [f"constructive@{roots[0]}"]
     todo = np.flatnonzero(np.sqrt(2 * cost / layout.dim) > opts["exact_tol"] * prob.scale)
     if progress is not None:
         progress(N - len(todo))
@@ -475,7 +477,8 @@ def _integrate_chunk(F, layout, nv, starts, flat, opts, progress=None):
             F[todo], layout, nv, root=r, angle_weight=w[todo])) for r in roots[1:]] if opts["corners"] else []
         if flat is not None and opts["corners"]:
             cands.append(("flat", 1e-3, lambda: np.broadcast_to(flat, (len(todo), nv, 3))))
-        cands += [(f"starts[{k}]", 1e-6, lambda S=S: S[todo]) for k, S in enumerate(starts)]
+        first = 0 if opts["constructive"] else 1
+        cands += [(f"starts[{k + first}]", 1e-6, lambda S=S: S[todo]) for k, S in enumerate(starts)]
         for c_i, (name, lam0, make) in enumerate(cands, start=1):
             Xc, cc, ic, vc = _solve_batch(prob, make(), todo, lam0=lam0, **solve)
             better = cc < cost[todo]
@@ -496,7 +499,7 @@ def _worker_init():
 def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=None,
                  max_iter: int = 100, tol: float = 1e-10, ftol: float = 1e-10, xtol: float = 1e-12,
                  exact_tol: float = 1e-6, multistart: bool = True, corners: bool = True, angle_weight=None,
-                 workers: int = 1, progress=None) -> GNResult:
+                 constructive: bool = True, workers: int = 1, progress=None) -> GNResult:
     """Integrate features into vertex positions (sparse Gauss-Newton).
 
     Parameters
@@ -535,6 +538,10 @@ def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=
     angle_weight : float or (N,) array, optional
         Default: each mesh's median target length (see
         :mod:`shapemesh.integrate.residuals`).
+    constructive : bool
+        Start from the constructive layout (True), or from ``starts[0]``
+        (False: continuation, where a nearby solution is the start that
+        stays in its basin).
     workers : int
         Processes to split the batch over (``2`` uses both cores of a 2-core
         machine). The pool is started on first use (seconds) and kept for
@@ -560,6 +567,8 @@ def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=
         if flat.shape != (nv, 3) or not np.isfinite(flat).all():
             raise ShapemeshError(f"flat must be a finite ({nv}, 3) array, got shape {flat.shape}")
     starts = _check_starts(starts, N, nv, "start")
+    if not constructive and not starts:
+        raise ShapemeshError("constructive=False needs a start (starts[0])")
     if max_iter < 0 or workers < 1:
         raise ShapemeshError("max_iter must be >= 0 and workers >= 1")
     w = angle_weights(F, layout, angle_weight)
@@ -567,7 +576,7 @@ def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=
         empty = np.zeros(0, dtype=np.int64)
         return GNResult(np.zeros((0, nv, 3)), np.zeros(0), empty, empty.astype(bool), empty)
     opts = dict(max_iter=max_iter, tol=tol, ftol=ftol, xtol=xtol, exact_tol=exact_tol,
-                multistart=multistart, corners=corners)
+                multistart=multistart, corners=corners, constructive=constructive)
     chunks = _chunks(N, workers, progress, layout.dim)
     results = []
     if workers == 1 or len(chunks) == 1:
