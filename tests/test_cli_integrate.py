@@ -69,7 +69,7 @@ def test_dataset_integration_and_eval(tmp_path, tiny_dataset):
 
 @pytest.mark.parametrize("args, message", [
     (["integrate", "{d}", "--method", "magic", "-o", "{t}/o.h5"], "unknown --method 'magic'"),
-    (["integrate", "{d}", "--method", "net", "-o", "{t}/o.h5"], "needs an integration network"),
+    (["integrate", "{d}", "--method", "net", "-o", "{t}/o.h5"], "no 4x4 model in the model store"),
     (["integrate", "{d}", "-o", "{t}/o.obj"], "an .obj output holds one mesh"),
     (["integrate", "{d}", "--index", "999", "-o", "{t}/o.obj"], "--index 999 is out of range: split 'all'"),
     (["integrate", "{d}", "--split", "test", "-o", "{t}/o.h5"], "no split 'test'"),

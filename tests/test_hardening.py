@@ -246,7 +246,8 @@ CASES = [
 
     # integrate
     C("integrate", "unknown --method", "integrate {d} --method magic -o {o}/x.h5", "unknown --method 'magic'"),
-    C("integrate", "net without --model", "integrate {d} --method net -o {o}/x.h5", "needs an integration network"),
+    C("integrate", "net without --model", "integrate {d} --method net -o {o}/x.h5",
+      "no 4x4 model in the model store"),
     C("integrate", "--model missing", "integrate {d} --method net --model {b}/missing.pt -o {o}/x.h5",
       "model file not found"),
     C("integrate", "unused --model missing", "integrate {b}/g4.obj --model {b}/missing.pt -o {o}/x.obj",
@@ -378,7 +379,8 @@ CASES = [
       "-o {o}/s", "--space latent needs an autoencoder model"),
     C("interp", "--method lm-thesis", "interp {b}/g4.obj {b}/g4.obj --model {i} --method lm-thesis -o {o}/s",
       "--method must be gn, net or net+gn for interpolation"),
-    C("interp", "net without --model", "interp {b}/g4.obj {b}/g4.obj --method net -o {o}/s", "--method net needs --model"),
+    C("interp", "net without --model", "interp {b}/g4.obj {b}/g4.obj --method net -o {o}/s",
+      "no 4x4 model in the model store"),
     C("interp", "--model carrying code", "interp {b}/g4.obj {b}/g4.obj --model {b}/code.pt -o {o}/s", "is refused"),
     C("interp", "--model not a torch file", "interp {b}/g4.obj {b}/g4.obj --model {b}/text.pt -o {o}/s",
       "is not a model file"),

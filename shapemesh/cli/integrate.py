@@ -31,6 +31,17 @@ def _load_model(model: Path | None, device: str):
     return load_model(model, resolve_device(device), kind="integrator")
 
 
+def _store_integrator(method: str, net, size: int, device: str):
+    """``net``, or for net and net+gn without --model the model store's integrator for ``size`` x ``size`` grids."""
+    if net is not None or method not in ("net", "net+gn"):
+        return net
+    if not size:
+        raise ShapemeshError(f"--method {method} needs --model INT.pt for a mesh that is no n x n grid")
+    from shapemesh.store import default_integrator
+
+    return _load_model(default_integrator(size), device)
+
+
 def _unused_model(model: Path | None) -> None:
     """A --model that the method does not use must still exist: a typo should not pass unnoticed."""
     if model is not None:
@@ -51,7 +62,8 @@ def integrate(
     src: Path = typer.Argument(..., help="Featurized dataset (.h5) or a quad mesh (.obj)."),
     method: str = typer.Option("gn", "--method", "-m", help=f"One of {', '.join(METHODS)}."),
     out: Path = typer.Option(..., "-o", "--out", help="Output .h5 (all meshes) or .obj (one mesh)."),
-    model: Path = typer.Option(None, "--model", help="Integration network (.pt), for net and net+gn."),
+    model: Path = typer.Option(None, "--model", help="Integration network (.pt), for net and net+gn [default: "
+                               "the model store's for the grid size, 'shapemesh models list']."),
     split: str = typer.Option("all", "--split", help="Meshes of a dataset to integrate: all, train or val."),
     index: int = typer.Option(None, "--index", help="One mesh: an index into --split (into the file with the "
                               "default --split all)."),
@@ -94,6 +106,7 @@ def integrate(
             size, align, perm = 0, "pca", None
             layout, V0 = feature_layout(F), mesh.V
         X = mesh_features(V0, layout, src)[None]
+        net = _store_integrator(method, net, size, device)
         if net is not None:
             # A user's mesh is in its own units (metres, say): the network needs the
             # training data's scale, and the result goes back to the user's.
@@ -132,6 +145,7 @@ def integrate(
             size, align = ds.size, ds.settings.get("align", "grid")
             if "grid/perm" in ds.h5:  # a featurized OBJ: features in the file's own numbering
                 size, align = 0, "pca"
+            net = _store_integrator(method, net, size, device)
             workers = workers or auto_workers(len(idx))
 
             def blocks():

@@ -35,7 +35,8 @@ def interp(
     b: Path = typer.Argument(..., help="Last mesh (.obj, the same grid size)."),
     out: Path = typer.Option(..., "-o", "--out", help="Output folder for step_000.obj, step_001.obj, ... and "
                              "interp.json."),
-    model: Path = typer.Option(None, "--model", help="Integration network or autoencoder (.pt)."),
+    model: Path = typer.Option(None, "--model", help="Integration network or autoencoder (.pt) [default: the "
+                               "model store's for the grid size, when --method net or --space latent needs one]."),
     steps: int = typer.Option(8, "--steps", help="Meshes from A to B inclusive (at least 2)."),
     space: str = typer.Option("features", "--space", help="features (lengths and angles) or latent (autoencoder)."),
     method: str = typer.Option("gn", "--method", help="Integration of each step: gn (Gauss-Newton, each step "
@@ -65,6 +66,12 @@ def interp(
     ma, FA = load_quad_mesh(a)
     mb, FB = load_quad_mesh(b)
     net = load_any_model(model, device)
+    if net is None and (space == "latent" or method != "gn"):  # the model store's, for A's grid size
+        from shapemesh.mesh.topology import recognise_grid
+        from shapemesh.store import default_autoencoder, default_integrator
+
+        n = recognise_grid(FA, len(ma.V)).n
+        net = load_any_model(default_autoencoder(n) if space == "latent" else default_integrator(n), device)
     r = interpolate(ma.V, FA, mb.V, FB, steps=steps, space=space, method=method, model=net, match=match)
     out.mkdir(parents=True, exist_ok=True)
     for k, V in enumerate(r.V):
