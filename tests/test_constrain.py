@@ -485,3 +485,23 @@ def test_move_point_and_column_in_the_users_numbering(tmp_path):
     W = read_obj(out).V
     assert np.abs(W[col, 1] - c).max() == 0
     assert np.abs(W[corner] - (U[corner] + [0.02, -0.01, 0.03])).max() < 1e-12 * diagonal(U)
+
+
+def test_shell_edge_to_the_ground_tips_or_bends_but_never_crumples():
+    """quadmesh.obj (a 5 m shell): its arched row 0 onto z = 0 crumpled it into a spike (edge ratios 0.12..1.28).
+
+    Alone, the constraint is met by tipping the shell (a rigid motion, nothing bent); with the opposite side's
+    corners held it must bend, and does so within the stretch tolerance.
+    """
+    mesh, F = load_quad_mesh(DATA / "quadmesh.obj")
+    V, g = mesh.V, recognise_grid(F, len(mesh.V))
+    alone = constrain_mesh(V, F, None, build_constraints(V, g, fix_plane=["z=0"], row=0))
+    assert alone.status == "met" and np.abs(edge_ratios(V, alone.V, F) - 1).max() < 1e-6
+    assert alone.report["rigid_motion"]["rotation_degrees"] > 30
+    far = g.row(g.n)
+    held = build_constraints(V, g, fix_plane=["z=0:row=0"],
+                             fix_point=[f"{i}={V[i][0]},{V[i][1]},{V[i][2]}" for i in (far[0], far[-1])])
+    r = constrain_mesh(V, F, None, held)
+    d = r.report["distortion"]
+    assert r.status == "met" and np.abs(r.V[g.row(0), 2]).max() == 0
+    assert 0.8 < d["edge_ratio_min"] and d["edge_ratio_max"] < 1.25

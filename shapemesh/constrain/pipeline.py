@@ -31,7 +31,7 @@ import numpy as np
 from shapemesh.constrain.constraints import Constraints
 from shapemesh.constrain.distortion import MAX_STRETCH, distortion
 from shapemesh.constrain.latent import WEIGHT, latent_search
-from shapemesh.constrain.project import ANCHOR, SMOOTH, project
+from shapemesh.constrain.project import ANCHOR, ANCHOR_HELD, SMOOTH, project
 from shapemesh.constrain.rigid import MOTIONS, Motion, fit_motion
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import proper_rotation
@@ -164,7 +164,7 @@ def best_numbering(model, V: np.ndarray, F: np.ndarray, grid: GridMap):
 
 
 def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints, *, method: str = METHOD,
-                   weight: float = WEIGHT, project_exactly: bool = True, anchor: float = ANCHOR,
+                   weight: float = WEIGHT, project_exactly: bool = True, anchor: float | None = None,
                    smooth: float = SMOOTH, keep_detail: bool = True, motion: str = "rigid",
                    allow_scale: bool = False, max_stretch: float = MAX_STRETCH,
                    max_iter: int = 200) -> ConstrainResult:
@@ -190,7 +190,9 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     project_exactly : bool
         Run the projection after the latent search (method 'latent').
     anchor, smooth : float
-        The projection's weights (:func:`~shapemesh.constrain.project.project`).
+        The projection's weights (:func:`~shapemesh.constrain.project.project`);
+        ``anchor`` by default ``ANCHOR`` with the rigid motion free, else
+        ``ANCHOR_HELD``.
     keep_detail : bool
         Latent search over the input moved by the learned change (True) or
         over the decoded shapes themselves (the thesis).
@@ -213,6 +215,8 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
         raise ShapemeshError(f"smooth must be a number >= 0 (got {smooth})")
     if not (max_stretch >= 1 and np.isfinite(max_stretch)):
         raise ShapemeshError(f"max_stretch must be a number >= 1 (got {max_stretch})")
+    if anchor is None:
+        anchor = ANCHOR if motion == "rigid" else ANCHOR_HELD
     kw = dict(weight=weight, project_exactly=project_exactly, anchor=anchor, smooth=smooth, keep_detail=keep_detail,
               motion=motion, allow_scale=allow_scale, max_stretch=max_stretch, max_iter=max_iter)
     if method == "auto":

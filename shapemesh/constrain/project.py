@@ -29,8 +29,12 @@ from shapemesh.constrain.rigid import Motion, procrustes
 from shapemesh.geometry.features import FeatureLayout, compute_features, feature_layout
 from shapemesh.integrate.residuals import BatchJacobian, angle_weights, residuals
 
-# Small: it only settles what the features leave free.
+# Small: with the rigid motion free it only settles what the features leave free.
 ANCHOR = 1e-4
+# Where rigid motions are not free (--motion translation or none), the pull
+# towards the input is what holds the mesh in place: quadmesh.obj with its
+# arched edge pushed to the ground tipped 40 degrees at 1e-4, 6 at 1e-2.
+ANCHOR_HELD = 1e-2
 # Weight of a smooth change against the features' weight 1. Without it a
 # large squeeze is absorbed by the corner quads (4x4: roughness 0.54 where
 # the latent mesh had 0.15); at 1 the change spreads along the grid lines
