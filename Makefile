@@ -93,7 +93,7 @@ INPUTS := $(foreach n,$(SIZES),$(R)/grids$(n).h5 $(R)/int$(n)-thesis.pt $(R)/int
               $(R)/a$(n).obj $(R)/b$(n).obj)
 MODELS := $(foreach n,$(SIZES),$(R)/eval$(n).json $(R)/eval$(n)-thesis.json $(R)/ae$(n).pt)
 SHAPES := $(foreach n,$(SIZES),$(R)/interp$(n)/strip.png $(R)/interp$(n)-net/strip.png \
-              $(R)/interp$(n)-latent/strip.png $(R)/constrain$(n)/done $(R)/constrain$(n)-latent/done \
+              $(R)/interp$(n)-latent/strip.png $(R)/interp$(n)-latent-net/strip.png $(R)/constrain$(n)/done $(R)/constrain$(n)-latent/done \
               $(R)/constrain$(n)-thesis/done $(R)/scenarios$(n).json)
 
 reproduce: $(RESULTS_MD)
@@ -148,6 +148,10 @@ $(R)/interp%-net/strip.png: $(R)/a%.obj $(R)/b%.obj $(R)/int%-improved.pt
 $(R)/interp%-latent/strip.png: $(R)/a%.obj $(R)/b%.obj $(R)/ae%.pt
 	$(SM) interp $(R)/a$*.obj $(R)/b$*.obj --model $(R)/ae$*.pt --space latent --steps 6 -o $(R)/interp$*-latent \
 	    --png --device cpu
+
+$(R)/interp%-latent-net/strip.png: $(R)/a%.obj $(R)/b%.obj $(R)/ae%.pt
+	$(SM) interp $(R)/a$*.obj $(R)/b$*.obj --model $(R)/ae$*.pt --space latent --method net --steps 6 \
+	    -o $(R)/interp$*-latent-net --png --device cpu
 
 # The three sweeps on validation mesh 0: $(call sweep,N,FOLDER,OPTIONS). Exit 3
 # (met only by distorting) is a result to report, not a failure.

@@ -16,8 +16,10 @@ Makefile's targets make these files)::
     evalN.json                    eval --methods net,net+gn,gn,lm-thesis (improved network)
     evalN-thesis.json             eval --methods net (thesis recipe)
     aN.obj, bN.obj                validation meshes 0 and 1, integrated by gn
-    interpN/step_*.obj, strip.png interp aN bN, feature space, net+gn
+    interpN/step_*.obj, strip.png interp aN bN, feature space, gn (continuation)
+    interpN-net/...               interp aN bN --method net (the integration network alone)
     interpN-latent/...            interp aN bN --space latent
+    interpN-latent-net/...        interp aN bN --space latent --method net
     constrainN/CASE.{obj,json,png} constrain aN (default, auto): point_dxD, squeezeS, plane_xC
     constrainN-latent/...         the same, --method latent
     constrainN-thesis/...         the same, the thesis's search
@@ -276,7 +278,8 @@ def _interp_section(run: Path, sizes: list[int], figs: _Figures) -> list[str]:
            "of a step's edge lengths from the straight line between A's and B's, over the mean length (a "
            "vertex blend shortens every edge that turns, so a bending shape shrinks).", ""]
     rows = []
-    kinds = (("features, gn", ""), ("features, net alone", "-net"), ("latent, gn", "-latent"))
+    kinds = (("features, gn", ""), ("features, net alone", "-net"), ("latent, gn", "-latent"),
+             ("latent, net alone", "-latent-net"))
     for n in sizes:
         A, B = read_obj(_need(run / f"a{n}.obj")), read_obj(_need(run / f"b{n}.obj"))
         diag = float(np.linalg.norm(A.V.max(0) - A.V.min(0)))
@@ -291,7 +294,7 @@ def _interp_section(run: Path, sizes: list[int], figs: _Figures) -> list[str]:
                          _sci(max(info["vertex_blend_length_deviation"])),
                          f"{jumps.get('ours', float('nan')):.2f} / {jumps.get('vertex_blend', float('nan')):.2f}",
                          f"{info['ms_per_step']:.1f}"])
-            if suffix != "-net":
+            if suffix in ("", "-latent"):
                 name = f"interp{n}{suffix}.png"
                 out += [f"![{n}x{n} interpolation, {label}]({figs.copy(folder / 'strip.png', name)})", ""]
     out += [_table(["grid", "interpolation", "ends vs A and B (max error / diagonal)", "max length deviation",
