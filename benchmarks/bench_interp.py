@@ -39,6 +39,22 @@ def quick_inputs(folder: Path):
     return folder / "a.obj", folder / "b.obj", folder / "int4.pt", ae
 
 
+def far_apart(data: Path, folder: Path):
+    """The two of the first 50 validation meshes whose standardised features differ most, as OBJ files."""
+    from shapemesh.data.store import open_dataset
+
+    with open_dataset(data) as ds:
+        idx = ds.split("val")[:50]
+        X, V, F = ds.features(idx).astype(np.float64), ds.vertices(idx), ds.faces
+    Z = (X - X.mean(0)) / np.maximum(X.std(0), 1e-12)
+    D = ((Z[:, None] - Z[None]) ** 2).sum(-1)
+    i, j = np.unravel_index(np.argmax(D), D.shape)
+    print(f"far-apart pair: validation meshes {i} and {j}")
+    for name, k in (("a", i), ("b", j)):
+        write_obj(folder / f"{name}.obj", V[k], F)
+    return folder / "a.obj", folder / "b.obj"
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--a")
@@ -47,12 +63,16 @@ def main():
     ap.add_argument("--ae", help="autoencoder, for --space latent")
     ap.add_argument("--steps", type=int, default=8)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--data", help="instead of --a/--b: the two validation meshes of this dataset (among the "
+                    "first 50) whose features are furthest apart")
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
     if a.quick:
         a.a, a.b, a.model, a.ae = quick_inputs(Path(tempfile.mkdtemp(prefix="shapemesh-bench-")))
+    elif a.data and a.model:
+        a.a, a.b = far_apart(Path(a.data), Path(tempfile.mkdtemp(prefix="shapemesh-bench-")))
     elif not (a.a and a.b and a.model):
-        ap.error("--a, --b and --model are needed (or --quick)")
+        ap.error("--a, --b and --model are needed (or --data and --model, or --quick)")
     A, B = read_obj(a.a), read_obj(a.b)
     net = load_model(a.model)
     runs = [("features", "net", net), ("features", "gn", None)]
