@@ -4,6 +4,9 @@ import subprocess
 import sys
 
 import pytest
+from typer.testing import CliRunner
+
+from shapemesh.cli import app
 
 MAIN = "import sys; from shapemesh.cli import main; sys.argv[0] = 'shapemesh'; main()"
 
@@ -31,3 +34,16 @@ def test_help_and_version_still_work():
     assert shapemesh("--version").stdout.strip().startswith("shapemesh ")
     r = shapemesh("gen", "--help")
     assert r.returncode == 0 and "--size" in r.stdout
+
+
+@pytest.mark.parametrize("argv, shown", [
+    (["constrain", "--help"], "[default: IN.constrained.obj]"),
+    (["gen", "--help"], "[default: 200, or a fifth when -n < 1000]"),
+    (["featurize", "--help"], "[default: the dataset itself"),
+    (["models", "build", "--help"], "[default: 4000]"),
+    (["train", "integrator", "--help"], "[default: 1e-3 (thesis)"),
+])
+def test_help_shows_defaults_written_in_the_text(argv, shown):
+    """rich reads '[default: ...]' as markup and drops it unless escaped."""
+    r = CliRunner().invoke(app, argv, env={"COLUMNS": "200"})
+    assert r.exit_code == 0 and shown in " ".join(r.output.split())

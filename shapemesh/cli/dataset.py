@@ -17,7 +17,7 @@ def gen(
     size: int = typer.Option(..., "--size", help="Grid size n: n x n quads, (n+1)^2 vertices."),
     count: int = typer.Option(..., "-n", "--count", help="Number of meshes."),
     out: Path = typer.Option(..., "-o", "--out", help="Output dataset (.h5)."),
-    val: int = typer.Option(None, "--val", help="Validation meshes [default: 200, or a fifth when -n < 1000]."),
+    val: int = typer.Option(None, "--val", help="Validation meshes \\[default: 200, or a fifth when -n < 1000]."),
     seed: int = typer.Option(0, "--seed", help="Seeds the coefficients and the split."),
     align: str = typer.Option("grid", "--align", help="Canonical frame: 'grid' (best rigid fit to the start "
                               "grid) or 'pca' (the thesis's principal axes)."),
@@ -41,7 +41,7 @@ def gen(
 @command(app)
 def featurize(
     src: Path = typer.Argument(..., help="A dataset (.h5) or a quad mesh (.obj)."),
-    out: Path = typer.Option(None, "-o", "--out", help="Output .h5 [default: the dataset itself, in place; "
+    out: Path = typer.Option(None, "-o", "--out", help="Output .h5 \\[default: the dataset itself, in place; "
                              "for an OBJ, the same name with .h5]."),
 ):
     """Edge lengths and dihedral angles of every mesh (lengths first, then angles)."""
@@ -156,7 +156,7 @@ def info(file: Path = typer.Argument(..., help="A .h5 dataset, .pt model or .obj
 def render(
     file: Path = typer.Argument(..., help="A .obj mesh or a .h5 dataset."),
     out: Path = typer.Option(..., "-o", "--out", help="Output PNG."),
-    index: list[int] = typer.Option(None, "--index", help="Dataset meshes to draw (repeatable) [default: the first --count]."),
+    index: list[int] = typer.Option(None, "--index", help="Dataset meshes to draw (repeatable) \\[default: the first --count]."),
     count: int = typer.Option(8, "--count", help="How many dataset meshes to draw when no --index is given."),
     title: str = typer.Option(None, "--title", help="Figure title."),
 ):

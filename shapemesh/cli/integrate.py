@@ -62,7 +62,7 @@ def integrate(
     src: Path = typer.Argument(..., help="Featurized dataset (.h5) or a quad mesh (.obj)."),
     method: str = typer.Option("gn", "--method", "-m", help=f"One of {', '.join(METHODS)}."),
     out: Path = typer.Option(..., "-o", "--out", help="Output .h5 (all meshes) or .obj (one mesh)."),
-    model: Path = typer.Option(None, "--model", help="Integration network (.pt), for net and net+gn [default: "
+    model: Path = typer.Option(None, "--model", help="Integration network (.pt), for net and net+gn \\[default: "
                                "the model store's for the grid size, 'shapemesh models list']."),
     split: str = typer.Option("all", "--split", help="Meshes of a dataset to integrate: all, train or val."),
     index: int = typer.Option(None, "--index", help="One mesh: an index into --split (into the file with the "

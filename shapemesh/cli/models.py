@@ -53,9 +53,9 @@ def build_model(
     size: str = typer.Option(..., "--size", help="Grid size: N or NxN (square grids)."),
     family: str = typer.Option("eigen", "--family", help="Dataset family (gen's): eigen."),
     seed: int = typer.Option(0, "--seed", help="Seeds the data and both trainings: the same seed, the same model."),
-    count: int = typer.Option(None, "--count", help="Meshes to generate [default: 4000]."),
-    int_epochs: int = typer.Option(None, "--int-epochs", help="Integration network epochs [default: 200]."),
-    ae_epochs: int = typer.Option(None, "--ae-epochs", help="Autoencoder epochs [default: 250]."),
+    count: int = typer.Option(None, "--count", help="Meshes to generate \\[default: 4000]."),
+    int_epochs: int = typer.Option(None, "--int-epochs", help="Integration network epochs \\[default: 200]."),
+    ae_epochs: int = typer.Option(None, "--ae-epochs", help="Autoencoder epochs \\[default: 250]."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda."),
     force: bool = typer.Option(False, "--force", help="Rebuild an entry that exists."),
 ):

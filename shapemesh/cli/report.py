@@ -15,7 +15,7 @@ from shapemesh.errors import ShapemeshError
 def report(
     run: Path = typer.Argument(..., help="The run folder that make reproduce fills (default there: reproduce/)."),
     out: Path = typer.Option(..., "-o", "--out", help="The Markdown page to write (e.g. docs/results.md)."),
-    figures: Path = typer.Option(None, "--figures", help="Folder for the page's figures [default: beside the "
+    figures: Path = typer.Option(None, "--figures", help="Folder for the page's figures \\[default: beside the "
                                  "page, PAGE-NAME/]."),
     sizes: str = typer.Option("4 8 16", "--sizes", help="Grid sizes to report, space- or comma-separated."),
 ):

@@ -35,7 +35,7 @@ def interp(
     b: Path = typer.Argument(..., help="Last mesh (.obj, the same grid size)."),
     out: Path = typer.Option(..., "-o", "--out", help="Output folder for step_000.obj, step_001.obj, ... and "
                              "interp.json."),
-    model: Path = typer.Option(None, "--model", help="Integration network or autoencoder (.pt) [default: the "
+    model: Path = typer.Option(None, "--model", help="Integration network or autoencoder (.pt) \\[default: the "
                                "model store's for the grid size, when --method net or --space latent needs one]."),
     steps: int = typer.Option(8, "--steps", help="Meshes from A to B inclusive (at least 2)."),
     space: str = typer.Option("features", "--space", help="features (lengths and angles) or latent (autoencoder)."),
@@ -123,7 +123,7 @@ def constrain(
                                "the same exact projection), or 'auto': project, and where that distorts and a "
                                "model is at hand, latent too, keeping the less stretched (measured best, "
                                "docs/results.md)."),
-    model: Path = typer.Option(None, "--model", help="Autoencoder for --method latent and auto [default: the "
+    model: Path = typer.Option(None, "--model", help="Autoencoder for --method latent and auto \\[default: the "
                                "model store's for the mesh's grid size, 'shapemesh models list']."),
     motion: str = typer.Option("rigid", "--motion", help="What the mesh may do for free: 'rigid' (rotate and "
                                "move: constraints a rigid motion can meet are met by one), 'translation' (move "
@@ -142,7 +142,7 @@ def constrain(
                                    "the mesh)."),
     no_project: bool = typer.Option(False, "--no-project", help="--method latent: stop after the latent search "
                                     "(the thesis's method): constraints met only approximately."),
-    out: Path = typer.Option(None, "-o", "--out", help="Output OBJ [default: IN.constrained.obj]."),
+    out: Path = typer.Option(None, "-o", "--out", help="Output OBJ \\[default: IN.constrained.obj]."),
     report: Path = typer.Option(None, "--report", help="Write a JSON report: residuals, distortion, the rigid "
                                 "motion taken, times."),
     png: Path = typer.Option(None, "--png", help="Write a picture of the stages: targets green, achieved "

@@ -37,7 +37,7 @@ def integrator(
     epochs: int = typer.Option(500, "--epochs", help="Epochs (thesis: 500)."),
     batch_size: int = typer.Option(800, "--batch-size", help="Meshes per batch (thesis: 800)."),
     lr: float = typer.Option(None, "--lr",
-                             help="Adam's learning rate [default: 1e-3 (thesis); the peak 3e-3 for --recipe improved]."),
+                             help="Adam's learning rate \\[default: 1e-3 (thesis); the peak 3e-3 for --recipe improved]."),
     recipe: Literal["thesis", "improved"] = typer.Option(
         "thesis", "--recipe", help="'thesis': the thesis's network and training as described (MLP 8 x 128, raw "
         "features and coordinates, constant lr). 'improved': a wide, shallow MLP (4 x 192) on standardised "
