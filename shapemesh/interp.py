@@ -149,7 +149,7 @@ def _continue(X: np.ndarray, layout, nv: int, start: np.ndarray) -> tuple[np.nda
     return V, res
 
 
-def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", method: str = "net+gn",
+def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", method: str = "gn",
                 model=None, workers: int = 1, match: str = "auto") -> Interpolation:
     """Interpolate from mesh A to mesh B.
 
@@ -183,6 +183,8 @@ def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", meth
         raise ShapemeshError(f"unknown --space {space!r}; choose one of {', '.join(SPACES)}")
     if method not in ("gn", "net", "net+gn"):
         raise ShapemeshError(f"--method must be gn, net or net+gn for interpolation (got {method!r})")
+    if method == "net+gn":
+        method = "gn"  # continuation needs no network start
     if match not in MATCHES:
         raise ShapemeshError(f"--match must be one of {', '.join(MATCHES)} (got {match!r})")
     if space == "latent" and (model is None or model.kind != "autoencoder"):

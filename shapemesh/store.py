@@ -18,8 +18,10 @@ Layout (one home for it)::
             8x8-eigen.lock                 held while a build of 8x8-eigen runs
 
 A build runs in a temporary folder beside the entry and is renamed into place
-when complete, under the lock, so an interrupted build leaves nothing and two
-builds of one entry at once do the work once.
+when complete, under the lock, so two builds of one entry at once do the work
+once, and an interrupted build leaves the entry as it was: Ctrl-C removes the
+temporary folder at once, and what a killed process (SIGKILL, out of memory)
+left is cleared by the next build of that entry.
 """
 
 from __future__ import annotations
@@ -91,12 +93,17 @@ def entries(root: Path | None = None) -> list[dict]:
     folder = (root or home()) / "models"
     out = []
     for d in sorted(folder.glob("*x*-*")) if folder.is_dir() else []:
+        if d.name.startswith("."):  # a build in progress, or one a killed process left
+            continue
         info = d / "info.json"
         if d.is_dir() and info.is_file():
             try:
                 meta = json.loads(info.read_text())
             except (OSError, ValueError):
                 continue  # a damaged entry is not offered; `models build` replaces it
+            if not isinstance(meta, dict) or not {"name", "size", "integrator", "autoencoder"} <= set(meta) \
+                    or not (d / "autoencoder.pt").is_file():
+                continue
             meta["path"] = str(d)
             meta["bytes"] = sum(f.stat().st_size for f in d.iterdir() if f.is_file())
             out.append(meta)
@@ -179,9 +186,18 @@ def build(size: int, *, family: str = "eigen", recipe: BuildRecipe | None = None
                              "(set SHAPEMESH_HOME to a writable folder)") from None
     lock = final.parent / f"{final.name}.lock"
     with _lock(lock, on_wait=lambda: say(f"another build of {final.name} is running; waiting for it")):
-        if (final / "info.json").is_file() and not force:
+        # What a killed build left (SIGKILL, out of memory): its temporary
+        # folder, or the old entry it was replacing. Under the lock nobody
+        # else is building this entry, so all of it is stale.
+        old = sorted(final.parent.glob(f".old-{final.name}-*"))
+        if old and not final.exists():
+            os.replace(old[-1], final)  # a kill between the two renames: the old entry comes back
+        for stale in [*final.parent.glob(f".build-{final.name}-*"), *final.parent.glob(f".old-{final.name}-*")]:
+            shutil.rmtree(stale, ignore_errors=True)
+        built = [e for e in entries(root) if e["path"] == str(final)]
+        if built and not force:
             say(f"{final.name} is already built ({final}); --force rebuilds it")
-            return next(e for e in entries(root) if e["path"] == str(final))
+            return built[0]
         tmp = final.parent / f".build-{final.name}-{os.getpid()}"
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir()

@@ -505,3 +505,38 @@ def test_shell_edge_to_the_ground_tips_or_bends_but_never_crumples():
     d = r.report["distortion"]
     assert r.status == "met" and np.abs(r.V[g.row(0), 2]).max() == 0
     assert 0.8 < d["edge_ratio_min"] and d["edge_ratio_max"] < 1.25
+
+
+def test_tolerances_do_not_depend_on_where_the_mesh_sits(tmp_path):
+    """Two targets 4 mm apart on a 4 m mesh are a contradiction at the origin and at 4.5e6 m alike."""
+    V, F = smooth_grid(4, seed=1), grid_faces(4)
+    for shift in (0.0, 4.5e6):
+        U = V + [shift, shift, 100.0]
+        write_obj(tmp_path / "far.obj", U, F)
+        y, z = float(U[0, 1]), float(U[0, 2])
+        r = run("constrain", tmp_path / "far.obj", "--fix-point", f"0={shift!r},{y!r},{z!r}",
+                "--fix-point", f"0={shift + 0.004!r},{y!r},{z!r}", "-o", tmp_path / "o.obj")
+        assert r.exit_code == 2 and "contradictory constraints: vertex 0 x is fixed to" in r.output, (shift, r.output)
+    # A general plane on a mesh far off the origin is met (round-off there is not "approximate").
+    U = V * 1e-3 + 3e7
+    C = Constraints().add_plane(row_vertices(4, 0), [1, 2, 3], float(np.array([1, 2, 3]) @ U[0]), "plane")
+    assert constrain_mesh(U, F, None, C).status in ("met", "distorted")
+
+
+def test_planes_beyond_any_coordinate_and_tiny_normals():
+    with pytest.raises(ShapemeshError, match="beyond the coordinates an OBJ may hold"):
+        Constraints().add_plane(0, [1e-160, 0, 0], 1.0, "far")
+    C = Constraints().add_plane(0, [1e-200, 1e-200, 0], 1e-200, "tiny")   # x + y = 1, written small
+    assert np.allclose(C.normal[0], [2 ** -0.5, 2 ** -0.5, 0]) and np.isclose(C.offset[0], 2 ** -0.5)
+
+
+def test_verdict_of_an_approximate_result_is_one_line(tiny_models, tiny_dataset):
+    from shapemesh.data.store import open_dataset
+
+    ae = load_model(tiny_models[1])
+    with open_dataset(tiny_dataset) as ds:
+        V = ds.vertices([0])[0]
+    C = Constraints().add_point(0, V[0] + [0.3, 0, 0], "p").add_point(24, V[24], "q")
+    r = constrain_mesh(V, grid_faces(4), ae, C, method="latent", project_exactly=False, motion="none",
+                       max_stretch=100)
+    assert r.status == "approximate" and r.verdict().startswith("constraints met only approximately: residual up to")

@@ -52,7 +52,7 @@ def test_bad_requests():
     with pytest.raises(ShapemeshError, match="--steps must be at least 2"):
         interpolate(V, F, V, F, steps=1, method="gn")
     with pytest.raises(ShapemeshError, match="needs --model"):
-        interpolate(V, F, V, F, steps=3)
+        interpolate(V, F, V, F, steps=3, method="net")
     with pytest.raises(ShapemeshError, match="latent needs an autoencoder"):
         interpolate(V, F, V, F, steps=3, space="latent", method="gn")
     with pytest.raises(ShapemeshError, match="B is a 4x4 grid but A"):

@@ -90,6 +90,7 @@ def test_constrain_latent_takes_the_store_model(tmp_path, monkeypatch):
     (["models", "build", "--size", "1"], "--size must be between 2 and 64"),
     (["models", "build", "--size", "4", "--family", "shells"], "unknown family 'shells'"),
     (["models", "build", "--size", "4", "--count", "100"], "--count must exceed 210"),
+    (["models", "build", "--size", "4", "--int-epochs", "0"], "the epochs must be at least 1"),
     (["models", "path", "--size", "5"], "no 5x5 model in the model store"),
 ])
 def test_bad_store_commands(args, message):
@@ -100,3 +101,16 @@ def test_bad_store_commands(args, message):
 def test_empty_store_lists_how_to_build():
     r = runner.invoke(app, ["models", "list"])
     assert r.exit_code == 0 and "is empty; build a model with 'shapemesh models build --size 8'" in r.output
+
+
+def test_what_a_killed_build_left_is_not_listed_and_is_cleared(tmp_path, monkeypatch):
+    monkeypatch.setenv("SHAPEMESH_HOME", str(tmp_path))
+    folder = tmp_path / "models"
+    (folder / ".build-2x2-eigen-999").mkdir(parents=True)
+    (folder / ".build-2x2-eigen-999" / "data.h5").write_bytes(b"half a dataset")
+    (folder / ".old-2x2-eigen-998").mkdir()
+    (folder / ".old-2x2-eigen-998" / "info.json").write_text("{}")
+    assert entries() == []
+    e = build(2, recipe=TINY, progress=False)          # the damaged old entry is rebuilt, not offered
+    assert e["size"] == 2 and (folder / "2x2-eigen" / "autoencoder.pt").is_file()
+    assert sorted(p.name for p in folder.iterdir()) == ["2x2-eigen", "2x2-eigen.lock"]

@@ -64,14 +64,15 @@ def build_model(
 
     n = parse_size(size)
     defaults = BuildRecipe()
-    recipe = BuildRecipe(count=count or defaults.count, int_epochs=int_epochs or defaults.int_epochs,
-                         ae_epochs=ae_epochs or defaults.ae_epochs)
+    pick = lambda given, default: default if given is None else given  # noqa: E731
+    recipe = BuildRecipe(count=pick(count, defaults.count), int_epochs=pick(int_epochs, defaults.int_epochs),
+                         ae_epochs=pick(ae_epochs, defaults.ae_epochs))
     if recipe.count <= recipe.val + 10 or recipe.int_epochs < 1 or recipe.ae_epochs < 1:
         raise ShapemeshError(f"--count must exceed {recipe.val + 10} and the epochs must be at least 1")
     try:
         e = build(n, family=family, recipe=recipe, seed=seed, device=device, force=force, say=say)
     except KeyboardInterrupt:
-        raise ShapemeshError("interrupted; the store was not changed") from None
+        raise ShapemeshError("interrupted; the store's entry was left as it was") from None
     say(f"{e['name']}: integrator validation MSE {e['integrator']['val_mse']:.3g} (mean shape "
         f"{e['integrator']['mean_shape_mse']:.3g}), autoencoder vertex MSE {e['autoencoder']['val_vertex_mse']:.3g}; "
         f"built in {e['seconds']:.0f} s; {e['path']}")

@@ -65,6 +65,8 @@ def interp(
         raise ShapemeshError(f"-o {out} exists and is not a folder")
     ma, FA = load_quad_mesh(a)
     mb, FB = load_quad_mesh(b)
+    if method == "net+gn" and model is None:
+        method = "gn"  # the same here (continuation), and it needs no model
     net = load_any_model(model, device)
     if net is None and (space == "latent" or method != "gn"):  # the model store's, for A's grid size
         from shapemesh.mesh.topology import recognise_grid

@@ -31,9 +31,18 @@ from shapemesh.mesh.obj import MAX_COORDINATE
 
 AXES = {"x": 0, "y": 1, "z": 2}
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
-# Rows of one vertex that a least-squares solve leaves this far from their
-# offsets (relative to the offsets' size) contradict each other.
+# Rows of one vertex that a least-squares solve leaves further than this
+# fraction of the mesh's size from their offsets (beyond the offsets' own
+# round-off) contradict each other.
 _CONSISTENT = 1e-9
+# Singular values below this (normals are unit vectors) count as zero: rows
+# this close to parallel are one constraint, everywhere the rows are solved.
+_RANK = 1e-9
+
+
+def _tolerance(b: np.ndarray, size: float) -> np.ndarray:
+    """How far from its offsets ``b (..., k)`` a vertex may be and still meet them."""
+    return _CONSISTENT * size + 8 * np.finfo(float).eps * np.abs(b).max(-1)
 
 
 @dataclass
@@ -89,10 +98,15 @@ class Constraints:
         """Vertices ``index`` on the plane ``normal . v = offset`` (normal of any non-zero length)."""
         index = np.atleast_1d(np.asarray(index, np.int64))
         n = np.asarray(normal, float)
-        size = float(np.linalg.norm(n))
-        if not size > 0:
+        big = float(np.abs(n).max())
+        if not big > 0:
             raise ShapemeshError(f"'{label}': the plane's normal is zero")
-        n, d = n / size, float(offset) / size
+        n, d = n / big, float(offset) / big               # scaled first: no underflow for tiny normals
+        size = float(np.linalg.norm(n))
+        n, d = n / size, d / size
+        if not abs(d) <= MAX_COORDINATE:
+            raise ShapemeshError(f"'{label}': the plane lies {abs(d):.3g} from the origin, beyond the coordinates "
+                                 f"an OBJ may hold ({MAX_COORDINATE:g})")
         first = len(self.items)
         self._rows(index, np.tile(n, (len(index), 1)), np.full(len(index), d),
                    [{"label": label, "kind": "plane", "vertex": int(i), "plane": (n, d)} for i in index])
@@ -180,8 +194,12 @@ class Constraints:
         rows[at, slot] = order
         return verts, A, b, rows
 
-    def check(self, nv: int) -> "Constraints":
-        """Indices in range, and no vertex asked to be in two places (two values, parallel planes)."""
+    def check(self, nv: int, size: float = 1.0) -> "Constraints":
+        """Indices in range, and no vertex asked to be in two places (two values, parallel planes).
+
+        ``size`` is the mesh's (its bounding-box diagonal): targets closer
+        than ``1e-9 size`` count as the same, wherever the mesh sits.
+        """
         if len(self) == 0:
             return self
         bad = (self.vertex < 0) | (self.vertex >= nv)
@@ -189,20 +207,20 @@ class Constraints:
             raise ShapemeshError(f"vertex {self.vertex[bad][0]} is out of range: the mesh has {nv} vertices "
                                  f"(0..{nv - 1})")
         verts, A, b, rows = self.by_vertex()
-        x = np.einsum("mck,mk->mc", np.linalg.pinv(A), b)
+        x = np.einsum("mck,mk->mc", np.linalg.pinv(A, rcond=_RANK), b)
         gap = np.abs(np.einsum("mkc,mc->mk", A, x) - b).max(1)
-        bad = gap > _CONSISTENT * (1 + np.abs(b).max(1))
+        bad = gap > _tolerance(b, size)
         if bad.any():
             m = int(np.flatnonzero(bad)[0])
-            raise ShapemeshError(self._contradiction(int(verts[m]), rows[m][rows[m] >= 0]))
+            raise ShapemeshError(self._contradiction(int(verts[m]), rows[m][rows[m] >= 0], size))
         return self
 
-    def _contradiction(self, v: int, rows: np.ndarray) -> str:
+    def _contradiction(self, v: int, rows: np.ndarray, size: float) -> str:
         """The message for vertex ``v`` whose ``rows`` can't all hold: the first row that breaks them."""
         for k in range(2, len(rows) + 1):
             A, b = self.normal[rows[:k]], self.offset[rows[:k]]
-            x = np.linalg.lstsq(A, b, rcond=None)[0]
-            if np.abs(A @ x - b).max() > _CONSISTENT * (1 + np.abs(b).max()):
+            x = np.linalg.pinv(A, rcond=_RANK) @ b
+            if np.abs(A @ x - b).max() > _tolerance(b, size):
                 last = self.items[self.item[rows[k - 1]]]["label"]
                 n, d = self.normal[rows[k - 1]], self.offset[rows[k - 1]]
                 for j in rows[:k - 1]:  # a single earlier row it clashes with, if there is one
@@ -233,7 +251,7 @@ class Constraints:
         if len(verts) == 0:
             return W
         gap = b - np.einsum("mkc,mc->mk", A, W[verts])
-        W[verts] += np.einsum("mck,mk->mc", np.linalg.pinv(A), gap)
+        W[verts] += np.einsum("mck,mk->mc", np.linalg.pinv(A, rcond=_RANK), gap)
         axis = np.abs(self.normal) == 1.0
         r, c = np.nonzero(axis)
         W[self.vertex[r], c] = self.offset[r] * self.normal[r, c]
@@ -256,7 +274,7 @@ class Constraints:
         if len(verts):
             _, S, Vt = np.linalg.svd(A, full_matrices=True)   # Vt (m, 3, 3): rows beyond the rank are free
             basis[verts] = Vt
-            keep[verts] = np.arange(3)[None] >= (S > 1e-9).sum(1)[:, None]
+            keep[verts] = np.arange(3)[None] >= (S > _RANK * S[:, :1]).sum(1)[:, None]
             # A vertex held by axis rows only keeps the free axes themselves,
             # exact zeros elsewhere, so its fixed coordinates never move by
             # round-off.
@@ -413,4 +431,4 @@ def build_constraints(V: np.ndarray, grid, *, fix_point=(), move_point=(), fix_p
         else:
             label = f"--fix-plane {s.text} --{kind} " + (vertices if kind == "vertices" else str(k))
         C.add_plane(idx, s.normal, s.offset, label)
-    return C.check(nv)
+    return C.check(nv, float(np.linalg.norm(V.max(0) - V.min(0))) if nv else 1.0)

@@ -99,8 +99,8 @@ class ConstrainResult:
                     f"{d['stretch']:.3g} (limit {self.report['max_stretch']:g}); the output is written, see the "
                     f"report's 'distortion', or relax the constraints{hint}")
         if self.status == "approximate":
-            s = self.report["latent"]
-            return f"constraints met only approximately: residual up to {s['residual_max_over_diagonal']:.2e} of the diagonal"
+            return (f"constraints met only approximately: residual up to "
+                    f"{self.report['residual_max_over_diagonal']:.2e} of the diagonal")
         return None
 
 
@@ -229,7 +229,9 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
             if net is not None and net.kind == "autoencoder" and net.size == recognise_grid(F, len(V)).n:
                 second = constrain_mesh(V, F, net, constraints, method="latent", **kw)
                 tried["latent"] = second.report["distortion"]["stretch"]
-                if tried["latent"] < tried["project"]:  # both exact: the less stretched wins
+                # the better status first (met over distorted), then the less stretched
+                rank = {"met": 0, "distorted": 1, "approximate": 2}
+                if (rank[second.status], tried["latent"]) < (rank[first.status], tried["project"]):
                     best = second
             else:
                 tried["latent"] = None  # no model for this grid: the learned space was not tried
@@ -238,11 +240,11 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     if callable(model):
         model = model()
     V = np.asarray(V, dtype=np.float64)
+    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
     if len(constraints):
-        constraints.check(len(V))
+        constraints.check(len(V), diag)
     t_all = time.perf_counter()
     grid = recognise_grid(F, len(V))
-    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
     first = fit_motion(V, constraints, kind=motion, allow_scale=allow_scale)
     V1 = first(V)
     report = {"mesh": {"vertices": len(V), "grid": f"{grid.n}x{grid.n}", "bbox_diagonal": diag},
@@ -279,7 +281,8 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     residual = float(constraints.residual(V_out).max(initial=0.0))
     report["residual_max_over_diagonal"] = residual / diag
     report["status"] = ("distorted" if dist["stretch"] > max_stretch else
-                        "approximate" if residual > MET * diag else "met")
+                        "approximate" if residual > MET * diag + 8 * np.finfo(float).eps * np.abs(V_out).max()
+                        else "met")
     report["seconds"] = time.perf_counter() - t_all
     return ConstrainResult(V=V_out, V_latent=V_latent, report=report)
 

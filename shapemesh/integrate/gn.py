@@ -473,8 +473,9 @@ def _integrate_chunk(F, layout, nv, starts, flat, opts, progress=None):
     if progress is not None:
         progress(N - len(todo))
     if opts["multistart"] and todo.size:
+        others = roots[1:] if opts["constructive"] else roots  # the first root's layout is tried already
         cands = [(f"constructive@{r}", 1e-6, lambda r=r: constructive_layout(
-            F[todo], layout, nv, root=r, angle_weight=w[todo])) for r in roots[1:]] if opts["corners"] else []
+            F[todo], layout, nv, root=r, angle_weight=w[todo])) for r in others] if opts["corners"] else []
         if flat is not None and opts["corners"]:
             cands.append(("flat", 1e-3, lambda: np.broadcast_to(flat, (len(todo), nv, 3))))
         first = 0 if opts["constructive"] else 1
