@@ -110,22 +110,22 @@ def entries(root: Path | None = None) -> list[dict]:
     return out
 
 
-def default_autoencoder(size: int, family: str = "eigen", root: Path | None = None) -> Path:
-    """The store's autoencoder for ``size`` x ``size`` grids, or a one-line error naming the build command."""
-    p = entry_path(size, family, root) / "autoencoder.pt"
+def _default(size: int, family: str, root: Path | None, filename: str, flag: str) -> Path:
+    p = entry_path(size, family, root) / filename
     if not p.is_file():
         raise ShapemeshError(f"no {size}x{size} model in the model store ({p.parent.parent}): build one with "
-                             f"'{build_command(size)}' (a few minutes), or give --model AE.pt")
+                             f"'{build_command(size)}' (a few minutes), or give {flag}")
     return p
+
+
+def default_autoencoder(size: int, family: str = "eigen", root: Path | None = None) -> Path:
+    """The store's autoencoder for ``size`` x ``size`` grids, or a one-line error naming the build command."""
+    return _default(size, family, root, "autoencoder.pt", "--model AE.pt")
 
 
 def default_integrator(size: int, family: str = "eigen", root: Path | None = None) -> Path:
     """The store's integration network for ``size`` x ``size`` grids, or a one-line error."""
-    p = entry_path(size, family, root) / "integrator.pt"
-    if not p.is_file():
-        raise ShapemeshError(f"no {size}x{size} model in the model store ({p.parent.parent}): build one with "
-                             f"'{build_command(size)}' (a few minutes), or give --model INT.pt")
-    return p
+    return _default(size, family, root, "integrator.pt", "--model INT.pt")
 
 
 @contextlib.contextmanager
