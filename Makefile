@@ -15,7 +15,7 @@ help:
 	@echo "make test    set up .venv and run the test suite"
 	@echo "make install set up .venv only (puts the shapemesh command at .venv/bin/shapemesh)"
 	@echo "make bench   run the benchmarks in benchmarks/ (prints figures for docs/benchmarks.md)"
-	@echo "make reproduce        the thesis's experiments at 4x4, 8x8, 16x16 -> docs/results.md (about an hour; make -j2 works)"
+	@echo "make reproduce        the thesis's experiments at 4x4, 8x8, 16x16 -> docs/results.md (about 1.5 hours with make -j2 on 2 cores)"
 	@echo "make reproduce-quick  the same workflow, tiny and fast (outputs in reproduce-quick/)"
 
 .venv/bin/python:
