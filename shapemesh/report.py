@@ -85,8 +85,8 @@ DEPARTURES = [
     "as distorted and `constrain` exits with code 3. `--no-project` gives the thesis's result alone.",
     "**The default is what measured best.** Every pipeline is measured against the projection alone on the "
     "design scenarios below; `constrain`'s default, `--method auto`, is the projection, with the latent "
-    "pipeline tried where the projection distorts (the less stretched kept): on our 8x8 runs the projection "
-    "kept raised crowns, planes and sides better, the learned space squeezes.",
+    "pipeline tried where the projection distorts (the better kept): each learned space rescued some of the "
+    "cases the projection distorted, and lost others the projection met.",
     "**Grid lines.** In our canonical numbering row 0 runs along x, so 'row 0 onto a plane x = c' would "
     'collapse the row; the plane experiment uses column 0, the grid line of constant x.',
     "**Latent search over the input's change.** `constrain --method latent` searches "
@@ -134,6 +134,24 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
 
 def _by_method(rows: list[dict]) -> dict[str, dict]:
     return {r["method"]: r for r in rows}
+
+
+def _collapse(run: Path, n: int) -> str:
+    """A sentence when the autoencoder ended far above its best validation loss (a spike it never left)."""
+    h = _training(run / f"ae{n}.pt").get("history", {})
+    v = np.asarray(h.get("val_loss", []), dtype=float)
+    if len(v) < 2 or not v[-1] > 2 * v.min():
+        return ""
+    best, epochs = int(np.argmin(v)), h.get("epoch", list(range(1, len(v) + 1)))
+    spike = int(np.flatnonzero(v[best:] > 2 * v[best])[0]) + best
+    # Standardised features: a loss of 1 is what predicting the mean shape scores.
+    what = ("so it decodes every latent vector to nearly the mean shape, and the learned-space rows here show what "
+            "a collapsed model does, not what a trained one can" if v[-1] > 0.5 else
+            f"{v[-1] / v.min():.1f} times its best, so the learned-space rows here understate what a trained "
+            "model can do")
+    return (f"This run's {n}x{n} autoencoder (the thesis's settings) spiked at epoch {epochs[spike]} and never "
+            f"recovered: its validation loss ended at {v[-1]:.3g}, against {v.min():.3g} at its best (epoch "
+            f"{epochs[best]}), {what} (the autoencoder spikes are an open issue). ")
 
 
 def _training(model_path: Path) -> dict:
@@ -288,7 +306,8 @@ def _interp_section(run: Path, sizes: list[int], figs: _Figures) -> list[str]:
             info = _load_json(folder / "interp.json")
             steps = sorted(folder.glob("step_*.obj"))
             V0, V1 = read_obj(steps[0]).V, read_obj(steps[-1]).V
-            ends = max(np.abs(V0 - A.V).max(), np.abs(V1 - B.V).max()) / diag
+            b_index = np.asarray(info.get("b_index", np.arange(len(B.V))))  # B matched to A's numbering
+            ends = max(np.abs(V0 - A.V).max(), np.abs(V1 - B.V[b_index]).max()) / diag
             jumps = info.get("jump_ratio", {})
             rows.append([f"{n}x{n}", label, _sci(ends), _sci(max(info["length_deviation"])),
                          _sci(max(info["vertex_blend_length_deviation"])),
@@ -362,7 +381,7 @@ def _constrain_section(run: Path, sizes: list[int], figs: _Figures) -> list[str]
                 png = latent[(kind, value)].with_suffix(".png")  # it shows the latent search's stage too
             if png.exists():
                 pictures.append((label, value, figs.copy(png, f"constrain{n}_{path.stem}.png")))
-        out += [f"### {n}x{n}", "",
+        out += [f"### {n}x{n}", "", *([_collapse(run, n), ""] if _collapse(run, n) else []),
                 _table(["experiment", "value", "thesis: residual", "thesis: stretch", "latent: stretch / roughness",
                         "default: method, status", "residual", "stretch", "dihedral change (deg)",
                         "bending after / before", "roughness input / result", "s"], rows), ""]
@@ -441,7 +460,7 @@ def _scenario_section(run: Path, sizes: list[int]) -> list[str]:
             return ", ".join(kinds) if kinds else "none"
 
         sa, sc_ = summary["project"], summary["latent"]
-        out += [f"**In words, {n}x{n}.** The projection alone kept {sa['within_goal']} of {sa['cases']} scenarios "
+        out += [f"**In words, {n}x{n}.** " + _collapse(run, n) + f"The projection alone kept {sa['within_goal']} of {sa['cases']} scenarios "
                 f"within the goal, the learned space (c) {sc_['within_goal']}, the default "
                 f"{summary['auto']['within_goal']}; the thesis's search alone met none exactly "
                 f"({summary['thesis']['met']} met). The learned space stretched the mesh less than the projection "
