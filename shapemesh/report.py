@@ -397,7 +397,7 @@ def _constrain_section(run: Path, sizes: list[int], figs: _Figures) -> list[str]
         if others:
             out += ["Other cases: " + ", ".join(others) + ".", ""]
     out += [f"Largest residual of the default, over every case and size: {_sci(worst)} of the diagonal "
-            f"(goal: below 1e-9). Time: the whole `constrain`, model loading included, while `make -j2` ran "
+            f"(goal: below 1e-9). Time: the whole constraint solve (after reading the mesh and loading the model), while `make -j2` ran "
             "other jobs; docs/benchmarks.md has it on quiet cores.", ""]
     return out
 
