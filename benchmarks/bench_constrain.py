@@ -44,6 +44,7 @@ import numpy as np
 
 from shapemesh.constrain import Constraints, constrain_mesh
 from shapemesh.data.store import open_dataset
+from shapemesh.geometry.align import random_rotation
 from shapemesh.mesh.grid import column_vertices, grid_faces, row_vertices, vertex_index
 from shapemesh.nn.checkpoint import load_model
 
@@ -56,19 +57,11 @@ PIPELINES = {
 HERE = Path(__file__).resolve().parent
 
 
-def rotation(rng) -> np.ndarray:
-    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
-    q = q * np.sign(np.diag(r))
-    if np.linalg.det(q) < 0:
-        q[:, 0] = -q[:, 0]
-    return q
-
-
 def user_frame(V: np.ndarray, F: np.ndarray, seed: int):
     """The mesh renumbered, rotated, scaled by 3.7 and moved: (U, FU, perm, up) with U[perm[v]] ~ V[v]."""
     rng = np.random.default_rng(seed)
     perm = rng.permutation(len(V))
-    R = rotation(rng)
+    R = random_rotation(rng)
     U = np.empty_like(V)
     U[perm] = 3.7 * V @ R.T + [120.0, -45.0, 8.0]
     return U, perm[F], perm, R[:, 2]

@@ -7,15 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from shapemesh.geometry.align import random_rotation  # noqa: F401 (the tests import it from here)
+
 DATA = Path(__file__).parent / "data"
-
-
-def random_rotation(rng) -> np.ndarray:
-    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
-    q = q * np.sign(np.diag(r))
-    if np.linalg.det(q) < 0:
-        q[:, 0] = -q[:, 0]
-    return q
 
 
 def smooth_grid(n: int, seed: int = 0, amp: float = 0.3) -> np.ndarray:

@@ -130,3 +130,12 @@ def canonical_frame(V: np.ndarray, align: str = "grid", reference: np.ndarray | 
             raise ValueError("align='grid' needs the reference mesh")
         return kabsch(V, centre(reference))
     raise ShapemeshError(f"unknown alignment {align!r}; choose one of {', '.join(ALIGN_CHOICES)}")
+
+
+def random_rotation(rng: np.random.Generator) -> np.ndarray:
+    """A rotation drawn uniformly (Haar measure): (3, 3), determinant +1 (for tests and benchmarks)."""
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q = q * np.sign(np.diag(r))
+    if np.linalg.det(q) < 0:
+        q[:, 0] = -q[:, 0]
+    return q
