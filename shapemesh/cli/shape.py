@@ -188,25 +188,7 @@ def constrain(
     grid = recognise_grid(F, len(mesh.V))
     C = build_constraints(mesh.V, grid, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
                           column=column, vertices=vertices)
-    def autoencoder():
-        """The model, loaded only when the method needs it."""
-        if model is None and method == "auto":
-            from shapemesh.store import entry_path
-
-            if not (entry_path(grid.n) / "autoencoder.pt").is_file():
-                return None  # auto without a model: the projection alone
-        net = load_any_model(model, device) if model is not None else default_model(grid.n, device)
-        if net.kind != "autoencoder":
-            raise ShapemeshError(f"{model} is an {net.kind} model; --method {method} needs an autoencoder "
-                                 "(shapemesh train autoencoder DATA.h5 --integrator INT.pt -o AE.pt)")
-        if net.size != grid.n:
-            raise ShapemeshError(f"the mesh is a {grid.n}x{grid.n} grid but the model was trained on "
-                                 f"{net.size}x{net.size} grids")
-        return net
-
-    if method == "latent" or model is not None:
-        net = autoencoder()  # check it before the work
-        autoencoder = lambda: net  # noqa: E731
+    autoencoder = autoencoder_for(model, method, grid.n, device)
     r = constrain_mesh(mesh.V, F, autoencoder, C, method=method, weight=weight, smooth=smooth,
                        project_exactly=not no_project, keep_detail=not no_detail, motion=motion,
                        allow_scale=allow_scale, max_stretch=max_stretch)
@@ -238,6 +220,30 @@ def constrain(
         from shapemesh.constrain import Distorted
 
         raise Distorted(verdict)
+
+
+def autoencoder_for(model: Path | None, method: str, n: int, device: str):
+    """What ``constrain_mesh`` takes as its model: a loaded autoencoder, or a loader called only when needed.
+
+    ``--method latent`` (or a ``--model`` given) loads and checks it now, before any work; ``auto`` without
+    ``--model`` loads the store's only if the projection distorts, and does without when the store has none.
+    """
+    def load():
+        if model is None and method == "auto":
+            from shapemesh.store import entry_path
+
+            if not (entry_path(n) / "autoencoder.pt").is_file():
+                return None  # auto without a model: the projection alone
+        net = load_any_model(model, device) if model is not None else default_model(n, device)
+        if net.kind != "autoencoder":
+            raise ShapemeshError(f"{model} is an {net.kind} model; --method {method} needs an autoencoder "
+                                 "(shapemesh train autoencoder DATA.h5 --integrator INT.pt -o AE.pt)")
+        if net.size != n:
+            raise ShapemeshError(f"the mesh is a {n}x{n} grid but the model was trained on {net.size}x{net.size} "
+                                 "grids")
+        return net
+
+    return load() if method == "latent" or model is not None else load
 
 
 def _drawn_plane(normal: np.ndarray, offset: float):
