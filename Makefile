@@ -75,6 +75,8 @@ AE_EPOCHS  ?= 400
 # The thesis trained its 16x16 autoencoder for 250 epochs (Figure 6.9: "after
 # this point both the training and test losses increased dramatically").
 AE_EPOCHS_16 ?= 250
+# shapemesh's improved autoencoder recipe (the default of train autoencoder)
+AE_IMPROVED_EPOCHS ?= 150
 RESULTS_MD ?= docs/results.md
 RESULTS    ?= docs/results
 # the thesis's constraint sweeps: corner moved along x; corners (0,0) and
@@ -91,7 +93,8 @@ PLANE_X    ?= -1.2 -1.1 -0.9 -0.8
 # it as intermediate nor skips remaking it when it is missing.
 INPUTS := $(foreach n,$(SIZES),$(R)/grids$(n).h5 $(R)/int$(n)-thesis.pt $(R)/int$(n)-improved.pt \
               $(R)/a$(n).obj $(R)/b$(n).obj)
-MODELS := $(foreach n,$(SIZES),$(R)/eval$(n).json $(R)/eval$(n)-thesis.json $(R)/ae$(n).pt)
+MODELS := $(foreach n,$(SIZES),$(R)/eval$(n).json $(R)/eval$(n)-thesis.json $(R)/ae$(n).pt $(R)/ae$(n)-thesis.pt \
+              $(R)/reconstruct$(n).json $(R)/reconstruct$(n)-thesis.json)
 SHAPES := $(foreach n,$(SIZES),$(R)/interp$(n)/strip.png $(R)/interp$(n)-net/strip.png \
               $(R)/interp$(n)-latent/strip.png $(R)/interp$(n)-latent-net/strip.png $(R)/constrain$(n)/done $(R)/constrain$(n)-latent/done \
               $(R)/constrain$(n)-thesis/done $(R)/scenarios$(n).json)
@@ -104,7 +107,7 @@ reproduce-models: $(MODELS)
 # tests/test_reproduce.py runs this (with QUICK in a temporary folder).
 QUICK ?= reproduce-quick
 reproduce-quick:
-	$(MAKE) --no-print-directory reproduce R=$(QUICK) SIZES=4 COUNT=300 VAL=40 INT_EPOCHS=4 AE_EPOCHS=4 AE_EPOCHS_16=4 \
+	$(MAKE) --no-print-directory reproduce R=$(QUICK) SIZES=4 COUNT=300 VAL=40 INT_EPOCHS=4 AE_EPOCHS=4 AE_EPOCHS_16=4 AE_IMPROVED_EPOCHS=4 \
 	    RESULTS_MD=$(QUICK)/results.md RESULTS=$(QUICK)/results POINT_DX=0.3 SQUEEZE=0.2 PLANE_X=-1.1 \
 	    SCENARIO_ARGS="--quick --no-examples"
 
@@ -122,9 +125,19 @@ $(R)/int%-thesis.pt: $(R)/grids%.h5
 $(R)/int%-improved.pt: $(R)/grids%.h5
 	$(SM) train integrator $< -o $@ --recipe improved --epochs $(INT_EPOCHS) --seed 0 --device cpu --resume
 
+$(R)/ae%-thesis.pt: $(R)/grids%.h5 $(R)/int%-improved.pt
+	$(SM) train autoencoder $< --integrator $(R)/int$*-improved.pt -o $@ --recipe thesis \
+	    --epochs $(or $(AE_EPOCHS_$*),$(AE_EPOCHS)) --seed 0 --device cpu --resume
+
 $(R)/ae%.pt: $(R)/grids%.h5 $(R)/int%-improved.pt
-	$(SM) train autoencoder $< --integrator $(R)/int$*-improved.pt -o $@ --epochs $(or $(AE_EPOCHS_$*),$(AE_EPOCHS)) \
-	    --seed 0 --device cpu --resume
+	$(SM) train autoencoder $< --integrator $(R)/int$*-improved.pt -o $@ --recipe improved \
+	    --epochs $(AE_IMPROVED_EPOCHS) --seed 0 --device cpu --resume
+
+# Every validation mesh through each learned space (encode, decode, integrate by net+gn).
+$(R)/reconstruct%-thesis.json: $(R)/grids%.h5 $(R)/ae%-thesis.pt
+	$(SM) reconstruct $< --model $(R)/ae$*-thesis.pt --device cpu --json $@
+$(R)/reconstruct%.json: $(R)/grids%.h5 $(R)/ae%.pt
+	$(SM) reconstruct $< --model $(R)/ae$*.pt --device cpu --json $@
 
 $(R)/eval%.json: $(R)/grids%.h5 $(R)/int%-improved.pt
 	$(SM) eval $< --model $(R)/int$*-improved.pt --methods net,net+gn,gn,lm-thesis --device cpu --json $@
@@ -184,8 +197,8 @@ $(R)/constrain%/done: $(R)/a%.obj $(R)/ae%.pt
 	$(call sweep,$*,$(R)/constrain$*,--model $(R)/ae$*.pt)
 $(R)/constrain%-latent/done: $(R)/a%.obj $(R)/ae%.pt
 	$(call sweep,$*,$(R)/constrain$*-latent,--method latent --model $(R)/ae$*.pt)
-$(R)/constrain%-thesis/done: $(R)/a%.obj $(R)/ae%.pt
-	$(call sweep,$*,$(R)/constrain$*-thesis,--method latent --model $(R)/ae$*.pt --no-detail --weight 100 --motion none \
+$(R)/constrain%-thesis/done: $(R)/a%.obj $(R)/ae%-thesis.pt
+	$(call sweep,$*,$(R)/constrain$*-thesis,--method latent --model $(R)/ae$*-thesis.pt --no-detail --weight 100 --motion none \
 	    --no-project)
 
 # Design scenarios in user frames, every pipeline on each (benchmarks/bench_constrain.py).

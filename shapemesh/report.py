@@ -12,7 +12,10 @@ Makefile's targets make these files)::
     gridsN.h5                     gen + featurize: 6000 meshes, 5800 train / 200 val
     intN-thesis.pt                train integrator --recipe thesis   (+ .losses.csv)
     intN-improved.pt              train integrator --recipe improved (+ .losses.csv)
-    aeN.pt                        train autoencoder over intN-improved.pt (+ .losses.csv)
+    aeN.pt                        train autoencoder --recipe improved over intN-improved.pt (+ .losses.csv)
+    aeN-thesis.pt                 train autoencoder --recipe thesis over intN-improved.pt (+ .losses.csv)
+    reconstructN.json             reconstruct gridsN.h5 --model aeN.pt (validation split, net+gn)
+    reconstructN-thesis.json      the same with aeN-thesis.pt
     evalN.json                    eval --methods net,net+gn,gn,lm-thesis (improved network)
     evalN-thesis.json             eval --methods net (thesis recipe)
     aN.obj, bN.obj                validation meshes 0 and 1, integrated by gn
@@ -22,7 +25,7 @@ Makefile's targets make these files)::
     interpN-latent-net/...        interp aN bN --space latent --method net
     constrainN/CASE.{obj,json,png} constrain aN (default, auto): point_dxD, squeezeS, plane_xC
     constrainN-latent/...         the same, --method latent
-    constrainN-thesis/...         the same, the thesis's search
+    constrainN-thesis/...         the same, the thesis's search with aeN-thesis.pt
     scenariosN.json               benchmarks/bench_constrain.py: design scenarios, every pipeline
 """
 
@@ -76,6 +79,14 @@ DEPARTURES = [
     '**Frozen integrator, standardised autoencoder loss.** The autoencoder trains over a frozen integration '
     'network (so it stays the map from consistent features to vertices) with MSE on standardised features '
     "(the thesis's raw MSE weighs lengths and angles by their units).",
+    "**Two autoencoder recipes.** `train autoencoder --recipe thesis` is the thesis's (5 x 512, latent 256, "
+    "constant 1e-3, batch 1000, the last epoch). The default, `--recipe improved`, is PCA plus a learned "
+    "correction: fixed linear paths on the principal components of the training features beside 3 x 512 "
+    "MLPs whose outputs start at zero and are scaled by what PCA leaves (so training starts from PCA and "
+    "each step changes the loss in proportion to it), trains on the 16 symmetric images of every mesh, warms up and decays by "
+    "a cosine, clips the gradient norm at 1, uses AdamW's weight decay and keeps the best validation epoch, "
+    "150 epochs at batch 250. The constraint and interpolation rows use it; the thesis rows use the thesis "
+    "recipe's model.",
     "**Constraints that hold, shapes that keep.** Constraints are linear rows (points, axis planes, general "
     "planes, several in one call); a projection moves each constrained vertex only where its constraints "
     "leave it free and fits lengths, angles and a smooth change, so constraints hold to round-off. Rigid "
@@ -95,8 +106,8 @@ DEPARTURES = [
     "thesis's search). The thesis gives no w; ours is 1e4 (the thesis rows on this page use 100). The "
     "grid numbering it searches in is chosen from the shape (the symmetry the autoencoder reconstructs "
     "best), so a renumbered file gives the same search.",
-    "**16x16 autoencoder: 250 epochs**, as the thesis's Figure 6.9 says it trained it; 4x4 and 8x8 train the "
-    'stated 400.',
+    "**16x16 thesis-recipe autoencoder: 250 epochs**, as the thesis's Figure 6.9 says it trained it; 4x4 "
+    "and 8x8 train the stated 400.",
     "**Absolute figures.** The thesis does not give its generator's constants, so our data are not its data: "
     "absolute MSE figures compare loosely with the thesis's; what holds is the comparison of methods on the "
     'same data.',
@@ -136,22 +147,33 @@ def _by_method(rows: list[dict]) -> dict[str, dict]:
     return {r["method"]: r for r in rows}
 
 
-def _collapse(run: Path, n: int) -> str:
-    """A sentence when the autoencoder ended far above its best validation loss (a spike it never left)."""
-    h = _training(run / f"ae{n}.pt").get("history", {})
+def spike_ratio(val_loss, after: int = 10) -> float:
+    """The largest validation loss after epoch ``after`` over the best before it (1: never above its best)."""
+    v = np.asarray([np.nan if x is None else x for x in val_loss], dtype=float)
+    if len(v) <= after:
+        return 1.0
+    best = np.fmin.accumulate(v)
+    return float(np.nanmax(v[after:] / best[after - 1:-1]))
+
+
+def _collapse(run: Path, n: int, name: str = "ae{n}-thesis") -> str:
+    """A sentence when an autoencoder ended far above its best validation loss (a spike it never left)."""
+    tr = _training(run / f"{name.format(n=n)}.pt")
+    if tr.get("fit", {}).get("keep_best"):
+        return ""  # its weights are those of its best epoch, whatever came after
+    h = tr.get("history", {})
     v = np.asarray(h.get("val_loss", []), dtype=float)
     if len(v) < 2 or not v[-1] > 2 * v.min():
         return ""
     best, epochs = int(np.argmin(v)), h.get("epoch", list(range(1, len(v) + 1)))
     spike = int(np.flatnonzero(v[best:] > 2 * v[best])[0]) + best
     # Standardised features: a loss of 1 is what predicting the mean shape scores.
-    what = ("so it decodes every latent vector to nearly the mean shape, and the learned-space rows here show what "
-            "a collapsed model does, not what a trained one can" if v[-1] > 0.5 else
-            f"{v[-1] / v.min():.1f} times its best, so the learned-space rows here understate what a trained "
-            "model can do")
-    return (f"This run's {n}x{n} autoencoder (the thesis's settings) spiked at epoch {epochs[spike]} and never "
+    what = ("so it decodes every latent vector to nearly the mean shape, and the thesis rows here show what "
+            "a collapsed model does" if v[-1] > 0.5 else
+            f"{v[-1] / v.min():.1f} times its best")
+    return (f"This run's {n}x{n} autoencoder at the thesis's settings spiked at epoch {epochs[spike]} and never "
             f"recovered: its validation loss ended at {v[-1]:.3g}, against {v.min():.3g} at its best (epoch "
-            f"{epochs[best]}), {what} (the autoencoder spikes are an open issue). ")
+            f"{epochs[best]}), {what}; the improved recipe keeps its best epoch. ")
 
 
 def _training(model_path: Path) -> dict:
@@ -271,17 +293,51 @@ def _loss_section(run: Path, sizes: list[int], figs: _Figures) -> list[str]:
         out += [f"![integrator losses {n}x{n}]({figs.link(name)})", ""]
     ae_runs = {}
     for n in sizes:
-        tr = _training(run / f"ae{n}.pt")
-        ae_runs[f"{n}x{n}"] = _need(run / f"ae{n}.losses.csv")
-        rows.append([f"{n}x{n}", "autoencoder", str(tr.get("fit", {}).get("epochs", "-")),
-                     f"{_sci(tr.get('val_feature_mse'))} (features), {_sci(tr.get('val_vertex_mse'))} (vertices)",
-                     f"{tr.get('history', {}).get('seconds', [float('nan')])[-1]:.0f}"])
+        for name, recipe in ((f"ae{n}-thesis", "thesis"), (f"ae{n}", "improved")):
+            tr = _training(run / f"{name}.pt")
+            ae_runs[f"{n}x{n} {recipe}"] = _need(run / f"{name}.losses.csv")
+            rows.append([f"{n}x{n}", f"autoencoder, {recipe} recipe", str(tr.get("fit", {}).get("epochs", "-")),
+                         f"{_sci(tr.get('val_feature_mse'))} (features), {_sci(tr.get('val_vertex_mse'))} "
+                         "(vertices)", f"{tr.get('history', {}).get('seconds', [float('nan')])[-1]:.0f}"])
     plot_losses(ae_runs, figs.path("autoencoder_losses.png"), title="autoencoder (standardised feature MSE)")
     out += [f"![autoencoder losses]({figs.link('autoencoder_losses.png')})", "",
             "Final validation loss and training time on this machine (one thread per job, `make -j2`):", "",
             _table(["grid", "model", "epochs", "validation MSE", "train s"], rows), "",
             "The improved integrator's curve is its loss on normalised outputs, so its level is not the "
             "vertex MSE; the table gives the vertex MSE of both.", ""]
+    return out
+
+
+RECONSTRUCTION_GOAL = 0.005
+
+
+def _shape_space_section(run: Path, sizes: list[int]) -> list[str]:
+    """How well each autoencoder reconstructs the validation meshes, and whether its training spiked."""
+    out = ["## The learned shape space: reconstruction", "",
+           "Every validation mesh sent through the latent space (`shapemesh reconstruct`: encode, decode, "
+           "integrate by net+gn). Error: RMS vertex distance after the best rigid alignment over the "
+           "bounding-box diagonal; the goal is at most 0.5% on average. Spikes: the largest validation loss "
+           "after the 10th epoch over the best before it (the goal is below 2). The thesis recipe's loss is "
+           "that of its last epoch, the improved recipe's that of its best (kept).", ""]
+    rows = []
+    for n in sizes:
+        for suffix, recipe in (("-thesis", "thesis"), ("", "improved")):
+            r = _load_json(run / f"reconstruct{n}{suffix}.json")
+            tr = _training(run / f"ae{n}{suffix}.pt")
+            h = tr.get("history", {})
+            spikes = spike_ratio(h.get("val_loss", []))
+            latent = tr.get("recipe_settings", {}).get("latent", 256)
+            rows.append([f"{n}x{n}", recipe, str(latent), str(len(h.get("epoch", []))),
+                         str(h.get("best_epoch") or int(np.nanargmin(np.asarray(h["val_loss"], float))) + 1),
+                         f"{spikes:.2f}", f"{100 * r['mean_error']:.2f}%", f"{100 * r['median_error']:.2f}%",
+                         f"{100 * r['max_error']:.2f}%", f"{r['over_0.5%']} / {r['meshes']}",
+                         "yes" if r["mean_error"] <= RECONSTRUCTION_GOAL and spikes < 2 else "no"])
+    out += [_table(["grid", "recipe", "latent", "epochs", "best epoch", "spikes", "mean error", "median",
+                    "max", "meshes over 0.5%", "goal met"], rows), "",
+            "The improved recipe starts from PCA (fixed linear paths on the principal components of the "
+            "training features, the MLPs' outputs at zero) and keeps its best epoch, so it cannot end worse "
+            "than PCA on the validation split; `benchmarks/bench_autoencoder.py` measures it against PCA and "
+            "smaller latent sizes (docs/benchmarks.md).", ""]
     return out
 
 
@@ -460,7 +516,7 @@ def _scenario_section(run: Path, sizes: list[int]) -> list[str]:
             return ", ".join(kinds) if kinds else "none"
 
         sa, sc_ = summary["project"], summary["latent"]
-        out += [f"**In words, {n}x{n}.** " + _collapse(run, n) + f"The projection alone kept {sa['within_goal']} of {sa['cases']} scenarios "
+        out += [f"**In words, {n}x{n}.** " + _collapse(run, n, "ae{n}") + f"The projection alone kept {sa['within_goal']} of {sa['cases']} scenarios "
                 f"within the goal, the learned space (c) {sc_['within_goal']}, the default "
                 f"{summary['auto']['within_goal']}; the thesis's search alone met none exactly "
                 f"({summary['thesis']['met']} met). The learned space stretched the mesh less than the projection "
@@ -527,6 +583,7 @@ def write_report(run, sizes, out, figures, *, progress=None) -> Path:
     say("training curves")
     page += _loss_section(run, sizes, figs)
     page += _integration_section(run, sizes, figs, say)
+    page += _shape_space_section(run, sizes)
     say("interpolation")
     page += _interp_section(run, sizes, figs)
     say("constraints")

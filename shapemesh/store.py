@@ -38,7 +38,6 @@ from pathlib import Path
 
 from shapemesh.errors import ShapemeshError
 
-FAMILIES = ("eigen",)
 
 
 @dataclass
@@ -52,13 +51,15 @@ class BuildRecipe:
     int_epochs : int
         Epochs of the integration network (the 'improved' recipe).
     ae_epochs : int
-        Epochs of the autoencoder (cosine schedule).
+        Epochs of the autoencoder (the 'improved' recipe).
+    latent : int
+        Its latent dimension.
     """
 
     count: int = 4000
     val: int = 200
     int_epochs: int = 200
-    ae_epochs: int = 250
+    ae_epochs: int = 150
     latent: int = 256
 
 
@@ -153,7 +154,7 @@ def build(size: int, *, family: str = "eigen", recipe: BuildRecipe | None = None
     ----------
     size : int
     family : str
-        The dataset family (``gen``'s); only 'eigen' so far.
+        The dataset family (``gen --family``'s): 'eigen', 'shells' or 'mix'.
     recipe : BuildRecipe, optional
     seed : int
         Seeds the data and both trainings: the same seed gives the same model.
@@ -168,7 +169,7 @@ def build(size: int, *, family: str = "eigen", recipe: BuildRecipe | None = None
         The entry's info (as :func:`entries` lists it).
     """
     from shapemesh.data.featurize import featurize_dataset
-    from shapemesh.data.generate import GenSettings, write_dataset
+    from shapemesh.data.generate import FAMILIES, GenSettings, write_dataset
     from shapemesh.nn.autoencoder import train_autoencoder
     from shapemesh.nn.train import train_integrator
 
@@ -204,15 +205,15 @@ def build(size: int, *, family: str = "eigen", recipe: BuildRecipe | None = None
         t0 = time.perf_counter()
         try:
             data = tmp / "data.h5"
-            say(f"[1/3] {recipe.count} eigen-deformed {size}x{size} grids and their features")
-            write_dataset(data, GenSettings(size=size, count=recipe.count, val=recipe.val, seed=seed))
+            say(f"[1/3] {recipe.count} {size}x{size} grids of family {family} and their features")
+            write_dataset(data, GenSettings(size=size, count=recipe.count, val=recipe.val, seed=seed, family=family))
             featurize_dataset(data)
             say(f"[2/3] integration network, improved recipe, {recipe.int_epochs} epochs")
             si = train_integrator(data, tmp / "integrator.pt", epochs=recipe.int_epochs, recipe="improved",
                                   seed=seed, device=device, progress=progress)
-            say(f"[3/3] autoencoder, latent {recipe.latent}, {recipe.ae_epochs} epochs, cosine schedule")
-            sa = train_autoencoder(data, tmp / "integrator.pt", tmp / "autoencoder.pt", epochs=recipe.ae_epochs,
-                                   latent=recipe.latent, schedule="cosine", seed=seed, device=device,
+            say(f"[3/3] autoencoder, improved recipe, latent {recipe.latent}, {recipe.ae_epochs} epochs")
+            sa = train_autoencoder(data, tmp / "integrator.pt", tmp / "autoencoder.pt", recipe="improved",
+                                   epochs=recipe.ae_epochs, latent=recipe.latent, seed=seed, device=device,
                                    progress=progress)
             for f in tmp.iterdir():  # keep the models and their curves; the data and checkpoints go
                 if f.suffix in (".h5", ".ckpt", ".csv") or f.name.startswith("."):
@@ -225,7 +226,8 @@ def build(size: int, *, family: str = "eigen", recipe: BuildRecipe | None = None
                     "integrator": {"val_mse": si["val_mse"], "val_mse_rigid": si["val_mse_rigid"],
                                    "mean_shape_mse": si["mean_shape_mse"], "seconds": si["seconds"]},
                     "autoencoder": {"val_feature_mse": sa["val_feature_mse"],
-                                    "val_vertex_mse": sa.get("val_vertex_mse"), "seconds": sa["seconds"]},
+                                    "val_vertex_mse": sa.get("val_vertex_mse"),
+                                    "val_shape_error": sa.get("val_shape_error"), "seconds": sa["seconds"]},
                     "seconds": time.perf_counter() - t0, "built": time.strftime("%Y-%m-%d %H:%M:%S"),
                     "shapemesh": __version__, "torch": torch.__version__}
             (tmp / "info.json").write_text(json.dumps(info, indent=2) + "\n")

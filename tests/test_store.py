@@ -88,7 +88,7 @@ def test_constrain_latent_takes_the_store_model(tmp_path, monkeypatch):
     (["models", "build", "--size", "8x9"], "expected N or NxN (square grids)"),
     (["models", "build", "--size", "eight"], "expected N or NxN"),
     (["models", "build", "--size", "1"], "--size must be between 2 and 64"),
-    (["models", "build", "--size", "4", "--family", "shells"], "unknown family 'shells'"),
+    (["models", "build", "--size", "4", "--family", "cones"], "unknown family 'cones'"),
     (["models", "build", "--size", "4", "--count", "100"], "--count must exceed 210"),
     (["models", "build", "--size", "4", "--int-epochs", "0"], "the epochs must be at least 1"),
     (["models", "path", "--size", "5"], "no 5x5 model in the model store"),

@@ -26,13 +26,19 @@ def gen(
     inplane: float = typer.Option(0.25, "--inplane", help="In-plane (x, y) amplitude relative to z."),
     decay: float = typer.Option(2.0, "--decay", help="sigma_k = amplitude * (lambda_1/lambda_k)^decay."),
     lam: float = typer.Option(2.0, "--lam", help="Lambda of the Alexa-Wardetzky Laplacian."),
+    family: str = typer.Option("eigen", "--family", help="eigen (the thesis's eigenmode deformations), shells "
+                               "(hypars, barrel vaults, domes, saddles, translational and ruled surfaces at random "
+                               "proportions and rises, with eigenmode detail on top) or mix (each mesh either)."),
+    detail: float = typer.Option(0.3, "--detail", help="For shells: the eigenmode detail's amplitude relative to "
+                                 "eigen's."),
 ):
-    """Generate a dataset of n x n grids deformed by smooth Laplacian eigenmodes."""
+    """Generate a dataset of n x n grids deformed by smooth Laplacian eigenmodes (or shell surfaces, --family)."""
     from shapemesh.data.generate import GenSettings, write_dataset
 
     check_output(out, force_suffix=(".h5", ".hdf5"))
     settings = GenSettings(size=size, count=count, val=val, seed=seed, modes=modes, amplitude=amplitude,
-                           inplane=inplane, decay=decay, lam=lam, align=align).check()
+                           inplane=inplane, decay=decay, lam=lam, align=align, family=family,
+                           detail=detail).check()
     with progress_bar(count, f"gen {size}x{size}") as advance:
         write_dataset(out, settings, progress=advance)
     say(f"wrote {out}: {count} meshes of {size}x{size} quads ({count - settings.val} train, {settings.val} val)")

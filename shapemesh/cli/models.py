@@ -51,7 +51,7 @@ def list_models(as_json: bool = typer.Option(False, "--json", help="Print the en
 @command(models_app, "build")
 def build_model(
     size: str = typer.Option(..., "--size", help="Grid size: N or NxN (square grids)."),
-    family: str = typer.Option("eigen", "--family", help="Dataset family (gen's): eigen."),
+    family: str = typer.Option("eigen", "--family", help="Dataset family (gen's): eigen, shells or mix."),
     seed: int = typer.Option(0, "--seed", help="Seeds the data and both trainings: the same seed, the same model."),
     count: int = typer.Option(None, "--count", help="Meshes to generate \\[default: 4000]."),
     int_epochs: int = typer.Option(None, "--int-epochs", help="Integration network epochs \\[default: 200]."),

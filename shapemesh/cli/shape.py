@@ -261,3 +261,175 @@ def summary_line(out: Path, r) -> str:
             f"{d['edge_ratio_min']:.3f}..{d['edge_ratio_max']:.3f}, dihedral change up to "
             f"{d['dihedral_change_max_degrees']:.1f} deg, bending energy {d['bending_energy_before']:.3g} -> "
             f"{d['bending_energy_after']:.3g}; rigid motion: {moved}; {r.report['seconds']:.2f} s")
+
+
+def _autoencoder(model: Path | None, n: int, device: str):
+    """``--model`` (or the store's for n x n grids), checked to be an autoencoder for that size."""
+    net = load_any_model(model, device) if model is not None else default_model(n, device)
+    if net.kind != "autoencoder":
+        raise ShapemeshError(f"{model} is an {net.kind} model; this needs an autoencoder "
+                             "(shapemesh train autoencoder DATA.h5 --integrator INT.pt -o AE.pt)")
+    if net.size != n:
+        raise ShapemeshError(f"the mesh is a {n}x{n} grid but the model was trained on {net.size}x{net.size} grids")
+    return net
+
+
+@command(app)
+def reconstruct(
+    src: Path = typer.Argument(..., help="A featurized dataset (.h5) or a grid mesh (.obj, any numbering and "
+                               "frame)."),
+    model: Path = typer.Option(None, "--model", help="Autoencoder (.pt) \\[default: the model store's for the "
+                               "grid size]."),
+    out: Path = typer.Option(None, "-o", "--out", help="Write the reconstructions: .obj for a mesh (its frame and "
+                             "numbering), .h5 for a dataset (its frame and numbering, with the error per mesh) "
+                             "\\[default: print the errors only]."),
+    split: str = typer.Option("val", "--split", help="Dataset meshes to reconstruct: val, train or all."),
+    limit: int = typer.Option(None, "--limit", help="Only the first LIMIT meshes of --split."),
+    method: str = typer.Option("net+gn", "--method", help="Integration of the decoded features: net+gn (the "
+                               "mesh whose lengths and angles are closest to them) or net (the network alone)."),
+    json_path: Path = typer.Option(None, "--json", help="Write the per-mesh errors and the summary as JSON."),
+    workers: int = typer.Option(1, "--workers", help="Processes for Gauss-Newton."),
+    device: str = typer.Option("auto", "--device", help="auto, cpu or cuda."),
+):
+    """Send meshes through the learned shape space (encode, decode, integrate) and say how far they come back.
+
+    The error is the RMS vertex distance after the best rigid alignment, over the bounding-box diagonal: how far
+    a mesh lies from what the model can represent (under 0.5% is close).
+    """
+    import json
+
+    from shapemesh.cli.common import check_output
+    from shapemesh.fileio import atomic_path
+    from shapemesh.shape_space import reconstruct_dataset, reconstruct_mesh
+
+    if method not in ("net+gn", "net"):
+        raise ShapemeshError(f"--method must be net+gn or net (got {method!r})")
+    if limit is not None and limit < 1:
+        raise ShapemeshError(f"--limit must be at least 1 (got {limit})")
+    if workers < 1:
+        raise ShapemeshError(f"--workers must be at least 1 (got {workers})")
+    is_obj = src.suffix.lower() == ".obj"
+    if out is not None:
+        check_output(out, src, *([model] if model else []), force_suffix=(".obj",) if is_obj else (".h5", ".hdf5"))
+    if json_path is not None:
+        check_output(json_path, src, force_suffix=(".json",))
+    if is_obj:
+        from shapemesh.data.featurize import load_quad_mesh
+        from shapemesh.mesh.obj import write_obj
+        from shapemesh.mesh.topology import recognise_grid
+
+        mesh, F = load_quad_mesh(src)
+        net = _autoencoder(model, recognise_grid(F, len(mesh.V)).n, device)
+        r = reconstruct_mesh(mesh.V, F, net, method=method)
+        summary = {"source": str(src), "model": str(model or "model store"), "method": method, "meshes": 1,
+                   "error": [r.error], "mean_error": r.error, "rms": r.rms, "max_distance": r.max_distance}
+        if out is not None:
+            write_obj(out, r.V, F, header=f"shapemesh reconstruct {src.name}: error {100 * r.error:.3f}% of the "
+                      "diagonal")
+        line = (f"{src.name}: reconstruction error {100 * r.error:.2f}% of the diagonal (RMS {r.rms:.3g}, largest "
+                f"vertex distance {r.max_distance:.3g}, in the file's units)")
+    else:
+        from shapemesh.cli.common import progress_bar
+        from shapemesh.data.store import open_dataset, write_meshes
+        from shapemesh.nn.checkpoint import check_layout
+
+        if split not in ("val", "train", "all"):
+            raise ShapemeshError(f"--split must be val, train or all (got {split!r})")
+        with open_dataset(src) as ds:
+            idx = ds.split(split)[:limit]
+            if len(idx) == 0:
+                raise ShapemeshError(f"split {split!r} of {src} holds no meshes")
+            V, X, F, size = ds.vertices(idx), ds.features(idx), ds.faces, ds.size
+            layout = ds.layout()
+        net = _autoencoder(model, size, device)
+        check_layout(net, layout, size, source=str(src))
+        with progress_bar(len(idx), f"reconstruct ({method})") as advance:
+            W, err = reconstruct_dataset(V, X, net, method=method, workers=workers,
+                                         progress=advance)
+        if out is not None:
+            write_meshes(out, W, F, size=size, settings={"reconstructed_from": str(src), "split": split,
+                                                        "method": method, "model": str(model or "model store")},
+                         extra={"source_index": idx, "error": err})
+        summary = {"source": str(src), "model": str(model or "model store"), "method": method, "split": split,
+                   "meshes": len(idx), "source_index": idx.tolist(), "error": err.tolist(),
+                   "mean_error": float(err.mean()), "median_error": float(np.median(err)),
+                   "max_error": float(err.max()), "over_0.5%": int((err > 0.005).sum()),
+                   "over_1%": int((err > 0.01).sum())}
+        line = (f"{len(idx)} meshes of {src.name} ({split}): reconstruction error mean {100 * err.mean():.2f}%, "
+                f"median {100 * np.median(err):.2f}%, max {100 * err.max():.2f}% of the diagonal; "
+                f"{summary['over_0.5%']} over 0.5%")
+    if json_path is not None:
+        with atomic_path(json_path) as tmp:
+            tmp.write_text(json.dumps(summary, indent=2) + "\n")
+    say(line + (f"; wrote {out}" if out else "") + (f"; {json_path}" if json_path else ""))
+
+
+@command(app)
+def explore(
+    src: Path = typer.Argument(..., help="The design (.obj, an n x n grid in any numbering and frame)."),
+    out: Path = typer.Option(..., "-o", "--out", help="Output folder: dK_+S.obj for direction K (1 first) and "
+                             "step S, and explore.json."),
+    model: Path = typer.Option(None, "--model", help="Autoencoder (.pt) \\[default: the model store's for the "
+                               "grid size]."),
+    directions: int = typer.Option(4, "--directions", help="How many main directions of the shape space to walk."),
+    steps: int = typer.Option(3, "--steps", help="Steps each way along each direction (2 x STEPS + 1 meshes, the "
+                              "design in the middle)."),
+    extent: float = typer.Option(2.0, "--extent", help="The last step, in standard deviations of the training "
+                                 "data along the direction ('data' basis) or in units of 5% of the grid's side "
+                                 "of vertex motion ('jacobian')."),
+    basis: str = typer.Option("data", "--basis", help="data (the principal directions of the training data's "
+                              "encodings: the shape space's main ways of varying, the same for every design) or "
+                              "jacobian (the directions that move this design most)."),
+    png: bool = typer.Option(False, "--png", help="Also draw OUT/explore.png: a row per direction."),
+    device: str = typer.Option("auto", "--device", help="auto, cpu or cuda."),
+):
+    """Walk the main directions of the learned shape space around a design: a few meaningful knobs, not 256."""
+    import json
+
+    from shapemesh.data.featurize import load_quad_mesh
+    from shapemesh.fileio import atomic_path
+    from shapemesh.mesh.obj import write_obj
+    from shapemesh.mesh.topology import recognise_grid
+    from shapemesh.shape_space import BASES
+    from shapemesh.shape_space import explore as walk
+
+    if basis not in BASES:
+        raise ShapemeshError(f"--basis must be one of {', '.join(BASES)} (got {basis!r})")
+    if directions < 1:
+        raise ShapemeshError(f"--directions must be at least 1 (got {directions})")
+    if steps < 1:
+        raise ShapemeshError(f"--steps must be at least 1 (got {steps})")
+    if not (np.isfinite(extent) and extent > 0):
+        raise ShapemeshError(f"--extent must be a positive number (got {extent})")
+    if out.exists() and not out.is_dir():
+        raise ShapemeshError(f"-o {out} exists and is not a folder")
+    mesh, F = load_quad_mesh(src)
+    net = _autoencoder(model, recognise_grid(F, len(mesh.V)).n, device)
+    if directions >= net.config.latent:
+        raise ShapemeshError(f"--directions must be below the model's latent size {net.config.latent} (got "
+                             f"{directions})")
+    r = walk(mesh.V, F, net, directions=directions, steps=steps, extent=extent, basis=basis)
+    names = [[f"d{k + 1}_{int(s):+d}.obj" for s in r.t] for k in range(directions)]
+    if any((out / n).resolve() == src.resolve() for row in names for n in row):
+        raise ShapemeshError(f"-o {out} would overwrite the input {src}; choose another folder")
+    out.mkdir(parents=True, exist_ok=True)
+    for k, row in enumerate(names):
+        for j, name in enumerate(row):
+            write_obj(out / name, r.V[k, j], F, header=f"shapemesh explore {src.name}: direction {k + 1}, step "
+                      f"{int(r.t[j]):+d}")
+    summary = {"source": str(src), "model": str(model or "model store"), "basis": basis, "directions": directions,
+               "steps": r.t.tolist(), "extent": extent, "latent_directions": r.directions.tolist(),
+               "latent_step": r.scale.tolist(), "displacement": r.displacement.tolist(),
+               "reconstruction_error": r.reconstruction_error, "seconds": r.seconds, "files": names}
+    with atomic_path(out / "explore.json") as tmp:
+        tmp.write_text(json.dumps(summary, indent=2) + "\n")
+    if png:
+        from shapemesh.render import render_strip
+
+        render_strip(None, F, out / "explore.png", rows=list(r.V),
+                     row_labels=[f"direction {k + 1}" for k in range(directions)],
+                     titles=[f"step {int(s):+d}" for s in r.t], title=f"{src.name}: the shape space around it")
+    say(f"wrote {directions} x {len(r.t)} meshes to {out}/ in {r.seconds:.2f} s; the last steps move the design by "
+        + ", ".join(f"{100 * r.displacement[k, -1]:.1f}%" for k in range(directions))
+        + f" of its diagonal (the design's own reconstruction error: {100 * r.reconstruction_error:.2f}%)"
+        + (f"; {out / 'explore.png'}" if png else ""))

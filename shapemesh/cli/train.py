@@ -39,10 +39,10 @@ def integrator(
     lr: float = typer.Option(None, "--lr",
                              help="Adam's learning rate \\[default: 1e-3 (thesis); the peak 3e-3 for --recipe improved]."),
     recipe: Literal["thesis", "improved"] = typer.Option(
-        "thesis", "--recipe", help="'thesis': the thesis's network and training as described (MLP 8 x 128, raw "
-        "features and coordinates, constant lr). 'improved': a wide, shallow MLP (4 x 192) on standardised "
-        "features, predicting offsets from the mean shape, trained on the 16 symmetric images of every mesh, "
-        "lr warmed up to 3e-3 then cosine-decayed; several times lower validation MSE."),
+        "improved", "--recipe", help="'improved': a wide, shallow MLP (4 x 192) on standardised features, "
+        "predicting offsets from the mean shape, trained on the 16 symmetric images of every mesh, lr warmed up "
+        "to 3e-3 then cosine-decayed; about 10x lower validation MSE. 'thesis': the thesis's network and "
+        "training as described (MLP 8 x 128, raw features and coordinates, constant lr)."),
     seed: int = typer.Option(0, "--seed", help="Seeds the weights and the shuffling (a CPU run repeats exactly)."),
     device: Literal["auto", "cpu", "cuda"] = typer.Option("auto", "--device", help="Where to train."),
     resume: bool = typer.Option(False, "--resume", help="Continue from OUT.ckpt (a run loses at most one epoch)."),
@@ -68,27 +68,35 @@ def autoencoder(
     integrator_path: Path = typer.Option(..., "--integrator", help="A trained integration network for the same "
                                          "grids (.pt); embedded in the output, frozen."),
     out: Path = typer.Option(..., "-o", "--out", help="Model file (.pt); losses CSV, PNG and checkpoint beside it."),
-    epochs: int = typer.Option(400, "--epochs", help="Epochs (thesis: 400)."),
-    batch_size: int = typer.Option(1000, "--batch-size", help="Meshes per batch (thesis: 1000)."),
-    lr: float = typer.Option(1e-3, "--lr", help="Adam's learning rate (thesis: 1e-3)."),
-    latent: int = typer.Option(256, "--latent", help="Latent dimension (thesis: 256)."),
-    schedule: Literal["constant", "cosine"] = typer.Option("constant", "--schedule",
-                                                          help="Learning-rate schedule (thesis: constant)."),
+    recipe: Literal["thesis", "improved"] = typer.Option(
+        "improved", "--recipe", help="'improved': PCA (fixed linear paths on the principal components) plus 3 x 512 "
+        "MLPs that learn what PCA misses, trained on the 16 symmetric images of every mesh, warm-up then cosine decay, clipped gradients, weight decay, the "
+        "best validation epoch kept (150 epochs, batch 250). 'thesis': 5 x 512 MLPs, Adam at a constant 1e-3, "
+        "batch 1000, 400 epochs, the last epoch kept (it spikes)."),
+    epochs: int = typer.Option(None, "--epochs", help="Epochs \\[default: the recipe's: 150 improved, 400 thesis]."),
+    batch_size: int = typer.Option(None, "--batch-size",
+                                   help="Meshes per batch \\[default: the recipe's: 250 improved, 1000 thesis]."),
+    lr: float = typer.Option(None, "--lr", help="(Peak) learning rate \\[default: 1e-3]."),
+    latent: int = typer.Option(None, "--latent", help="Latent dimension \\[default: 256, the thesis's]."),
+    schedule: Literal["constant", "cosine"] = typer.Option(
+        None, "--schedule", help="Learning-rate schedule \\[default: the recipe's: cosine improved, constant thesis]."),
     seed: int = typer.Option(0, "--seed", help="Seeds the weights and the shuffling."),
     device: Literal["auto", "cpu", "cuda"] = typer.Option("auto", "--device", help="Where to train."),
     resume: bool = typer.Option(False, "--resume", help="Continue from OUT.ckpt."),
 ):
-    """Train the feature autoencoder (5 x 512, latent 256) over a frozen integration network."""
+    """Train the feature autoencoder (features -> latent -> features) over a frozen integration network."""
     from shapemesh.nn.autoencoder import train_autoencoder
     from shapemesh.nn.train import side_files
 
     check_output(out, data, integrator_path, force_suffix=(".pt",))
     try:
-        s = train_autoencoder(data, integrator_path, out, epochs=epochs, batch_size=batch_size, lr=lr,
-                              latent=latent, schedule=schedule, seed=seed, device=device, resume=resume)
+        s = train_autoencoder(data, integrator_path, out, recipe=recipe, epochs=epochs, batch_size=batch_size,
+                              lr=lr, latent=latent, schedule=schedule, seed=seed, device=device, resume=resume)
     except KeyboardInterrupt:
         raise Interrupted.of(out) from None
     files = side_files(out)
-    say(f"wrote {out}: validation feature MSE {s['val_feature_mse']:.3g} (standardised), vertex MSE through the "
-        f"integrator {s.get('val_vertex_mse', float('nan')):.3g}, {s['epochs']} epochs in {s['seconds']:.0f} s; "
+    say(f"wrote {out}: validation feature MSE {s['val_feature_mse']:.3g} (standardised, epoch {s['best_epoch']}"
+        f"{' kept' if recipe == 'improved' else ''}), shape error of a reconstruction through the network "
+        f"{100 * s.get('val_shape_error', float('nan')):.2f}% of the diagonal, {s['epochs']} epochs in "
+        f"{s['seconds']:.0f} s; "
         f"losses in {files['csv']} and {files['png']}")

@@ -38,6 +38,7 @@ from shapemesh.geometry.align import proper_rotation
 from shapemesh.geometry.features import compute_features
 from shapemesh.mesh.grid import grid_faces, line_triples, square_symmetries
 from shapemesh.mesh.topology import GridMap, recognise_grid
+from shapemesh.shape_space import best_numbering
 
 METHODS = ("auto", "project", "latent")
 # The default, from the scenario set of benchmarks/bench_constrain.py
@@ -135,32 +136,6 @@ def roughness(V: np.ndarray, n: int) -> float:
     d2 = V[t[:, 0]] - 2 * V[t[:, 1]] + V[t[:, 2]]
     h = np.linalg.norm(V[t[:, 1]] - V[t[:, 0]], axis=1).mean()
     return float(np.sqrt((d2 ** 2).sum(1).mean()) / h)
-
-
-def best_numbering(model, V: np.ndarray, F: np.ndarray, grid: GridMap):
-    """The grid numbering, of the square's 8, whose features the autoencoder reconstructs best.
-
-    Recognition numbers a grid from the file's vertex order; this picks the
-    numbering from the shape itself, so a renumbered file gives the same
-    latent search.
-
-    Returns
-    -------
-    UserGrid
-        The mesh in the model's frame, in that numbering.
-    """
-    import torch
-
-    from shapemesh.mesh.user_grid import fit_user_grid
-
-    fits = [fit_user_grid(V, F, size=model.size, layout=model.layout, mean_length=float(model.extra["mean_length"]),
-                          align=model.align, grid=GridMap(grid.n, grid.perm[p])) for p in square_symmetries(grid.n)]
-    X = np.stack([compute_features(g.model_vertices, model.layout) for g in fits])
-    with torch.inference_mode():
-        Xt = torch.as_tensor(X, dtype=torch.float32, device=model.device)
-        err = ((model.module(Xt) - model.module.normalise(Xt)) ** 2).mean(1).double().cpu().numpy()
-    # Ties (a symmetric shape) give the same features, hence the same search.
-    return fits[int(np.argmin(err))]
 
 
 def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints, *, method: str = METHOD,

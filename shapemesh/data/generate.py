@@ -12,6 +12,21 @@ eigenvalues", which would give rough meshes; its Figure 4.2 shows smooth ones,
 so we damp toward the smooth end. In-plane (x, y) offsets are scaled by
 ``inplane`` so the grid deforms mostly out of plane, as a shell does, and
 never folds over itself at the defaults.
+
+Families (``family``):
+
+* ``eigen``: the thesis's data, as above.
+* ``shells``: architectural base surfaces with the eigenmode detail on top
+  (at ``detail`` times its amplitude): hyperbolic paraboloids, barrel vaults
+  (the grid bent isometrically round a cylinder), domes and elliptic caps,
+  saddles, translational surfaces and ruled surfaces (a straight line swept
+  between two curves), each at random proportions (the square stretched to an
+  aspect ratio up to 1.6, area kept), rise and curvature, turned in plane by
+  a random quarter turn or less, and with a boundary raised or the whole
+  tilted at random. The thesis (chapters 7-8) names the eigenmode data's
+  narrow range as what limits the learned space; these are the shapes
+  designers draw.
+* ``mix``: each mesh eigen or shells with equal chance.
 """
 
 from __future__ import annotations
@@ -25,6 +40,9 @@ from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import ALIGN_CHOICES, canonical_frame
 from shapemesh.geometry.laplacian import smooth_modes
 from shapemesh.mesh.grid import flat_grid, grid_faces
+
+FAMILIES = ("eigen", "shells", "mix")
+SHELLS = ("hypar", "barrel", "dome", "saddle", "translational", "ruled")
 
 
 @dataclass(frozen=True)
@@ -55,6 +73,10 @@ class GenSettings:
         The Laplacian's lambda (Alexa-Wardetzky).
     align : str
         Canonical frame: 'grid' (best rigid fit to the start grid) or 'pca'.
+    family : str
+        One of :data:`FAMILIES`: 'eigen' (the thesis's), 'shells' or 'mix'.
+    detail : float
+        For shells: the eigenmode detail's amplitude relative to eigen's.
     """
 
     size: int
@@ -67,6 +89,8 @@ class GenSettings:
     decay: float = 2.0
     lam: float = 2.0
     align: str = "grid"
+    family: str = "eigen"
+    detail: float = 0.3
 
     def __post_init__(self):
         if self.val is None:
@@ -88,6 +112,10 @@ class GenSettings:
             raise ShapemeshError(f"--lam must be > 0 and finite (got {self.lam})")
         if self.seed < 0:
             raise ShapemeshError(f"--seed must be 0 or more (got {self.seed})")
+        if self.family not in FAMILIES:
+            raise ShapemeshError(f"--family must be one of {', '.join(FAMILIES)} (got {self.family!r})")
+        if not (math.isfinite(self.detail) and self.detail >= 0):
+            raise ShapemeshError(f"--detail must be >= 0 and finite (got {self.detail})")
         if self.align not in ALIGN_CHOICES:
             raise ShapemeshError(f"--align must be one of {', '.join(ALIGN_CHOICES)} (got {self.align!r})")
         return self
@@ -120,14 +148,85 @@ class Generator:
         s = self.settings
         coef = self._rng.standard_normal((k, 3, len(self.sigma))) * self.sigma
         coef[:, :2] *= s.inplane
-        offsets = np.einsum("nck,vk->nvc", coef, self.modes)
-        return canonical_frame(self.start + offsets, s.align, reference=self.start)
+        if s.family == "eigen":  # the thesis's stream, draw for draw
+            offsets = np.einsum("nck,vk->nvc", coef, self.modes)
+            return canonical_frame(self.start + offsets, s.align, reference=self.start)
+        shell = np.ones(k, bool) if s.family == "shells" else self._rng.random(k) < 0.5
+        coef[shell] *= s.detail
+        V = np.broadcast_to(self.start, (k, *self.start.shape)).copy()
+        if shell.any():
+            V[shell] = shell_surfaces(self.start, self._rng, int(shell.sum()))
+        V += np.einsum("nck,vk->nvc", coef, self.modes)
+        return canonical_frame(V, s.align, reference=self.start)
 
     def split(self) -> tuple[np.ndarray, np.ndarray]:
         """(train, val) index arrays, drawn from their own stream of the seed."""
         s = self.settings
         perm = np.random.default_rng([s.seed, 1]).permutation(s.count)
         return np.sort(perm[s.val:]), np.sort(perm[:s.val])
+
+
+def shell_surfaces(start: np.ndarray, rng: np.random.Generator, k: int) -> np.ndarray:
+    """``k`` architectural base surfaces over the flat grid ``start``, at random.
+
+    Parameters
+    ----------
+    start : (nv, 3) array
+        The flat start grid, side 2, centred (z = 0).
+    rng : numpy Generator
+    k : int
+
+    Returns
+    -------
+    (k, nv, 3) float64 array
+        Centred roughly as the start grid; which surface each is follows
+        :data:`SHELLS`, drawn uniformly.
+    """
+    x0, y0 = start[:, 0], start[:, 1]
+    kind = rng.integers(len(SHELLS), size=k)
+    # proportions: stretch to an aspect ratio up to 1.6, the area kept; then a turn in plane
+    aspect = np.exp(rng.uniform(-0.5, 0.5, k) * np.log(1.6))
+    x, y = x0 * np.sqrt(aspect)[:, None], y0 / np.sqrt(aspect)[:, None]
+    rise = rng.uniform(0.2, 0.9, k)[:, None]              # grid side 2: a rise of 0.2 to 0.9
+    a, b = rng.uniform(-1, 1, (2, k, 1))                  # shape parameters in [-1, 1]
+    z = np.zeros_like(x)
+    X, Y, Z = x.copy(), y.copy(), z
+
+    def pick(name):
+        return (kind == SHELLS.index(name))[:, None]
+
+    # hyperbolic paraboloid: z = c x y (its rulings along the grid lines)
+    Z = np.where(pick("hypar"), rise * np.sign(a + 1e-12) * x * y, Z)
+    # dome / elliptic cap: a paraboloid of two positive curvatures in proportion 1 : 0.3..1
+    q = 0.3 + 0.7 * (b + 1) / 2
+    Z = np.where(pick("dome"), rise * (1 - (x ** 2 + q * y ** 2) / (1 + q)), Z)
+    # saddle: curvatures of opposite signs
+    Z = np.where(pick("saddle"), rise * 0.5 * (x ** 2 - q * y ** 2), Z)
+    # translational: a profile along x plus a profile along y
+    f = np.cos(0.5 * np.pi * x * (1 + 0.3 * a)) + 0.3 * a * x
+    g = np.cos(0.5 * np.pi * y * (1 + 0.3 * b)) + 0.3 * b * y
+    Z = np.where(pick("translational"), rise * 0.5 * (f + g), Z)
+    # ruled: straight lines across y between two curves z = c0(x) and z = c1(x)
+    u = (y - y.min(1, keepdims=True)) / np.ptp(y, axis=1, keepdims=True)
+    c0, c1 = rise * (1 - x ** 2) * (0.5 + 0.5 * a), rise * (a * x + b * x ** 2) * 0.7
+    Z = np.where(pick("ruled"), (1 - u) * c0 + u * c1, Z)
+    # barrel vault: the grid bent isometrically round a cylinder along x (radius >= the half-width)
+    half = np.abs(y).max(1, keepdims=True)
+    theta = rng.uniform(0.4, 1.4, k)[:, None]             # half the opening angle
+    R = half / theta
+    barrel = pick("barrel")
+    Y = np.where(barrel, R * np.sin(y / R), Y)
+    Z = np.where(barrel, R * np.cos(y / R) - R * np.cos(theta), Z)
+    # boundaries: one side raised (a bump growing toward one edge), or the whole tilted
+    edge = rng.integers(3, size=k)[:, None]               # 0 nothing, 1 raised side, 2 tilt
+    s = rng.uniform(0.1, 0.4, k)[:, None]
+    Z = Z + np.where(edge == 1, s * ((X - X.min(1, keepdims=True)) / np.ptp(X, axis=1, keepdims=True)) ** 2, 0)
+    Z = Z + np.where(edge == 2, s * (np.cos(np.pi * a) * X + np.sin(np.pi * a) * Y) * 0.5, 0)
+    V = np.stack([X, Y, Z - Z.mean(1, keepdims=True)], axis=-1)
+    turn = rng.uniform(-0.25, 0.25, k) * np.pi            # up to an eighth turn either way
+    c, sn = np.cos(turn)[:, None], np.sin(turn)[:, None]
+    V[..., 0], V[..., 1] = c * V[..., 0] - sn * V[..., 1], sn * V[..., 0] + c * V[..., 1]
+    return V
 
 
 def generate(settings: GenSettings) -> tuple[np.ndarray, np.ndarray]:

@@ -105,15 +105,16 @@ class SymmetryAugment:
     sym : GridSymmetries
     X : (N, D) tensor
         Training features.
-    Y : (N, 16, nv, 3) tensor
-        Their meshes' images, from :meth:`GridSymmetries.vertices`.
+    Y : (N, 16, nv, 3) tensor, optional
+        Their meshes' images, from :meth:`GridSymmetries.vertices`; without
+        it (the autoencoder, whose target is its input) batches are ``(X',)``.
 
     Calling it with row indices gives ``(X', Y')``, shaped like an
     unaugmented batch. It draws from torch's global generator, which the
     training checkpoint saves, so runs repeat and resume exactly.
     """
 
-    def __init__(self, sym: GridSymmetries, X: torch.Tensor, Y: torch.Tensor):
+    def __init__(self, sym: GridSymmetries, X: torch.Tensor, Y: torch.Tensor | None = None):
         self.X, self.Y = X, Y
         self.index = torch.as_tensor(sym.feature_index, device=X.device)
         self.sign = torch.as_tensor(sym.feature_sign, dtype=X.dtype, device=X.device)
@@ -121,4 +122,4 @@ class SymmetryAugment:
     def __call__(self, idx: torch.Tensor):
         t = torch.randint(len(self.index), (len(idx),)).to(idx.device)
         x = torch.gather(self.X[idx], 1, self.index[t]) * self.sign[t]
-        return x, self.Y[idx, t]
+        return (x,) if self.Y is None else (x, self.Y[idx, t])

@@ -22,7 +22,7 @@ and ``interp --space latent`` need.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -40,9 +40,86 @@ def reconstruction_loss(model: FeatureAutoencoder, features: torch.Tensor) -> to
     return F.mse_loss(model(features), model.normalise(features))
 
 
-def train_autoencoder(data_path, integrator_path, out_path, *, epochs: int = 400, batch_size: int = 1000,
-                      lr: float = 1e-3, latent: int = 256, hidden: int = 512, layers: int = 5,
-                      schedule: str = "constant", seed: int = 0, device="auto", resume: bool = False,
+@dataclass(frozen=True)
+class AutoencoderRecipe:
+    """A way to train the feature autoencoder.
+
+    Attributes
+    ----------
+    hidden, layers, latent : int
+        Encoder and decoder MLPs, and the latent dimension.
+    linear : bool
+        Linear paths beside the MLPs, started at PCA (:class:`AutoencoderConfig`).
+    augment : bool
+        Train on the 16 symmetric images of every mesh's features.
+    epochs, batch_size : int
+    lr : float
+        (Peak) learning rate.
+    fit : dict
+        Further :class:`FitConfig` fields (schedule, warm-up, clipping, ...).
+    """
+
+    hidden: int = 512
+    layers: int = 5
+    latent: int = 256
+    linear: bool = False
+    augment: bool = False
+    epochs: int = 400
+    batch_size: int = 1000
+    lr: float = 1e-3
+    fit: dict = field(default_factory=dict)
+
+
+RECIPES = {
+    # The thesis (4.4, 5.2): encoder and decoder 5 x 512 (ELU), latent 256,
+    # Adam at a constant 1e-3, batch 1000, 400 epochs, the last epoch's
+    # weights. We add standardised features (the loss weighs every feature
+    # alike). Its validation loss spikes and it often ends far above its best
+    # (docs/results.md).
+    "thesis": AutoencoderRecipe(),
+    # What the improved integrator taught, and PCA underneath: fixed linear
+    # paths on the principal components, so training starts from PCA's
+    # reconstruction and the MLPs learn what PCA misses, in units of what it
+    # misses (AutoencoderConfig.linear); the 16 grid
+    # symmetries as augmentation (and in the statistics and the PCA); a
+    # warm-up, then cosine decay to zero; the gradient norm clipped; AdamW's
+    # weight decay; the best validation epoch kept. Measured in
+    # benchmarks/bench_autoencoder.py and docs/results.md.
+    "improved": AutoencoderRecipe(hidden=512, layers=3, latent=256, linear=True, augment=True, epochs=150,
+                                  batch_size=250, lr=1e-3,
+                                  fit={"schedule": "cosine", "warmup": 0.05, "final_lr": 0.0,
+                                       "weight_decay": 1e-4, "clip": 1.0, "keep_best": True}),
+}
+
+
+def principal_basis(S: np.ndarray, k: int, sym=None) -> np.ndarray:
+    """The top ``k`` principal directions of standardised features.
+
+    Parameters
+    ----------
+    S : (N, D) array
+        Standardised training features (mean zero).
+    k : int
+    sym : GridSymmetries, optional
+        The directions of all 16 images' covariance (computed from the
+        permuted covariance, without making the images).
+
+    Returns
+    -------
+    (D, min(k, D)) float64 array, orthonormal columns, by falling variance.
+    """
+    C = S.T @ S / max(len(S), 1)
+    if sym is not None:
+        C = np.mean([np.outer(g, g) * C[np.ix_(i, i)] for i, g in zip(sym.feature_index, sym.feature_sign)],
+                    axis=0)
+    w, U = np.linalg.eigh(C)
+    return np.ascontiguousarray(U[:, ::-1][:, :min(k, C.shape[0])])
+
+
+def train_autoencoder(data_path, integrator_path, out_path, *, recipe: str | AutoencoderRecipe = "improved",
+                      epochs: int | None = None, batch_size: int | None = None, lr: float | None = None,
+                      latent: int | None = None, hidden: int | None = None, layers: int | None = None,
+                      schedule: str | None = None, seed: int = 0, device="auto", resume: bool = False,
                       progress: bool = True) -> dict:
     """Train a feature autoencoder on a featurized dataset and write ``out_path``.
 
@@ -54,9 +131,11 @@ def train_autoencoder(data_path, integrator_path, out_path, *, epochs: int = 400
         A trained integration network for the same grids (embedded, frozen).
     out_path : path
         The model file (``.pt``); loss CSV and PNG and the checkpoint go beside it.
-    epochs, batch_size, lr : thesis defaults 400, 1000, 1e-3
-    latent, hidden, layers : thesis defaults 256, 512, 5
-    schedule : 'constant' (thesis) or 'cosine'
+    recipe : 'improved' (default), 'thesis' or an AutoencoderRecipe
+    epochs, batch_size, lr, latent, hidden, layers : optional
+        Override the recipe's (thesis: 400, 1000, 1e-3, 256, 512, 5).
+    schedule : 'constant' (thesis) or 'cosine', optional
+        Override the recipe's.
     seed : int
     device : 'auto', 'cpu' or 'cuda'
     resume : bool
@@ -67,12 +146,27 @@ def train_autoencoder(data_path, integrator_path, out_path, *, epochs: int = 400
     dict
         ``val_feature_mse`` (standardised), ``val_vertex_mse`` (decoded and
         integrated by the network, against the true vertices),
-        ``seconds``, ``epochs``, ``out``.
+        ``val_shape_error`` (the same meshes' RMS vertex error after a rigid
+        alignment over the diagonal, see :func:`shapemesh.shape_space.relative_rms`),
+        ``best_epoch``, ``seconds``, ``epochs``, ``recipe``, ``out``.
     """
     from shapemesh.data.store import open_dataset
+    from shapemesh.nn.augment import SymmetryAugment, grid_symmetries
+    from shapemesh.nn.train import feature_statistics
 
+    name = recipe if isinstance(recipe, str) else "custom"
+    if isinstance(recipe, str):
+        if recipe not in RECIPES:
+            raise ShapemeshError(f"recipe must be one of {', '.join(RECIPES)} (got {recipe!r})")
+        recipe = RECIPES[recipe]
+    latent = recipe.latent if latent is None else latent
+    hidden = recipe.hidden if hidden is None else hidden
+    layers = recipe.layers if layers is None else layers
     dev = device if isinstance(device, torch.device) else resolve_device(device)
-    cfg = FitConfig(epochs=epochs, batch_size=batch_size, lr=lr, seed=seed, schedule=schedule).check()
+    cfg = FitConfig(epochs=recipe.epochs if epochs is None else epochs,
+                    batch_size=recipe.batch_size if batch_size is None else batch_size,
+                    lr=recipe.lr if lr is None else lr, seed=seed,
+                    **(recipe.fit | ({"schedule": schedule} if schedule else {}))).check()
     if latent < 1 or hidden < 1 or layers < 1:
         raise ShapemeshError("--latent, --hidden and --layers must be at least 1")
     out_path = Path(out_path)
@@ -88,40 +182,84 @@ def train_autoencoder(data_path, integrator_path, out_path, *, epochs: int = 400
         raise ShapemeshError(f"{data_path}: features or vertices contain NaN or infinite values")
     if len(train_idx) == 0:
         raise ShapemeshError(f"{data_path} has no training meshes")
+    sym = None
+    if recipe.augment:
+        if size < 2 or V.shape[1] != (size + 1) ** 2:
+            raise ShapemeshError(f"{data_path}: the improved recipe's symmetry augmentation needs an n x n grid")
+        sym = grid_symmetries(size, layout)
 
     torch.manual_seed(seed)
-    config = AutoencoderConfig(n_in=X.shape[1], hidden=hidden, layers=layers, latent=latent)
+    config = AutoencoderConfig(n_in=X.shape[1], hidden=hidden, layers=layers, latent=latent,
+                               linear=recipe.linear, recipe=name)
     model = FeatureAutoencoder(config)
     Xt = X[train_idx].astype(np.float64)
-    std = Xt.std(0)
+    mean, scale = feature_statistics(Xt, sym)
     with torch.no_grad():
-        model.x_mean.copy_(torch.as_tensor(Xt.mean(0), dtype=torch.float32))
-        model.x_scale.copy_(torch.as_tensor(np.where(std > 1e-6 * std.max(), std, 1.0), dtype=torch.float32))
+        model.x_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
+        model.x_scale.copy_(torch.as_tensor(scale, dtype=torch.float32))
+    if recipe.linear:
+        S = (Xt - mean) / scale
+        basis = principal_basis(S, latent, sym)
+        residual = float(np.sqrt(np.mean((S - S @ basis @ basis.T) ** 2)))
+        model.start_at_pca(torch.as_tensor(basis, dtype=torch.float32), residual)
     model.to(dev)
 
     def tensors(A):
         return (torch.as_tensor(A, dtype=torch.float32, device=dev),)
 
-    run = {"kind": "autoencoder", "config": asdict(config), "count": len(X), "size": size,
-           "integrator": str(integrator_path)}
-    history = fit(model, reconstruction_loss, tensors(X[train_idx]), tensors(X[val_idx]), cfg, out=out_path,
-                  device=dev, run=run, resume=resume, progress=progress, title=f"autoencoder {size}x{size}")
+    run = {"kind": "autoencoder", "config": asdict(config), "recipe": asdict(recipe), "count": len(X),
+           "size": size, "integrator": str(integrator_path)}
+    train = tensors(X[train_idx])
+    batch = SymmetryAugment(sym, *train) if sym is not None else None
+    history = fit(model, reconstruction_loss, train, tensors(X[val_idx]), cfg, out=out_path, device=dev,
+                  run=run, resume=resume, progress=progress, title=f"autoencoder {size}x{size} {name}", batch=batch)
     model.eval()
-    summary = {"val_feature_mse": history.val_loss[-1] if history.val_loss else math.nan,
-               "seconds": history.seconds[-1], "epochs": history.epoch[-1], "out": str(out_path)}
+    summary = {"val_feature_mse": (history.best_val if cfg.keep_best else history.val_loss[-1])
+               if history.val_loss and history.val_loss[-1] is not None else math.nan,
+               "best_epoch": history.best_epoch, "seconds": history.seconds[-1], "epochs": history.epoch[-1],
+               "recipe": name, "out": str(out_path)}
     if len(val_idx):
+        from shapemesh.shape_space import relative_rms
+
         with torch.inference_mode():
             Xv = torch.as_tensor(X[val_idx], dtype=torch.float32, device=dev)
             Vhat = integrator.module(model.unnormalise(model(Xv))).cpu().numpy()
         summary["val_vertex_mse"] = float(((Vhat - V[val_idx]) ** 2).mean())
-    training = {"fit": asdict(cfg), "data": str(data_path), "integrator": str(integrator_path),
-                "n_train": len(train_idx), "n_val": len(val_idx), "device": str(dev), "torch": torch.__version__,
+        summary["val_shape_error"] = float(relative_rms(Vhat, V[val_idx]).mean())
+    training = {"recipe": name, "recipe_settings": asdict(recipe), "fit": asdict(cfg), "data": str(data_path),
+                "integrator": str(integrator_path), "n_train": len(train_idx), "n_val": len(val_idx),
+                "device": str(dev), "torch": torch.__version__,
                 "history": asdict(history)} | {k: v for k, v in summary.items() if k != "out"}
     save_model(out_path, "autoencoder", model, config, {
         "layout": layout, "faces": faces, "size": size, "align": align, "training": training,
         "mean_length": float(Xt[:, :layout.n_lengths].mean()),
+        "latent_pca": latent_pca(model, X[train_idx], dev),
         "integrator": load_plain(integrator_path)})
     return summary
+
+
+def latent_pca(model: FeatureAutoencoder, X: np.ndarray, device, chunk: int = 4096) -> dict:
+    """Principal directions of the training data's encodings, for ``explore``.
+
+    Parameters
+    ----------
+    model : FeatureAutoencoder
+    X : (N, D) training features
+
+    Returns
+    -------
+    dict
+        ``mean`` (latent,), ``directions`` (latent, latent) orthonormal rows by
+        falling variance, ``std`` (latent,) the data's spread along each.
+    """
+    with torch.inference_mode():
+        Z = np.concatenate([model.encode(torch.as_tensor(X[i:i + chunk], dtype=torch.float32, device=device))
+                            .double().cpu().numpy() for i in range(0, len(X), chunk)])
+    mean = Z.mean(0)
+    _, s, Vt = np.linalg.svd(Z - mean, full_matrices=True)
+    std = np.zeros(Z.shape[1])
+    std[:len(s)] = s / np.sqrt(max(len(Z) - 1, 1))
+    return {"mean": mean.astype(np.float32), "directions": Vt.astype(np.float32), "std": std.astype(np.float32)}
 
 
 def integrator_of(model):

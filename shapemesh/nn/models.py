@@ -72,6 +72,16 @@ class AutoencoderConfig:
         Latent dimension.
     activation : str
         One of :data:`ACTIVATIONS`.
+    linear : bool
+        A fixed linear path beside each MLP: ``z = B^T s + r enc(s)`` and
+        ``s' = B z + r dec(z)``, ``s`` the standardised features, ``B`` the
+        principal directions of the training features and ``r`` the RMS of
+        what PCA leaves (the improved recipe). The MLPs' last layers start at
+        zero, so the untrained model is PCA, and they learn only what PCA
+        misses, in units of it: an optimiser step then changes the loss in
+        proportion to the loss itself, however small PCA has already made it.
+    recipe : str
+        The training recipe that made it ('thesis' or 'improved'); recorded only.
     """
 
     n_in: int
@@ -79,6 +89,8 @@ class AutoencoderConfig:
     layers: int = 5
     latent: int = 256
     activation: str = "elu"
+    linear: bool = False
+    recipe: str = "thesis"
 
 
 class MLP(nn.Module):
@@ -173,6 +185,34 @@ class FeatureAutoencoder(nn.Module):
         self.register_buffer("x_scale", torch.ones(D))
         self.encoder = MLP(D, config.hidden, config.layers, config.latent, config.activation)
         self.decoder = MLP(config.latent, config.hidden, config.layers, D, config.activation)
+        if config.linear:  # buffers: fixed at PCA, not trained
+            self.register_buffer("basis", torch.zeros(D, config.latent))
+            self.register_buffer("mlp_scale", torch.ones(()))
+
+    def start_at_pca(self, basis: torch.Tensor, residual: float) -> None:
+        """Make the untrained model PCA: the linear paths on ``basis``, the MLPs' outputs zero.
+
+        Parameters
+        ----------
+        basis : (D, k) tensor
+            Orthonormal principal directions of the standardised training
+            features, k <= latent (latent dimensions past k have no linear part).
+        residual : float
+            RMS over the training features of what the k directions leave:
+            the MLPs' output unit.
+        """
+        if not self.config.linear:
+            raise ValueError("start_at_pca needs a model with linear paths")
+        k = basis.shape[1]
+        with torch.no_grad():
+            self.basis.zero_()
+            self.basis[:, :k] = basis
+            # a floor: where PCA is exact (latent >= features) the MLPs still get a usable unit
+            self.mlp_scale.fill_(max(float(residual), 1e-4))
+            for mlp in (self.encoder, self.decoder):
+                last = mlp.out[-1] if isinstance(mlp.out, nn.Sequential) else mlp.out
+                last.weight.zero_()
+                last.bias.zero_()
 
     def normalise(self, features: torch.Tensor) -> torch.Tensor:
         return (features - self.x_mean) / self.x_scale
@@ -182,11 +222,13 @@ class FeatureAutoencoder(nn.Module):
 
     def encode(self, features: torch.Tensor) -> torch.Tensor:
         """(B, D) raw features -> (B, latent)."""
-        return self.encoder(features, self.x_mean, self.x_scale)
+        z = self.encoder(features, self.x_mean, self.x_scale)
+        return self.normalise(features) @ self.basis + self.mlp_scale * z if self.config.linear else z
 
     def decode(self, latent: torch.Tensor) -> torch.Tensor:
         """(B, latent) -> (B, D) standardised features."""
-        return self.decoder(latent)
+        s = self.decoder(latent)
+        return latent @ self.basis.T + self.mlp_scale * s if self.config.linear else s
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         """(B, D) raw features -> (B, D) standardised reconstruction."""

@@ -88,6 +88,13 @@ class FitConfig:
         Last learning rate as a fraction of ``lr`` (cosine/onecycle).
     weight_decay : float
         Decoupled weight decay (AdamW); 0 is plain Adam.
+    clip : float
+        Clip the gradient's norm to this before each step (0: never). One
+        bad batch then cannot throw the weights far (the thesis's
+        autoencoders spike without it).
+    keep_best : bool
+        End with the weights of the epoch of lowest validation loss, not the
+        last epoch's.
     seed : int
         Seeds the shuffling (and, through the caller, the initial weights).
     """
@@ -99,6 +106,8 @@ class FitConfig:
     warmup: float = 0.0
     final_lr: float = 0.0
     weight_decay: float = 0.0
+    clip: float = 0.0
+    keep_best: bool = False
     seed: int = 0
 
     def check(self) -> "FitConfig":
@@ -110,8 +119,8 @@ class FitConfig:
             raise ShapemeshError(f"--lr must be a positive number (got {self.lr})")
         if self.schedule not in SCHEDULES:
             raise ShapemeshError(f"schedule must be one of {', '.join(SCHEDULES)} (got {self.schedule!r})")
-        if not 0 <= self.warmup < 1 or not 0 <= self.final_lr <= 1 or self.weight_decay < 0:
-            raise ShapemeshError("warmup must lie in [0, 1), final_lr in [0, 1] and weight_decay >= 0")
+        if not 0 <= self.warmup < 1 or not 0 <= self.final_lr <= 1 or self.weight_decay < 0 or self.clip < 0:
+            raise ShapemeshError("warmup must lie in [0, 1), final_lr in [0, 1], weight_decay and clip >= 0")
         return self
 
 
@@ -138,6 +147,9 @@ class History:
     val_loss: list = field(default_factory=list)
     lr: list = field(default_factory=list)
     seconds: list = field(default_factory=list)
+    # the epoch of lowest validation loss so far and that loss (0 and None before any)
+    best_epoch: int = 0
+    best_val: float | None = None
 
     def csv(self) -> str:
         buf = io.StringIO()
@@ -180,11 +192,12 @@ def _plot(history: History, path: Path, title: str):
     plot_losses({"epoch": history.epoch, "train_loss": history.train_loss, "val_loss": val}, path, title=title)
 
 
-def _restore(ckpt_path: Path, run: dict, cfg: FitConfig, model, optimiser, shuffle: torch.Generator) -> tuple[int, History]:
+def _restore(ckpt_path: Path, run: dict, cfg: FitConfig, model, optimiser,
+             shuffle: torch.Generator) -> tuple[int, History, dict | None]:
     ckpt = load_plain(ckpt_path, "training checkpoint")
     if ckpt.get("format") != CHECKPOINT_FORMAT:
         raise ShapemeshError(f"{ckpt_path} is not a shapemesh training checkpoint")
-    saved_cfg = dict(ckpt["fit"])
+    saved_cfg = asdict(FitConfig()) | dict(ckpt["fit"])  # fields added since it was written have their defaults
     now_cfg = asdict(cfg)
     if cfg.schedule == "constant":  # only then may a finished run be extended
         saved_cfg.pop("epochs"), now_cfg.pop("epochs")
@@ -201,7 +214,7 @@ def _restore(ckpt_path: Path, run: dict, cfg: FitConfig, model, optimiser, shuff
     shuffle.set_state(ckpt["rng"]["shuffle"])
     if "cuda" in ckpt["rng"] and torch.cuda.is_available():
         torch.cuda.set_rng_state_all(list(ckpt["rng"]["cuda"]))
-    return int(ckpt["epoch"]), History(**ckpt["history"])
+    return int(ckpt["epoch"]), History(**ckpt["history"]), ckpt.get("best")
 
 
 def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitConfig, *, out,
@@ -256,9 +269,9 @@ def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitC
         if cfg.weight_decay else torch.optim.Adam(model.parameters(), lr=cfg.lr)
     shuffle = torch.Generator().manual_seed(cfg.seed)
 
-    start, history = 0, History()
+    start, history, best = 0, History(), None
     if resume and files["ckpt"].exists():
-        start, history = _restore(files["ckpt"], run, cfg, model, optimiser, shuffle)
+        start, history, best = _restore(files["ckpt"], run, cfg, model, optimiser, shuffle)
     seconds0 = history.seconds[-1] if history.seconds else 0.0
     t0, last_plot = time.perf_counter(), time.perf_counter()
 
@@ -276,6 +289,8 @@ def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitC
                 loss = loss_fn(model, *(batch(idx) if batch else (t[idx] for t in train)))
                 optimiser.zero_grad(set_to_none=True)
                 loss.backward()
+                if cfg.clip:
+                    torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.clip)
                 optimiser.step()
                 total += float(loss.detach()) * len(idx)
             model.eval()
@@ -292,13 +307,17 @@ def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitC
                 val = "" if val_loss is None else f", validation loss {val_loss:.3g}"
                 raise ShapemeshError(f"training diverged at epoch {epoch + 1} (train loss "
                                      f"{history.train_loss[-1]:.3g}{val}); try a smaller --lr")
+            if val_loss is not None and (history.best_val is None or val_loss < history.best_val):
+                history.best_epoch, history.best_val = epoch + 1, val_loss
+                if cfg.keep_best:
+                    best = {"epoch": epoch + 1, "model": {k: v.detach().clone() for k, v in model.state_dict().items()}}
             rng = {"torch": torch.get_rng_state(), "shuffle": shuffle.get_state()}
             if device.type == "cuda":
                 rng["cuda"] = torch.cuda.get_rng_state_all()
             save_plain(files["ckpt"], {
                 "format": CHECKPOINT_FORMAT, "epoch": epoch + 1, "model": model.state_dict(),
                 "optimizer": optimiser.state_dict(), "rng": rng, "fit": asdict(cfg), "run": run,
-                "history": asdict(history)})
+                "history": asdict(history)} | ({"best": best} if best else {}))
             _write_text(files["csv"], history.csv())
             if time.perf_counter() - last_plot > PLOT_EVERY_S:
                 _plot(history, files["png"], title)
@@ -310,6 +329,8 @@ def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitC
         raise ShapemeshError("no epoch was trained")
     _write_text(files["csv"], history.csv())
     _plot(history, files["png"], title)
+    if cfg.keep_best and best:
+        model.load_state_dict(best["model"])
     return history
 
 
@@ -427,15 +448,9 @@ def normalisation(X: np.ndarray, V: np.ndarray, recipe: Recipe, sym=None) -> dic
     stats = {"x_mean": torch.zeros(D), "x_scale": torch.ones(D),
              "y_mean": torch.zeros(n_out), "y_scale": torch.ones(n_out)}
     if recipe.normalise_inputs:
-        m1, m2 = _moments(X)
-        if sym is not None:  # moments of the images, without making them
-            m1 = np.mean([m1[i] * s for i, s in zip(sym.feature_index, sym.feature_sign)], axis=0)
-            m2 = np.mean([m2[i] for i in sym.feature_index], axis=0)
-        std = np.sqrt(np.maximum(m2 - m1 ** 2, 0.0))
-        stats["x_mean"] = torch.as_tensor(m1, dtype=torch.float32)
-        # A feature constant over the split carries no information: leave it unscaled.
-        stats["x_scale"] = torch.as_tensor(np.where(std > 1e-6 * max(std.max(), 1e-30), std, 1.0),
-                                           dtype=torch.float32)
+        mean, scale = feature_statistics(X, sym)
+        stats["x_mean"] = torch.as_tensor(mean, dtype=torch.float32)
+        stats["x_scale"] = torch.as_tensor(scale, dtype=torch.float32)
     if recipe.normalise_outputs != "none":
         mean, m2 = _moments(V.reshape(-1, n_out))
         var = np.maximum(m2 - mean ** 2, 0.0)
@@ -443,6 +458,22 @@ def normalisation(X: np.ndarray, V: np.ndarray, recipe: Recipe, sym=None) -> dic
         stats["y_mean"] = torch.as_tensor(mean, dtype=torch.float32)
         stats["y_scale"] = torch.as_tensor(np.maximum(std, 1e-8), dtype=torch.float32)
     return stats
+
+
+def feature_statistics(X: np.ndarray, sym=None) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and scale that standardise features: (N, D) -> (D,), (D,) float64.
+
+    With ``sym`` (GridSymmetries) they are those of all 16 images of every
+    mesh, computed without making the images, so they are the same for every
+    image. A feature constant over the data keeps scale 1: it carries no
+    information, and dividing by its tiny spread would only amplify noise.
+    """
+    m1, m2 = _moments(X)
+    if sym is not None:
+        m1 = np.mean([m1[i] * s for i, s in zip(sym.feature_index, sym.feature_sign)], axis=0)
+        m2 = np.mean([m2[i] for i in sym.feature_index], axis=0)
+    std = np.sqrt(np.maximum(m2 - m1 ** 2, 0.0))
+    return m1, np.where(std > 1e-6 * max(std.max(), 1e-30), std, 1.0)
 
 
 def _moments(A: np.ndarray, chunk: int = 8192) -> tuple[np.ndarray, np.ndarray]:
