@@ -99,6 +99,10 @@ SHAPES := $(foreach n,$(SIZES),$(R)/interp$(n)/strip.png $(R)/interp$(n)-net/str
               $(R)/interp$(n)-latent/strip.png $(R)/interp$(n)-latent-net/strip.png $(R)/constrain$(n)/done $(R)/constrain$(n)-latent/done \
               $(R)/constrain$(n)-thesis/done $(R)/scenarios$(n).json)
 
+# One thread per job: with make -j2 two jobs share two cores, and torch's
+# threads spinning against each other make every job several times slower.
+reproduce reproduce-models: export OMP_NUM_THREADS = 1
+
 reproduce: $(RESULTS_MD)
 	@echo "results: $(RESULTS_MD) (figures in $(RESULTS)/); working files in $(R)/"
 
