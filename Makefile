@@ -39,9 +39,9 @@ demo: $(STAMP)
 	$(SM) gen --size 4 -n 1000 --seed 0 -o $(DEMO)/grids4.h5
 	$(SM) featurize $(DEMO)/grids4.h5
 	$(SM) render $(DEMO)/grids4.h5 --count 8 -o $(DEMO)/samples.png
-	$(SM) train integrator $(DEMO)/grids4.h5 -o $(DEMO)/int4.pt --recipe improved --epochs 60
+	$(SM) train integrator $(DEMO)/grids4.h5 -o $(DEMO)/int4.pt --recipe improved --epochs 60 --restart
 	$(SM) eval $(DEMO)/grids4.h5 --model $(DEMO)/int4.pt --methods net,net+gn,gn,lm-thesis --limit 50
-	$(SM) train autoencoder $(DEMO)/grids4.h5 --integrator $(DEMO)/int4.pt -o $(DEMO)/ae4.pt --epochs 40
+	$(SM) train autoencoder $(DEMO)/grids4.h5 --integrator $(DEMO)/int4.pt -o $(DEMO)/ae4.pt --epochs 40 --restart
 	$(SM) integrate $(DEMO)/grids4.h5 --split val --index 0 -o $(DEMO)/a.obj
 	$(SM) integrate $(DEMO)/grids4.h5 --split val --index 1 -o $(DEMO)/b.obj
 	$(SM) interp $(DEMO)/a.obj $(DEMO)/b.obj --model $(DEMO)/int4.pt --steps 6 -o $(DEMO)/interp --png

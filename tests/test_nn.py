@@ -16,7 +16,7 @@ import typer
 from typer.testing import CliRunner
 
 from shapemesh.errors import ShapemeshError
-from shapemesh.nn.checkpoint import check_layout, load_model, save_model
+from shapemesh.nn.checkpoint import check_layout, load_model, load_plain, save_model
 from shapemesh.nn.device import resolve_device
 from shapemesh.nn.models import AutoencoderConfig, FeatureAutoencoder, IntegrationNet, IntegratorConfig
 from shapemesh.nn.train import (RECIPES, FitConfig, History, fit, learning_rate, predict_vertices, side_files,
@@ -198,7 +198,7 @@ def test_model_file_round_trips(trained, data4):
     assert np.allclose(predict_vertices(m, X[val[0]]), P[0], atol=1e-5)  # one mesh, (D,) in, (nv, 3) out
     # Saved again and reloaded: identical predictions, identical normalisation.
     save_model(out.with_name("again.pt"), "integrator", m.module, m.config,
-               {"layout": m.layout, "faces": m.faces, "size": m.size, "align": m.align})
+               {"layout": m.layout, "faces": m.faces, "size": m.size, "align": m.align} | m.extra)
     m2 = load_model(out.with_name("again.pt"))
     assert np.array_equal(predict_vertices(m2, X[val]), P)
     assert torch.equal(m2.module.x_scale, m.module.x_scale) and m.module.x_scale.std() > 0
@@ -212,8 +212,10 @@ def test_autoencoder_model_file_round_trips(data4, tmp_path):
     cfg = AutoencoderConfig(n_in=layout.dim, hidden=32, layers=2, latent=8)
     torch.manual_seed(0)
     ae = FeatureAutoencoder(cfg)
-    save_model(tmp_path / "ae.pt", "autoencoder", ae, cfg, {"layout": layout, "faces": faces, "size": 4,
-                                                            "align": "grid"})
+    frame = {"layout": layout, "faces": faces, "size": 4, "align": "grid", "mean_length": 0.5}
+    icfg = IntegratorConfig(n_in=layout.dim, n_vertices=25, hidden=16, layers=2)
+    save_model(tmp_path / "int.pt", "integrator", IntegrationNet(icfg), icfg, frame)
+    save_model(tmp_path / "ae.pt", "autoencoder", ae, cfg, frame | {"integrator": load_plain(tmp_path / "int.pt")})
     m = load_model(tmp_path / "ae.pt")
     x = torch.randn(5, layout.dim)
     assert m.kind == "autoencoder" and m.module.encode(x).shape == (5, 8)

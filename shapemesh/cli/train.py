@@ -27,6 +27,35 @@ class Interrupted(ShapemeshError):
                    "epoch: run the same command with --resume to continue")
 
 
+def check_checkpoint(out: Path, resume: bool, restart: bool) -> None:
+    """Before any work: a run beside an earlier run's checkpoint continues it (--resume) or replaces it (--restart).
+
+    A bare rerun would silently start over and overwrite OUT.ckpt (after a
+    kill -9, the only copy of hours of training); a damaged checkpoint is
+    refused here, in one line, before the data is loaded.
+    """
+    from shapemesh.nn.checkpoint import read_checkpoint
+    from shapemesh.nn.train import side_files
+
+    if resume and restart:
+        raise ShapemeshError("--resume continues OUT.ckpt and --restart replaces it: give one of them")
+    ckpt = side_files(out)["ckpt"]
+    if restart or not (ckpt.exists() or ckpt.is_symlink()):
+        return
+    if ckpt.is_dir():
+        raise ShapemeshError(f"cannot write {ckpt}: it is a folder")
+    if resume:
+        read_checkpoint(ckpt)
+        return
+    try:
+        d = read_checkpoint(ckpt)
+        what = f"an earlier run's checkpoint (epoch {d['epoch']} of {d['fit'].get('epochs', '?')})"
+    except ShapemeshError:
+        what = "a file that is no valid checkpoint"
+    raise ShapemeshError(f"{ckpt} holds {what}: run with --resume to continue it, or --restart to start over "
+                         "(and replace it)")
+
+
 # Ranges (--epochs >= 1, ...) are checked by the library, not by typer's min=: its
 # usage-error box would break the one-line rule every other bad option follows.
 @command(train_app, "integrator")
@@ -46,11 +75,14 @@ def integrator(
     seed: int = typer.Option(0, "--seed", help="Seeds the weights and the shuffling (a CPU run repeats exactly)."),
     device: Literal["auto", "cpu", "cuda"] = typer.Option("auto", "--device", help="Where to train."),
     resume: bool = typer.Option(False, "--resume", help="Continue from OUT.ckpt (a run loses at most one epoch)."),
+    restart: bool = typer.Option(False, "--restart", help="Start over when OUT.ckpt holds an earlier run (it is "
+                                 "replaced); without --resume or --restart such a run is refused."),
 ):
     """Train the integration network (features -> vertices in the canonical frame) on a featurized dataset."""
     from shapemesh.nn.train import side_files, train_integrator
 
     check_output(out, data, force_suffix=(".pt",))
+    check_checkpoint(out, resume, restart)
     try:
         s = train_integrator(data, out, epochs=epochs, batch_size=batch_size, lr=lr, recipe=recipe, seed=seed,
                              device=device, resume=resume, progress=True)
@@ -77,12 +109,14 @@ def autoencoder(
     seed: int = typer.Option(0, "--seed", help="Seeds the weights and the shuffling."),
     device: Literal["auto", "cpu", "cuda"] = typer.Option("auto", "--device", help="Where to train."),
     resume: bool = typer.Option(False, "--resume", help="Continue from OUT.ckpt."),
+    restart: bool = typer.Option(False, "--restart", help="Start over when OUT.ckpt holds an earlier run."),
 ):
     """Train the feature autoencoder (5 x 512, latent 256) over a frozen integration network."""
     from shapemesh.nn.autoencoder import train_autoencoder
     from shapemesh.nn.train import side_files
 
     check_output(out, data, integrator_path, force_suffix=(".pt",))
+    check_checkpoint(out, resume, restart)
     try:
         s = train_autoencoder(data, integrator_path, out, epochs=epochs, batch_size=batch_size, lr=lr,
                               latent=latent, schedule=schedule, seed=seed, device=device, resume=resume)

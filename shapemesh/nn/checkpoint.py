@@ -20,6 +20,8 @@ that would run code when unpickled.
 from __future__ import annotations
 
 import dataclasses
+import io
+import math
 import pickle
 import warnings
 from dataclasses import dataclass, field
@@ -36,8 +38,16 @@ from shapemesh.nn.models import AutoencoderConfig, FeatureAutoencoder, Integrati
 
 MODEL_FORMAT = "shapemesh-model"
 MODEL_VERSION = 1
+CHECKPOINT_FORMAT = "shapemesh-checkpoint"
 KINDS = {"integrator": (IntegratorConfig, IntegrationNet), "autoencoder": (AutoencoderConfig, FeatureAutoencoder)}
 _REQUIRED = ("format", "version", "kind", "config", "state_dict", "layout", "faces", "size", "align")
+# What each kind needs besides: the training data's mean edge length (to bring a user's mesh to the model's
+# scale) and, for an autoencoder, its integration network (a whole model file's dict).
+_REQUIRED_BY_KIND = {"integrator": ("mean_length",), "autoencoder": ("mean_length", "integrator")}
+# No network of this project comes near these; a file declaring more is damaged or hostile, and is refused
+# before anything of that size is allocated.
+MAX_CONFIG_VALUE = 1_000_000
+MAX_PARAMETERS = 500_000_000
 
 
 @dataclass
@@ -119,8 +129,11 @@ def plain(obj):
 def save_plain(path, obj: dict) -> Path:
     """``torch.save`` a dict of tensors and plain values, atomically."""
     path = Path(path)
+    buf = io.BytesIO()
+    torch.save(plain(obj), buf)
     with atomic_path(path) as tmp:
-        torch.save(plain(obj), tmp)
+        # Python's own write: a full disk is an OSError with its errno (torch's writer says only "failed")
+        tmp.write_bytes(buf.getbuffer())
     return path
 
 
@@ -169,12 +182,14 @@ def save_model(path, kind: str, model: nn.Module, config, extra: dict) -> Path:
     config : IntegratorConfig or AutoencoderConfig
     extra : dict
         Must hold ``layout`` (FeatureLayout), ``faces`` ((F, 4) array), ``size``
-        (int) and ``align`` (str); ``training`` (dict) and any further entries
-        are stored as given (tensors, arrays and plain values).
+        (int), ``align`` (str) and ``mean_length`` (float, the training data's
+        mean edge length), an autoencoder's also ``integrator`` (its
+        integration network's model-file dict); ``training`` (dict) and any
+        further entries are stored as given (tensors, arrays and plain values).
     """
     if kind not in KINDS:
         raise ValueError(f"unknown model kind {kind!r}")
-    missing = [k for k in ("layout", "faces", "size", "align") if k not in extra]
+    missing = [k for k in ("layout", "faces", "size", "align", *_REQUIRED_BY_KIND[kind]) if k not in extra]
     if missing:
         raise ValueError(f"save_model needs extra[{', '.join(map(repr, missing))}]")
     body = dict(extra)
@@ -236,13 +251,22 @@ def model_from_dict(d: dict, path, device="cpu") -> LoadedModel:
                              f"{MODEL_VERSION}: train it again")
     if d["kind"] not in KINDS:
         raise ShapemeshError(f"{path} holds an unknown kind of model ({d['kind']!r})")
+    missing = [k for k in _REQUIRED_BY_KIND[d["kind"]] if k not in d]
+    if missing:
+        raise ShapemeshError(f"{path} is not a complete shapemesh {d['kind']} model file (missing "
+                             f"{', '.join(missing)})")
     config_cls, module_cls = KINDS[d["kind"]]
     try:
         config = config_cls(**d["config"])
-        module = module_cls(config)
-        module.load_state_dict(d["state_dict"])
         layout = FeatureLayout(np.asarray(d["layout"]["pairs"], dtype=np.int32),
                                np.asarray(d["layout"]["hinges"], dtype=np.int32))
+    except (TypeError, KeyError, RuntimeError, ValueError) as e:
+        raise ShapemeshError(f"{path} is a damaged model file (its config and weights do not fit: "
+                             f"{str(e).splitlines()[0]})") from None
+    _check_whole(d, config, layout, path)
+    try:
+        module = module_cls(config)
+        module.load_state_dict(d["state_dict"])
     except (TypeError, KeyError, RuntimeError, ValueError) as e:
         raise ShapemeshError(f"{path} is a damaged model file (its config and weights do not fit: "
                              f"{str(e).splitlines()[0]})") from None
@@ -252,6 +276,82 @@ def model_from_dict(d: dict, path, device="cpu") -> LoadedModel:
                        faces=np.asarray(d["faces"], dtype=np.int64), size=int(d["size"]), align=str(d["align"]),
                        training=dict(d.get("training", {})), extra={k: v for k, v in d.items() if k not in known},
                        path=path)
+
+
+def _check_whole(d: dict, config, layout: FeatureLayout, path: Path) -> None:
+    """Check that a model file's parts hang together, before its network is built.
+
+    The config's sizes are checked against limits and against the weights'
+    shapes on torch's meta device (which allocates nothing), so a file that
+    declares a huge network is refused at once; the weights must be finite;
+    the layout, faces, grid size and, for an autoencoder, the embedded
+    integration network must fit one another.
+
+    Raises
+    ------
+    ShapemeshError
+        "X is a damaged model file (...)", saying what does not fit.
+    """
+    def damaged(why: str):
+        return ShapemeshError(f"{path} is a damaged model file ({why})")
+
+    for name, value in dataclasses.asdict(config).items():
+        if isinstance(value, bool):
+            continue
+        if not isinstance(value, (int, float, str)):
+            raise damaged(f"its config's {name} is a {type(value).__name__}")
+        if isinstance(value, (int, float)) and not (0 <= value <= MAX_CONFIG_VALUE):
+            raise damaged(f"its config's {name} = {value} is out of range (0..{MAX_CONFIG_VALUE:,})")
+    _, module_cls = KINDS[d["kind"]]
+    weights = d["state_dict"]
+    if not isinstance(weights, dict) or not all(isinstance(v, torch.Tensor) for v in weights.values()):
+        raise damaged("its weights are not a dict of tensors")
+    try:
+        with torch.device("meta"):
+            shapes = {k: tuple(v.shape) for k, v in module_cls(config).state_dict().items()}
+    except (TypeError, RuntimeError, ValueError) as e:
+        raise damaged(f"its config builds no network: {str(e).splitlines()[0]}") from None
+    if sum(math.prod(s) for s in shapes.values()) > MAX_PARAMETERS:
+        raise damaged(f"its config declares more than {MAX_PARAMETERS:,} weights")
+    if set(shapes) != set(weights):
+        odd = sorted(set(shapes) ^ set(weights))
+        raise damaged(f"its config and weights do not fit: weights {', '.join(odd[:3])} missing or unexpected")
+    for k, shape in shapes.items():
+        if tuple(weights[k].shape) != shape:
+            raise damaged(f"its config and weights do not fit: {k} is {tuple(weights[k].shape)}, the config "
+                          f"makes it {shape}")
+    for k, v in weights.items():
+        if v.is_floating_point() and not bool(torch.isfinite(v).all()):
+            raise damaged(f"its weights hold NaN or infinite values ({k})")
+    if config.n_in != layout.dim:
+        raise damaged(f"its network reads {config.n_in} features but its layout has {layout.dim}")
+    faces, size = np.asarray(d["faces"]), d["size"]
+    nv = int(faces.max()) + 1 if faces.size else 0
+    if faces.ndim != 2 or faces.shape[1] != 4 or faces.size == 0 or faces.min() < 0 or \
+            not isinstance(size, int) or size < 0 or (size and (len(faces) != size * size or nv != (size + 1) ** 2)):
+        raise damaged(f"its faces {faces.shape} do not fit its grid size {size}")
+    for name, A in (("pairs", layout.pairs), ("hinges", layout.hinges)):
+        if A.size and (A.min() < 0 or A.max() >= nv):
+            raise damaged(f"its layout's {name} refer to vertices outside 0..{nv - 1}")
+    if d["kind"] == "integrator" and config.n_vertices != nv:
+        raise damaged(f"its network writes {config.n_vertices} vertices but its faces use {nv}")
+    mean_length = d["mean_length"]
+    if isinstance(mean_length, bool) or not isinstance(mean_length, (int, float)) or \
+            not (math.isfinite(mean_length) and mean_length > 0):
+        raise damaged(f"its mean_length {mean_length!r} is not a positive number")
+    if d["kind"] == "autoencoder":
+        inner = d["integrator"]
+        if not isinstance(inner, dict):
+            raise damaged("its integration network is not a model")
+        try:
+            net = model_from_dict(inner, path)
+        except ShapemeshError as e:
+            raise damaged(f"its integration network: {str(e).removeprefix(str(path) + ' ')}") from None
+        if net.kind != "integrator":
+            raise damaged(f"it embeds an {net.kind} where its integration network belongs")
+        if not net.layout.equals(layout) or net.size != size:
+            raise damaged(f"it embeds an integration network for {net.describe()}, but the autoencoder is for "
+                          f"{size}x{size} grids ({layout.dim} features)")
 
 
 def check_layout(model: LoadedModel, layout: FeatureLayout, size: int | None = None, source: str = "this data"):
@@ -312,3 +412,90 @@ def describe_model(path) -> dict[str, str]:
         if "data" in t:
             rows["data"] = f"{t['data']} ({t.get('n_train')} train, {t.get('n_val')} val)"
     return rows
+
+
+def read_checkpoint(path) -> dict:
+    """Read a training checkpoint (``OUT.ckpt``) and check it whole.
+
+    Returns
+    -------
+    dict
+        ``epoch`` (int >= 0), ``model`` (finite tensors), ``optimizer``
+        (``state``, ``param_groups``), ``rng`` (``torch`` and ``shuffle``
+        byte tensors), ``fit``, ``run`` and ``history`` (lists, one entry
+        per epoch).
+
+    Raises
+    ------
+    ShapemeshError
+        One line naming the file and what is wrong with it.
+    """
+    path = Path(path)
+    d = load_plain(path, "training checkpoint")
+    if d.get("format") != CHECKPOINT_FORMAT:
+        raise ShapemeshError(f"{path} is not a shapemesh training checkpoint"
+                             + (" (it is a model file)" if d.get("format") == MODEL_FORMAT else ""))
+
+    def damaged(why: str):
+        return ShapemeshError(f"{path} is a damaged training checkpoint ({why}): remove it, or train with "
+                              "--restart to start over")
+
+    missing = [k for k in ("epoch", "model", "optimizer", "rng", "fit", "run", "history") if k not in d]
+    if missing:
+        raise damaged(f"missing {', '.join(missing)}")
+    epoch = d["epoch"]
+    if isinstance(epoch, bool) or not isinstance(epoch, int) or epoch < 0:
+        raise damaged(f"its epoch {epoch!r} is not a count of epochs")
+    for name in ("fit", "run", "history", "rng", "optimizer", "model"):
+        if not isinstance(d[name], dict):
+            raise damaged(f"its {name} is a {type(d[name]).__name__}, not a dict")
+    weights = d["model"]
+    if not weights or not all(isinstance(v, torch.Tensor) for v in weights.values()):
+        raise damaged("its model weights are not tensors")
+    for k, v in weights.items():
+        if v.is_floating_point() and not bool(torch.isfinite(v).all()):
+            raise damaged(f"its weights hold NaN or infinite values ({k})")
+    opt = d["optimizer"]
+    if not isinstance(opt.get("state"), dict) or not isinstance(opt.get("param_groups"), list):
+        raise damaged("its optimizer state is not an optimizer's")
+    rng = d["rng"]
+    for name in ("torch", "shuffle"):
+        t = rng.get(name)
+        if not isinstance(t, torch.Tensor) or t.dtype != torch.uint8 or t.ndim != 1:
+            raise damaged(f"its random-number state {name!r} is not a generator's")
+    hist = d["history"]
+    if not all(isinstance(v, list) and len(v) == epoch for v in hist.values()) or "epoch" not in hist:
+        raise damaged(f"its history does not list {epoch} epochs")
+    epochs = d["fit"].get("epochs")
+    if isinstance(epochs, int) and epoch > epochs:
+        raise damaged(f"it is at epoch {epoch} of a run of {epochs}")
+    return d
+
+
+def describe_checkpoint(path) -> dict[str, str]:
+    """What a training checkpoint holds, as label -> text rows (for ``shapemesh info``)."""
+    d = read_checkpoint(path)
+    run, fit, hist = d["run"], d["fit"], d["history"]
+    rows = {"kind": f"training checkpoint ({run.get('kind', '?')})",
+            "epoch": f"{d['epoch']} of {fit.get('epochs', '?')}"}
+    if hist.get("train_loss"):
+        val = hist.get("val_loss", [None])[-1]
+        rows["last losses"] = f"train {hist['train_loss'][-1]:.4g}" + ("" if val is None else f", validation {val:.4g}")
+    if "size" in run:
+        rows["grid"] = f"{run['size']}x{run['size']} quads"
+    if "n_train" in run:
+        rows["data"] = f"{run.get('count')} meshes ({run['n_train']} train, {run.get('n_val')} val)"
+    rows["settings"] = (f"batch {fit.get('batch_size')}, lr {fit.get('lr')} ({fit.get('schedule')}), "
+                        f"seed {fit.get('seed')}")
+    rows["continue"] = f"run the same 'shapemesh train' command with --resume (or --restart to start over)"
+    return rows
+
+
+def check_optimizer_state(optimiser: torch.optim.Optimizer) -> None:
+    """Refuse restored optimiser moments whose shapes are not their parameters' (torch would fail mid-step)."""
+    for group in optimiser.param_groups:
+        for p in group["params"]:
+            for name, v in optimiser.state.get(p, {}).items():
+                if isinstance(v, torch.Tensor) and v.ndim and v.shape != p.shape:
+                    raise ValueError(f"optimizer state {name} is {tuple(v.shape)} for a parameter of "
+                                     f"{tuple(p.shape)}")

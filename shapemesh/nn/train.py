@@ -60,11 +60,11 @@ from torch import nn
 
 from shapemesh.errors import ShapemeshError
 from shapemesh.fileio import atomic_path
-from shapemesh.nn.checkpoint import LoadedModel, check_layout, load_plain, save_model, save_plain
+from shapemesh.nn.checkpoint import (CHECKPOINT_FORMAT, LoadedModel, check_layout, check_optimizer_state,
+                                     read_checkpoint, save_model, save_plain)
 from shapemesh.nn.device import resolve_device
 from shapemesh.nn.models import IntegrationNet, IntegratorConfig
 
-CHECKPOINT_FORMAT = "shapemesh-checkpoint"
 SCHEDULES = ("constant", "cosine", "onecycle")
 PLOT_EVERY_S = 60.0
 
@@ -181,9 +181,7 @@ def _plot(history: History, path: Path, title: str):
 
 
 def _restore(ckpt_path: Path, run: dict, cfg: FitConfig, model, optimiser, shuffle: torch.Generator) -> tuple[int, History]:
-    ckpt = load_plain(ckpt_path, "training checkpoint")
-    if ckpt.get("format") != CHECKPOINT_FORMAT:
-        raise ShapemeshError(f"{ckpt_path} is not a shapemesh training checkpoint")
+    ckpt = read_checkpoint(ckpt_path)
     saved_cfg = dict(ckpt["fit"])
     now_cfg = asdict(cfg)
     if cfg.schedule == "constant":  # only then may a finished run be extended
@@ -195,13 +193,18 @@ def _restore(ckpt_path: Path, run: dict, cfg: FitConfig, model, optimiser, shuff
                              "train without --resume to start over, or give the same settings")
     if ckpt["epoch"] > cfg.epochs:
         raise ShapemeshError(f"{ckpt_path} is at epoch {ckpt['epoch']}, past --epochs {cfg.epochs}")
-    model.load_state_dict(ckpt["model"])
-    optimiser.load_state_dict(ckpt["optimizer"])
-    torch.set_rng_state(ckpt["rng"]["torch"])
-    shuffle.set_state(ckpt["rng"]["shuffle"])
-    if "cuda" in ckpt["rng"] and torch.cuda.is_available():
-        torch.cuda.set_rng_state_all(list(ckpt["rng"]["cuda"]))
-    return int(ckpt["epoch"]), History(**ckpt["history"])
+    try:
+        model.load_state_dict(ckpt["model"])
+        optimiser.load_state_dict(ckpt["optimizer"])
+        check_optimizer_state(optimiser)
+        torch.set_rng_state(ckpt["rng"]["torch"])
+        shuffle.set_state(ckpt["rng"]["shuffle"])
+        if "cuda" in ckpt["rng"] and torch.cuda.is_available():
+            torch.cuda.set_rng_state_all(list(ckpt["rng"]["cuda"]))
+        return int(ckpt["epoch"]), History(**ckpt["history"])
+    except (RuntimeError, ValueError, KeyError, TypeError, IndexError) as e:
+        raise ShapemeshError(f"{ckpt_path} is a damaged training checkpoint ({str(e).splitlines()[0][:200]}): "
+                             "remove it, or train with --restart to start over") from None
 
 
 def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitConfig, *, out,
