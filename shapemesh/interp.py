@@ -196,11 +196,11 @@ def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", meth
     if method != "gn" and model is None:
         raise ShapemeshError(f"--method {method} needs --model (an integration network or autoencoder)")
     VA, VB = np.asarray(VA, float), np.asarray(VB, float)
-    gA = recognise_grid(FA, len(VA))
+    gA = recognise_grid(FA, len(VA), VA)
     n = model.size if model is not None else gA.n
     if gA.n != n:
         raise ShapemeshError(f"A is a {gA.n}x{gA.n} grid but the model was trained on {n}x{n} grids")
-    gB = recognise_grid(FB, len(VB))
+    gB = recognise_grid(FB, len(VB), VB)
     if gB.n != n:
         raise ShapemeshError(f"B is a {gB.n}x{gB.n} grid but A (and the model) are {n}x{n}")
     layout = model.layout if model is not None else feature_layout(grid_faces(n))

@@ -226,7 +226,7 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
         best = first
         if first.status == "distorted":
             net = model() if callable(model) else model
-            if net is not None and net.kind == "autoencoder" and net.size == recognise_grid(F, len(V)).n:
+            if net is not None and net.kind == "autoencoder" and net.size == recognise_grid(F, len(V), V).n:
                 second = constrain_mesh(V, F, net, constraints, method="latent", **kw)
                 tried["latent"] = second.report["distortion"]["stretch"]
                 # the better status first (met over distorted), then the less stretched
@@ -244,7 +244,7 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     if len(constraints):
         constraints.check(len(V), diag)
     t_all = time.perf_counter()
-    grid = recognise_grid(F, len(V))
+    grid = recognise_grid(F, len(V), V)
     first = fit_motion(V, constraints, kind=motion, allow_scale=allow_scale)
     V1 = first(V)
     report = {"mesh": {"vertices": len(V), "grid": f"{grid.n}x{grid.n}", "bbox_diagonal": diag},

@@ -2,14 +2,20 @@
 
 Our own reader because trimesh triangulates quads on load and meshio lets bad
 indices through. Supported: ``v`` and ``f`` lines, ``f a/b/c``, ``a//c`` and
-``a/b`` forms, 1-based and negative (relative) indices, comments; ``vt``,
-``vn``, ``g``, ``o``, ``s``, ``usemtl``, ``mtllib`` and other statements are
-skipped. Errors name the line.
+``a/b`` forms, 1-based and negative (relative) indices, comments, a
+backslash at the end of a line continuing it on the next; ``vt``, ``vn``,
+``g``, ``o``, ``s``, ``usemtl``, ``mtllib`` and other statements are skipped.
+Errors name the line.
+
+Some CAD exports (Rhino's, often) write each face with its own vertices:
+:func:`weld_vertices` merges vertices closer than a tolerance (``--weld TOL``), and
+:func:`unwelded_hint` says so where such a mesh is refused as no grid.
 """
 
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -57,12 +63,21 @@ class ObjMesh:
         return np.array(self.faces, dtype=np.int64).reshape(-1, 4)
 
 
-def read_obj(path: str | os.PathLike) -> ObjMesh:
+# A face statement at the start of a line (after a byte-order mark or blanks): one C-speed scan of the bytes
+# tells a big file without any from one with, before millions of vertex lines are parsed (a small file is
+# parsed whole: a malformed line there gets its own message).
+_FACE_LINE = re.compile(rb"(?:^|[\r\n])(?:\xef\xbb\xbf)?[ \t]*f[ \t\\]")
+SCAN_FIRST_BYTES = 1 << 20
+
+
+def read_obj(path: str | os.PathLike, weld: float | None = None) -> ObjMesh:
     """Read an OBJ file.
 
     Parameters
     ----------
     path : str or Path
+    weld : float, optional
+        Merge vertices closer than this (in the file's units) first: see :func:`weld`.
 
     Returns
     -------
@@ -80,7 +95,14 @@ def read_obj(path: str | os.PathLike) -> ObjMesh:
         data = path.read_bytes()
     except OSError as e:
         raise ShapemeshError(f"cannot read {path}: {e.strerror}") from None
-    return parse_obj(data, str(path))
+    if len(data) > SCAN_FIRST_BYTES and not _FACE_LINE.search(data):
+        try:
+            data.decode("utf-8")
+        except UnicodeDecodeError:
+            raise ShapemeshError(f"{path} is not a text OBJ file (not UTF-8)") from None
+        raise ShapemeshError(f"{path}: no faces (an OBJ mesh needs 'f' lines)")
+    mesh = parse_obj(data, str(path))
+    return mesh if weld is None else weld_vertices(mesh, weld)
 
 
 def parse_obj(data: bytes | str, source: str = "<obj>") -> ObjMesh:
@@ -116,7 +138,7 @@ def parse_obj(data: bytes | str, source: str = "<obj>") -> ObjMesh:
     verts: list[list[float]] = []
     faces: list[np.ndarray] = []
     face_lines: list[int] = []
-    for lineno, raw in enumerate(text.split("\n"), start=1):
+    for lineno, raw in _statements(text):
         line = raw.split("#", 1)[0].strip()
         if not line:
             continue
@@ -167,6 +189,85 @@ def parse_obj(data: bytes | str, source: str = "<obj>") -> ObjMesh:
             raise ShapemeshError(f"{source}:{lineno}: face uses a vertex twice")
     return ObjMesh(V=np.array(verts, dtype=np.float64).reshape(-1, 3), faces=faces, source=source,
                    face_lines=face_lines)
+
+
+def _statements(text: str):
+    """(line number, statement) pairs: a line ending in a backslash continues on the next (numbered by its first)."""
+    start, parts = None, []
+    for lineno, raw in enumerate(text.split("\n"), start=1):
+        body = raw.rstrip()
+        if body.endswith("\\"):
+            start = start or lineno
+            parts.append(body[:-1] + " ")
+            continue
+        if parts:
+            yield start, "".join(parts) + raw
+            start, parts = None, []
+        else:
+            yield lineno, raw
+    if parts:
+        yield start, "".join(parts)
+
+
+def weld_vertices(mesh: ObjMesh, tol: float) -> ObjMesh:
+    """Merge vertices closer than ``tol`` into one (the first of them), for exports that repeat shared corners.
+
+    Parameters
+    ----------
+    mesh : ObjMesh
+    tol : float
+        In the mesh's units; > 0.
+
+    Returns
+    -------
+    ObjMesh
+        Vertices in order of first appearance; faces renumbered.
+
+    Raises
+    ------
+    ShapemeshError
+        ``tol`` not a positive number, or so large that a face loses a corner.
+    """
+    if not (np.isfinite(tol) and tol > 0):
+        raise ShapemeshError(f"--weld must be a positive number (got {tol})")
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    nv = len(mesh.V)
+    pairs = cKDTree(mesh.V).query_pairs(tol, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(nv, nv))
+    _, label = connected_components(graph, directed=False)
+    # components numbered by their first vertex, so the welded file keeps the original's order
+    _, first = np.unique(label, return_index=True)
+    order = np.argsort(first)
+    new_index = np.empty(len(order), np.int64)
+    new_index[order] = np.arange(len(order))
+    remap = new_index[label]
+    faces = [remap[f] for f in mesh.faces]
+    for k, f in enumerate(faces):
+        if np.unique(f).size != f.size:
+            where = f"{mesh.source}:{mesh.face_lines[k]}: " if mesh.source and mesh.face_lines else ""
+            raise ShapemeshError(f"{where}with --weld {tol:g}, face {k + 1} loses a corner (two of its vertices "
+                                 "merge): give a smaller tolerance")
+    return ObjMesh(V=mesh.V[np.sort(first)], faces=faces, source=mesh.source, face_lines=mesh.face_lines)
+
+
+def unwelded_hint(V: np.ndarray) -> str:
+    """' (k vertices coincide with another: ...)' when some do, else ''; for a 'not a grid' message."""
+    V = np.asarray(V, dtype=np.float64)
+    if len(V) < 2:
+        return ""
+    diag = float(np.linalg.norm(V.max(0) - V.min(0))) or 1.0
+    from scipy.spatial import cKDTree
+
+    tol = 1e-6 * diag
+    pairs = cKDTree(V).query_pairs(tol, output_type="ndarray")
+    if not len(pairs):
+        return ""
+    k = len(np.unique(pairs.max(axis=1)))
+    return (f" ({k} vertices coincide with another: the file looks unwelded, each face with its own corners, as some "
+            f"CAD exports write it; --weld {tol:.2g} merges vertices closer than that)")
 
 
 def _show(text: str, limit: int = 60) -> str:

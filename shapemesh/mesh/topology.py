@@ -182,7 +182,7 @@ class GridMap:
         return self.perm[c::self.n + 1]
 
 
-def recognise_grid(F: np.ndarray, nv: int) -> GridMap:
+def recognise_grid(F: np.ndarray, nv: int, V: np.ndarray | None = None) -> GridMap:
     """Recognise a quad mesh as an n x n grid, in any numbering and winding.
 
     Vertex (0, 0) is the corner with the lowest index; row 0 runs from it toward
@@ -194,6 +194,9 @@ def recognise_grid(F: np.ndarray, nv: int) -> GridMap:
     F : (m, 4) int array
     nv : int
         Number of vertices.
+    V : (nv, 3) array, optional
+        The vertices: where they show the mesh is unwelded (corners repeated
+        per face), the error says so.
 
     Returns
     -------
@@ -208,9 +211,11 @@ def recognise_grid(F: np.ndarray, nv: int) -> GridMap:
     m = len(F)
     n = size_from_vertex_count(nv)
     if n is None or n * n != m:
+        from shapemesh.mesh.obj import unwelded_hint
+
         raise ShapemeshError(
             f"not an n x n quad grid: {nv} vertices and {m} faces "
-            "(an n x n grid has (n+1)^2 vertices and n^2 faces)")
+            "(an n x n grid has (n+1)^2 vertices and n^2 faces)" + ("" if V is None else unwelded_hint(V)))
     F = orient_faces(F)
     u, v, face, corner = _half_edges(F)
     key = np.minimum(u, v) * nv + np.maximum(u, v)

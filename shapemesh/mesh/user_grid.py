@@ -95,7 +95,7 @@ def fit_user_grid(V: np.ndarray, F: np.ndarray, *, size: int, layout: FeatureLay
         The grid numbering to use, if already known (recognised, or renumbered
         by a symmetry); default: :func:`recognise_grid`'s.
     """
-    g = grid if grid is not None else recognise_grid(F, len(V))
+    g = grid if grid is not None else recognise_grid(F, len(V), V)
     if g.n != size:
         raise ShapemeshError(f"the mesh is a {g.n}x{g.n} grid but the model was trained on {size}x{size} grids")
     Xc = g.to_canonical(np.asarray(V, dtype=np.float64))
