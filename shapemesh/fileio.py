@@ -3,11 +3,42 @@
 from __future__ import annotations
 
 import contextlib
+import errno as _errno
 import os
+import re
+import shutil
 import tempfile
 from pathlib import Path
 
 from shapemesh.errors import ShapemeshError
+
+# A write that fails for want of room: the disk is full, a quota or a file-size limit is reached.
+NO_ROOM = {_errno.ENOSPC, _errno.EDQUOT, _errno.EFBIG}
+
+
+class WriteError(ShapemeshError):
+    """An output could not be written (out of space, a failing disk): the operating system's fault, exit 1."""
+
+    exit_code = 1
+
+
+def check_writable(path: str | os.PathLike) -> Path:
+    """Refuse, before any work, an output that cannot be written: no folder, a read-only one, a folder in its place.
+
+    Raises
+    ------
+    ShapemeshError
+        With the output's name and why.
+    """
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise ShapemeshError(f"cannot write {path}: folder {folder} does not exist")
+    if path.is_dir():
+        raise ShapemeshError(f"cannot write {path}: it is a folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise ShapemeshError(f"cannot write {path}: folder {folder} is not writable")
+    return path
 
 
 @contextlib.contextmanager
@@ -16,22 +47,89 @@ def atomic_path(path: str | os.PathLike):
 
     On any exception (Ctrl-C included) the temporary file is removed and an
     existing ``path`` is left as it was, so no command leaves a half-written
-    output or destroys a previous one.
+    output or destroys a previous one. A write that fails (out of space, say)
+    becomes a :class:`WriteError` that names ``path``, not the hidden
+    temporary file.
     """
-    path = Path(path)
+    path = check_writable(path)
     folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise ShapemeshError(f"cannot write {path}: folder {folder} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    except OSError as e:
+        raise WriteError(f"cannot write {path}: {e.strerror or e}") from None
     os.close(fd)
     os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual mode
     try:
         yield Path(tmp)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        why = write_failure(e, tmp)
+        if why is not None:
+            raise WriteError(f"cannot write {path}: {why}") from None
         raise
+
+
+def write_failure(e: BaseException, tmp) -> str | None:
+    """Why a write failed, in words (e.g. 'no space left on device'); None if ``e`` is no write failure.
+
+    An OSError with a room errno (h5py's and Python's writes), or one about
+    the temporary file itself. h5py's messages carry the errno in their text.
+    """
+    if not isinstance(e, (OSError, RuntimeError)):
+        return None
+    code = getattr(e, "errno", None)
+    if code is None:
+        m = re.search(r"errno = (\d+)", str(e))
+        code = int(m.group(1)) if m else None
+    if code in NO_ROOM:
+        return os.strerror(code).lower() + (" (the disk is full)" if code == _errno.ENOSPC else "")
+    if isinstance(e, OSError) and str(tmp) in {str(getattr(e, "filename", "")), str(getattr(e, "filename2", ""))}:
+        return (e.strerror or str(e)).lower()
+    return None
+
+
+def reserve_space(tmp, total: int, first: int | None = None) -> None:
+    """Refuse a write that cannot fit, before it starts.
+
+    ``total`` bytes must be free in ``tmp``'s folder, and the first block
+    (``first`` bytes, default all of them) is allocated on ``tmp`` for real,
+    so a quota or a file-size limit shows too. Where the file system cannot
+    allocate ahead, only the free space is compared.
+
+    Raises
+    ------
+    WriteError
+    """
+    tmp = Path(tmp)
+    target = tmp.parent / re.sub(r"^\.(.*)\.[^.]+\.tmp(\.h5)?$", r"\1", tmp.name)
+    free = shutil.disk_usage(tmp.parent).free
+    if total > free:
+        raise WriteError(f"cannot write {target}: it needs about {_size(total)} but only {_size(free)} are free "
+                         f"in {tmp.parent}")
+    first = total if first is None else min(first, total)
+    if first <= 0 or not hasattr(os, "posix_fallocate"):
+        return
+    fd = os.open(tmp, os.O_WRONLY)
+    try:
+        os.posix_fallocate(fd, 0, first)
+        os.ftruncate(fd, 0)
+    except OSError as e:
+        if e.errno in NO_ROOM:
+            raise WriteError(f"cannot write {target}: {os.strerror(e.errno).lower()} (it needs about "
+                             f"{_size(total)})") from None
+        # EOPNOTSUPP and the like: this file system cannot allocate ahead; the write itself will tell
+    finally:
+        os.close(fd)
+
+
+def _size(n: int) -> str:
+    for unit in ("bytes", "KB", "MB", "GB", "TB"):
+        if n < 1000 or unit == "TB":
+            return f"{n:.0f} {unit}" if unit == "bytes" else f"{n:.1f} {unit}"
+        n /= 1000
+    return f"{n} bytes"
 
 
 def _umask() -> int:

@@ -92,7 +92,16 @@ def _check_vertices(V, what: str = "vertices") -> np.ndarray:
         raise RenderInputError(f"{what} must be an (nv, 3) array, got shape {V.shape}")
     if not np.isfinite(V).all():
         raise RenderInputError(f"{what} contain NaN or infinite values")
+    _check_range(V, what)
     return V
+
+
+def _check_range(V: np.ndarray, what: str) -> None:
+    """Coordinates beyond MAX_COORDINATE overflow the view's products (a LinAlgError, or a blank figure)."""
+    from shapemesh.mesh.obj import MAX_COORDINATE
+
+    if V.size and np.abs(V).max() > MAX_COORDINATE:
+        raise RenderInputError(f"{what} have coordinates out of range (above {MAX_COORDINATE:g} in size)")
 
 
 def _check_mesh(V, F) -> tuple[np.ndarray, np.ndarray]:
@@ -114,6 +123,7 @@ def _check_batch(meshes, F, what: str = "meshes") -> tuple[np.ndarray, np.ndarra
         raise RenderInputError(f"{what} must be an (N, nv, 3) array, got shape {Vs.shape}")
     if not np.isfinite(Vs).all():
         raise RenderInputError(f"{what} contain NaN or infinite values")
+    _check_range(Vs, what)
     return Vs, _check_faces(F, Vs.shape[1])
 
 

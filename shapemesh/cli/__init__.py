@@ -69,4 +69,22 @@ def main():
     except (typer.Abort, getattr(cx, "Abort", typer.Abort)):
         print("interrupted", file=sys.stderr)
         sys.exit(130)
-    sys.exit(code if isinstance(code, int) else 0)
+    _exit(code if isinstance(code, int) else 0)
+
+
+def _exit(code: int):
+    """Exit; at once when an HDF5 file could not be closed (a full disk), which HDF5 would try again and crash.
+
+    HDF5 keeps a file whose last flush failed open, and closing it a second
+    time, as it does when the process ends, is a segmentation fault. The
+    one-line error is out by then, and the temporary file removed.
+    """
+    import os
+    import sys
+
+    store = sys.modules.get("shapemesh.data.store")
+    if store is not None and store.close_failed():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)

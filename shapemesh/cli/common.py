@@ -86,7 +86,7 @@ def _signals_as_exceptions():
         if isinstance(info.exc_value, KeyboardInterrupt) and hasattr(signal, "setitimer"):
             pending[:] = [type(info.exc_value)]
             signal.setitimer(signal.ITIMER_REAL, 0.01)
-        else:
+        elif not _hdf5_write_failed(info):
             old_hook(info)
 
     old_hook = sys.unraisablehook
@@ -102,6 +102,13 @@ def _signals_as_exceptions():
         sys.unraisablehook = old_hook
         for name, h in old.items():
             signal.signal(getattr(signal, name), h)
+
+
+def _hdf5_write_failed(info) -> bool:
+    """h5py's complaints, freeing its objects, about a file whose write already failed (and was reported)."""
+    store = sys.modules.get("shapemesh.data.store")
+    return bool(store is not None and store.close_failed() and isinstance(info.exc_value, RuntimeError)
+                and "h5py" in repr(getattr(info, "object", "")) + str(getattr(info, "err_msg", "")))
 
 
 @contextlib.contextmanager
@@ -120,15 +127,15 @@ def progress_bar(total: int, description: str):
 
 
 def check_output(path, *inputs, force_suffix: tuple[str, ...] | None = None):
-    """Check an output path before any work: suffix, folder, and not one of the inputs."""
+    """Check an output path before any work: suffix, a writable folder, not a folder itself, not one of the inputs."""
     from pathlib import Path
+
+    from shapemesh.fileio import check_writable
 
     p = Path(path)
     if force_suffix and p.suffix.lower() not in force_suffix:
         raise ShapemeshError(f"output {p} must end in {' or '.join(force_suffix)}")
-    folder = p.parent if str(p.parent) else Path(".")
-    if not folder.is_dir():
-        raise ShapemeshError(f"cannot write {p}: folder {folder} does not exist")
+    check_writable(p)
     for i in inputs:
         if i is not None and Path(i).exists() and p.exists() and p.resolve() == Path(i).resolve():
             raise ShapemeshError(f"output {p} is also an input; choose another name")
@@ -138,3 +145,36 @@ def check_output(path, *inputs, force_suffix: tuple[str, ...] | None = None):
 def say(message: str) -> None:
     """A status line on stderr, so stdout stays clean for data (e.g. --json -)."""
     print(message, file=sys.stderr)
+
+
+def cap_workers(workers: int, work: int) -> int:
+    """``--workers`` (0: auto) capped at this machine's cores and at the work, saying so when it caps.
+
+    More processes than cores only share them, and each costs its start-up
+    and its memory; more than the pieces of work have nothing to do.
+    """
+    import os
+
+    if workers < 0:
+        raise ShapemeshError(f"--workers must be 0 (auto) or more (got {workers})")
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    cap = max(1, min(cores, work))
+    if workers > cap:
+        why = (f"this machine has {cores} core{'s' * (cores != 1)}" if cap == cores else
+               "there is 1 mesh" if work == 1 else f"there are {work} meshes")
+        say(f"--workers {workers}: using {cap} ({why})")
+        return cap
+    return workers
+
+
+WELD_HELP = ("Merge the OBJ's vertices closer than TOL (its units) first: for exports that give each face its own "
+             "corners (Rhino often does).")
+
+
+def weld_for(path, weld: float | None) -> float | None:
+    """``--weld``, which only an OBJ input takes."""
+    from pathlib import Path
+
+    if weld is not None and Path(path).suffix.lower() != ".obj":
+        raise ShapemeshError(f"--weld merges the vertices of an OBJ mesh; {path} is not an .obj")
+    return weld

@@ -8,7 +8,7 @@ import numpy as np
 import typer
 
 from shapemesh.cli import app
-from shapemesh.cli.common import check_output, command, progress_bar, say
+from shapemesh.cli.common import WELD_HELP, check_output, command, progress_bar, say, weld_for
 from shapemesh.errors import ShapemeshError
 
 
@@ -43,11 +43,13 @@ def featurize(
     src: Path = typer.Argument(..., help="A dataset (.h5) or a quad mesh (.obj)."),
     out: Path = typer.Option(None, "-o", "--out", help="Output .h5 \\[default: the dataset itself, in place; "
                              "for an OBJ, the same name with .h5]."),
+    weld: float = typer.Option(None, "--weld", metavar="TOL", help=WELD_HELP),
 ):
     """Edge lengths and dihedral angles of every mesh (lengths first, then angles)."""
     from shapemesh.data.featurize import featurize_dataset, featurize_obj
 
     kind = _kind(src)
+    weld_for(src, weld)
     if kind == "h5":
         from shapemesh.data.store import open_dataset
 
@@ -59,15 +61,38 @@ def featurize(
             layout = featurize_dataset(src, dst, progress=advance)
         say(f"wrote {dst}: {count} x {layout.dim} features ({layout.n_lengths} lengths, {layout.n_angles} angles)")
     elif kind == "obj":
-        m = featurize_obj(src)
         dst = out or src.with_suffix(".h5")
         check_output(dst, src, force_suffix=(".h5", ".hdf5"))
+        if out is None:
+            _refuse_replacing_another_file(dst, src)
+        m = featurize_obj(src, weld)
         _write_obj_features(dst, m, src)
         grid = f"a {m.grid.n}x{m.grid.n} grid" if m.grid else "not a grid"
         say(f"wrote {dst}: {m.layout.dim} features ({m.layout.n_lengths} lengths, {m.layout.n_angles} angles) "
             f"of {src.name} ({len(m.V)} vertices, {len(m.F)} quads, {grid})")
     else:
-        raise ShapemeshError(f"{src}: featurize reads a dataset (.h5) or a quad mesh (.obj), not a model file")
+        what = "a training checkpoint" if kind == "ckpt" else "a model file"
+        raise ShapemeshError(f"{src}: featurize reads a dataset (.h5) or a quad mesh (.obj), not {what}")
+
+
+def _refuse_replacing_another_file(dst: Path, src: Path) -> None:
+    """The default output of ``featurize M.obj`` is M.h5: it may replace only an earlier ``featurize M.obj``'s.
+
+    A dataset of that name (the one ``gen`` made, say) is not the user's to lose for a name they never typed.
+    """
+    if not dst.exists():
+        return
+    from shapemesh.data.store import open_dataset
+
+    try:
+        with open_dataset(dst, check_features=False) as ds:
+            ours = ds.count == 1 and Path(str(ds.settings.get("source", ""))).name == src.name
+            what = f"a dataset of {ds.count} mesh{'es' * (ds.count != 1)}"
+    except ShapemeshError:
+        ours, what = False, "not a shapemesh dataset"
+    if not ours:
+        raise ShapemeshError(f"{dst} exists and is not the output of an earlier 'featurize {src.name}' ({what}): "
+                             f"give -o OUT.h5 to write the features elsewhere, or remove {dst}")
 
 
 def _write_obj_features(dst, m, src):
@@ -96,17 +121,21 @@ def _kind(path: Path) -> str:
         return "obj"
     if suffix == ".pt":
         return "pt"
-    raise ShapemeshError(f"{path}: unknown file type {suffix or '(none)'}; expected .h5, .obj or .pt")
+    if suffix == ".ckpt":
+        return "ckpt"
+    raise ShapemeshError(f"{path}: unknown file type {suffix or '(none)'}; expected .h5, .obj, .pt or .ckpt")
 
 
 @command(app)
-def info(file: Path = typer.Argument(..., help="A .h5 dataset, .pt model or .obj mesh.")):
+def info(file: Path = typer.Argument(..., help="A .h5 dataset, .pt model, .ckpt training checkpoint or .obj mesh."),
+         weld: float = typer.Option(None, "--weld", metavar="TOL", help=WELD_HELP)):
     """What a file holds; for an OBJ its grid size and which vertices form row 0 and column 0."""
     from rich.table import Table
 
     from shapemesh.cli.common import out_console
 
     kind = _kind(file)
+    weld_for(file, weld)
     t = Table(show_header=False, title=str(file), title_justify="left")
     if kind == "h5":
         from shapemesh.data.store import SCHEMA_VERSION, open_dataset
@@ -131,23 +160,23 @@ def info(file: Path = typer.Argument(..., help="A .h5 dataset, .pt model or .obj
         from shapemesh.mesh.obj import read_obj
         from shapemesh.mesh.topology import recognise_grid
 
-        mesh = read_obj(file)
+        mesh = read_obj(file, weld)
         sizes = np.bincount([len(f) for f in mesh.faces])
         t.add_row("vertices", str(len(mesh.V)))
         t.add_row("faces", ", ".join(f"{c} with {k} vertices" for k, c in enumerate(sizes) if c))
         lo, hi = mesh.V.min(0), mesh.V.max(0)
         t.add_row("bounding box", f"{np.array2string(lo, precision=4)} .. {np.array2string(hi, precision=4)}")
         try:
-            g = recognise_grid(mesh.quads(), len(mesh.V))
+            g = recognise_grid(mesh.quads(), len(mesh.V), mesh.V)
             t.add_row("grid", f"{g.n}x{g.n} quads")
             t.add_row("row 0 (input indices)", " ".join(map(str, g.row(0))))
             t.add_row("column 0 (input indices)", " ".join(map(str, g.column(0))))
         except ShapemeshError as e:
             t.add_row("grid", f"no: {e}")
     else:
-        from shapemesh.nn.checkpoint import describe_model
+        from shapemesh.nn.checkpoint import describe_checkpoint, describe_model
 
-        for k, v in describe_model(file).items():
+        for k, v in (describe_checkpoint(file) if kind == "ckpt" else describe_model(file)).items():
             t.add_row(k, str(v))
     out_console.print(t)
 
@@ -159,16 +188,18 @@ def render(
     index: list[int] = typer.Option(None, "--index", help="Dataset meshes to draw (repeatable) \\[default: the first --count]."),
     count: int = typer.Option(8, "--count", help="How many dataset meshes to draw when no --index is given."),
     title: str = typer.Option(None, "--title", help="Figure title."),
+    weld: float = typer.Option(None, "--weld", metavar="TOL", help=WELD_HELP),
 ):
     """Draw a mesh, or samples of a dataset, to a PNG."""
     from shapemesh import render as R
 
     check_output(out, file, force_suffix=(".png",))
     kind = _kind(file)
+    weld_for(file, weld)
     if kind == "obj":
         from shapemesh.mesh.obj import read_obj
 
-        mesh = read_obj(file)
+        mesh = read_obj(file, weld)
         R.render_mesh(mesh.V, mesh.quads(), out, title=title or file.name)
     elif kind == "h5":
         from shapemesh.data.store import open_dataset
@@ -179,6 +210,15 @@ def render(
             idx = list(index) if index else list(range(min(count, ds.count)))
             V = ds.vertices(idx)
             F = ds.faces
+        from shapemesh.mesh.obj import MAX_COORDINATE
+
+        with np.errstate(invalid="ignore"):
+            far = ~(np.abs(V) <= MAX_COORDINATE).all(axis=(1, 2))
+        if far.any():
+            k = int(np.flatnonzero(far)[0])
+            what = ("NaN or infinite coordinates" if not np.isfinite(V[k]).all()
+                    else f"coordinates out of range (above {MAX_COORDINATE:g} in size)")
+            raise ShapemeshError(f"{file}: mesh {idx[k]} has {what}")
         R.render_grid(V, F, out, titles=[f"mesh {i}" for i in idx], ncols=min(4, len(idx)))
     else:
         raise ShapemeshError(f"{file}: render draws .obj meshes and .h5 datasets")

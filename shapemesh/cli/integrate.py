@@ -9,7 +9,7 @@ import numpy as np
 import typer
 
 from shapemesh.cli import app
-from shapemesh.cli.common import check_output, command, out_console, progress_bar, say
+from shapemesh.cli.common import WELD_HELP, cap_workers, check_output, command, out_console, progress_bar, say, weld_for
 from shapemesh.errors import ShapemeshError
 from shapemesh.integrate.api import METHODS
 
@@ -71,6 +71,7 @@ def integrate(
     workers: int = typer.Option(0, "--workers", help="Processes for gn [default 0: auto, 2 (both cores) for "
                                 "batches of 400 meshes or more, else 1: a worker pool costs ~1 s to start]."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda (for the network)."),
+    weld: float = typer.Option(None, "--weld", metavar="TOL", help=WELD_HELP),
 ):
     """Features back to vertex positions, in the canonical frame (centred, aligned as gen aligns)."""
     from shapemesh.data.featurize import load_quad_mesh, mesh_features
@@ -89,11 +90,12 @@ def integrate(
     if limit is not None and index is not None:
         raise ShapemeshError("--index picks one mesh and --limit the first meshes: give one of them")
     check_output(out, src, force_suffix=(".h5", ".hdf5", ".obj"))
+    weld_for(src, weld)
     want_obj = out.suffix.lower() == ".obj"
     net = _load_model(model, device) if method in ("net", "net+gn") else _unused_model(model)
     scale = 1.0
     if src.suffix.lower() == ".obj":
-        mesh, F = load_quad_mesh(src)
+        mesh, F = load_quad_mesh(src, weld)
         nv = len(mesh.V)
         try:  # a grid is integrated in the canonical numbering and written in the file's
             grid = recognise_grid(F, nv)
@@ -113,8 +115,9 @@ def integrate(
             scale = float(net.extra["mean_length"]) / float(X[0, :layout.n_lengths].mean())
             X[:, :layout.n_lengths] *= scale
         idx = np.arange(1)
+        workers = cap_workers(workers, 1) or 1
         with progress_bar(1, f"integrate ({method})") as advance:
-            r = run(X, layout, nv, method=method, size=size, align=align, model=net, workers=workers or 1,
+            r = run(X, layout, nv, method=method, size=size, align=align, model=net, workers=workers,
                     progress=advance)
         V = r.V / scale
         if perm is not None:
@@ -146,7 +149,7 @@ def integrate(
             if "grid/perm" in ds.h5:  # a featurized OBJ: features in the file's own numbering
                 size, align = 0, "pca"
             net = _store_integrator(method, net, size, device)
-            workers = workers or auto_workers(len(idx))
+            workers = cap_workers(workers, len(idx)) or auto_workers(len(idx))
 
             def blocks():
                 """Integrate BLOCK meshes at a time, so memory stays bounded however many there are."""
@@ -210,7 +213,7 @@ def eval_(
 
     with open_dataset(data) as ds:
         n = len(ds.split(split)) if limit is None else min(limit, len(ds.split(split)))
-    workers = workers or auto_workers(n)
+    workers = cap_workers(workers, n) or auto_workers(n)
     with progress_bar(n * len(names), "eval") as advance:
         scores = evaluate(data, names, model=net, split=split, limit=limit, workers=workers,
                           progress=lambda m, k: advance(k))

@@ -8,7 +8,7 @@ import numpy as np
 import typer
 
 from shapemesh.cli import app
-from shapemesh.cli.common import command, say
+from shapemesh.cli.common import WELD_HELP, command, say, weld_for
 from shapemesh.errors import ShapemeshError
 
 
@@ -29,6 +29,18 @@ def default_model(size: int, device: str):
     return load_any_model(default_autoencoder(size), device)
 
 
+def _refuse_overwriting_inputs(out: Path, steps: int, png: bool, *inputs) -> None:
+    """interp writes many files into OUT: none of them may be an input (``interp st/step_000.obj ... -o st``)."""
+    if not out.is_dir():
+        return
+    names = [f"step_{k:03d}.obj" for k in range(steps)] + ["interp.json"] + (["strip.png"] if png else [])
+    given = {Path(i).resolve(): i for i in inputs if i is not None and Path(i).exists()}
+    for name in names:
+        target = (out / name).resolve()
+        if target in given:
+            raise ShapemeshError(f"output {out / name} is also an input ({given[target]}): choose another -o folder")
+
+
 @command(app)
 def interp(
     a: Path = typer.Argument(..., help="First mesh (.obj, an n x n grid in any numbering and frame)."),
@@ -47,6 +59,7 @@ def interp(
                               "vertices differently) or none (vertex i of B is vertex i of A)."),
     png: bool = typer.Option(False, "--png", help="Also write OUT/strip.png: ours above a vertex-space blend."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda."),
+    weld: float = typer.Option(None, "--weld", metavar="TOL", help=WELD_HELP),
 ):
     """Interpolate from A to B in feature space (or latent space); step 0 is A, the last step B, in A's numbering.
 
@@ -63,8 +76,9 @@ def interp(
         raise ShapemeshError(f"--steps must be at least 2 (A and B themselves), got {steps}")
     if out.exists() and not out.is_dir():
         raise ShapemeshError(f"-o {out} exists and is not a folder")
-    ma, FA = load_quad_mesh(a)
-    mb, FB = load_quad_mesh(b)
+    _refuse_overwriting_inputs(out, steps, png, a, b, model)
+    ma, FA = load_quad_mesh(a, weld_for(a, weld))
+    mb, FB = load_quad_mesh(b, weld_for(b, weld))
     if method == "net+gn" and model is None:
         method = "gn"  # the same here (continuation), and it needs no model
     net = load_any_model(model, device)
@@ -72,7 +86,7 @@ def interp(
         from shapemesh.mesh.topology import recognise_grid
         from shapemesh.store import default_autoencoder, default_integrator
 
-        n = recognise_grid(FA, len(ma.V)).n
+        n = recognise_grid(FA, len(ma.V), ma.V).n
         net = load_any_model(default_autoencoder(n) if space == "latent" else default_integrator(n), device)
     r = interpolate(ma.V, FA, mb.V, FB, steps=steps, space=space, method=method, model=net, match=match)
     out.mkdir(parents=True, exist_ok=True)
@@ -150,6 +164,7 @@ def constrain(
     png: Path = typer.Option(None, "--png", help="Write a picture of the stages: targets green, achieved "
                              "positions red."),
     device: str = typer.Option("cpu", "--device", help="auto, cpu or cuda (--method latent)."),
+    weld: float = typer.Option(None, "--weld", metavar="TOL", help=WELD_HELP),
 ):
     """Fix vertices to points and rows to planes, keeping the shape; constraints met exactly.
 
@@ -184,8 +199,8 @@ def constrain(
         check_output(report, src, force_suffix=(".json",))
     if png:
         check_output(png, src, force_suffix=(".png",))
-    mesh, F = load_quad_mesh(src)
-    grid = recognise_grid(F, len(mesh.V))
+    mesh, F = load_quad_mesh(src, weld_for(src, weld))
+    grid = recognise_grid(F, len(mesh.V), mesh.V)
     C = build_constraints(mesh.V, grid, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
                           column=column, vertices=vertices)
     autoencoder = autoencoder_for(model, method, grid.n, device)

@@ -58,7 +58,49 @@ def featurize_dataset(src, dst=None, *, progress=None) -> FeatureLayout:
                     progress(len(V))
 
     write_features(src, dst or src, layout, blocks())
+    with open_dataset(dst or src) as ds:  # what was written reads back as what was computed
+        check_stored_features(ds)
     return layout
+
+
+def check_stored_features(ds, sample: int = 8) -> None:
+    """Refuse a dataset whose stored features are not those of its vertices, on a sample of meshes.
+
+    Features from another mesh (rows shuffled), in degrees, or in another
+    layout would train a network on the wrong targets or score a method
+    against the wrong truth, silently. ``sample`` meshes spread over the file
+    are featurized again (milliseconds) and compared.
+
+    Parameters
+    ----------
+    ds : Dataset
+        Open, with features.
+    sample : int
+
+    Raises
+    ------
+    ShapemeshError
+        Naming the first mesh and feature that differ.
+    """
+    if not ds.has_features:
+        return
+    idx = np.unique(np.linspace(0, ds.count - 1, min(sample, ds.count)).round().astype(np.int64))
+    layout = ds.layout()
+    V, X = ds.vertices(idx), ds.features(idx).astype(np.float64)
+    ok = np.isfinite(V).all(axis=(1, 2)) & np.isfinite(X).all(axis=1)  # non-finite rows: other checks say so
+    if not ok.any():
+        return
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        Y = compute_features(V[ok], layout)
+    diff = X[ok] - Y
+    diff[:, layout.n_lengths:] = np.arctan2(np.sin(diff[:, layout.n_lengths:]), np.cos(diff[:, layout.n_lengths:]))
+    bad = ~(np.abs(diff) <= 1e-4 * (1 + np.abs(Y)))  # float32 storage: about 1e-7 relative
+    if bad.any():
+        r, j = np.argwhere(bad)[0]
+        mesh = idx[ok][r]
+        raise ShapemeshError(f"{ds.path}: the stored features are not those of the vertices (mesh {mesh}, feature "
+                             f"{j}: stored {X[ok][r, j]:.6g}, the vertices give {Y[r, j]:.6g}): run 'shapemesh "
+                             f"featurize {ds.path}' again")
 
 
 @dataclass
@@ -82,8 +124,10 @@ class MeshFeatures:
     grid: GridMap | None
 
 
-def load_quad_mesh(path) -> tuple[ObjMesh, np.ndarray]:
+def load_quad_mesh(path, weld: float | None = None) -> tuple[ObjMesh, np.ndarray]:
     """Read an OBJ and check it is a manifold quad mesh: ``(mesh, F (m, 4))``.
+
+    ``weld``: merge vertices closer than this first (:func:`~shapemesh.mesh.obj.weld_vertices`).
 
     Raises
     ------
@@ -92,7 +136,7 @@ def load_quad_mesh(path) -> tuple[ObjMesh, np.ndarray]:
         :func:`~shapemesh.mesh.topology.check_quad_mesh`'s errors: two corners
         of a face that coincide (a dihedral angle there is undefined).
     """
-    mesh = read_obj(path)
+    mesh = read_obj(path, weld)
     try:
         F = check_quad_mesh(mesh.quads(), len(mesh.V))
     except ShapemeshError as e:
@@ -132,9 +176,9 @@ def mesh_features(V: np.ndarray, layout: FeatureLayout, source="the mesh") -> np
     return X
 
 
-def featurize_obj(path) -> MeshFeatures:
-    """Features of an OBJ quad mesh (any manifold quad mesh, not only grids)."""
-    mesh, F = load_quad_mesh(path)
+def featurize_obj(path, weld: float | None = None) -> MeshFeatures:
+    """Features of an OBJ quad mesh (any manifold quad mesh, not only grids); ``weld`` as :func:`load_quad_mesh`'s."""
+    mesh, F = load_quad_mesh(path, weld)
     try:
         grid = recognise_grid(F, len(mesh.V))
     except ShapemeshError:

@@ -9,11 +9,14 @@ A dataset file holds
 * attributes ``schema_version``, ``size`` (grid size n, 0 for a mesh that is
   not a grid) and ``settings`` (the generator's settings, a JSON string).
 
-Every write goes to a temporary file that is renamed into place.
+Every write goes to a temporary file that is renamed into place. Data kept
+outside the file (HDF5 external storage, virtual datasets) is refused on
+reading: a dataset's bytes could otherwise come from any file on the machine.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -24,12 +27,62 @@ import h5py
 import numpy as np
 
 from shapemesh.errors import ShapemeshError
-from shapemesh.fileio import atomic_path, existing_file
+from shapemesh.fileio import atomic_path, existing_file, reserve_space
 from shapemesh.geometry.features import FeatureLayout
 from shapemesh.mesh.topology import check_quad_mesh
 
 SCHEMA_VERSION = 1
 CHUNK_MESHES = 1024  # meshes per HDF5 chunk and per streamed block
+
+# HDF5 prints its own error stack to stderr besides raising; the exception
+# (turned into one line by the CLI) says all of it.
+h5py._errors.silence_errors()
+_close_failed = False
+_abandoned: list = []  # HDF5 objects of a file whose write failed: freeing them can crash HDF5
+
+
+def close_failed() -> bool:
+    """Whether an HDF5 file being written could not be closed (its last flush failed: a full disk).
+
+    HDF5 keeps such a file open and crashes closing it again at exit; the CLI
+    then ends the process at once (see :func:`shapemesh.cli._exit`).
+    """
+    return _close_failed
+
+
+@contextlib.contextmanager
+def _writing(path, mode: str):
+    """``h5py.File(path, mode)``, closed exactly once, whatever fails."""
+    global _close_failed
+    h5 = h5py.File(path, mode)
+    try:
+        yield h5
+    except BaseException as e:
+        if isinstance(e, (OSError, RuntimeError)):  # a failed write: HDF5's state of the file is not to be trusted
+            _abandon(h5)
+        else:
+            try:
+                h5.close()
+            except Exception:  # the error already on its way says what went wrong
+                _abandon(h5)
+        raise
+    try:
+        h5.close()
+    except BaseException:
+        _abandon(h5)
+        raise
+
+
+def _abandon(*objects) -> None:
+    """Never free (nor close again) the HDF5 objects of a file whose write failed.
+
+    HDF5 keeps such a file open, and freeing its objects or closing it a second
+    time crashes the process (a segmentation fault): they are kept until the
+    process ends, which the CLI then does at once.
+    """
+    global _close_failed
+    _close_failed = True
+    _abandoned.extend(objects)
 
 
 class Dataset:
@@ -169,6 +222,7 @@ def _validate(path: Path, h5: h5py.File, check_features: bool = True) -> None:
     for name in ("vertices", "faces"):
         if name not in h5:
             raise ShapemeshError(f"{path} is not a shapemesh dataset (no '{name}')")
+    _refuse_outside_storage(path, h5)
     V, F = h5["vertices"], h5["faces"]
     if V.ndim != 3 or V.shape[2] != 3 or F.ndim != 2 or F.shape[1] != 4:
         raise ShapemeshError(f"{path}: 'vertices' must be (N, V, 3) and 'faces' (F, 4)")
@@ -213,6 +267,23 @@ def _validate(path: Path, h5: h5py.File, check_features: bool = True) -> None:
     V[N - 1]
 
 
+def _refuse_outside_storage(path: Path, h5: h5py.File) -> None:
+    """Refuse datasets whose bytes live in other files (external storage, virtual datasets).
+
+    Such a file could make any readable file on the machine (/etc/passwd, say)
+    look like vertices, and featurize would copy it into a dataset.
+    """
+    found = []
+    h5.visititems(lambda name, obj: found.append((name, obj)) if isinstance(obj, h5py.Dataset) else None)
+    for name, d in found:
+        if d.external:
+            raise ShapemeshError(f"{path} is refused: its dataset '{name}' keeps its data in another file "
+                                 f"({os.fsdecode(d.external[0][0])}, HDF5 external storage)")
+        if d.is_virtual:
+            raise ShapemeshError(f"{path} is refused: its dataset '{name}' is a virtual dataset, made of data in "
+                                 "other files")
+
+
 class DatasetWriter:
     """Stream meshes into a new dataset file, atomically.
 
@@ -235,18 +306,25 @@ class DatasetWriter:
         self._ctx = atomic_path(self.path)
         tmp = self._ctx.__enter__()
         try:
-            self.h5 = h5py.File(tmp, "w")
+            nv = int(self.faces.max()) + 1
+            # Room for the whole file, and the first block for real, before any work.
+            reserve_space(tmp, self.count * nv * 24 + self.faces.nbytes + self.count * 16,
+                          first=min(CHUNK_MESHES, self.count) * nv * 24)
+            self._file = _writing(tmp, "w")
+            self.h5 = self._file.__enter__()
             self.h5.attrs["schema_version"] = SCHEMA_VERSION
             self.h5.attrs["size"] = self.size
             self.h5.attrs["settings"] = json.dumps(self.settings, sort_keys=True)
             self.h5["faces"] = self.faces
-            nv = int(self.faces.max()) + 1
             self.vertices = self.h5.create_dataset(
                 "vertices", (self.count, nv, 3), dtype="f8",
                 chunks=(min(CHUNK_MESHES, max(self.count, 1)), nv, 3))
         except BaseException:
-            self._ctx.__exit__(*sys.exc_info())
-            raise
+            if hasattr(self, "_file"):
+                with contextlib.suppress(BaseException):
+                    self._file.__exit__(*sys.exc_info())
+            if not self._ctx.__exit__(*sys.exc_info()):
+                raise
         return self
 
     def write(self, start: int, V: np.ndarray) -> None:
@@ -258,7 +336,15 @@ class DatasetWriter:
         self.h5["split/val"] = np.asarray(val, dtype=np.int64)
 
     def __exit__(self, *exc):
-        self.h5.close()
+        try:
+            if exc[0] is not None and issubclass(exc[0], (OSError, RuntimeError)):
+                _abandon(self.vertices)
+            self._file.__exit__(*exc)
+        except BaseException:
+            _abandon(self.vertices)
+            if not self._ctx.__exit__(*sys.exc_info()):
+                raise
+            return False
         return self._ctx.__exit__(*exc)
 
 
@@ -277,8 +363,9 @@ def write_features(src, dst, layout: FeatureLayout, blocks) -> None:
     with open_dataset(src, check_features=False) as ds:
         count = ds.count
     with atomic_path(dst) as tmp:
+        reserve_space(tmp, os.path.getsize(src) + count * layout.dim * 4)
         shutil.copyfile(src, tmp)
-        with h5py.File(tmp, "r+") as h5:
+        with _writing(tmp, "r+") as h5:
             for name in ("features", "layout"):
                 if name in h5:
                     del h5[name]

@@ -79,7 +79,10 @@ def evaluate(data_path, methods=("gn", "lm-thesis"), *, model=None, split: str =
     for m in methods:
         if m not in METHODS:
             raise ShapemeshError(f"unknown method {m!r}; choose from {', '.join(METHODS)}")
+    from shapemesh.data.featurize import check_stored_features
+
     with open_dataset(data_path) as ds:
+        check_stored_features(ds)
         idx = ds.split(split)
         if limit is not None:
             idx = idx[:limit]

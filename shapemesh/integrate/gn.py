@@ -588,7 +588,7 @@ def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=
                                             dict(opts, angle_weight=w[c]), report))
             done += len(c)
     else:
-        pool = _pool(workers)
+        pool = _pool(min(workers, len(chunks)))  # no idle processes: each costs its start-up and memory
         try:
             futs = [pool.submit(_integrate_chunk, F[c], layout, nv, [S[c] for S in starts], flat,
                                 dict(opts, angle_weight=w[c])) for c in chunks]

@@ -79,9 +79,12 @@ def train_autoencoder(data_path, integrator_path, out_path, *, epochs: int = 400
     if not out_path.parent.is_dir():
         raise ShapemeshError(f"cannot write {out_path}: folder {out_path.parent} does not exist")
     integrator = load_model(integrator_path, dev, kind="integrator")
+    from shapemesh.data.featurize import check_stored_features
+
     with open_dataset(data_path) as ds:
         layout, faces, size, align = ds.layout(), ds.faces, ds.size, ds.settings.get("align", "grid")
         check_layout(integrator, layout, size, source=str(data_path))
+        check_stored_features(ds)
         train_idx, val_idx = ds.split("train"), ds.split("val")
         X, V = ds.features(), ds.vertices()
     if not (np.isfinite(X).all() and np.isfinite(V).all()):

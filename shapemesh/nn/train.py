@@ -511,7 +511,10 @@ def train_integrator(data_path, out_path, *, epochs: int | None = None, batch_si
     if not out_path.parent.is_dir():
         raise ShapemeshError(f"cannot write {out_path}: folder {out_path.parent} does not exist")
 
+    from shapemesh.data.featurize import check_stored_features
+
     with open_dataset(data_path) as ds:
+        check_stored_features(ds)
         layout, faces, size, align = ds.layout(), ds.faces, ds.size, ds.settings.get("align", "grid")
         train_idx, val_idx = ds.split("train"), ds.split("val")
         X, V = ds.features(), ds.vertices()
