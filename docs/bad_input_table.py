@@ -1,9 +1,11 @@
-"""Rewrite the 'Every case' table of docs/bad-input.md from a run of tests/test_hardening.py::test_bad_input.
+"""Rewrite the 'Every case' and 'Faults' tables of docs/bad-input.md from a run of tests/test_hardening.py.
 
     .venv/bin/python docs/bad_input_table.py
 
-The messages are the commands' real ones, as the test recorded them (temporary
-folders shortened to file names).
+The messages are the commands' real ones, as the tests recorded them
+(temporary folders shortened to file names): test_bad_input's cases for the
+first table; the tests that record a ``case`` property (full disks, folders
+that cannot be written, ...) for the second.
 """
 
 from __future__ import annotations
@@ -19,31 +21,43 @@ ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "bad-input.md"
 
 
-def rows() -> list[str]:
+def rows() -> tuple[list[str], list[str]]:
+    """The rows of the two tables: test_bad_input's cases, and the fault tests'."""
     with tempfile.TemporaryDirectory() as d:
         xml = Path(d) / "junit.xml"
         subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                        "tests/test_hardening.py::test_bad_input", f"--junitxml={xml}"], cwd=ROOT, check=True)
-        out = []
+                        "tests/test_hardening.py", f"--junitxml={xml}"], cwd=ROOT, check=True)
+        cases, faults = [], []
         for case in ET.parse(xml).getroot().iter("testcase"):
             name = case.get("name")
             props = {p.get("name"): p.get("value") for p in case.iter("property")}
-            cid = name[name.index("[") + 1:-1]
-            command, _, what = cid.partition(": ")
+            if name.startswith("test_bad_input["):
+                cid = name[name.index("[") + 1:-1]
+                command, _, what = cid.partition(": ")
+                rows_ = cases
+            elif "case" in props:
+                command, what, rows_ = props["command"], props["case"], faults
+            else:
+                continue
             # a temporary test folder (.../pytest-N/bad0/) goes; what the test put below it stays
             message = re.sub(r"/\S*?/pytest-\d+/[^/\s'\"]+/", "", props["message"]).replace("|", "\\|")
-            out.append(f"| {command} | {what} | `{message}` | {props['exit_code']} | "
-                       f"`tests/test_hardening.py::{name}` |")
-    return out
+            rows_.append(f"| {command} | {what} | `{message}` | {props['exit_code']} | "
+                         f"`tests/test_hardening.py::{name}` |")
+    return cases, faults
+
+
+def _replace_table(text: str, head: str, new: list[str]) -> str:
+    start = text.index(head) + len(head)
+    end = text.index("\n\n", start)
+    return text[:start] + "\n".join(new) + text[end:]
 
 
 def main():
     text = PAGE.read_text()
-    head = "| command | case | message | exit | test |\n|---|---|---|---|---|\n"
-    start = text.index(head) + len(head)
-    end = text.index("\n\n", start)
-    new = rows()
-    text = text[:start] + "\n".join(new) + text[end:]
+    cases, faults = rows()
+    text = _replace_table(text, "| command | case | message | exit | test |\n|---|---|---|---|---|\n", cases)
+    text = _replace_table(text, "| command | fault | message | exit | test |\n|---|---|---|---|---|\n", faults)
+    new = cases + faults
     total = sum(1 for line in text.splitlines() if line.startswith("| ") and "tests/test_hardening.py::" in line)
     text = re.sub(r"\d+ cases in all\.", f"{total} cases in all.", text, count=1)
     PAGE.write_text(text)

@@ -131,7 +131,100 @@ def bad(tmp_path_factory, tiny_dataset, tiny_models) -> Path:
     d = torch.load(int_pt, weights_only=True)
     torch.save(d | {"version": 2}, b / "future.pt")
     torch.save(d | {"state_dict": {k: v[..., :1] for k, v in d["state_dict"].items()}}, b / "damaged.pt")
+    _second_round(b, tiny_dataset, tiny_models, h5, replace, g4)
     return b
+
+
+def _second_round(b: Path, tiny_dataset: Path, tiny_models, h5, replace, g4: str) -> None:
+    """The broken files of issue 15's cases."""
+    int_pt, ae_pt = tiny_models
+    # interp's inputs in its output folder; an OBJ beside a dataset of its name
+    (b / "st").mkdir()
+    (b / "st" / "step_000.obj").write_text(g4)
+    (b / "st" / "step_002.obj").write_text(grid_text(4, lambda i, j: 0.2 * i * j))
+    (b / "grids.obj").write_text(g4)
+    shutil.copy(tiny_dataset, b / "grids.h5")
+    (b / "dir.pt").mkdir()
+    (b / "dir.h5").mkdir()
+    # an unwelded export: each quad with its own four corners
+    lines, faces = [], []
+    for i in range(4):
+        for j in range(4):
+            for di, dj in ((0, 0), (0, 1), (1, 1), (1, 0)):
+                lines.append(f"v {j + dj} {i + di} {0.1 * (i + di) * (j + dj)}")
+            k = len(lines)
+            faces.append(f"f {k - 3} {k - 2} {k - 1} {k}")
+    (b / "unwelded.obj").write_text("\n".join(lines + faces) + "\n")
+
+    # model files that do not hang together
+    d = torch.load(int_pt, weights_only=True)
+    a = torch.load(ae_pt, weights_only=True)
+    torch.save({k: v for k, v in d.items() if k != "mean_length"}, b / "no_mean.pt")
+    first = next(iter(d["state_dict"]))
+    torch.save(d | {"state_dict": d["state_dict"] | {first: d["state_dict"][first] * np.nan}}, b / "nan_weights.pt")
+    torch.save(a | {"state_dict": {k: v * np.nan if v.is_floating_point() else v for k, v in a["state_dict"].items()}},
+               b / "nan_ae.pt")
+    torch.save(d | {"config": d["config"] | {"hidden": 200_000}}, b / "huge.pt")
+    torch.save(d | {"config": d["config"] | {"layers": 10 ** 12}}, b / "huge_layers.pt")
+    from shapemesh.nn.checkpoint import load_plain, save_model
+    from shapemesh.nn.models import IntegrationNet, IntegratorConfig
+
+    with h5py.File(b / "size3.h5") as f:
+        from shapemesh.geometry.features import FeatureLayout
+        layout3 = FeatureLayout(f["layout/pairs"][()], f["layout/hinges"][()])
+        faces3 = f["faces"][()]
+    cfg3 = IntegratorConfig(n_in=layout3.dim, n_vertices=16, hidden=8, layers=1)
+    save_model(b / "_int3.pt", "integrator", IntegrationNet(cfg3), cfg3,
+               {"layout": layout3, "faces": faces3, "size": 3, "align": "grid", "mean_length": 0.5})
+    torch.save(a | {"integrator": load_plain(b / "_int3.pt")}, b / "ae_mixed.pt")
+    (b / "_int3.pt").unlink()
+
+    # training checkpoints: one good, then damaged in every way a checkpoint can be
+    ckpt = torch.load(int_pt.with_suffix(".ckpt"), weights_only=True)
+    shutil.copy(int_pt.with_suffix(".ckpt"), b / "ck_good.ckpt")
+    (b / "ck_text.ckpt").write_text("not a checkpoint")
+    raw = int_pt.with_suffix(".ckpt").read_bytes()
+    (b / "ck_truncated.ckpt").write_bytes(raw[:len(raw) // 2])
+    shutil.copy(int_pt, b / "ck_model.ckpt")
+    w0 = next(iter(ckpt["model"]))
+    variants = {
+        "missing": {k: v for k, v in ckpt.items() if k != "optimizer"},
+        "negative": ckpt | {"epoch": -1},
+        "string_epoch": ckpt | {"epoch": "3"},
+        "nan": ckpt | {"model": ckpt["model"] | {w0: ckpt["model"][w0] * np.nan}},
+        "rng": ckpt | {"rng": {"torch": torch.zeros(5), "shuffle": ckpt["rng"]["shuffle"]}},
+        "history": ckpt | {"history": {k: v[:1] for k, v in ckpt["history"].items()}},
+        "list_model": ckpt | {"model": [1, 2]},
+        "shapes": ckpt | {"model": ckpt["model"] | {w0: ckpt["model"][w0][..., :1]}},
+        "moments": ckpt | {"optimizer": ckpt["optimizer"] | {"state": {
+            k: {n: (t[..., :1] if t.ndim else t) for n, t in st.items()}
+            for k, st in ckpt["optimizer"]["state"].items()}}},
+    }
+    for name, body in variants.items():
+        torch.save(body, b / f"ck_{name}.ckpt")
+
+    # HDF5 data kept outside the file
+    (b / "secret.bin").write_bytes(np.ones((60, 25, 3)).tobytes())
+
+    def external(f):
+        del f["vertices"]
+        f.create_dataset("vertices", (60, 25, 3), "f8", external=[(str(b / "secret.bin"), 0, 60 * 25 * 3 * 8)])
+
+    h5("external.h5", external)
+
+    def virtual(f):
+        del f["vertices"]
+        layout = h5py.VirtualLayout(shape=(60, 25, 3), dtype="f8")
+        layout[:] = h5py.VirtualSource(str(tiny_dataset), "vertices", shape=(60, 25, 3))
+        f.create_virtual_dataset("vertices", layout)
+
+    h5("virtual.h5", virtual)
+    h5("far_vertices.h5", lambda f: f["vertices"].__setitem__(2, f["vertices"][2] * 1e200))
+    # features that are not their vertices'
+    h5("shuffled.h5", lambda f: replace(f, "features", f["features"][()][::-1]))
+    h5("degrees.h5", lambda f: f["features"].__setitem__(
+        (slice(None), slice(150, None)), np.degrees(f["features"][:, 150:])))
+    h5("reversed.h5", lambda f: replace(f, "features", f["features"][()][:, ::-1]))
 
 
 def _dataset3(b: Path) -> Path:
@@ -466,6 +559,96 @@ CASES = [
       "--png {o}/p.jpg", "must end in .png"),
     C("constrain", "output is the input", "constrain {b}/g4.obj --model {a} --fix-point 0=0,0,0 -o {b}/g4.obj",
       "is also an input"),
+
+    # issue 15: outputs that are inputs, or files the command did not make
+    C("interp", "-o the inputs' folder", "interp {b}/st/step_000.obj {b}/st/step_002.obj --model {i} -o {b}/st",
+      "output {b}/st/step_000.obj is also an input ({b}/st/step_000.obj): choose another -o folder"),
+    C("featurize", "OBJ beside a dataset of its name", "featurize {b}/grids.obj",
+      "{b}/grids.h5 exists and is not the output of an earlier 'featurize grids.obj' (a dataset of 60 meshes): "
+      "give -o OUT.h5"),
+    C("train integrator", "-o a folder", "train integrator {d} -o {b}/dir.pt", "cannot write {b}/dir.pt: it is a folder"),
+    C("gen", "-o a folder", "gen --size 4 -n 5 -o {b}/dir.h5", "cannot write {b}/dir.h5: it is a folder"),
+    # issue 15: damaged checkpoints on --resume, and a bare rerun beside one
+    C("train integrator", "rerun beside a checkpoint", "train integrator {d} -o {b}/ck_good.pt",
+      "{b}/ck_good.ckpt holds an earlier run's checkpoint (epoch 3 of 3): run with --resume to continue it, "
+      "or --restart to start over"),
+    C("train autoencoder", "rerun beside a checkpoint", "train autoencoder {d} --integrator {i} -o {b}/ck_good.pt",
+      "holds an earlier run's checkpoint"),
+    C("train integrator", "rerun beside a damaged checkpoint", "train integrator {d} -o {b}/ck_text.pt",
+      "ck_text.ckpt holds a file that is no valid checkpoint: run with --resume"),
+    C("train integrator", "--resume and --restart", "train integrator {d} -o {o}/m.pt --resume --restart",
+      "--resume continues OUT.ckpt and --restart replaces it: give one of them"),
+    C("train integrator", "--resume: checkpoint not a torch file", "train integrator {d} -o {b}/ck_text.pt --resume",
+      "ck_text.ckpt is not a training checkpoint (not a torch file, or damaged)"),
+    C("train integrator", "--resume: truncated checkpoint", "train integrator {d} -o {b}/ck_truncated.pt --resume",
+      "ck_truncated.ckpt is not a training checkpoint (not a torch file, or damaged)"),
+    C("train integrator", "--resume: a model file as checkpoint", "train integrator {d} -o {b}/ck_model.pt --resume",
+      "ck_model.ckpt is not a shapemesh training checkpoint (it is a model file)"),
+    C("train integrator", "--resume: checkpoint missing a part", "train integrator {d} -o {b}/ck_missing.pt --resume",
+      "ck_missing.ckpt is a damaged training checkpoint (missing optimizer): remove it, or train with --restart"),
+    C("train integrator", "--resume: negative epoch", "train integrator {d} -o {b}/ck_negative.pt --resume",
+      "ck_negative.ckpt is a damaged training checkpoint (its epoch -1 is not a count of epochs)"),
+    C("train integrator", "--resume: epoch not a number", "train integrator {d} -o {b}/ck_string_epoch.pt --resume",
+      "its epoch '3' is not a count of epochs"),
+    C("train integrator", "--resume: NaN weights", "train integrator {d} -o {b}/ck_nan.pt --resume",
+      "its weights hold NaN or infinite values"),
+    C("train integrator", "--resume: random state damaged", "train integrator {d} -o {b}/ck_rng.pt --resume",
+      "its random-number state 'torch' is not a generator's"),
+    C("train integrator", "--resume: history too short", "train integrator {d} -o {b}/ck_history.pt --resume",
+      "its history does not list 3 epochs"),
+    C("train integrator", "--resume: weights a list", "train integrator {d} -o {b}/ck_list_model.pt --resume",
+      "its model is a list, not a dict"),
+    C("train integrator", "--resume: weights of other shapes", "train integrator {d} -o {b}/ck_shapes.pt --resume "
+      "--epochs 3 --batch-size 20 --device cpu", "ck_shapes.ckpt is a damaged training checkpoint (Error(s) in "
+      "loading state_dict"),
+    C("train integrator", "--resume: optimizer moments of other shapes", "train integrator {d} -o {b}/ck_moments.pt "
+      "--resume --epochs 3 --batch-size 20 --device cpu", "ck_moments.ckpt is a damaged training checkpoint "
+      "(optimizer state exp_avg is"),
+    # issue 15: model files checked whole
+    C("info", "integrator without mean_length", "info {b}/no_mean.pt",
+      "no_mean.pt is not a complete shapemesh integrator model file (missing mean_length)"),
+    C("integrate", "--model without mean_length", "integrate {b}/g4.obj --method net --model {b}/no_mean.pt "
+      "-o {o}/x.obj", "(missing mean_length)"),
+    C("constrain", "autoencoder embedding another size's integrator", "constrain {b}/g4.obj --model {b}/ae_mixed.pt "
+      "--fix-point 0=0,0,0 -o {o}/c.obj", "ae_mixed.pt is a damaged model file (it embeds an integration network "
+      "for 3x3 grids (124 features), but the autoencoder is for 4x4 grids (230 features))"),
+    C("integrate", "NaN weights", "integrate {b}/g4.obj --method net --model {b}/nan_weights.pt -o {o}/x.obj",
+      "nan_weights.pt is a damaged model file (its weights hold NaN or infinite values"),
+    C("constrain", "NaN autoencoder", "constrain {b}/g4.obj --model {b}/nan_ae.pt --fix-point 0=0,0,0 -o {o}/c.obj",
+      "nan_ae.pt is a damaged model file (its weights hold NaN or infinite values"),
+    C("info", "huge config", "info {b}/huge.pt", "huge.pt is a damaged model file (its config declares more than "
+      "500,000,000 weights)"),
+    C("info", "config out of range", "info {b}/huge_layers.pt", "its config's layers = 1000000000000 is out of range"),
+    # issue 15: far coordinates, data outside the file
+    C("render", "coordinates near 1e200", "render {b}/far_vertices.h5 --index 2 -o {o}/p.png",
+      "far_vertices.h5: mesh 2 has coordinates out of range (above 1e+30 in size)"),
+    C("info", "HDF5 external storage", "info {b}/external.h5", "external.h5 is refused: its dataset 'vertices' keeps "
+      "its data in another file ({b}/secret.bin, HDF5 external storage)"),
+    C("featurize", "HDF5 external storage", "featurize {b}/external.h5 -o {o}/x.h5", "external.h5 is refused"),
+    C("render", "HDF5 external storage", "render {b}/external.h5 -o {o}/p.png", "external.h5 is refused"),
+    C("info", "HDF5 virtual dataset", "info {b}/virtual.h5", "virtual.h5 is refused: its dataset 'vertices' is a "
+      "virtual dataset, made of data in other files"),
+    C("train integrator", "HDF5 virtual dataset", "train integrator {b}/virtual.h5 -o {o}/m.pt", "is refused"),
+    # issue 15: unwelded exports
+    C("interp", "unwelded export", "interp {b}/unwelded.obj {b}/g4.obj --model {i} -o {o}/s",
+      "not an n x n quad grid: 64 vertices and 16 faces (an n x n grid has (n+1)^2 vertices and n^2 faces) "
+      "(39 vertices coincide with another: the file looks unwelded"),
+    C("constrain", "unwelded export", "constrain {b}/unwelded.obj --fix-point 0=0,0,0 -o {o}/c.obj",
+      "the file looks unwelded, each face with its own corners, as some CAD exports write it; --weld"),
+    C("featurize", "--weld negative", "featurize {b}/unwelded.obj --weld -1 -o {o}/x.h5",
+      "--weld must be a positive number (got -1.0)"),
+    C("featurize", "--weld too large", "featurize {b}/unwelded.obj --weld 1.5 -o {o}/x.h5",
+      "unwelded.obj:65: with --weld 1.5, face 1 loses a corner (two of its vertices merge): give a smaller"),
+    C("integrate", "--weld for a dataset", "integrate {d} --weld 0.01 -o {o}/x.h5",
+      "--weld merges the vertices of an OBJ mesh"),
+    # issue 15: features that are not their vertices'
+    C("train integrator", "features of other meshes", "train integrator {b}/shuffled.h5 -o {o}/m.pt",
+      "shuffled.h5: the stored features are not those of the vertices (mesh 0, feature 0"),
+    C("train autoencoder", "angles in degrees", "train autoencoder {b}/degrees.h5 --integrator {i} -o {o}/a.pt",
+      "degrees.h5: the stored features are not those of the vertices (mesh 0, feature 150"),
+    C("eval", "features in reversed order", "eval {b}/reversed.h5",
+      "reversed.h5: the stored features are not those of the vertices"),
+    C("eval", "features of other meshes", "eval {b}/shuffled.h5 --split all", "the stored features are not those of"),
 ]
 
 
@@ -634,3 +817,208 @@ def test_integrate_streams_a_dataset_in_blocks(tiny_dataset, tmp_path, monkeypat
         assert np.array_equal(a.h5["source_index"][()], b.h5["source_index"][()])
         assert a.h5["residual"].shape == b.h5["residual"].shape == (23,)
         assert sorted(p.name for p in tmp_path.iterdir()) == ["blocks.h5", "whole.h5"]
+
+
+# ---------------------------------------------------------------------------
+# Issue 15: faults (a full disk, a folder that cannot be written) and what a
+# first run leaves behind (checkpoints, unwelded exports, big files). Each test
+# records the command, the case and the message for docs/bad-input.md.
+
+def _record(record_property, command, case, r_or_text, code):
+    text = r_or_text if isinstance(r_or_text, str) else r_or_text.stderr.strip()
+    record_property("command", command)
+    record_property("case", case)
+    record_property("message", text)
+    record_property("exit_code", code)
+    return text
+
+
+_FULL_DISK = """
+import resource, signal, sys
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails with EFBIG instead of killing
+limit = int(sys.argv[1])
+resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+from shapemesh.cli import main
+sys.argv = ["shapemesh", *sys.argv[2:]]
+main()
+"""
+
+
+def test_disk_full_during_gen_is_one_line(tmp_path, record_property):
+    """The disk fills up halfway (a file-size limit stands in for it): one line, exit 1, no crash, nothing left.
+
+    Room for the first block is there (so the check before the work passes); the write fails later, inside
+    HDF5, which used to print its error stack, h5py's tracebacks, and end in a segmentation fault.
+    """
+    import subprocess
+    import sys
+
+    out = tmp_path / "x.h5"
+    out.write_bytes(PREVIOUS)
+    r = subprocess.run([sys.executable, "-c", _FULL_DISK, "1500000", "gen", "--size", "4", "-n", "6000", "-o",
+                        str(out)], capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    text = _record(record_property, "gen", "disk full halfway (a 1.5 MB file-size limit)", r, r.returncode)
+    assert r.returncode == 1 and text.splitlines() == [f"error: cannot write {out}: file too large"], r.stderr
+    assert "Traceback" not in r.stderr and "HDF5" not in r.stderr
+    assert out.read_bytes() == PREVIOUS and sorted(p.name for p in tmp_path.iterdir()) == ["x.h5"]
+
+
+def test_no_room_for_a_dataset_is_refused_before_the_work(tmp_path, monkeypatch, record_property):
+    from collections import namedtuple
+
+    from shapemesh import fileio
+
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(fileio.shutil, "disk_usage", lambda p: usage(10 ** 6, 10 ** 6 - 1000, 1000))
+    out = tmp_path / "out"
+    out.mkdir()
+    r = runner.invoke(app, ["gen", "--size", "4", "-n", "500", "-o", str(out / "x.h5")])
+    text = _record(record_property, "gen", "no room on the disk", r, r.exit_code)
+    assert r.exit_code == 1 and text == (f"error: cannot write {out}/x.h5: it needs about 308.3 KB but only "
+                                         f"1.0 KB are free in {out}")
+    assert list(out.iterdir()) == []
+
+
+def _no_space(monkeypatch, target):
+    """Every write through ``target`` (a function taking the path first) fails as on a full disk."""
+    import errno
+
+    def full(path, *args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(*target, full)
+
+
+def test_disk_full_during_train_names_the_output(tiny_dataset, tmp_path, monkeypatch, record_property):
+    """torch.save's own failure was a RuntimeError traceback; the checkpoint is written by Python now."""
+    _no_space(monkeypatch, (Path, "write_bytes"))
+    r = runner.invoke(app, ["train", "integrator", str(tiny_dataset), "-o", str(tmp_path / "m.pt"), "--epochs", "1",
+                            "--batch-size", "20", "--device", "cpu"])
+    text = _record(record_property, "train integrator", "disk full", r, r.exit_code)
+    assert r.exit_code == 1 and text.splitlines()[-1] == (f"error: cannot write {tmp_path}/m.ckpt: no space left on "
+                                                          "device (the disk is full)"), r.stderr
+    assert "Traceback" not in r.stderr and list(tmp_path.iterdir()) == []
+
+
+def test_disk_full_during_featurize_names_the_output_not_the_input(tiny_dataset, tmp_path, monkeypatch,
+                                                                   record_property):
+    import shutil as sh
+
+    out = tmp_path / "x.h5"
+    out.write_bytes(PREVIOUS)
+    _no_space(monkeypatch, (sh, "copyfile"))  # the error names the source, as copyfile's does
+    r = runner.invoke(app, ["featurize", str(tiny_dataset), "-o", str(out)])
+    text = _record(record_property, "featurize", "disk full (-o)", r, r.exit_code)
+    assert r.exit_code == 1 and text == f"error: cannot write {out}: no space left on device (the disk is full)"
+    assert out.read_bytes() == PREVIOUS and sorted(p.name for p in tmp_path.iterdir()) == ["x.h5"]
+
+
+def test_unwritable_output_folder_is_refused_before_the_work(tiny_dataset, tmp_path, monkeypatch, record_property):
+    """Simulated (the tests may run as root, who writes everywhere): train refuses at once, not after every epoch."""
+    out = tmp_path / "out"
+    out.mkdir()
+    real_access = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode, **kw: False if str(p) == str(out) and mode & os.W_OK
+                        else real_access(p, mode, **kw))
+    r = runner.invoke(app, ["train", "integrator", str(tiny_dataset), "-o", str(out / "m.pt")])
+    text = _record(record_property, "train integrator", "output folder not writable", r, r.exit_code)
+    assert r.exit_code == 2 and text == f"error: cannot write {out}/m.pt: folder {out} is not writable"
+    assert list(out.iterdir()) == []
+
+
+def test_restart_starts_over_beside_a_checkpoint(tiny_dataset, tmp_path):
+    args = ["train", "integrator", str(tiny_dataset), "-o", str(tmp_path / "m.pt"), "--epochs", "2",
+            "--batch-size", "20", "--device", "cpu"]
+    assert runner.invoke(app, args).exit_code == 0
+    ckpt = (tmp_path / "m.ckpt").read_bytes()
+    r = runner.invoke(app, args)  # a bare rerun: refused, the checkpoint kept
+    assert r.exit_code == 2 and "--restart to start over" in r.stderr and (tmp_path / "m.ckpt").read_bytes() == ckpt
+    assert runner.invoke(app, args + ["--resume"]).exit_code == 0  # a finished run: only the model is written again
+    r = runner.invoke(app, args + ["--restart", "--seed", "5"])
+    assert r.exit_code == 0, r.stderr
+    assert (tmp_path / "m.ckpt").read_bytes() != ckpt
+
+
+def test_info_knows_checkpoints(tiny_models):
+    r = runner.invoke(app, ["info", str(tiny_models[0].with_suffix(".ckpt"))])
+    assert r.exit_code == 0, r.stderr
+    for text in ("training checkpoint (integrator)", "epoch", "3 of 3", "--resume"):
+        assert text in r.stdout
+
+
+def test_workers_capped_at_the_cores_and_the_work(tiny_dataset, tmp_path, record_property):
+    r = runner.invoke(app, ["integrate", str(tiny_dataset), "--limit", "1", "--workers", "64",
+                            "-o", str(tmp_path / "x.h5")])
+    _record(record_property, "integrate", "--workers 64 on 1 mesh", r.stderr.splitlines()[0], 0)
+    assert r.exit_code == 0 and r.stderr.splitlines()[0] == "--workers 64: using 1 (there is 1 mesh)", r.stderr
+
+    from shapemesh.cli.common import cap_workers
+
+    cores = len(os.sched_getaffinity(0))
+    assert cap_workers(100_000, 40) == min(cores, 40) and cap_workers(0, 40) == 0 and cap_workers(1, 40) == 1
+
+
+def test_weld_reads_an_unwelded_export(bad, tmp_path):
+    """Each quad with its own corners (as Rhino writes): --weld makes it the 4x4 grid it is."""
+    r = runner.invoke(app, ["info", str(bad / "unwelded.obj"), "--weld", "1e-6"])
+    assert r.exit_code == 0 and "4x4 quads" in r.stdout, r.stdout + r.stderr
+    r = runner.invoke(app, ["info", str(bad / "unwelded.obj")])
+    assert r.exit_code == 0 and "looks unwelded" in " ".join(r.stdout.split())
+    out = tmp_path / "w.obj"
+    r = runner.invoke(app, ["integrate", str(bad / "unwelded.obj"), "--weld", "1e-6", "-o", str(out)])
+    assert r.exit_code == 0, r.stderr
+    from shapemesh.mesh.obj import read_obj
+
+    assert read_obj(out).V.shape == (25, 3)
+
+
+def test_backslash_continues_a_line(tmp_path):
+    from shapemesh.errors import ShapemeshError
+    from shapemesh.mesh.obj import read_obj
+
+    text = grid_text(2).replace("v 1 0 0.0", "v 1 \\\n  0 0.0", 1).replace("f 1 2 5 4", "f 1 2 \\\n5 4", 1)
+    p = tmp_path / "cont.obj"
+    p.write_text(text)
+    m = read_obj(p)
+    assert m.V.shape == (9, 3) and m.V[1].tolist() == [1, 0, 0] and m.faces[0].tolist() == [0, 1, 4, 3]
+    p.write_text(text.replace("v 2 2 0.4", "v 2 \\\nx 0.4"))
+    with pytest.raises(ShapemeshError, match=r"cont.obj:10: not a number"):  # numbered by its first line
+        read_obj(p)
+
+
+def test_big_obj_without_faces_fails_fast(tmp_path, record_property):
+    """200 MB of vertices took 17 s and 1.5 GB before 'no faces'; one scan of the bytes finds none at once."""
+    import time
+
+    p = tmp_path / "points.obj"
+    p.write_bytes(b"v 0.125 0.25 0.5\n" * 1_500_000)  # 25 MB
+    t = time.perf_counter()
+    r = runner.invoke(app, ["info", str(p)])
+    seconds = time.perf_counter() - t
+    text = _record(record_property, "info", "25 MB OBJ without faces", r, r.exit_code)
+    assert r.exit_code == 2 and text == f"error: {p}: no faces (an OBJ mesh needs 'f' lines)"
+    assert seconds < 2, seconds  # parsing it line by line takes over 5 s
+
+
+def test_stored_features_checked_on_a_sample(bad, tiny_dataset, tmp_path):
+    from shapemesh.data.featurize import check_stored_features
+    from shapemesh.data.store import open_dataset
+    from shapemesh.errors import ShapemeshError
+
+    with open_dataset(tiny_dataset) as ds:
+        check_stored_features(ds)
+    with open_dataset(bad / "shuffled.h5") as ds, pytest.raises(ShapemeshError, match="not those of the vertices"):
+        check_stored_features(ds)
+    d = tmp_path / "d.h5"  # featurize, as the message says, repairs it (and checks what it wrote)
+    shutil.copy(bad / "shuffled.h5", d)
+    assert runner.invoke(app, ["featurize", str(d)]).exit_code == 0
+    with open_dataset(d) as ds:
+        check_stored_features(ds)
+
+
+def test_featurize_of_an_obj_may_replace_its_own_output(bad, tmp_path):
+    src = tmp_path / "grids.obj"
+    shutil.copy(bad / "g4.obj", src)
+    assert runner.invoke(app, ["featurize", str(src)]).exit_code == 0
+    r = runner.invoke(app, ["featurize", str(src)])  # again: the earlier output is its own
+    assert r.exit_code == 0, r.stderr
