@@ -142,10 +142,13 @@ def _second_round(b: Path, tiny_dataset: Path, tiny_models, h5, replace, g4: str
     (b / "st").mkdir()
     (b / "st" / "step_000.obj").write_text(g4)
     (b / "st" / "step_002.obj").write_text(grid_text(4, lambda i, j: 0.2 * i * j))
+    (b / "mine").mkdir()
+    (b / "mine" / "step_001.obj").write_text(g4)  # a user's own mesh, where interp would write a step
     (b / "grids.obj").write_text(g4)
     shutil.copy(tiny_dataset, b / "grids.h5")
     (b / "dir.pt").mkdir()
     (b / "dir.h5").mkdir()
+    (b / "csv_folder.losses.csv").mkdir()
     # an unwelded export: each quad with its own four corners
     lines, faces = [], []
     for i in range(4):
@@ -563,10 +566,14 @@ CASES = [
     # issue 15: outputs that are inputs, or files the command did not make
     C("interp", "-o the inputs' folder", "interp {b}/st/step_000.obj {b}/st/step_002.obj --model {i} -o {b}/st",
       "output {b}/st/step_000.obj is also an input ({b}/st/step_000.obj): choose another -o folder"),
+    C("interp", "-o a folder with a mesh interp did not write", "interp {b}/g4.obj {b}/g4.obj --model {i} "
+      "-o {b}/mine", "output {b}/mine/step_001.obj exists and was not written by 'shapemesh interp': choose another"),
     C("featurize", "OBJ beside a dataset of its name", "featurize {b}/grids.obj",
       "{b}/grids.h5 exists and is not the output of an earlier 'featurize grids.obj' (a dataset of 60 meshes): "
       "give -o OUT.h5"),
     C("train integrator", "-o a folder", "train integrator {d} -o {b}/dir.pt", "cannot write {b}/dir.pt: it is a folder"),
+    C("train integrator", "OUT.losses.csv a folder", "train integrator {d} -o {b}/csv_folder.pt",
+      "cannot write {b}/csv_folder.losses.csv: it is a folder"),
     C("gen", "-o a folder", "gen --size 4 -n 5 -o {b}/dir.h5", "cannot write {b}/dir.h5: it is a folder"),
     # issue 15: damaged checkpoints on --resume, and a bare rerun beside one
     C("train integrator", "rerun beside a checkpoint", "train integrator {d} -o {b}/ck_good.pt",

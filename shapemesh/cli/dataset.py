@@ -99,6 +99,8 @@ def _write_obj_features(dst, m, src):
     from shapemesh.data.store import write_features, write_meshes
     from shapemesh.fileio import atomic_path
 
+    from shapemesh.fileio import WriteError
+
     extra = {"grid/perm": m.grid.perm} if m.grid else {}
     with atomic_path(dst) as tmp:
         tmp_h5 = tmp.with_name(tmp.name + ".h5")
@@ -106,6 +108,8 @@ def _write_obj_features(dst, m, src):
             write_meshes(tmp_h5, m.V[None], m.F, size=m.grid.n if m.grid else 0,
                          settings={"source": str(src)}, extra=extra)
             write_features(tmp_h5, tmp, m.layout, [(0, m.features[None].astype(np.float32))])
+        except WriteError as e:  # the user knows the output, not the temporary file made on the way
+            raise WriteError(str(e).replace(str(tmp_h5), str(dst)).replace(str(tmp), str(dst))) from None
         finally:
             tmp_h5.unlink(missing_ok=True)
 

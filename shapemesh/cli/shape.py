@@ -30,15 +30,28 @@ def default_model(size: int, device: str):
 
 
 def _refuse_overwriting_inputs(out: Path, steps: int, png: bool, *inputs) -> None:
-    """interp writes many files into OUT: none of them may be an input (``interp st/step_000.obj ... -o st``)."""
+    """interp writes many files into OUT: none may be an input (``interp st/step_000.obj ... -o st``), nor a mesh
+    that an earlier interp did not write (a user's own step_001.obj), and OUT must be writable."""
+    from shapemesh.fileio import check_writable
+
     if not out.is_dir():
         return
+    check_writable(out / "interp.json")
     names = [f"step_{k:03d}.obj" for k in range(steps)] + ["interp.json"] + (["strip.png"] if png else [])
     given = {Path(i).resolve(): i for i in inputs if i is not None and Path(i).exists()}
     for name in names:
         target = (out / name).resolve()
         if target in given:
             raise ShapemeshError(f"output {out / name} is also an input ({given[target]}): choose another -o folder")
+        if name.endswith(".obj") and target.is_file():
+            with open(target, "rb") as f:
+                ours = f.read(len(_STEP_HEADER)) == _STEP_HEADER
+            if not ours:
+                raise ShapemeshError(f"output {out / name} exists and was not written by 'shapemesh interp': "
+                                     "choose another -o folder")
+
+
+_STEP_HEADER = b"# shapemesh interp "  # the first line of every step interp writes
 
 
 @command(app)

@@ -28,22 +28,24 @@ class Interrupted(ShapemeshError):
 
 
 def check_checkpoint(out: Path, resume: bool, restart: bool) -> None:
-    """Before any work: a run beside an earlier run's checkpoint continues it (--resume) or replaces it (--restart).
+    """Before any work: the files beside OUT can be written, and a run beside an earlier run's checkpoint
+    continues it (--resume) or replaces it (--restart).
 
     A bare rerun would silently start over and overwrite OUT.ckpt (after a
     kill -9, the only copy of hours of training); a damaged checkpoint is
     refused here, in one line, before the data is loaded.
     """
+    from shapemesh.fileio import check_writable
     from shapemesh.nn.checkpoint import read_checkpoint
     from shapemesh.nn.train import side_files
 
     if resume and restart:
         raise ShapemeshError("--resume continues OUT.ckpt and --restart replaces it: give one of them")
+    for side in side_files(out).values():  # written after the first epoch: checked now
+        check_writable(side)
     ckpt = side_files(out)["ckpt"]
     if restart or not (ckpt.exists() or ckpt.is_symlink()):
         return
-    if ckpt.is_dir():
-        raise ShapemeshError(f"cannot write {ckpt}: it is a folder")
     if resume:
         read_checkpoint(ckpt)
         return

@@ -58,7 +58,7 @@ def _writing(path, mode: str):
     try:
         yield h5
     except BaseException as e:
-        if isinstance(e, (OSError, RuntimeError)):  # a failed write: HDF5's state of the file is not to be trusted
+        if isinstance(e, OSError):  # h5py's failed write: HDF5's state of the file is not to be trusted
             _abandon(h5)
         else:
             try:
@@ -337,7 +337,7 @@ class DatasetWriter:
 
     def __exit__(self, *exc):
         try:
-            if exc[0] is not None and issubclass(exc[0], (OSError, RuntimeError)):
+            if exc[0] is not None and issubclass(exc[0], OSError):
                 _abandon(self.vertices)
             self._file.__exit__(*exc)
         except BaseException:

@@ -487,7 +487,7 @@ def describe_checkpoint(path) -> dict[str, str]:
         rows["data"] = f"{run.get('count')} meshes ({run['n_train']} train, {run.get('n_val')} val)"
     rows["settings"] = (f"batch {fit.get('batch_size')}, lr {fit.get('lr')} ({fit.get('schedule')}), "
                         f"seed {fit.get('seed')}")
-    rows["continue"] = f"run the same 'shapemesh train' command with --resume (or --restart to start over)"
+    rows["continue"] = "run the same 'shapemesh train' command with --resume (or --restart to start over)"
     return rows
 
 
