@@ -145,6 +145,11 @@ def _second_round(b: Path, tiny_dataset: Path, tiny_models, h5, replace, g4: str
     (b / "mine").mkdir()
     (b / "mine" / "step_001.obj").write_text(g4)  # a user's own mesh, where interp would write a step
     (b / "grids.obj").write_text(g4)
+    from shapemesh.data.store import write_meshes
+
+    with h5py.File(tiny_dataset) as f:
+        write_meshes(b / "_integrated.h5", f["vertices"][:2], f["faces"][()], size=4,
+                     settings={"integrated_from": "tiny4.h5", "method": "gn"})
     shutil.copy(tiny_dataset, b / "grids.h5")
     (b / "dir.pt").mkdir()
     (b / "dir.h5").mkdir()
@@ -185,6 +190,7 @@ def _second_round(b: Path, tiny_dataset: Path, tiny_models, h5, replace, g4: str
     # training checkpoints: one good, then damaged in every way a checkpoint can be
     ckpt = torch.load(int_pt.with_suffix(".ckpt"), weights_only=True)
     shutil.copy(int_pt.with_suffix(".ckpt"), b / "ck_good.ckpt")
+    shutil.copy(ae_pt.with_suffix(".ckpt"), b / "ck_ae.ckpt")
     (b / "ck_text.ckpt").write_text("not a checkpoint")
     raw = int_pt.with_suffix(".ckpt").read_bytes()
     (b / "ck_truncated.ckpt").write_bytes(raw[:len(raw) // 2])
@@ -572,6 +578,15 @@ CASES = [
       "{b}/grids.h5 exists and is not the output of an earlier 'featurize grids.obj' (a dataset of 60 meshes): "
       "give -o OUT.h5"),
     C("train integrator", "-o a folder", "train integrator {d} -o {b}/dir.pt", "cannot write {b}/dir.pt: it is a folder"),
+    C("integrate", "-o a dataset integrate did not write", "integrate {d} -o {b}/grids.h5",
+      "output {b}/grids.h5 exists and is a shapemesh dataset of 60 meshes, not meshes from 'shapemesh integrate': "
+      "refusing to replace it (remove it, or choose another name)"),
+    C("gen", "-o someone else's HDF5 file", "gen --size 4 -n 5 -o {b}/foreign.h5",
+      "output {b}/foreign.h5 exists and is an HDF5 file that is no shapemesh dataset, not a shapemesh dataset"),
+    C("train integrator", "-o an autoencoder", "train integrator {d} -o {b}/ae_mixed.pt",
+      "output {b}/ae_mixed.pt exists and is an autoencoder model, not an integrator model: refusing to replace it"),
+    C("train autoencoder", "-o someone else's torch file", "train autoencoder {d} --integrator {i} -o {b}/foreign.pt",
+      "output {b}/foreign.pt exists and is a torch file that is no shapemesh model, not an autoencoder model"),
     C("train integrator", "OUT.losses.csv a folder", "train integrator {d} -o {b}/csv_folder.pt",
       "cannot write {b}/csv_folder.losses.csv: it is a folder"),
     C("gen", "-o a folder", "gen --size 4 -n 5 -o {b}/dir.h5", "cannot write {b}/dir.h5: it is a folder"),
@@ -579,8 +594,8 @@ CASES = [
     C("train integrator", "rerun beside a checkpoint", "train integrator {d} -o {b}/ck_good.pt",
       "{b}/ck_good.ckpt holds an earlier run's checkpoint (epoch 3 of 3): run with --resume to continue it, "
       "or --restart to start over"),
-    C("train autoencoder", "rerun beside a checkpoint", "train autoencoder {d} --integrator {i} -o {b}/ck_good.pt",
-      "holds an earlier run's checkpoint"),
+    C("train autoencoder", "rerun beside a checkpoint", "train autoencoder {d} --integrator {i} -o {b}/ck_ae.pt",
+      "{b}/ck_ae.ckpt holds an earlier run's checkpoint (epoch 3 of 3): run with --resume"),
     C("train integrator", "rerun beside a damaged checkpoint", "train integrator {d} -o {b}/ck_text.pt",
       "ck_text.ckpt holds a file that is no valid checkpoint: run with --resume"),
     C("train integrator", "--resume and --restart", "train integrator {d} -o {o}/m.pt --resume --restart",
@@ -677,6 +692,16 @@ def expand(template: str, **paths) -> list[str]:
     return [tok.format(**paths) for tok in template.split()]
 
 
+def _previous(argv, target: Path, bad: Path, tiny_dataset: Path, tiny_models) -> bytes:
+    """An earlier output of the kind the command writes (a command replaces no file of another kind)."""
+    suffix = target.suffix.lower()
+    if suffix in (".h5", ".hdf5"):
+        return (bad / "_integrated.h5" if argv[0] == "integrate" else tiny_dataset).read_bytes()
+    if suffix == ".pt":
+        return tiny_models[1 if argv[:2] == ["train", "autoencoder"] else 0].read_bytes()
+    return PREVIOUS
+
+
 @pytest.mark.parametrize("args, message, code", CASES)
 def test_bad_input(bad, tiny_dataset, tiny_models, tmp_path, record_property, args, message, code):
     paths = dict(b=bad, d=tiny_dataset, i=tiny_models[0], a=tiny_models[1], o=tmp_path)
@@ -688,7 +713,7 @@ def test_bad_input(bad, tiny_dataset, tiny_models, tmp_path, record_property, ar
             if argv[0] == "interp":
                 t.mkdir()
             else:
-                t.write_bytes(PREVIOUS)
+                t.write_bytes(_previous(argv, t, bad, tiny_dataset, tiny_models))
     before = snapshot(tmp_path, bad, tiny_dataset.parent, tiny_models[0].parent)
     r = runner.invoke(app, argv)
     lines = r.stderr.strip().splitlines()
@@ -851,7 +876,7 @@ main()
 """
 
 
-def test_disk_full_during_gen_is_one_line(tmp_path, record_property):
+def test_disk_full_during_gen_is_one_line(tiny_dataset, tmp_path, record_property):
     """The disk fills up halfway (a file-size limit stands in for it): one line, exit 1, no crash, nothing left.
 
     Room for the first block is there (so the check before the work passes); the write fails later, inside
@@ -861,13 +886,14 @@ def test_disk_full_during_gen_is_one_line(tmp_path, record_property):
     import sys
 
     out = tmp_path / "x.h5"
-    out.write_bytes(PREVIOUS)
+    shutil.copy(tiny_dataset, out)  # an earlier dataset, to be kept
+    previous = out.read_bytes()
     r = subprocess.run([sys.executable, "-c", _FULL_DISK, "1500000", "gen", "--size", "4", "-n", "6000", "-o",
                         str(out)], capture_output=True, text=True, cwd=tmp_path, timeout=120)
     text = _record(record_property, "gen", "disk full halfway (a 1.5 MB file-size limit)", r, r.returncode)
     assert r.returncode == 1 and text.splitlines() == [f"error: cannot write {out}: file too large"], r.stderr
     assert "Traceback" not in r.stderr and "HDF5" not in r.stderr
-    assert out.read_bytes() == PREVIOUS and sorted(p.name for p in tmp_path.iterdir()) == ["x.h5"]
+    assert out.read_bytes() == previous and sorted(p.name for p in tmp_path.iterdir()) == ["x.h5"]
 
 
 def test_no_room_for_a_dataset_is_refused_before_the_work(tmp_path, monkeypatch, record_property):
@@ -912,12 +938,13 @@ def test_disk_full_during_featurize_names_the_output_not_the_input(tiny_dataset,
     import shutil as sh
 
     out = tmp_path / "x.h5"
-    out.write_bytes(PREVIOUS)
+    shutil.copy(tiny_dataset, out)
+    previous = out.read_bytes()
     _no_space(monkeypatch, (sh, "copyfile"))  # the error names the source, as copyfile's does
     r = runner.invoke(app, ["featurize", str(tiny_dataset), "-o", str(out)])
     text = _record(record_property, "featurize", "disk full (-o)", r, r.exit_code)
     assert r.exit_code == 1 and text == f"error: cannot write {out}: no space left on device (the disk is full)"
-    assert out.read_bytes() == PREVIOUS and sorted(p.name for p in tmp_path.iterdir()) == ["x.h5"]
+    assert out.read_bytes() == previous and sorted(p.name for p in tmp_path.iterdir()) == ["x.h5"]
 
 
 def test_unwritable_output_folder_is_refused_before_the_work(tiny_dataset, tmp_path, monkeypatch, record_property):

@@ -122,10 +122,24 @@ def feat8(tmp_path_factory) -> Path:
     return path
 
 
+def _previous(out: Path, kind: str) -> None:
+    """An earlier output of the kind the command writes (commands refuse to replace files of another kind)."""
+    import torch
+
+    from shapemesh.data.store import write_meshes
+    from shapemesh.mesh.grid import flat_grid, grid_faces
+
+    if kind == "model":
+        torch.save({"format": "shapemesh-model", "kind": "integrator", "note": PREVIOUS.decode()}, out)
+    else:
+        settings = {"integrated_from": "earlier.h5"} if kind == "integrated" else {"note": PREVIOUS.decode()}
+        write_meshes(out, flat_grid(2)[None], grid_faces(2), size=2, settings=settings)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL], ids=["INT", "TERM", "KILL"])
 def test_gen_killed_keeps_the_previous_dataset(tmp_path, sig):
     out = tmp_path / "d.h5"
-    out.write_bytes(PREVIOUS)
+    _previous(out, "dataset")
     before = digest(out)
     p = start("gen", "--size", 4, "-n", 50_000_000, "-o", out, cwd=tmp_path)
     wait_until(p, lambda: tmp_files(tmp_path))
@@ -158,7 +172,7 @@ def test_featurize_in_place_killed_keeps_the_dataset(tmp_path, big16, sig):
 
 def test_train_interrupted_then_resumed(tmp_path, feat8):
     out = tmp_path / "m.pt"
-    out.write_bytes(PREVIOUS)
+    _previous(out, "model")
     before = digest(out)
     args = ("train", "integrator", feat8, "-o", out, "--epochs", 12, "--batch-size", 100, "--device", "cpu")
     ckpt, csv = out.with_suffix(".ckpt"), out.with_suffix(".losses.csv")
@@ -186,7 +200,7 @@ def test_train_interrupted_then_resumed(tmp_path, feat8):
 @pytest.mark.parametrize("sig", [signal.SIGINT], ids=["INT"])
 def test_batch_integrate_killed_stops_its_workers(tmp_path, feat8, sig):
     out = tmp_path / "o.h5"
-    out.write_bytes(PREVIOUS)
+    _previous(out, "integrated")
     before = digest(out)
     p = start("integrate", feat8, "--method", "gn", "--workers", 2, "-o", out, cwd=tmp_path)
     wait_until(p, lambda: len(children(p.pid)) >= 2)

@@ -126,8 +126,16 @@ def progress_bar(total: int, description: str):
             raise
 
 
-def check_output(path, *inputs, force_suffix: tuple[str, ...] | None = None):
-    """Check an output path before any work: suffix, a writable folder, not a folder itself, not one of the inputs."""
+# What a command's output is, in words: an existing file of another kind is not replaced.
+MAKES = {"dataset": "a shapemesh dataset", "integrated": "meshes from 'shapemesh integrate'",
+         "integrator": "an integrator model", "autoencoder": "an autoencoder model"}
+
+
+def check_output(path, *inputs, force_suffix: tuple[str, ...] | None = None, makes: str | None = None):
+    """Check an output path before any work: suffix, a writable folder, not a folder itself, not one of the inputs,
+    and, with ``makes`` (a key of :data:`MAKES`), not an existing file of another kind (a gen dataset where
+    integrate writes, an autoencoder where train integrator writes, someone else's HDF5 or torch file).
+    """
     from pathlib import Path
 
     from shapemesh.fileio import check_writable
@@ -139,6 +147,15 @@ def check_output(path, *inputs, force_suffix: tuple[str, ...] | None = None):
     for i in inputs:
         if i is not None and Path(i).exists() and p.exists() and p.resolve() == Path(i).resolve():
             raise ShapemeshError(f"output {p} is also an input; choose another name")
+    if makes is not None and p.is_file() and p.stat().st_size > 0:
+        if makes in ("integrator", "autoencoder"):
+            from shapemesh.nn.checkpoint import model_kind as kind_of
+        else:
+            from shapemesh.data.store import dataset_kind as kind_of
+        kind, what = kind_of(p)
+        if kind != makes:
+            raise ShapemeshError(f"output {p} exists and is {what}, not {MAKES[makes]}: refusing to replace it "
+                                 "(remove it, or choose another name)")
     return p
 
 

@@ -30,7 +30,7 @@ def gen(
     """Generate a dataset of n x n grids deformed by smooth Laplacian eigenmodes."""
     from shapemesh.data.generate import GenSettings, write_dataset
 
-    check_output(out, force_suffix=(".h5", ".hdf5"))
+    check_output(out, force_suffix=(".h5", ".hdf5"), makes="dataset")
     settings = GenSettings(size=size, count=count, val=val, seed=seed, modes=modes, amplitude=amplitude,
                            inplane=inplane, decay=decay, lam=lam, align=align).check()
     with progress_bar(count, f"gen {size}x{size}") as advance:
@@ -56,13 +56,14 @@ def featurize(
         with open_dataset(src, check_features=False) as ds:  # featurize replaces them
             count = ds.count
         dst = out or src
-        check_output(dst, force_suffix=(".h5", ".hdf5"))
+        in_place = dst.exists() and dst.resolve() == src.resolve()
+        check_output(dst, force_suffix=(".h5", ".hdf5"), makes=None if in_place else "dataset")
         with progress_bar(count, "featurize") as advance:
             layout = featurize_dataset(src, dst, progress=advance)
         say(f"wrote {dst}: {count} x {layout.dim} features ({layout.n_lengths} lengths, {layout.n_angles} angles)")
     elif kind == "obj":
         dst = out or src.with_suffix(".h5")
-        check_output(dst, src, force_suffix=(".h5", ".hdf5"))
+        check_output(dst, src, force_suffix=(".h5", ".hdf5"), makes="dataset")
         if out is None:
             _refuse_replacing_another_file(dst, src)
         m = featurize_obj(src, weld)

@@ -89,7 +89,8 @@ def integrate(
         raise ShapemeshError(f"--limit must be at least 1 (got {limit})")
     if limit is not None and index is not None:
         raise ShapemeshError("--index picks one mesh and --limit the first meshes: give one of them")
-    check_output(out, src, force_suffix=(".h5", ".hdf5", ".obj"))
+    check_output(out, src, force_suffix=(".h5", ".hdf5", ".obj"),
+                 makes=None if out.suffix.lower() == ".obj" else "integrated")
     weld_for(src, weld)
     want_obj = out.suffix.lower() == ".obj"
     net = _load_model(model, device) if method in ("net", "net+gn") else _unused_model(model)

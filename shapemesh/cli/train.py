@@ -83,7 +83,7 @@ def integrator(
     """Train the integration network (features -> vertices in the canonical frame) on a featurized dataset."""
     from shapemesh.nn.train import side_files, train_integrator
 
-    check_output(out, data, force_suffix=(".pt",))
+    check_output(out, data, force_suffix=(".pt",), makes="integrator")
     check_checkpoint(out, resume, restart)
     try:
         s = train_integrator(data, out, epochs=epochs, batch_size=batch_size, lr=lr, recipe=recipe, seed=seed,
@@ -117,7 +117,7 @@ def autoencoder(
     from shapemesh.nn.autoencoder import train_autoencoder
     from shapemesh.nn.train import side_files
 
-    check_output(out, data, integrator_path, force_suffix=(".pt",))
+    check_output(out, data, integrator_path, force_suffix=(".pt",), makes="autoencoder")
     check_checkpoint(out, resume, restart)
     try:
         s = train_autoencoder(data, integrator_path, out, epochs=epochs, batch_size=batch_size, lr=lr,

@@ -284,6 +284,33 @@ def _refuse_outside_storage(path: Path, h5: h5py.File) -> None:
                                  "other files")
 
 
+def dataset_kind(path) -> tuple[str | None, str]:
+    """What an existing .h5 file is, for refusing to replace a file of another kind.
+
+    Returns
+    -------
+    kind : 'dataset', 'integrated' or None
+        A dataset (``gen``, ``featurize``), meshes written by ``integrate``, or
+        neither.
+    description : str
+        A noun phrase, for a message (e.g. 'a shapemesh dataset of 6000 meshes').
+    """
+    path = Path(path)
+    if not h5py.is_hdf5(path):
+        return None, "a file that is not HDF5"
+    try:
+        with h5py.File(path, "r") as h5:
+            if "schema_version" not in h5.attrs or "vertices" not in h5:
+                return None, "an HDF5 file that is no shapemesh dataset"
+            count = h5["vertices"].shape[0] if h5["vertices"].ndim else 0
+            settings = json.loads(h5.attrs.get("settings", "{}"))
+    except (OSError, KeyError, ValueError, TypeError):
+        return None, "a damaged HDF5 file"
+    if isinstance(settings, dict) and "integrated_from" in settings:
+        return "integrated", f"a file of {count} mesh{'es' * (count != 1)} from 'shapemesh integrate'"
+    return "dataset", f"a shapemesh dataset of {count} mesh{'es' * (count != 1)}"
+
+
 class DatasetWriter:
     """Stream meshes into a new dataset file, atomically.
 

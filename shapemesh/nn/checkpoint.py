@@ -414,6 +414,26 @@ def describe_model(path) -> dict[str, str]:
     return rows
 
 
+def model_kind(path) -> tuple[str | None, str]:
+    """What an existing .pt file is, for refusing to replace a file of another kind.
+
+    Returns
+    -------
+    kind : 'integrator', 'autoencoder' or None
+    description : str
+        A noun phrase, for a message (e.g. 'an autoencoder model').
+    """
+    try:
+        d = load_plain(path)
+    except ShapemeshError:
+        return None, "a file that is no shapemesh model"
+    if d.get("format") == CHECKPOINT_FORMAT:
+        return None, "a training checkpoint"
+    if d.get("format") != MODEL_FORMAT or d.get("kind") not in KINDS:
+        return None, "a torch file that is no shapemesh model"
+    return d["kind"], f"an {d['kind']} model"
+
+
 def read_checkpoint(path) -> dict:
     """Read a training checkpoint (``OUT.ckpt``) and check it whole.
 
