@@ -221,7 +221,8 @@ def load_model(path, device="cpu", kind: str | None = None) -> LoadedModel:
     ------
     ShapemeshError
         Missing file, not a torch file, a pickle carrying code, not a
-        shapemesh model (missing keys), another version, or the wrong kind.
+        shapemesh model (missing keys), another version, the wrong kind, or
+        parts that do not hang together (see :func:`model_from_dict`).
     """
     path = Path(path)
     d = load_plain(path, "model file")
@@ -236,7 +237,11 @@ def model_from_dict(d: dict, path, device="cpu") -> LoadedModel:
     Raises
     ------
     ShapemeshError
-        Not a shapemesh model (missing keys), another version, a damaged one.
+        Not a shapemesh model (missing keys), another version, a damaged one:
+        a config beyond the limits or not fitting the weights' shapes
+        (checked before the network is built), weights that are not finite,
+        faces, layout and grid size that do not fit, an embedded integrator
+        of other grids.
     """
     path = Path(path)
     if d.get("format") != MODEL_FORMAT:
