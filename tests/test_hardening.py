@@ -202,7 +202,7 @@ def _second_round(b: Path, tiny_dataset: Path, tiny_models, h5, replace, g4: str
         "string_epoch": ckpt | {"epoch": "3"},
         "nan": ckpt | {"model": ckpt["model"] | {w0: ckpt["model"][w0] * np.nan}},
         "rng": ckpt | {"rng": {"torch": torch.zeros(5), "shuffle": ckpt["rng"]["shuffle"]}},
-        "history": ckpt | {"history": {k: v[:1] for k, v in ckpt["history"].items()}},
+        "history": ckpt | {"history": {k: v[:1] if isinstance(v, list) else v for k, v in ckpt["history"].items()}},
         "list_model": ckpt | {"model": [1, 2]},
         "shapes": ckpt | {"model": ckpt["model"] | {w0: ckpt["model"][w0][..., :1]}},
         "moments": ckpt | {"optimizer": ckpt["optimizer"] | {"state": {
@@ -620,11 +620,11 @@ CASES = [
       "its history does not list 3 epochs"),
     C("train integrator", "--resume: weights a list", "train integrator {d} -o {b}/ck_list_model.pt --resume",
       "its model is a list, not a dict"),
-    C("train integrator", "--resume: weights of other shapes", "train integrator {d} -o {b}/ck_shapes.pt --resume "
+    C("train integrator", "--resume: weights of other shapes", "train integrator {d} -o {b}/ck_shapes.pt --resume --recipe thesis "
       "--epochs 3 --batch-size 20 --device cpu", "ck_shapes.ckpt is a damaged training checkpoint (Error(s) in "
       "loading state_dict"),
     C("train integrator", "--resume: optimizer moments of other shapes", "train integrator {d} -o {b}/ck_moments.pt "
-      "--resume --epochs 3 --batch-size 20 --device cpu", "ck_moments.ckpt is a damaged training checkpoint "
+      "--resume --recipe thesis --epochs 3 --batch-size 20 --device cpu", "ck_moments.ckpt is a damaged training checkpoint "
       "(optimizer state exp_avg is"),
     # issue 15: model files checked whole
     C("info", "integrator without mean_length", "info {b}/no_mean.pt",

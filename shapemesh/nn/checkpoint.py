@@ -489,8 +489,12 @@ def read_checkpoint(path) -> dict:
         if not isinstance(t, torch.Tensor) or t.dtype != torch.uint8 or t.ndim != 1:
             raise damaged(f"its random-number state {name!r} is not a generator's")
     hist = d["history"]
-    if not all(isinstance(v, list) and len(v) == epoch for v in hist.values()) or "epoch" not in hist:
+    per_epoch = {k: v for k, v in hist.items() if k not in ("best_epoch", "best_val")}  # two scalars beside
+    if not all(isinstance(v, list) and len(v) == epoch for v in per_epoch.values()) or "epoch" not in hist:
         raise damaged(f"its history does not list {epoch} epochs")
+    best = hist.get("best_epoch", 0)
+    if isinstance(best, bool) or not isinstance(best, int) or not 0 <= best <= epoch:
+        raise damaged(f"its best epoch {best!r} is not one of its {epoch} epochs")
     epochs = d["fit"].get("epochs")
     if isinstance(epochs, int) and epoch > epochs:
         raise damaged(f"it is at epoch {epoch} of a run of {epochs}")
