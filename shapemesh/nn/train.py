@@ -60,11 +60,11 @@ from torch import nn
 
 from shapemesh.errors import ShapemeshError
 from shapemesh.fileio import atomic_path
-from shapemesh.nn.checkpoint import LoadedModel, check_layout, load_plain, save_model, save_plain
+from shapemesh.nn.checkpoint import (CHECKPOINT_FORMAT, LoadedModel, check_layout, check_optimizer_state,
+                                     read_checkpoint, save_model, save_plain)
 from shapemesh.nn.device import resolve_device
 from shapemesh.nn.models import IntegrationNet, IntegratorConfig
 
-CHECKPOINT_FORMAT = "shapemesh-checkpoint"
 SCHEDULES = ("constant", "cosine", "onecycle")
 PLOT_EVERY_S = 60.0
 
@@ -194,9 +194,7 @@ def _plot(history: History, path: Path, title: str):
 
 def _restore(ckpt_path: Path, run: dict, cfg: FitConfig, model, optimiser,
              shuffle: torch.Generator) -> tuple[int, History, dict | None]:
-    ckpt = load_plain(ckpt_path, "training checkpoint")
-    if ckpt.get("format") != CHECKPOINT_FORMAT:
-        raise ShapemeshError(f"{ckpt_path} is not a shapemesh training checkpoint")
+    ckpt = read_checkpoint(ckpt_path)
     saved_cfg = asdict(FitConfig()) | dict(ckpt["fit"])  # fields added since it was written have their defaults
     now_cfg = asdict(cfg)
     if cfg.schedule == "constant":  # only then may a finished run be extended
@@ -208,13 +206,22 @@ def _restore(ckpt_path: Path, run: dict, cfg: FitConfig, model, optimiser,
                              "train without --resume to start over, or give the same settings")
     if ckpt["epoch"] > cfg.epochs:
         raise ShapemeshError(f"{ckpt_path} is at epoch {ckpt['epoch']}, past --epochs {cfg.epochs}")
-    model.load_state_dict(ckpt["model"])
-    optimiser.load_state_dict(ckpt["optimizer"])
-    torch.set_rng_state(ckpt["rng"]["torch"])
-    shuffle.set_state(ckpt["rng"]["shuffle"])
-    if "cuda" in ckpt["rng"] and torch.cuda.is_available():
-        torch.cuda.set_rng_state_all(list(ckpt["rng"]["cuda"]))
-    return int(ckpt["epoch"]), History(**ckpt["history"]), ckpt.get("best")
+    try:
+        model.load_state_dict(ckpt["model"])
+        optimiser.load_state_dict(ckpt["optimizer"])
+        check_optimizer_state(optimiser)
+        torch.set_rng_state(ckpt["rng"]["torch"])
+        shuffle.set_state(ckpt["rng"]["shuffle"])
+        if "cuda" in ckpt["rng"] and torch.cuda.is_available():
+            torch.cuda.set_rng_state_all(list(ckpt["rng"]["cuda"]))
+        best = ckpt.get("best")
+        if best is not None:  # the best epoch's weights (keep_best), checked like the model's
+            if not isinstance(best, dict) or not isinstance(best.get("model"), dict):
+                raise ValueError("its best epoch's weights are not a state dict")
+        return int(ckpt["epoch"]), History(**ckpt["history"]), best
+    except (RuntimeError, ValueError, KeyError, TypeError, IndexError) as e:
+        raise ShapemeshError(f"{ckpt_path} is a damaged training checkpoint ({str(e).splitlines()[0][:200]}): "
+                             "remove it, or train with --restart to start over") from None
 
 
 def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitConfig, *, out,
@@ -492,7 +499,7 @@ def vertex_loss(model: IntegrationNet, features: torch.Tensor, vertices: torch.T
 
 
 def train_integrator(data_path, out_path, *, epochs: int | None = None, batch_size: int | None = None,
-                     lr: float | None = None, recipe: str | Recipe = "thesis", seed: int = 0, device="auto",
+                     lr: float | None = None, recipe: str | Recipe = "improved", seed: int = 0, device="auto",
                      resume: bool = False, progress: bool = True, on_epoch: Callable | None = None) -> dict:
     """Train an integration network on a featurized dataset and write ``out_path``.
 
@@ -505,7 +512,7 @@ def train_integrator(data_path, out_path, *, epochs: int | None = None, batch_si
     epochs, batch_size, lr : optional
         Default: the thesis's 500, 800 and 1e-3 (the improved recipe's lr:
         its own peak, 3e-3).
-    recipe : 'thesis', 'improved' or a Recipe
+    recipe : 'improved' (default), 'thesis' or a Recipe
     seed : int
         Seeds the initial weights and the shuffling: a CPU run repeats exactly.
     device : 'auto', 'cpu', 'cuda' or torch.device
@@ -539,7 +546,10 @@ def train_integrator(data_path, out_path, *, epochs: int | None = None, batch_si
     if not out_path.parent.is_dir():
         raise ShapemeshError(f"cannot write {out_path}: folder {out_path.parent} does not exist")
 
+    from shapemesh.data.featurize import check_stored_features
+
     with open_dataset(data_path) as ds:
+        check_stored_features(ds)
         layout, faces, size, align = ds.layout(), ds.faces, ds.size, ds.settings.get("align", "grid")
         train_idx, val_idx = ds.split("train"), ds.split("val")
         X, V = ds.features(), ds.vertices()
