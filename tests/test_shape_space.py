@@ -95,6 +95,23 @@ def test_improved_recipe_keeps_the_best_epoch_and_beats_the_thesis(tiny_dataset,
     assert s["val_shape_error"] < t["val_shape_error"]         # PCA underneath: better from the first epoch
 
 
+def test_improved_autoencoder_resumes_to_the_same_weights_and_best_epoch(tiny_dataset, tiny_models, tmp_path):
+    opts = dict(epochs=4, batch_size=20, latent=8, hidden=16, layers=2, device="cpu", progress=False)
+    train_autoencoder(tiny_dataset, tiny_models[0], tmp_path / "whole.pt", **opts)
+
+    def interrupt(epoch, history):
+        if epoch == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train_autoencoder(tiny_dataset, tiny_models[0], tmp_path / "cut.pt", on_epoch=interrupt, **opts)
+    train_autoencoder(tiny_dataset, tiny_models[0], tmp_path / "cut.pt", resume=True, **opts)
+    a, b = load_model(tmp_path / "whole.pt"), load_model(tmp_path / "cut.pt")
+    assert a.training["history"]["best_epoch"] == b.training["history"]["best_epoch"]
+    sa, sb = a.module.state_dict(), b.module.state_dict()
+    assert all(torch.equal(sa[k], sb[k]) for k in sa)
+
+
 def test_clip_and_recipe_settings_are_checked(tiny_dataset, tiny_models, tmp_path):
     from shapemesh.nn.train import FitConfig
 

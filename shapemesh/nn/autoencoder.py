@@ -120,7 +120,7 @@ def train_autoencoder(data_path, integrator_path, out_path, *, recipe: str | Aut
                       epochs: int | None = None, batch_size: int | None = None, lr: float | None = None,
                       latent: int | None = None, hidden: int | None = None, layers: int | None = None,
                       schedule: str | None = None, seed: int = 0, device="auto", resume: bool = False,
-                      progress: bool = True) -> dict:
+                      progress: bool = True, on_epoch=None) -> dict:
     """Train a feature autoencoder on a featurized dataset and write ``out_path``.
 
     Parameters
@@ -140,6 +140,9 @@ def train_autoencoder(data_path, integrator_path, out_path, *, recipe: str | Aut
     device : 'auto', 'cpu' or 'cuda'
     resume : bool
         Continue from ``OUT.ckpt``.
+    progress : bool
+    on_epoch : callable(epoch, history), optional
+        Called after each epoch's checkpoint is written.
 
     Returns
     -------
@@ -215,7 +218,8 @@ def train_autoencoder(data_path, integrator_path, out_path, *, recipe: str | Aut
     train = tensors(X[train_idx])
     batch = SymmetryAugment(sym, *train) if sym is not None else None
     history = fit(model, reconstruction_loss, train, tensors(X[val_idx]), cfg, out=out_path, device=dev,
-                  run=run, resume=resume, progress=progress, title=f"autoencoder {size}x{size} {name}", batch=batch)
+                  run=run, resume=resume, progress=progress, title=f"autoencoder {size}x{size} {name}", batch=batch,
+                  on_epoch=on_epoch)
     model.eval()
     summary = {"val_feature_mse": (history.best_val if cfg.keep_best else history.val_loss[-1])
                if history.val_loss and history.val_loss[-1] is not None else math.nan,
