@@ -10,12 +10,12 @@ Layout (one home for it)::
 
     $SHAPEMESH_HOME/                       default: the platform's cache folder + /shapemesh
         models/
-            8x8-eigen/
+            8x8-mix/                       grid size and data family (gen --family)
                 autoencoder.pt             the autoencoder (its integrator embedded)
                 integrator.pt              the integration network alone
                 info.json                  recipe, seed, figures, sizes, times
                 *.losses.png               training curves
-            8x8-eigen.lock                 held while a build of 8x8-eigen runs
+            8x8-mix.lock                   held while a build of 8x8-mix runs
 
 A build runs in a temporary folder beside the entry and is renamed into place
 when complete, under the lock, so two builds of one entry at once do the work
@@ -77,12 +77,29 @@ def home() -> Path:
     return base / "shapemesh"
 
 
-def entry_name(size: int, family: str = "eigen") -> str:
+# The family the store builds by default: trained on eigen and shell data, it
+# reconstructed held-out eigen meshes, held-out shells and the Rhino hypar more
+# closely than the eigen-trained model (benchmarks/bench_families.py,
+# docs/benchmarks.md). Models of the other families are used when built.
+FAMILY = "mix"
+FAMILY_ORDER = ("mix", "eigen", "shells")
+
+
+def entry_name(size: int, family: str = FAMILY) -> str:
     return f"{size}x{size}-{family}"
 
 
-def entry_path(size: int, family: str = "eigen", root: Path | None = None) -> Path:
+def entry_path(size: int, family: str = FAMILY, root: Path | None = None) -> Path:
     return (root or home()) / "models" / entry_name(size, family)
+
+
+def find_entry(size: int, family: str | None = None, root: Path | None = None) -> Path | None:
+    """The built entry for ``size`` (``family``'s, or the first built of :data:`FAMILY_ORDER`), or None."""
+    for f in (family,) if family else FAMILY_ORDER:
+        p = entry_path(size, f, root)
+        if (p / "autoencoder.pt").is_file() and (p / "integrator.pt").is_file():
+            return p
+    return None
 
 
 def build_command(size: int) -> str:
@@ -111,20 +128,23 @@ def entries(root: Path | None = None) -> list[dict]:
     return out
 
 
-def _default(size: int, family: str, root: Path | None, filename: str, flag: str) -> Path:
-    p = entry_path(size, family, root) / filename
-    if not p.is_file():
-        raise ShapemeshError(f"no {size}x{size} model in the model store ({p.parent.parent}): build one with "
-                             f"'{build_command(size)}' (a few minutes), or give {flag}")
-    return p
+def _default(size: int, family: str | None, root: Path | None, filename: str, flag: str) -> Path:
+    p = find_entry(size, family, root)
+    if p is None:
+        raise ShapemeshError(f"no {size}x{size} model in the model store ({(root or home()) / 'models'}): build one "
+                             f"with '{build_command(size)}' (a few minutes), or give {flag}")
+    return p / filename
 
 
-def default_autoencoder(size: int, family: str = "eigen", root: Path | None = None) -> Path:
-    """The store's autoencoder for ``size`` x ``size`` grids, or a one-line error naming the build command."""
+def default_autoencoder(size: int, family: str | None = None, root: Path | None = None) -> Path:
+    """The store's autoencoder for ``size`` x ``size`` grids, or a one-line error naming the build command.
+
+    ``family`` None: the default family's if built, else another built family's (:func:`find_entry`).
+    """
     return _default(size, family, root, "autoencoder.pt", "--model AE.pt")
 
 
-def default_integrator(size: int, family: str = "eigen", root: Path | None = None) -> Path:
+def default_integrator(size: int, family: str | None = None, root: Path | None = None) -> Path:
     """The store's integration network for ``size`` x ``size`` grids, or a one-line error."""
     return _default(size, family, root, "integrator.pt", "--model INT.pt")
 
@@ -145,7 +165,7 @@ def _lock(path: Path, on_wait=None):
             fcntl.flock(f, fcntl.LOCK_UN)
 
 
-def build(size: int, *, family: str = "eigen", recipe: BuildRecipe | None = None, seed: int = 0,
+def build(size: int, *, family: str = FAMILY, recipe: BuildRecipe | None = None, seed: int = 0,
           device: str = "auto", force: bool = False, progress: bool = True, root: Path | None = None,
           say=None) -> dict:
     """Build the store's model for ``size`` x ``size`` grids (data, integrator, autoencoder).

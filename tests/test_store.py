@@ -33,10 +33,10 @@ def test_build_list_and_use(tmp_path, monkeypatch):
     assert sorted(p.name for p in folder.iterdir()) == ["autoencoder.losses.png", "autoencoder.pt", "info.json",
                                                        "integrator.losses.png", "integrator.pt"]
     assert e["size"] == 3 and e["recipe"]["count"] == 120 and e["integrator"]["val_mse"] > 0
-    assert [x["name"] for x in entries()] == ["3x3-eigen"]
+    assert [x["name"] for x in entries()] == ["3x3-mix"]
     assert default_autoencoder(3) == folder / "autoencoder.pt"
     # Nothing left behind: no temporary folders beside the entry.
-    assert sorted(p.name for p in folder.parent.iterdir()) == ["3x3-eigen", "3x3-eigen.lock"]
+    assert sorted(p.name for p in folder.parent.iterdir()) == ["3x3-mix", "3x3-mix.lock"]
     # A second build of the same entry does nothing; --force rebuilds, and the same seed gives the same model.
     before = (folder / "autoencoder.pt").read_bytes()
     assert build(3, recipe=TINY, seed=1, progress=False)["built"] == e["built"]
@@ -48,7 +48,7 @@ def test_build_list_and_use(tmp_path, monkeypatch):
     assert all(torch.equal(w0["state_dict"][k], w1["state_dict"][k]) for k in w0["state_dict"])
     assert len(before) > 0
     r = runner.invoke(app, ["models", "list", "--json"])
-    assert r.exit_code == 0 and json.loads(r.stdout)[0]["name"] == "3x3-eigen"
+    assert r.exit_code == 0 and json.loads(r.stdout)[0]["name"] == "3x3-mix"
     r = runner.invoke(app, ["models", "path", "--size", "3"])
     assert r.exit_code == 0 and r.stdout.strip() == str(folder / "autoencoder.pt")
 
@@ -106,11 +106,20 @@ def test_empty_store_lists_how_to_build():
 def test_what_a_killed_build_left_is_not_listed_and_is_cleared(tmp_path, monkeypatch):
     monkeypatch.setenv("SHAPEMESH_HOME", str(tmp_path))
     folder = tmp_path / "models"
-    (folder / ".build-2x2-eigen-999").mkdir(parents=True)
-    (folder / ".build-2x2-eigen-999" / "data.h5").write_bytes(b"half a dataset")
-    (folder / ".old-2x2-eigen-998").mkdir()
-    (folder / ".old-2x2-eigen-998" / "info.json").write_text("{}")
+    (folder / ".build-2x2-mix-999").mkdir(parents=True)
+    (folder / ".build-2x2-mix-999" / "data.h5").write_bytes(b"half a dataset")
+    (folder / ".old-2x2-mix-998").mkdir()
+    (folder / ".old-2x2-mix-998" / "info.json").write_text("{}")
     assert entries() == []
     e = build(2, recipe=TINY, progress=False)          # the damaged old entry is rebuilt, not offered
-    assert e["size"] == 2 and (folder / "2x2-eigen" / "autoencoder.pt").is_file()
-    assert sorted(p.name for p in folder.iterdir()) == ["2x2-eigen", "2x2-eigen.lock"]
+    assert e["size"] == 2 and (folder / "2x2-mix" / "autoencoder.pt").is_file()
+    assert sorted(p.name for p in folder.iterdir()) == ["2x2-mix", "2x2-mix.lock"]
+
+
+def test_a_model_of_another_family_is_used_when_the_default_is_not_built(tmp_path, monkeypatch):
+    """A store with only an eigen model (built before mix became the default) still serves it."""
+    monkeypatch.setenv("SHAPEMESH_HOME", str(tmp_path))
+    build(2, family="eigen", recipe=TINY, seed=0, progress=False)
+    assert default_autoencoder(2) == entry_path(2, "eigen") / "autoencoder.pt"
+    with pytest.raises(ShapemeshError, match="no 2x2 model in the model store"):
+        default_autoencoder(2, family="mix")

@@ -51,11 +51,12 @@ def list_models(as_json: bool = typer.Option(False, "--json", help="Print the en
 @command(models_app, "build")
 def build_model(
     size: str = typer.Option(..., "--size", help="Grid size: N or NxN (square grids)."),
-    family: str = typer.Option("eigen", "--family", help="Dataset family (gen's): eigen, shells or mix."),
+    family: str = typer.Option("mix", "--family", help="Dataset family (gen's): mix (eigen and shells: measured "
+                               "best, docs/benchmarks.md), eigen (the thesis's data) or shells."),
     seed: int = typer.Option(0, "--seed", help="Seeds the data and both trainings: the same seed, the same model."),
     count: int = typer.Option(None, "--count", help="Meshes to generate \\[default: 4000]."),
     int_epochs: int = typer.Option(None, "--int-epochs", help="Integration network epochs \\[default: 200]."),
-    ae_epochs: int = typer.Option(None, "--ae-epochs", help="Autoencoder epochs \\[default: 250]."),
+    ae_epochs: int = typer.Option(None, "--ae-epochs", help="Autoencoder epochs \\[default: 150]."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda."),
     force: bool = typer.Option(False, "--force", help="Rebuild an entry that exists."),
 ):
@@ -74,7 +75,8 @@ def build_model(
     except KeyboardInterrupt:
         raise ShapemeshError("interrupted; the store's entry was left as it was") from None
     say(f"{e['name']}: integrator validation MSE {e['integrator']['val_mse']:.3g} (mean shape "
-        f"{e['integrator']['mean_shape_mse']:.3g}), autoencoder vertex MSE {e['autoencoder']['val_vertex_mse']:.3g}; "
+        f"{e['integrator']['mean_shape_mse']:.3g}), autoencoder reconstruction error "
+        f"{100 * (e['autoencoder'].get('val_shape_error') or float('nan')):.2f}% of the diagonal; "
         f"built in {e['seconds']:.0f} s; {e['path']}")
 
 

@@ -258,9 +258,9 @@ def autoencoder_for(model: Path | None, method: str, n: int, device: str):
     """
     def load():
         if model is None and method == "auto":
-            from shapemesh.store import entry_path
+            from shapemesh.store import find_entry
 
-            if not (entry_path(n) / "autoencoder.pt").is_file():
+            if find_entry(n) is None:
                 return None  # auto without a model: the projection alone
         net = load_any_model(model, device) if model is not None else default_model(n, device)
         if net.kind != "autoencoder":
