@@ -42,7 +42,7 @@ from shapemesh.errors import ShapemeshError
 
 @dataclass
 class BuildRecipe:
-    """The default recipe: sizes and epochs measured to build an 8x8 model in about 3 minutes on 2 cores.
+    """The default recipe: sizes and epochs measured to build an 8x8 model in about 4 minutes on 2 cores.
 
     Attributes
     ----------
