@@ -192,6 +192,7 @@ def test_cli_reconstructs_a_mesh_and_a_dataset(tiny_models, tiny_dataset, design
     (["--split", "test"], "--split must be val, train or all"),
     (["--limit", "0"], "--limit must be at least 1"),
     (["-o", "{data}"], "also an input"),
+    (["--weld", "0.1"], "--weld merges the vertices of an OBJ mesh"),
 ])
 def test_cli_reconstruct_bad_input(tiny_models, tiny_dataset, tmp_path, args, message):
     args = [a.format(int=tiny_models[0], data=tiny_dataset) for a in args]

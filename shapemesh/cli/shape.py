@@ -318,6 +318,7 @@ def reconstruct(
     json_path: Path = typer.Option(None, "--json", help="Write the per-mesh errors and the summary as JSON."),
     workers: int = typer.Option(1, "--workers", help="Processes for Gauss-Newton."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda."),
+    weld: float = typer.Option(None, "--weld", metavar="TOL", help=WELD_HELP),
 ):
     """Send meshes through the learned shape space (encode, decode, integrate) and say how far they come back.
 
@@ -337,6 +338,7 @@ def reconstruct(
     if workers < 1:
         raise ShapemeshError(f"--workers must be at least 1 (got {workers})")
     is_obj = src.suffix.lower() == ".obj"
+    weld = weld_for(src, weld)
     if out is not None:
         check_output(out, src, *([model] if model else []), force_suffix=(".obj",) if is_obj else (".h5", ".hdf5"))
     if json_path is not None:
@@ -346,7 +348,7 @@ def reconstruct(
         from shapemesh.mesh.obj import write_obj
         from shapemesh.mesh.topology import recognise_grid
 
-        mesh, F = load_quad_mesh(src)
+        mesh, F = load_quad_mesh(src, weld)
         net = _autoencoder(model, recognise_grid(F, len(mesh.V)).n, device)
         r = reconstruct_mesh(mesh.V, F, net, method=method)
         summary = {"source": str(src), "model": str(model or "model store"), "method": method, "meshes": 1,
@@ -410,6 +412,7 @@ def explore(
                               "jacobian (the directions that move this design most)."),
     png: bool = typer.Option(False, "--png", help="Also draw OUT/explore.png: a row per direction."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda."),
+    weld: float = typer.Option(None, "--weld", metavar="TOL", help=WELD_HELP),
 ):
     """Walk the main directions of the learned shape space around a design: a few meaningful knobs, not 256."""
     import json
@@ -431,7 +434,7 @@ def explore(
         raise ShapemeshError(f"--extent must be a positive number (got {extent})")
     if out.exists() and not out.is_dir():
         raise ShapemeshError(f"-o {out} exists and is not a folder")
-    mesh, F = load_quad_mesh(src)
+    mesh, F = load_quad_mesh(src, weld_for(src, weld))
     net = _autoencoder(model, recognise_grid(F, len(mesh.V)).n, device)
     if directions >= net.config.latent:
         raise ShapemeshError(f"--directions must be below the model's latent size {net.config.latent} (got "
