@@ -364,3 +364,21 @@ def test_gen_family_cli(tmp_path):
     code, out = run("gen", "--size", 3, "-n", 5, "--family", "cones", "-o", tmp_path / "c.h5")
     assert code == 2 and "--family must be one of eigen, shells, mix (got 'cones')" in out
     assert not (tmp_path / "c.h5").exists()
+
+
+def test_reconstruct_and_explore_use_the_model_store_without_model(tmp_path, monkeypatch):
+    from shapemesh.store import BuildRecipe, build
+
+    monkeypatch.setenv("SHAPEMESH_HOME", str(tmp_path / "store"))
+    V = flat_grid(3)
+    V[:, 2] = 0.2 * V[:, 0] * V[:, 1]
+    write_obj(tmp_path / "m.obj", V, grid_faces(3))
+    code, out = run("reconstruct", tmp_path / "m.obj")
+    assert code == 2 and "no 3x3 model in the model store" in out and "shapemesh models build --size 3" in out
+    build(3, recipe=BuildRecipe(count=120, val=20, int_epochs=2, ae_epochs=2, latent=8), progress=False)
+    code, out = run("reconstruct", tmp_path / "m.obj", "--json", tmp_path / "r.json")
+    assert code == 0, out
+    assert json.loads((tmp_path / "r.json").read_text())["model"] == "model store"
+    code, out = run("explore", tmp_path / "m.obj", "--directions", 2, "--steps", 1, "--extent", 0.5, "-o",
+                    tmp_path / "ex")
+    assert code == 0, out
