@@ -278,6 +278,27 @@ def test_cli_explore_writes_grids_json_and_picture(tiny_models, design, tmp_path
     assert img.shape[1] > 2 * img.shape[0] and img[..., :3].std() > 0.05  # a strip of rows, not blank
 
 
+def test_cli_explore_never_overwrites_the_design_or_a_users_mesh(tiny_models, design, tmp_path):
+    V, F = design
+    write_obj(tmp_path / "d1_+0.obj", V, F)                     # the design, named like an output
+    code, out = run("explore", tmp_path / "d1_+0.obj", "--model", tiny_models[1], "--directions", 1, "--steps", 1,
+                    "-o", tmp_path)
+    assert code == 2 and "is also an input" in out
+    (tmp_path / "mine").mkdir()
+    write_obj(tmp_path / "mine" / "d1_-1.obj", V, F, header="my own mesh")
+    before = (tmp_path / "mine" / "d1_-1.obj").read_bytes()
+    code, out = run("explore", tmp_path / "d1_+0.obj", "--model", tiny_models[1], "--directions", 1, "--steps", 1,
+                    "-o", tmp_path / "mine")
+    assert code == 2 and "exists and was not written by 'shapemesh explore'" in out
+    assert (tmp_path / "mine" / "d1_-1.obj").read_bytes() == before
+    code, out = run("explore", tmp_path / "d1_+0.obj", "--model", tiny_models[1], "--directions", 1, "--steps", 1,
+                    "-o", tmp_path / "ex")
+    assert code == 0, out
+    code, out = run("explore", tmp_path / "d1_+0.obj", "--model", tiny_models[1], "--directions", 1, "--steps", 1,
+                    "-o", tmp_path / "ex")
+    assert code == 0, out                                        # its own earlier output may be replaced
+
+
 @pytest.mark.parametrize("args, message", [
     (["--directions", "0"], "--directions must be at least 1"),
     (["--directions", "8"], "--directions must be below the model's latent size 8"),

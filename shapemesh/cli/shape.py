@@ -29,15 +29,16 @@ def default_model(size: int, device: str):
     return load_any_model(default_autoencoder(size), device)
 
 
-def _refuse_overwriting_inputs(out: Path, steps: int, png: bool, *inputs) -> None:
-    """interp writes many files into OUT: none may be an input (``interp st/step_000.obj ... -o st``), nor a mesh
-    that an earlier interp did not write (a user's own step_001.obj), and OUT must be writable."""
+def _refuse_overwriting_inputs(out: Path, names: list[str], command: str, *inputs) -> None:
+    """interp and explore write many files into OUT: none may be an input (``interp st/step_000.obj ... -o st``),
+    nor a mesh that an earlier run of the same command did not write (a user's own step_001.obj), and OUT must be
+    writable. Every OBJ they write starts with ``# shapemesh COMMAND ``."""
     from shapemesh.fileio import check_writable
 
     if not out.is_dir():
         return
-    check_writable(out / "interp.json")
-    names = [f"step_{k:03d}.obj" for k in range(steps)] + ["interp.json"] + (["strip.png"] if png else [])
+    check_writable(out / names[-1])
+    header = f"# shapemesh {command} ".encode()
     given = {Path(i).resolve(): i for i in inputs if i is not None and Path(i).exists()}
     for name in names:
         target = (out / name).resolve()
@@ -45,13 +46,10 @@ def _refuse_overwriting_inputs(out: Path, steps: int, png: bool, *inputs) -> Non
             raise ShapemeshError(f"output {out / name} is also an input ({given[target]}): choose another -o folder")
         if name.endswith(".obj") and target.is_file():
             with open(target, "rb") as f:
-                ours = f.read(len(_STEP_HEADER)) == _STEP_HEADER
+                ours = f.read(len(header)) == header
             if not ours:
-                raise ShapemeshError(f"output {out / name} exists and was not written by 'shapemesh interp': "
+                raise ShapemeshError(f"output {out / name} exists and was not written by 'shapemesh {command}': "
                                      "choose another -o folder")
-
-
-_STEP_HEADER = b"# shapemesh interp "  # the first line of every step interp writes
 
 
 @command(app)
@@ -89,7 +87,8 @@ def interp(
         raise ShapemeshError(f"--steps must be at least 2 (A and B themselves), got {steps}")
     if out.exists() and not out.is_dir():
         raise ShapemeshError(f"-o {out} exists and is not a folder")
-    _refuse_overwriting_inputs(out, steps, png, a, b, model)
+    _refuse_overwriting_inputs(out, [f"step_{k:03d}.obj" for k in range(steps)] + (["strip.png"] if png else [])
+                               + ["interp.json"], "interp", a, b, model)
     ma, FA = load_quad_mesh(a, weld_for(a, weld))
     mb, FB = load_quad_mesh(b, weld_for(b, weld))
     if method == "net+gn" and model is None:
@@ -439,10 +438,10 @@ def explore(
     if directions >= net.config.latent:
         raise ShapemeshError(f"--directions must be below the model's latent size {net.config.latent} (got "
                              f"{directions})")
+    names = [[f"d{k + 1}_{s:+d}.obj" for s in range(-steps, steps + 1)] for k in range(directions)]
+    _refuse_overwriting_inputs(out, [n for row in names for n in row] + (["explore.png"] if png else [])
+                               + ["explore.json"], "explore", src, model)
     r = walk(mesh.V, F, net, directions=directions, steps=steps, extent=extent, basis=basis)
-    names = [[f"d{k + 1}_{int(s):+d}.obj" for s in r.t] for k in range(directions)]
-    if any((out / n).resolve() == src.resolve() for row in names for n in row):
-        raise ShapemeshError(f"-o {out} would overwrite the input {src}; choose another folder")
     out.mkdir(parents=True, exist_ok=True)
     for k, row in enumerate(names):
         for j, name in enumerate(row):
