@@ -81,6 +81,7 @@ def integrator(
                                  "replaced); without --resume or --restart such a run is refused."),
 ):
     """Train the integration network (features -> vertices in the canonical frame) on a featurized dataset."""
+    from shapemesh.nn.distributed import is_main
     from shapemesh.nn.train import side_files, train_integrator
 
     check_output(out, data, force_suffix=(".pt",), makes="integrator")
@@ -91,9 +92,10 @@ def integrator(
     except KeyboardInterrupt:
         raise Interrupted.of(out) from None
     files = side_files(out)
-    say(f"wrote {out}: validation MSE {s['val_mse']:.3g} in the canonical frame "
-        f"({100 * s['ratio']:.2f}% of the mean shape's {s['mean_shape_mse']:.3g}), "
-        f"{s['epochs']} epochs in {s['seconds']:.0f} s; losses in {files['csv']} and {files['png']}")
+    if is_main():  # under torchrun, rank 0 speaks for all
+        say(f"wrote {out}: validation MSE {s['val_mse']:.3g} in the canonical frame "
+            f"({100 * s['ratio']:.2f}% of the mean shape's {s['mean_shape_mse']:.3g}), "
+            f"{s['epochs']} epochs in {s['seconds']:.0f} s; losses in {files['csv']} and {files['png']}")
 
 
 @command(train_app, "autoencoder")
@@ -121,6 +123,7 @@ def autoencoder(
 ):
     """Train the feature autoencoder (features -> latent -> features) over a frozen integration network."""
     from shapemesh.nn.autoencoder import train_autoencoder
+    from shapemesh.nn.distributed import is_main
     from shapemesh.nn.train import side_files
 
     check_output(out, data, integrator_path, force_suffix=(".pt",), makes="autoencoder")
@@ -131,8 +134,8 @@ def autoencoder(
     except KeyboardInterrupt:
         raise Interrupted.of(out) from None
     files = side_files(out)
-    say(f"wrote {out}: validation feature MSE {s['val_feature_mse']:.3g} (standardised, epoch {s['best_epoch']}"
-        f"{' kept' if recipe == 'improved' else ''}), shape error of a reconstruction through the network "
-        f"{100 * s.get('val_shape_error', float('nan')):.2f}% of the diagonal, {s['epochs']} epochs in "
-        f"{s['seconds']:.0f} s; "
-        f"losses in {files['csv']} and {files['png']}")
+    if is_main():
+        say(f"wrote {out}: validation feature MSE {s['val_feature_mse']:.3g} (standardised, epoch "
+            f"{s['best_epoch']}{' kept' if recipe == 'improved' else ''}), shape error of a reconstruction through "
+            f"the network {100 * s.get('val_shape_error', float('nan')):.2f}% of the diagonal, {s['epochs']} epochs "
+            f"in {s['seconds']:.0f} s; losses in {files['csv']} and {files['png']}")

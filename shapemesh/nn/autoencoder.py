@@ -31,6 +31,7 @@ import torch.nn.functional as F
 
 from shapemesh.errors import ShapemeshError
 from shapemesh.nn.checkpoint import check_layout, load_model, load_plain, model_from_dict, save_model
+from shapemesh.nn.distributed import is_main
 from shapemesh.nn.device import resolve_device
 from shapemesh.nn.models import AutoencoderConfig, FeatureAutoencoder
 from shapemesh.nn.train import FitConfig, fit
@@ -237,11 +238,12 @@ def train_autoencoder(data_path, integrator_path, out_path, *, recipe: str | Aut
                 "integrator": str(integrator_path), "n_train": len(train_idx), "n_val": len(val_idx),
                 "device": str(dev), "torch": torch.__version__,
                 "history": asdict(history)} | {k: v for k, v in summary.items() if k != "out"}
-    save_model(out_path, "autoencoder", model, config, {
-        "layout": layout, "faces": faces, "size": size, "align": align, "training": training,
-        "mean_length": float(Xt[:, :layout.n_lengths].mean()),
-        "latent_pca": latent_pca(model, X[train_idx], dev),
-        "integrator": load_plain(integrator_path)})
+    if is_main():  # under torchrun every rank holds the same model; one writes it
+        save_model(out_path, "autoencoder", model, config, {
+            "layout": layout, "faces": faces, "size": size, "align": align, "training": training,
+            "mean_length": float(Xt[:, :layout.n_lengths].mean()),
+            "latent_pca": latent_pca(model, X[train_idx], dev),
+            "integrator": load_plain(integrator_path)})
     return summary
 
 

@@ -12,14 +12,26 @@ DEVICE_CHOICES = ("auto", "cpu", "cuda")
 def resolve_device(name: str = "auto") -> torch.device:
     """``'auto'`` (CUDA when present, else CPU), ``'cpu'``, ``'cuda'`` or ``'cuda:K'``.
 
+    Under ``torchrun`` (see :mod:`shapemesh.nn.distributed`), ``'cuda'`` and
+    ``'auto'`` mean this process's GPU, ``cuda:LOCAL_RANK``: one process per GPU.
+
     Raises
     ------
     ShapemeshError
-        CUDA asked for and not available, or an unknown name.
+        CUDA asked for and not available, too few GPUs for torchrun's
+        processes, or an unknown name.
     """
+    from shapemesh.nn.distributed import launched, local_rank
+
     name = str(name).strip().lower()
     if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+        name = "cuda" if torch.cuda.is_available() else "cpu"
+    if name == "cuda" and launched() and torch.cuda.is_available():  # without CUDA: the error below
+        if local_rank() >= torch.cuda.device_count():
+            raise ShapemeshError(f"--device cuda: torchrun's process {local_rank()} on this machine has no GPU of "
+                                 f"its own (this machine has {torch.cuda.device_count()}): start at most that "
+                                 "many processes per machine (--nproc-per-node)")
+        name = f"cuda:{local_rank()}"
     if name == "cpu":
         return torch.device("cpu")
     if name == "cuda" or name.startswith("cuda:"):

@@ -63,6 +63,8 @@ from shapemesh.fileio import atomic_path
 from shapemesh.nn.checkpoint import (CHECKPOINT_FORMAT, LoadedModel, check_layout, check_optimizer_state,
                                      read_checkpoint, save_model, save_plain)
 from shapemesh.nn.device import resolve_device
+from shapemesh.nn import distributed
+from shapemesh.nn.distributed import Group
 from shapemesh.nn.models import IntegrationNet, IntegratorConfig
 
 SCHEDULES = ("constant", "cosine", "onecycle")
@@ -180,6 +182,15 @@ def _mean_loss(model, loss_fn, tensors, batch_size: int) -> float | None:
     return total / n
 
 
+def _group_mean_loss(group: Group, model, loss_fn, tensors, batch_size: int) -> float | None:
+    """:func:`_mean_loss` over all ranks: each takes its slice of the rows, the sums are added."""
+    part = group.shard(len(tensors[0]))
+    mean = _mean_loss(model, loss_fn, [t[part] for t in tensors], batch_size)
+    n = part.stop - part.start
+    total, count = group.sum(0.0 if mean is None else mean * n, n)
+    return total / count if count else None
+
+
 def _write_text(path: Path, text: str):
     with atomic_path(path) as tmp:
         tmp.write_text(text)
@@ -258,13 +269,25 @@ def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitC
         :class:`shapemesh.nn.augment.SymmetryAugment`; its random draws must
         come from torch's global generator, which the checkpoint saves.
     on_epoch : callable(epoch, history), optional
-        Called after each epoch's checkpoint is written.
+        Called after each epoch's checkpoint is written (under torchrun on
+        every rank; the history is the same on all).
 
     Returns
     -------
     History
+
+    Notes
+    -----
+    Started by ``torchrun`` with several processes, it trains with
+    DistributedDataParallel (:mod:`shapemesh.nn.distributed`): each rank
+    takes its slice of every global batch and of the validation split, and
+    rank 0 alone writes the files and shows progress. The global batch, the
+    steps and the schedule are a one-process run's, and so is the checkpoint.
     """
     cfg.check()
+    ranks = distributed.start(device)  # None for a plain run, which never touches torch.distributed
+    main = ranks is None or ranks.main
+    progress = progress and main
     files = side_files(out)
     run = run or {}
     n_train = len(train[0])
@@ -279,6 +302,9 @@ def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitC
     start, history, best = 0, History(), None
     if resume and files["ckpt"].exists():
         start, history, best = _restore(files["ckpt"], run, cfg, model, optimiser, shuffle)
+    # The loss goes through `net` (DDP averages the gradients); the weights are read and saved through `model`,
+    # so the checkpoint holds no 'module.' prefix and resumes on any number of processes.
+    net = ranks.wrap(model) if ranks else model
     seconds0 = history.seconds[-1] if history.seconds else 0.0
     t0, last_plot = time.perf_counter(), time.perf_counter()
 
@@ -290,18 +316,29 @@ def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitC
             total = 0.0
             for b in range(steps_per_epoch):
                 lr = learning_rate(cfg, epoch * steps_per_epoch + b, total_steps)
-                for group in optimiser.param_groups:
-                    group["lr"] = lr
+                for pg in optimiser.param_groups:
+                    pg["lr"] = lr
                 idx = perm[b * cfg.batch_size:(b + 1) * cfg.batch_size]
-                loss = loss_fn(model, *(batch(idx) if batch else (t[idx] for t in train)))
-                optimiser.zero_grad(set_to_none=True)
-                loss.backward()
+                if ranks is None:
+                    loss = loss_fn(model, *(batch(idx) if batch else (t[idx] for t in train)))
+                    optimiser.zero_grad(set_to_none=True)
+                    loss.backward()
+                else:
+                    loss, n = _shard_loss(ranks, net, loss_fn, idx, train, batch)
+                    optimiser.zero_grad(set_to_none=True)
+                    # DDP averages the ranks' gradients: weighting each by its share of the batch makes that
+                    # the gradient of the whole batch's mean loss, as in one process.
+                    (loss * (ranks.size * n / len(idx))).backward()
                 if cfg.clip:
                     torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.clip)
                 optimiser.step()
-                total += float(loss.detach()) * len(idx)
+                total += float(loss.detach()) * (len(idx) if ranks is None else n)
             model.eval()
-            val_loss = _mean_loss(model, loss_fn, val, max(cfg.batch_size, 4096))
+            if ranks is None:
+                val_loss = _mean_loss(model, loss_fn, val, max(cfg.batch_size, 4096))
+            else:  # summed over the ranks: the same number on all, so they agree on the best epoch
+                val_loss = _group_mean_loss(ranks, model, loss_fn, val, max(cfg.batch_size, 4096))
+                total, = ranks.sum(total)
 
             history.epoch.append(epoch + 1)
             history.train_loss.append(total / n_train)
@@ -318,27 +355,44 @@ def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitC
                 history.best_epoch, history.best_val = epoch + 1, val_loss
                 if cfg.keep_best:
                     best = {"epoch": epoch + 1, "model": {k: v.detach().clone() for k, v in model.state_dict().items()}}
-            rng = {"torch": torch.get_rng_state(), "shuffle": shuffle.get_state()}
-            if device.type == "cuda":
-                rng["cuda"] = torch.cuda.get_rng_state_all()
-            save_plain(files["ckpt"], {
-                "format": CHECKPOINT_FORMAT, "epoch": epoch + 1, "model": model.state_dict(),
-                "optimizer": optimiser.state_dict(), "rng": rng, "fit": asdict(cfg), "run": run,
-                "history": asdict(history)} | ({"best": best} if best else {}))
-            _write_text(files["csv"], history.csv())
-            if time.perf_counter() - last_plot > PLOT_EVERY_S:
-                _plot(history, files["png"], title)
-                last_plot = time.perf_counter()
+            if main:  # the ranks' weights, optimisers and generators are the same: rank 0's stand for all
+                rng = {"torch": torch.get_rng_state(), "shuffle": shuffle.get_state()}
+                if device.type == "cuda":
+                    rng["cuda"] = torch.cuda.get_rng_state_all()
+                save_plain(files["ckpt"], {
+                    "format": CHECKPOINT_FORMAT, "epoch": epoch + 1, "model": model.state_dict(),
+                    "optimizer": optimiser.state_dict(), "rng": rng, "fit": asdict(cfg), "run": run,
+                    "history": asdict(history)} | ({"best": best} if best else {}))
+                _write_text(files["csv"], history.csv())
+                if time.perf_counter() - last_plot > PLOT_EVERY_S:
+                    _plot(history, files["png"], title)
+                    last_plot = time.perf_counter()
             bar.update(epoch + 1, history)
             if on_epoch:
                 on_epoch(epoch + 1, history)
     if not history.epoch:  # nothing ran and nothing was restored: cannot happen with epochs >= 1
         raise ShapemeshError("no epoch was trained")
-    _write_text(files["csv"], history.csv())
-    _plot(history, files["png"], title)
+    if main:
+        _write_text(files["csv"], history.csv())
+        _plot(history, files["png"], title)
     if cfg.keep_best and best:
         model.load_state_dict(best["model"])
     return history
+
+
+def _shard_loss(group: Group, net, loss_fn, idx: torch.Tensor, train: tuple, batch: Callable | None):
+    """This rank's mean loss on its slice of the global batch ``idx``, and the slice's size.
+
+    With ``batch`` (augmentation) every rank builds the whole global batch and
+    keeps its slice: its random draws are then the same on every rank, and the
+    same as one process's, so torch's global generators stay in step.
+    """
+    part = group.shard(len(idx))
+    n = part.stop - part.start
+    if n == 0:  # a global batch smaller than the group: a weight-0 row keeps this rank in DDP's step
+        part = slice(0, 1)
+    rows = tuple(t[part] for t in batch(idx)) if batch else tuple(t[idx[part]] for t in train)
+    return loss_fn(net, *rows), n
 
 
 class _Bar:
@@ -613,9 +667,10 @@ def train_integrator(data_path, out_path, *, epochs: int | None = None, batch_si
                 "history": asdict(history)} | {k: summary[k] for k in ("val_mse", "mean_shape_mse", "seconds")}
     # The training data's scale, for tools that bring a user's mesh into the model's frame (interp).
     mean_length = float(X[train_idx][:, :layout.n_lengths].mean(dtype=np.float64))
-    save_model(out_path, "integrator", model, config, {"layout": layout, "faces": faces, "size": size,
-                                                       "align": align, "training": training,
-                                                       "mean_length": mean_length})
+    if distributed.is_main():  # under torchrun every rank holds the same model; one writes it
+        save_model(out_path, "integrator", model, config, {"layout": layout, "faces": faces, "size": size,
+                                                           "align": align, "training": training,
+                                                           "mean_length": mean_length})
     return summary
 
 
