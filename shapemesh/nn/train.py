@@ -5,7 +5,9 @@ validate, log, checkpoint. A network's trainer (:func:`train_integrator`,
 :func:`shapemesh.nn.autoencoder.train_autoencoder`) builds its module, its
 data tensors and its loss, and hands them to :func:`fit`. On the CPU a run
 repeats exactly for a seed (with the same torch thread count: the order of
-floating-point sums depends on it).
+floating-point sums depends on it). Started by ``torchrun`` on several
+processes, :func:`fit` trains with DistributedDataParallel, the same steps on
+slices of each batch (:mod:`shapemesh.nn.distributed`).
 
 Files beside the model ``OUT.pt``:
 
@@ -60,10 +62,10 @@ from torch import nn
 
 from shapemesh.errors import ShapemeshError
 from shapemesh.fileio import atomic_path
+from shapemesh.nn import distributed
 from shapemesh.nn.checkpoint import (CHECKPOINT_FORMAT, LoadedModel, check_layout, check_optimizer_state,
                                      read_checkpoint, save_model, save_plain)
 from shapemesh.nn.device import resolve_device
-from shapemesh.nn import distributed
 from shapemesh.nn.distributed import Group
 from shapemesh.nn.models import IntegrationNet, IntegratorConfig
 
