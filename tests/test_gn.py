@@ -8,7 +8,7 @@ import scipy.sparse.linalg as spl
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import kabsch
 from shapemesh.geometry.features import compute_features, feature_layout
-from shapemesh.integrate.gn import _Frontal, integrate_gn, integrate_lm_thesis
+from shapemesh.integrate.gn import _Frontal, integrate_gn, integrate_lm_thesis, rounding_floor
 from shapemesh.integrate.layout import constructive_layout, corner_roots, schedule
 from shapemesh.integrate.residuals import (BatchJacobian, angle_gradients, angle_weights, jacobian,
                                            length_gradients, residuals)
@@ -220,6 +220,34 @@ def test_float32_features_count_as_exact():
     res = integrate_gn(F, lay, 25)
     assert (res.start == 0).all()                        # no multi-start
     assert rigid_error(res.V, V).max() < 1e-5
+
+
+@pytest.mark.parametrize("n", [8, 16])
+def test_float32_stop_keeps_the_accuracy_float32_allows(n):
+    """Stopping at the rounding floor costs fewer iterations and no accuracy the
+    float32 features hold: the result fits them as well as the true mesh does,
+    and its error stays within a small factor of the fully iterated fit's."""
+    nv = (n + 1) ** 2
+    V = smooth_grid(n, 12, seed=30 + n)
+    lay = feature_layout(grid_faces(n))
+    F32 = compute_features(V, lay).astype(np.float32)
+    floor = rounding_floor(F32, lay, nv, angle_weights(F32.astype(np.float64), lay))
+    full = integrate_gn(F32, lay, nv, float32_floor=False)
+    fast = integrate_gn(F32, lay, nv)                    # float32 in: floor on by default
+    truth = np.linalg.norm(residuals(V, F32.astype(np.float64), lay,
+                                     angle_weights(F32.astype(np.float64), lay)), axis=1)
+    # each mesh stopped at the floor or, where its minimum lies above it, at the minimum,
+    assert (fast.residual <= np.maximum(floor, full.residual) * (1 + 1e-6)).all()
+    assert (fast.residual < truth).all()                 # fitting the stored features better than the truth
+    assert 0.9 < np.median(full.residual / floor) < 1.1  # the floor predicts the least-squares minimum
+    assert fast.iterations.sum() < full.iterations.sum()
+    e_fast, e_full = rigid_error(fast.V, V), rigid_error(full.V, V)
+    assert np.median(e_fast) < 2 * np.median(e_full)
+    assert e_fast.max() < 10 * e_full.max() and e_fast.max() < 1e-5
+    assert (fast.start == 0).all()
+    # float64 features keep their exactness: no floor, same answer as before
+    exact = integrate_gn(F32.astype(np.float64), lay, nv)
+    assert np.abs(exact.V - full.V).max() < 1e-12
 
 
 # --------------------------------------------------------------------------

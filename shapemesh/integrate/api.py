@@ -94,16 +94,17 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
         raise ShapemeshError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
     progress_done = _as_total(progress)
     X = np.asarray(features)
-    # Stored features are float32: a noise floor of ~1e-7 of each length. Past
-    # the first couple of iterations Gauss-Newton only fits that noise (the
-    # vertices are already right to ~1e-7), so stop once an iteration gains
-    # less than 0.1% of the cost.
-    gn_opts = {"ftol": 1e-3} if X.dtype == np.float32 else {}
+    # Stored features are float32: a noise floor of ~1e-7 of each length.
+    # Gauss-Newton stops each mesh once its residual reaches that floor
+    # (float32_floor, detected from the features' own rounding), and, for
+    # float32 features that no mesh fits (decoded, edited), once an iteration
+    # gains less than 0.1% of the cost: past that it only fits the noise.
+    gn_opts = {"ftol": 1e-3, "float32_floor": True} if X.dtype == np.float32 else {}
     if inconsistent:
         # Features no mesh has exactly (interpolation steps, decoded latents):
         # stop at a least-squares minimum to 1e-6 of its cost, and try only
         # the constructive layout and the network's answer.
-        gn_opts = {"ftol": 1e-6, "corners": False}
+        gn_opts = {"ftol": 1e-6, "corners": False, "float32_floor": X.dtype == np.float32}
     X = X[None] if X.ndim == 1 else X
     if method != "net":  # the network takes float32 as it is; a float64 copy would cost more than it
         X = X.astype(np.float64)

@@ -30,7 +30,17 @@
       residual <= ``tol`` x the mesh's median target length (exact), or an
       accepted step lowering the cost by less than ``ftol`` of it or shorter
       than ``xtol`` x that length (a least-squares minimum of inconsistent
-      features), or ``lambda`` beyond 1e16 (no descent left).
+      features), or ``lambda`` beyond 1e16 (no descent left), or the residual
+      at the *rounding floor* of the features (below).
+    * Rounding floor: features stored as float32 (``featurize``) are each off
+      by up to half a float32 ulp, so even the true mesh leaves a residual of
+      about ``|ulp * weight| / sqrt(12)``, and the least-squares minimum about
+      ``sqrt(1 - (3 nv - 6) / D)`` of that (:func:`rounding_floor`; within
+      +-5% on the 16x16 validation meshes). Iterating further only fits the
+      rounding noise: three or four iterations, 8x the cost of float64 input.
+      So a mesh whose residual norm reaches that expected minimum is done
+      (one iteration for about two thirds of 16x16 meshes, two for most of
+      the rest); one whose minimum happens to lie above it stops by ``ftol``.
     * Multi-start: a mesh whose first result is exact (RMS residual <=
       ``exact_tol`` x median length; float32 rounding of consistent features
       passes) is done. The others (inconsistent features, e.g. a decoder's
@@ -69,6 +79,7 @@ from shapemesh.integrate.layout import _expand, _Topology, constructive_layout, 
 from shapemesh.integrate.residuals import BatchJacobian, angle_weights, check_features, residuals
 
 LAMBDA_MIN = 1e-10
+CHUNK_DOUBLES = 1e6
 
 
 @dataclass
@@ -255,7 +266,7 @@ class _Frontal:
         """
         M = vals.shape[0]
         # Chunks of meshes small enough for the fronts to stay in cache.
-        chunk = max(1, min(M, int(1e6 // max(self.max_front ** 2, 1))))
+        chunk = max(1, min(M, int(CHUNK_DOUBLES // max(self.max_front ** 2, 1))))
         # One thread: these many small kernels gain little from threads, and
         # threads that wait for a core someone else holds make them many times
         # slower (parallelism comes from integrate_gn's workers instead).
@@ -320,6 +331,36 @@ class _Frontal:
 # Damped Gauss-Newton over a batch
 
 
+def rounding_floor(features, layout: FeatureLayout, nv: int, w) -> np.ndarray:
+    """Expected residual norm of the least-squares fit to float32-rounded features.
+
+    Each stored feature is within half a float32 ulp of its true value; taken
+    as uniform over that interval, its error has standard deviation ``ulp /
+    sqrt(12)`` (angle residuals carry the angle weight, as in
+    :func:`~shapemesh.integrate.residuals.residuals`). The true mesh leaves
+    that noise's norm; the least-squares fit absorbs the part in the span of
+    the Jacobian's ``3 nv - 6`` columns, leaving ``sqrt(1 - (3 nv - 6) / D)``
+    of it.
+
+    Parameters
+    ----------
+    features : (N, D) array
+        The features as stored (float32 values, any dtype).
+    layout : FeatureLayout
+    nv : int
+    w : (N,) array
+        Angle weights.
+
+    Returns
+    -------
+    (N,) array
+    """
+    ulp = np.spacing(np.abs(np.asarray(features, dtype=np.float32))).astype(np.float64)
+    ulp[:, layout.n_lengths:] *= np.asarray(w, dtype=np.float64)[:, None]
+    kept = max(1 - (3 * nv - 6) / layout.dim, 0.0)
+    return np.sqrt((ulp * ulp).sum(1) / 12 * kept)
+
+
 @lru_cache(maxsize=64)
 def _solvers(pairs_b: bytes, hinges_b: bytes, nv: int):
     layout = FeatureLayout(np.frombuffer(pairs_b, np.int32).reshape(-1, 2),
@@ -335,6 +376,7 @@ class _Problem:
         self.jac, self.frontal = _solvers(np.ascontiguousarray(layout.pairs, np.int32).tobytes(),
                                           np.ascontiguousarray(layout.hinges, np.int32).tobytes(), nv)
         self.scale = np.median(F[:, : layout.n_lengths], axis=1)
+        self.floor = np.zeros(len(F))  # residual norm at which a mesh is done (rounding_floor)
 
     def residuals(self, X, idx):
         return residuals(X, self.F[idx], self.layout, self.w[idx])
@@ -377,7 +419,8 @@ def _solve_batch_impl(prob, X0, idx, *, max_iter, tol, ftol, xtol, lam0, rule, p
     lam = np.full(M, float(lam0))
     nu = np.full(M, 2.0)
     its = np.zeros(M, dtype=np.int64)
-    active = np.sqrt(2 * cost / D) > tol * scale
+    floor = prob.floor[idx]
+    active = (np.sqrt(2 * cost / D) > tol * scale) & (np.sqrt(2 * cost) > floor)
     converged = ~active
     diag_scale = np.ones(M)
     first = np.ones(M, bool)
@@ -428,7 +471,7 @@ def _solve_batch_impl(prob, X0, idx, *, max_iter, tol, ftol, xtol, lam0, rule, p
         # stopping
         rms = np.sqrt(2 * cost[a] / D)
         step = np.sqrt((dx * dx).mean(1))
-        exact = rms <= tol * scale[a]
+        exact = (rms <= tol * scale[a]) | (np.sqrt(2 * cost[a]) <= floor[a])
         flat_cost = ok & (decrease <= ftol * old_cost)
         tiny_step = ok & (step <= xtol * scale[a])
         stuck = lam[a] > 1e16
@@ -461,6 +504,8 @@ def _integrate_chunk(F, layout, nv, starts, flat, opts, progress=None):
     N = F.shape[0]
     w = opts["angle_weight"]
     prob = _Problem(F, layout, nv, w)
+    if opts["floor"] is not None:
+        prob.floor = opts["floor"]
     solve = dict(max_iter=opts["max_iter"], tol=opts["tol"], ftol=opts["ftol"], xtol=opts["xtol"])
     roots = corner_roots(layout, nv, 4)
     if opts["constructive"]:
@@ -469,7 +514,8 @@ def _integrate_chunk(F, layout, nv, starts, flat, opts, progress=None):
         (X0, *starts), names = starts, ["starts[0]"]
     X, cost, its, conv = _solve_batch(prob, X0, np.arange(N), lam0=1e-6, **solve)
     start = np.zeros(N, dtype=np.int64)
-    todo = np.flatnonzero(np.sqrt(2 * cost / layout.dim) > opts["exact_tol"] * prob.scale)
+    todo = np.flatnonzero((np.sqrt(2 * cost / layout.dim) > opts["exact_tol"] * prob.scale)
+                          & (np.sqrt(2 * cost) > prob.floor))
     if progress is not None:
         progress(N - len(todo))
     if opts["multistart"] and todo.size:
@@ -500,7 +546,8 @@ def _worker_init():
 def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=None,
                  max_iter: int = 100, tol: float = 1e-10, ftol: float = 1e-10, xtol: float = 1e-12,
                  exact_tol: float = 1e-6, multistart: bool = True, corners: bool = True, angle_weight=None,
-                 constructive: bool = True, workers: int = 1, progress=None) -> GNResult:
+                 constructive: bool = True, float32_floor: bool | None = None, workers: int = 1,
+                 progress=None) -> GNResult:
     """Integrate features into vertex positions (sparse Gauss-Newton).
 
     Parameters
@@ -543,6 +590,11 @@ def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=
         Start from the constructive layout (True), or from ``starts[0]``
         (False: continuation, where a nearby solution is the start that
         stays in its basin).
+    float32_floor : bool, optional
+        Stop each mesh once its residual is down to what float32 rounding of
+        its features leaves at the least-squares fit (:func:`rounding_floor`)
+        rather than iterate into that noise. Default: when ``features`` is a
+        float32 array (as ``featurize`` stores them).
     workers : int
         Processes to split the batch over (``2`` uses both cores of a 2-core
         machine). The pool is started on first use (seconds) and kept for
@@ -561,6 +613,8 @@ def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=
     ShapemeshError
         Features that do not fit the layout, NaN or infinite values, bad starts.
     """
+    if float32_floor is None:
+        float32_floor = np.asarray(features).dtype == np.float32
     F = check_features(features, layout, nv)
     N = F.shape[0]
     if flat is not None:
@@ -576,22 +630,23 @@ def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=
     if N == 0:
         empty = np.zeros(0, dtype=np.int64)
         return GNResult(np.zeros((0, nv, 3)), np.zeros(0), empty, empty.astype(bool), empty)
+    floor = rounding_floor(F, layout, nv, w) if float32_floor else None
     opts = dict(max_iter=max_iter, tol=tol, ftol=ftol, xtol=xtol, exact_tol=exact_tol,
                 multistart=multistart, corners=corners, constructive=constructive)
+    part = lambda c: dict(opts, angle_weight=w[c], floor=None if floor is None else floor[c])  # noqa: E731
     chunks = _chunks(N, workers, progress, layout.dim)
     results = []
     if workers == 1 or len(chunks) == 1:
         done = 0
         for c in chunks:
             report = None if progress is None else (lambda base: (lambda k: progress(base + k)))(done)
-            results.append(_integrate_chunk(F[c], layout, nv, [S[c] for S in starts], flat,
-                                            dict(opts, angle_weight=w[c]), report))
+            results.append(_integrate_chunk(F[c], layout, nv, [S[c] for S in starts], flat, part(c), report))
             done += len(c)
     else:
         pool = _pool(min(workers, len(chunks)))  # no idle processes: each costs its start-up and memory
         try:
-            futs = [pool.submit(_integrate_chunk, F[c], layout, nv, [S[c] for S in starts], flat,
-                                dict(opts, angle_weight=w[c])) for c in chunks]
+            futs = [pool.submit(_integrate_chunk, F[c], layout, nv, [S[c] for S in starts], flat, part(c))
+                    for c in chunks]
             done = 0
             for c, f in zip(chunks, futs):
                 results.append(f.result())
@@ -728,4 +783,4 @@ def integrate_lm_thesis(features, layout: FeatureLayout, start, *, max_iter: int
                     converged=conv, start=np.zeros(N, dtype=np.int64), start_names=("start",))
 
 
-__all__ = ["GNResult", "integrate_gn", "integrate_lm_thesis"]
+__all__ = ["GNResult", "integrate_gn", "integrate_lm_thesis", "rounding_floor"]
