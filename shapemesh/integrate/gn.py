@@ -16,9 +16,9 @@
       it shrinks toward pure Gauss-Newton while the quadratic model predicts
       the decrease well and grows after a poor or rejected step.
     * Linear algebra: the normal equations of all active meshes are solved
-      together by a multifrontal Cholesky (:class:`_Frontal`): one
-      nested-dissection plan per layout, then per elimination-tree node one
-      batched dense factorisation over the meshes; ``J^T J`` is assembled from
+      together by a multifrontal Cholesky (:class:`_Frontal`, numpy and
+      scipy): one nested-dissection plan per layout, then per elimination-tree
+      node one batched dense factorisation over the meshes; ``J^T J`` is assembled from
       the features' small outer products straight into the fronts.
     * Gauge: the residuals do not change under the 6 rigid motions, so ``J^T
       J`` is singular. A damping floor ``lambda >= 1e-10`` keeps the system
@@ -172,18 +172,21 @@ def _nested_dissection(topo: _Topology, leaf: int):
 class _Frontal:
     """Multifrontal Cholesky of ``J^T J + mu I`` for a batch sharing one layout.
 
-    The symbolic part (nested-dissection elimination tree, fronts, where each
-    feature's outer product is assembled) is built once per layout; the
-    numeric part runs node by node, each node one batched dense Cholesky,
-    triangular solve and update (torch, float64) over all meshes of the batch.
+    The symbolic part (nested-dissection elimination tree, fronts, and for
+    each front a sparse 0/1 matrix that sums the features' outer products and
+    the children's updates into it) is built once per layout; the numeric
+    part runs node by node, each node one batched dense Cholesky, triangular
+    solve and update (numpy and scipy, float64) over all meshes of the batch.
     ``J^T J`` is assembled from the features' 6 x 6 and 12 x 12 outer products
     straight into the fronts, so no global sparse matrix is ever formed.
+
+    numpy and scipy, not torch: importing torch takes about 1.4 s here, more
+    than a whole 64x64 integration, and ``integrate one.obj`` paid it on every
+    call. Assembly works meshes-last (``(entries, M)``), so each sparse sum
+    adds contiguous rows; the dense factorisations meshes-first.
     """
 
     def __init__(self, layout: FeatureLayout, nv: int, leaf: int | None = None):
-        import torch
-
-        self.torch = torch
         topo = _Topology(layout, nv)
         # Leaves of ~24 vertices suit small meshes; big ones want fewer, larger
         # nodes (per-node overhead), about 64 leaves in all.
@@ -217,7 +220,6 @@ class _Frontal:
         self.nodes = []
         loc = np.full(nv, -1, dtype=np.int64)
         xyz = np.arange(3)
-        T = lambda a: torch.as_tensor(np.ascontiguousarray(a), dtype=torch.long)  # noqa: E731
         max_front = 0
         for t in order:
             I = I_list[t]
@@ -235,20 +237,29 @@ class _Frontal:
             # outer-product targets in the front, flattened (row * nf + col)
             cl = (3 * loc[pairs[lp]][:, :, None] + xyz).reshape(-1, 6)           # (nl, 6)
             ch = (3 * loc[hinges[lh]][:, :, None] + xyz).reshape(-1, 12)         # (nh, 12)
-            child_idx = []
+            targets = [(cl[:, :, None] * nf + cl[:, None, :]).ravel(),
+                       (ch[:, :, None] * nf + ch[:, None, :]).ravel()]
+            children = []
             for c in kids[t]:
                 q = (3 * loc[B[c]][:, None] + xyz).ravel()
-                child_idx.append((c, T((q[:, None] * nf + q[None, :]).ravel())))
+                targets.append((q[:, None] * nf + q[None, :]).ravel())
+                children.append(c)
+            rows = np.concatenate(targets)
+            # sums the stacked contributions (outer products, children's updates) into the front
+            assemble = _summing_matrix(rows, nf * nf)
             self.nodes.append(dict(
-                t=t, nI=3 * len(I), nf=nf, dofs=T(dofs),
-                vl=T((6 * lp[:, None] + np.arange(6)).ravel()), rl=T(lp),
-                vh=T((6 * P + 12 * lh[:, None] + np.arange(12)).ravel()), rh=T(P + lh),
-                ol=T((cl[:, :, None] * nf + cl[:, None, :]).ravel()),
-                oh=T((ch[:, :, None] * nf + ch[:, None, :]).ravel()),
-                gl=T(cl.ravel()), gh=T(ch.ravel()), children=child_idx))
+                t=t, nI=3 * len(I), nf=nf, dofs=dofs,
+                vl=(6 * lp[:, None] + np.arange(6)).ravel(),
+                vh=(6 * P + 12 * lh[:, None] + np.arange(12)).ravel(),
+                assemble=assemble, children=children))
             loc[front] = -1
         self.n = 3 * nv
         self.max_front = max_front
+        # g = J^T r, all meshes at once: one 0/1 matrix over the Jacobian's entries
+        jac = BatchJacobian(layout, nv)
+        self._row_of = np.repeat(np.arange(P + len(hinges)),
+                                 np.concatenate([np.full(P, 6), np.full(len(hinges), 12)]))
+        self._gather_g = _summing_matrix(jac._cols, self.n)
 
     def solve(self, vals: np.ndarray, r: np.ndarray, mu: np.ndarray):
         """Solve ``(J^T J + mu I) dx = -J^T r`` for every mesh.
@@ -267,64 +278,88 @@ class _Frontal:
         M = vals.shape[0]
         # Chunks of meshes small enough for the fronts to stay in cache.
         chunk = max(1, min(M, int(CHUNK_DOUBLES // max(self.max_front ** 2, 1))))
-        # One thread: these many small kernels gain little from threads, and
-        # threads that wait for a core someone else holds make them many times
-        # slower (parallelism comes from integrate_gn's workers instead).
-        threads = self.torch.get_num_threads()
-        self.torch.set_num_threads(1)
-        try:
-            out = [self._solve(vals[i:i + chunk], r[i:i + chunk], mu[i:i + chunk])
-                   for i in range(0, M, chunk)]
-        finally:
-            self.torch.set_num_threads(threads)
+        out = [self._solve(vals[i:i + chunk], r[i:i + chunk], mu[i:i + chunk]) for i in range(0, M, chunk)]
         return np.concatenate([o[0] for o in out]), np.concatenate([o[1] for o in out])
 
     def _solve(self, vals, r, mu):
-        torch = self.torch
         M = vals.shape[0]
-        V = torch.from_numpy(np.ascontiguousarray(vals))
-        R = torch.from_numpy(np.ascontiguousarray(r))
-        mu_t = torch.from_numpy(np.ascontiguousarray(mu, dtype=np.float64))
-        g = torch.zeros(M, self.n, dtype=torch.float64)
-        b = torch.zeros(M, self.n, dtype=torch.float64)
+        valsT = np.ascontiguousarray(vals.T)                        # (nnz, M)
+        g = (self._gather_g @ (valsT * r.T[self._row_of])).T        # (M, n)
+        b = -g                                                      # right-hand side, updated as nodes go
         pending, stored = {}, []
-        bad = torch.zeros(M, dtype=torch.bool)
+        bad = np.zeros(M, dtype=bool)
         for nd in self.nodes:
             nf, nI = nd["nf"], nd["nI"]
-            F = torch.zeros(M, nf * nf, dtype=torch.float64)
-            gl = V[:, nd["vl"]].view(M, -1, 6)
-            gh = V[:, nd["vh"]].view(M, -1, 12)
-            F.index_add_(1, nd["ol"], (gl[:, :, :, None] * gl[:, :, None, :]).reshape(M, -1))
-            F.index_add_(1, nd["oh"], (gh[:, :, :, None] * gh[:, :, None, :]).reshape(M, -1))
-            for c, idx in nd["children"]:
-                F.index_add_(1, idx, pending.pop(c).reshape(M, -1))
-            F = F.view(M, nf, nf)
-            gf = torch.zeros(M, nf, dtype=torch.float64)
-            gf.index_add_(1, nd["gl"], (gl * R[:, nd["rl"], None]).reshape(M, -1))
-            gf.index_add_(1, nd["gh"], (gh * R[:, nd["rh"], None]).reshape(M, -1))
-            g[:, nd["dofs"]] += gf
-            b[:, nd["dofs"]] -= gf
-            A = F[:, :nI, :nI] + mu_t[:, None, None] * torch.eye(nI, dtype=torch.float64)
-            L, info = torch.linalg.cholesky_ex(A)
-            if (info > 0).any():
-                bad |= info > 0
-                L = torch.where((info > 0)[:, None, None], torch.eye(nI, dtype=torch.float64), L)
-            rhs = torch.cat([F[:, :nI, nI:], b[:, nd["dofs"][:nI], None]], 2)
-            S = torch.linalg.solve_triangular(L, rhs, upper=False)
-            W, y = S[:, :, :-1], S[:, :, -1]
+            gl = valsT[nd["vl"]].reshape(-1, 6, M)
+            gh = valsT[nd["vh"]].reshape(-1, 12, M)
+            parts = [(gl[:, :, None] * gl[:, None]).reshape(-1, M), (gh[:, :, None] * gh[:, None]).reshape(-1, M)]
+            parts += [pending.pop(c).reshape(M, -1).T for c in nd["children"]]
+            F = (nd["assemble"] @ np.concatenate(parts)).T.reshape(M, nf, nf)
+            L, fail = _cholesky(F[:, :nI, :nI] + mu[:, None, None] * np.eye(nI))
+            bad |= fail
+            # The inverse factor, so that every triangular solve below is one
+            # batched matmul (numpy has no batched triangular solve, and
+            # scipy's loops in Python at ~40 us a matrix).
+            Li = _inverse_lower(L)
+            y = (Li @ b[:, nd["dofs"][:nI], None])[:, :, 0]
             if nf > nI:
-                pending[nd["t"]] = F[:, nI:, nI:] - W.transpose(1, 2) @ W
-                b[:, nd["dofs"][nI:]] -= (W.transpose(1, 2) @ y[:, :, None])[:, :, 0]
-            stored.append((L, W, y))
-        x = torch.zeros(M, self.n, dtype=torch.float64)
-        for nd, (L, W, y) in zip(reversed(self.nodes), reversed(stored)):
+                W = Li @ F[:, :nI, nI:]
+                Wt = W.transpose(0, 2, 1)
+                pending[nd["t"]] = F[:, nI:, nI:] - Wt @ W
+                b[:, nd["dofs"][nI:]] -= (Wt @ y[:, :, None])[:, :, 0]
+            else:
+                W = None
+            stored.append((Li, W, y))
+        x = np.zeros((M, self.n))
+        for nd, (Li, W, y) in zip(reversed(self.nodes), reversed(stored)):
             nI = nd["nI"]
-            if nd["nf"] > nI:
+            if W is not None:
                 y = y - (W @ x[:, nd["dofs"][nI:], None])[:, :, 0]
-            x[:, nd["dofs"][:nI]] = torch.linalg.solve_triangular(
-                L.transpose(1, 2), y[:, :, None], upper=True)[:, :, 0]
-        x[bad] = float("nan")
-        return x.numpy(), g.numpy()
+            x[:, nd["dofs"][:nI]] = (Li.transpose(0, 2, 1) @ y[:, :, None])[:, :, 0]
+        x[bad] = np.nan
+        return x, g
+
+
+def _inverse_lower(L: np.ndarray) -> np.ndarray:
+    """Inverses of lower-triangular ``L (M, n, n)``: LAPACK's dtrtri, one call a matrix
+    (a few microseconds each; a C-ordered ``L`` is the Fortran-ordered upper ``L^T``,
+    so nothing is copied on the way in)."""
+    from scipy.linalg.lapack import dtrtri
+
+    out = np.empty_like(L)
+    for i in range(len(L)):
+        out[i] = dtrtri(L[i].T, lower=0)[0].T
+    return out
+
+
+def _summing_matrix(rows: np.ndarray, n: int):
+    """The 0/1 matrix ``S (n, K)`` with ``(S @ c)[i] = sum of c[k] where rows[k] == i``.
+
+    One entry a column, so in CSC form it needs no sorting (scipy's COO to
+    CSR route took 0.3 s of the first call at 64x64).
+    """
+    import scipy.sparse as sp
+
+    rows = np.asarray(rows, dtype=np.int32 if n < 2 ** 31 else np.int64)
+    return sp.csc_matrix((np.ones(rows.size), rows, np.arange(rows.size + 1, dtype=rows.dtype)),
+                         shape=(n, rows.size))
+
+
+def _cholesky(A: np.ndarray):
+    """Batched Cholesky ``A (M, n, n)`` that marks, not raises on, matrices that are not
+    positive definite (numpy raises for the whole batch): ``L`` (identity for those) and
+    ``fail (M,)``."""
+    try:
+        return np.linalg.cholesky(A), np.zeros(len(A), dtype=bool)
+    except np.linalg.LinAlgError:  # rare (a poor start): find which, one by one
+        L = np.empty_like(A)
+        fail = np.zeros(len(A), dtype=bool)
+        for i in range(len(A)):
+            try:
+                L[i] = np.linalg.cholesky(A[i])
+            except np.linalg.LinAlgError:
+                L[i], fail[i] = np.eye(A.shape[1]), True
+        return L, fail
 
 
 # --------------------------------------------------------------------------
@@ -537,12 +572,6 @@ def _integrate_chunk(F, layout, nv, starts, flat, opts, progress=None):
     return X, np.sqrt(2 * cost), its, conv, start, tuple(names)
 
 
-def _worker_init():
-    import torch
-
-    torch.set_num_threads(1)
-
-
 def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=None,
                  max_iter: int = 100, tol: float = 1e-10, ftol: float = 1e-10, xtol: float = 1e-12,
                  exact_tol: float = 1e-6, multistart: bool = True, corners: bool = True, angle_weight=None,
@@ -674,13 +703,12 @@ _POOLS: dict[int, ProcessPoolExecutor] = {}
 
 def _pool(workers: int) -> ProcessPoolExecutor:
     """A pool of worker processes, started once and kept for later calls (starting
-    one costs seconds: each worker imports numpy, scipy and torch). Workers are
+    one costs about a second: each worker imports numpy and scipy). Workers are
     spawned, not forked, with single-threaded BLAS."""
     pool = _POOLS.get(workers)
     if pool is None:
         with _single_threaded_env():
-            pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_init,
-                                       mp_context=multiprocessing.get_context("spawn"))
+            pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
             # start every process now, while the environment is set
             for f in [pool.submit(int, 0) for _ in range(workers)]:
                 f.result()
