@@ -10,9 +10,15 @@ Prints
       feature's standard deviation over the set, on 200 8x8 meshes, with and
       without the multi-start;
   (d) lm-thesis (plain LM from the flat grid): mean per-mesh vertex MSE in the
-      canonical frame and after Kabsch alignment, and time per mesh, beside gn.
+      canonical frame and after Kabsch alignment, and time per mesh, beside gn;
+  (e) gn on stored (float32) 16x16 features, as ``integrate``/``eval`` run it:
+      ms per mesh and the vertex error against the true vertices, stopping at
+      the features' rounding floor (now) against iterating until an iteration
+      gains less than 0.1% (before), and on float64 features.
 
-Run: ``python benchmarks/bench_gn.py`` (``--quick`` for a small run).
+Run: ``python benchmarks/bench_gn.py`` (``--quick`` for a small run;
+``--only e`` for (e) alone; ``--data grids16.h5`` runs (e) on a featurized
+dataset's validation split instead of 200 fresh meshes).
 """
 
 from __future__ import annotations
@@ -92,8 +98,14 @@ def scipy_ls(F, lay, nv, X0, w):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="small counts, no 64x64")
+    ap.add_argument("--only", choices=("e",), default=None, help="run only section (e)")
+    ap.add_argument("--data", default=None, help="for (e): a featurized 16x16 dataset (its val split)")
+    ap.add_argument("--repeat", type=int, default=5, help="for (e): runs per figure (median)")
     args = ap.parse_args()
     q = args.quick
+    if args.only == "e":
+        stored_features(args.data, args.repeat, q)
+        return
     batch = 40 if q else 200
     ls_count = 10 if q else 20
     print(f"# gn benchmark ({'quick' if q else 'full'}); BLAS threads "
@@ -188,6 +200,56 @@ def main():
               f"{1e3 * tl / count:.0f} | {int((m_rig > 1e-3).sum())} | {rigid_mse(rg.V, V).mean():.1e} | "
               f"{1e3 * tg / count:.1f} |")
     print("\nthesis (Figure 6.2, MATLAB LM, 200 meshes): 0.078949 / 0.155008 / 1.001953")
+    stored_features(args.data, args.repeat, q)
+
+
+def stored_features(data, repeat: int, quick: bool):
+    """(e): gn on float32 features, stopped at their rounding floor or iterated past it."""
+    from shapemesh.integrate.api import integrate
+
+    n = 16
+    nv = (n + 1) ** 2
+    if data:
+        from shapemesh.data.store import open_dataset
+
+        with open_dataset(data) as ds:
+            idx = ds.split("val")
+            F32, V, lay = ds.features(idx), ds.vertices(idx), ds.layout()
+        where = f"{data}, val split"
+    else:
+        lay = feature_layout(grid_faces(n))
+        V = smooth_meshes(n, 40 if quick else 200, seed=300)
+        F32 = compute_features(V, lay).astype(np.float32)   # as featurize stores them
+        where = "fresh meshes"
+    F64 = compute_features(V, lay)
+    count = len(F32)
+    flat = flat_grid(n)
+
+    def err(X):  # per mesh: the largest vertex distance after rigid alignment
+        return np.sqrt(((kabsch(X, V) - V) ** 2).sum(-1).max(-1))
+
+    runs = {
+        "float32, stop at the rounding floor (now)": lambda: integrate(F32, lay, nv, size=n),
+        "float32, until a step gains < 0.1% (before)": lambda: integrate_gn(
+            F32.astype(np.float64), lay, nv, flat=flat, ftol=1e-3, float32_floor=False),
+        "float64 (consistent)": lambda: integrate(F64, lay, nv, size=n),
+    }
+    integrate(F32[:2], lay, nv, size=n)  # plan and schedule once
+    times = {k: [] for k in runs}
+    out = {}
+    for _ in range(repeat):  # interleaved, so that load from others falls on all alike
+        for k, f in runs.items():
+            t = time.perf_counter()
+            out[k] = f()
+            times[k].append(time.perf_counter() - t)
+    print(f"\n## (e) gn on stored float32 16x16 features ({count} meshes, {where}; median of {repeat} runs, "
+          f"load {os.getloadavg()[0]:.1f})")
+    print("| features, stop | ms/mesh (median) | min | vertex error median | max |")
+    print("|---|---|---|---|---|")
+    for k in runs:
+        e = err(out[k].V)
+        t = 1e3 * np.array(times[k]) / count
+        print(f"| {k} | {np.median(t):.2f} | {t.min():.2f} | {np.median(e):.1e} | {e.max():.1e} |")
 
 
 if __name__ == "__main__":

@@ -117,3 +117,13 @@ def test_interrupted_write_keeps_the_previous_file(tmp_path):
         write_dataset(p, GenSettings(size=3, count=10, val=2, seed=2), block=5, progress=boom)
     assert p.read_bytes() == before
     assert [q.name for q in tmp_path.iterdir()] == ["d.h5"]
+
+
+def test_big_grids_stream_in_smaller_blocks():
+    """Blocks and HDF5 chunks hold at most ~64 MB: 1024 small meshes, far fewer big ones."""
+    from shapemesh.data.store import BLOCK_BYTES, CHUNK_MESHES, block_meshes
+
+    assert block_meshes(3998 * 4) == CHUNK_MESHES            # 16x16 features: unchanged
+    dim128 = 2 * 128 * 129 * 2 + 0                           # order of a 128x128 grid's features
+    assert block_meshes(dim128 * 8) * dim128 * 8 <= BLOCK_BYTES
+    assert block_meshes(10 * BLOCK_BYTES) == 1               # never fewer than one mesh

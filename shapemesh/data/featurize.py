@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shapemesh.data.store import CHUNK_MESHES, open_dataset, write_features
+from shapemesh.data.store import block_meshes, open_dataset, write_features
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.features import FeatureLayout, compute_features, feature_layout
 from shapemesh.mesh.obj import ObjMesh, read_obj
@@ -38,16 +38,20 @@ def featurize_dataset(src, dst=None, *, progress=None) -> FeatureLayout:
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # reported below
             return compute_features(V, layout).astype(np.float32)
 
+    # Blocks of at most 1024 meshes and ~64 MB of float64 features (so a
+    # 128x128 dataset streams 32 meshes at a time in bounded memory).
+    block = block_meshes(layout.dim * 8)
+
     def blocks():
         # Sub-blocks of 256 meshes stay in cache; two threads use both cores
         # (numpy releases the GIL in the arithmetic).
         with open_dataset(src, check_features=False) as ds, ThreadPoolExecutor(2) as pool:
-            for start in range(0, count, CHUNK_MESHES):
-                V = ds.h5["vertices"][start:start + CHUNK_MESHES]
+            for start in range(0, count, block):
+                V = ds.h5["vertices"][start:start + block]
                 bad = ~np.isfinite(V).all(axis=(1, 2))
                 if bad.any():
                     raise ShapemeshError(f"{src}: mesh {start + np.flatnonzero(bad)[0]} has NaN or infinite vertices")
-                parts = np.array_split(V, max(1, len(V) // 256))
+                parts = np.array_split(V, max(min(2, len(V)), len(V) // 256))
                 X = np.concatenate(list(pool.map(compute, parts)))
                 bad = ~np.isfinite(X).all(axis=1)
                 if bad.any():

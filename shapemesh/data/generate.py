@@ -241,15 +241,17 @@ def generate(settings: GenSettings) -> tuple[np.ndarray, np.ndarray]:
     return g.draw(settings.count), g.faces
 
 
-def write_dataset(path, settings: GenSettings, *, block: int = 1024, progress=None) -> None:
+def write_dataset(path, settings: GenSettings, *, block: int | None = None, progress=None) -> None:
     """Generate a dataset straight to an HDF5 file, ``block`` meshes at a time.
 
-    Memory stays bounded by one block whatever ``settings.count`` is; the file
-    appears only when complete.
+    Memory stays bounded by one block whatever ``settings.count`` is (default:
+    1024 meshes, fewer for big grids, :func:`~shapemesh.data.store.block_meshes`);
+    the file appears only when complete.
     """
-    from shapemesh.data.store import DatasetWriter
+    from shapemesh.data.store import DatasetWriter, block_meshes
 
     g = Generator(settings)
+    block = block or block_meshes(len(g.start) * 24)  # float64 vertices
     meta = asdict(settings) | {"n_modes_used": int(len(g.sigma))}
     with DatasetWriter(path, settings.count, g.faces, size=settings.size, settings=meta) as w:
         for start in range(0, settings.count, block):

@@ -32,7 +32,15 @@ from shapemesh.geometry.features import FeatureLayout
 from shapemesh.mesh.topology import check_quad_mesh
 
 SCHEMA_VERSION = 1
-CHUNK_MESHES = 1024  # meshes per HDF5 chunk and per streamed block
+CHUNK_MESHES = 1024  # meshes per HDF5 chunk and per streamed block, at most
+BLOCK_BYTES = 64 * 2 ** 20  # and at most about this many bytes of them (big grids)
+
+
+def block_meshes(bytes_per_mesh: int) -> int:
+    """Meshes per HDF5 chunk and per streamed block: ``CHUNK_MESHES``, or fewer where
+    that many would exceed ``BLOCK_BYTES`` (a 128x128 grid's features are 1 MB a mesh:
+    1024 of them a block took gigabytes in featurize)."""
+    return int(np.clip(BLOCK_BYTES // max(int(bytes_per_mesh), 1), 1, CHUNK_MESHES))
 
 # HDF5 prints its own error stack to stderr besides raising; the exception
 # (turned into one line by the CLI) says all of it.
@@ -336,7 +344,7 @@ class DatasetWriter:
             nv = int(self.faces.max()) + 1
             # Room for the whole file, and the first block for real, before any work.
             reserve_space(tmp, self.count * nv * 24 + self.faces.nbytes + self.count * 16,
-                          first=min(CHUNK_MESHES, self.count) * nv * 24)
+                          first=min(block_meshes(nv * 24), self.count) * nv * 24)
             self._file = _writing(tmp, "w")
             self.h5 = self._file.__enter__()
             self.h5.attrs["schema_version"] = SCHEMA_VERSION
@@ -345,7 +353,7 @@ class DatasetWriter:
             self.h5["faces"] = self.faces
             self.vertices = self.h5.create_dataset(
                 "vertices", (self.count, nv, 3), dtype="f8",
-                chunks=(min(CHUNK_MESHES, max(self.count, 1)), nv, 3))
+                chunks=(min(block_meshes(nv * 24), max(self.count, 1)), nv, 3))
         except BaseException:
             if hasattr(self, "_file"):
                 with contextlib.suppress(BaseException):
@@ -399,7 +407,7 @@ def write_features(src, dst, layout: FeatureLayout, blocks) -> None:
             h5["layout/pairs"] = layout.pairs.astype(np.int32)
             h5["layout/hinges"] = layout.hinges.astype(np.int32)
             dset = h5.create_dataset("features", (count, layout.dim), dtype="f4",
-                                     chunks=(min(CHUNK_MESHES, max(count, 1)), layout.dim))
+                                     chunks=(min(block_meshes(layout.dim * 4), max(count, 1)), layout.dim))
             written = 0
             for start, X in blocks:
                 dset[start:start + len(X)] = X
