@@ -15,6 +15,7 @@ the peak of the whole process tree, workers included, sampled from /proc every
 the run to minutes (gn takes ~25 ms per 16x16 mesh).
 
     python benchmarks/bench_large.py [--quick] [--count N] [--size N] [--limit K] [--out DIR] [--keep]
+    python benchmarks/bench_large.py --size 128 --count 100 --no-integrate   # big grids: blocks bounded in bytes
 
 Measured on the development machine (2 cores, 24 GiB), while a training run
 used both cores: wall times are under that contention, memory is not affected
@@ -105,6 +106,7 @@ def main():
     ap.add_argument("--limit", type=int, default=None, help="meshes to integrate (default 2000; --quick 200)")
     ap.add_argument("--out", default=None, help="folder for the files (default: a temporary one, removed after)")
     ap.add_argument("--keep", action="store_true", help="keep the files")
+    ap.add_argument("--no-integrate", action="store_true", help="gen and featurize only (big grids)")
     a = ap.parse_args()
     count = a.count or (20_000 if a.quick else 200_000)
     limit = a.limit or (200 if a.quick else 2000)
@@ -121,6 +123,8 @@ def main():
             (f"integrate --method gn --limit {limit}",
              ["integrate", data, "--method", "gn", "--limit", limit, "-o", result], result),
         ]
+        if a.no_integrate:
+            steps = steps[:2]
         for name, args, written in steps:
             r = run(args)
             tree = f"{r['tree'] / mb:>15.0f}" if r["tree"] is not None else f"{'n/a':>15}"

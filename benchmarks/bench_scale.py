@@ -78,7 +78,7 @@ def children_cpu() -> float:
 def run(args, **kw) -> tuple[float, float]:
     """Run a command; its wall time and the CPU time of its process tree."""
     c0, t0 = children_cpu(), time.perf_counter()
-    subprocess.run(args, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, **kw)
+    subprocess.run([str(a) for a in args], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, **kw)
     return time.perf_counter() - t0, children_cpu() - c0
 
 
