@@ -12,7 +12,7 @@ the peak of the whole process tree, workers included, sampled from /proc every
 50 ms), and the size of what it wrote. gen and featurize stream in blocks of
 1024 meshes, so their memory must not grow with -n: compare with ``--quick``
 (20,000 meshes). integrate holds its selection in memory; ``--limit`` keeps
-the run to minutes (gn takes ~25 ms per 16x16 mesh).
+the run to minutes (gn takes ~10 ms per 16x16 mesh on stored features).
 
     python benchmarks/bench_large.py [--quick] [--count N] [--size N] [--limit K] [--out DIR] [--keep]
     python benchmarks/bench_large.py --size 128 --count 100 --no-integrate   # big grids: blocks bounded in bytes

@@ -338,3 +338,21 @@ def test_bad_input_is_a_shapemesh_error():
         integrate_gn(F, lay, 9, starts=[np.zeros((2, 9, 3))])
     with pytest.raises(ShapemeshError, match="start must be"):
         integrate_lm_thesis(F, lay, np.zeros((9, 2)))
+
+
+def test_gn_does_not_import_torch():
+    """Start-up: importing torch costs more than a whole 16x16 `integrate one.obj`,
+    so gn (and the integrate command's gn path) must not need it."""
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np\n"
+            "from shapemesh.geometry.features import compute_features, feature_layout\n"
+            "from shapemesh.integrate.api import integrate\n"
+            "from shapemesh.mesh.grid import flat_grid, grid_faces\n"
+            "lay = feature_layout(grid_faces(3))\n"
+            "F = compute_features(flat_grid(3) + 0.1 * np.sin(flat_grid(3)[:, ::-1]), lay)\n"
+            "integrate(F.astype(np.float32), lay, 16, size=3)\n"
+            "print('torch' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"

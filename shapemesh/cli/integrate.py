@@ -69,7 +69,7 @@ def integrate(
                               "default --split all)."),
     limit: int = typer.Option(None, "--limit", help="Only the first LIMIT meshes of --split."),
     workers: int = typer.Option(0, "--workers", help="Processes for gn [default 0: auto, 2 (both cores) for "
-                                "batches of 400 meshes or more, else 1: a worker pool costs ~1 s to start]."),
+                                "batches of 400 meshes or more, else 1: a worker pool costs ~0.3 s to start]."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda (for the network)."),
     weld: float = typer.Option(None, "--weld", metavar="TOL", help=WELD_HELP),
 ):

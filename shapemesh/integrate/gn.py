@@ -18,8 +18,9 @@
     * Linear algebra: the normal equations of all active meshes are solved
       together by a multifrontal Cholesky (:class:`_Frontal`, numpy and
       scipy): one nested-dissection plan per layout, then per elimination-tree
-      node one batched dense factorisation over the meshes; ``J^T J`` is assembled from
-      the features' small outer products straight into the fronts.
+      node one batched dense factorisation over the meshes; ``J^T J`` is
+      assembled from the features' small outer products straight into the
+      fronts.
     * Gauge: the residuals do not change under the 6 rigid motions, so ``J^T
       J`` is singular. A damping floor ``lambda >= 1e-10`` keeps the system
       positive definite; ``J^T r`` is orthogonal to the rigid motions, so the
@@ -180,10 +181,11 @@ class _Frontal:
     ``J^T J`` is assembled from the features' 6 x 6 and 12 x 12 outer products
     straight into the fronts, so no global sparse matrix is ever formed.
 
-    numpy and scipy, not torch: importing torch takes about 1.4 s here, more
-    than a whole 64x64 integration, and ``integrate one.obj`` paid it on every
-    call. Assembly works meshes-last (``(entries, M)``), so each sparse sum
-    adds contiguous rows; the dense factorisations meshes-first.
+    numpy and scipy, not torch: importing torch takes 1.1-1.4 s here, more
+    than a whole 64x64 integration, and ``integrate one.obj`` paid it on
+    every call (3.3 s wall then, 0.57 s now). Assembly works meshes-last
+    (``(entries, M)``), so each sparse sum adds contiguous rows; the dense
+    factorisations meshes-first.
     """
 
     def __init__(self, layout: FeatureLayout, nv: int, leaf: int | None = None):
@@ -703,8 +705,9 @@ _POOLS: dict[int, ProcessPoolExecutor] = {}
 
 def _pool(workers: int) -> ProcessPoolExecutor:
     """A pool of worker processes, started once and kept for later calls (starting
-    one costs about a second: each worker imports numpy and scipy). Workers are
-    spawned, not forked, with single-threaded BLAS."""
+    one costs about 0.3 s: each worker imports numpy and scipy; it was seconds
+    while the solver imported torch). Workers are spawned, not forked, with
+    single-threaded BLAS."""
     pool = _POOLS.get(workers)
     if pool is None:
         with _single_threaded_env():
