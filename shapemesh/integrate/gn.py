@@ -728,6 +728,13 @@ def _drop_pool(workers: int) -> None:
     for proc in list(getattr(pool, "_processes", {}).values()):  # ProcessPoolExecutor keeps them here
         proc.terminate()
     pool.shutdown(wait=False, cancel_futures=True)
+    # Let the pool's manager thread see the terminated workers and close its
+    # wake-up pipe now: left running, it can close it while Python's exit hook
+    # writes to it (a race in Python 3.11's concurrent.futures), which printed
+    # "OSError: Bad file descriptor" under the one-line error of an interrupt.
+    manager = getattr(pool, "_executor_manager_thread", None)
+    if manager is not None:
+        manager.join(timeout=2)
 
 
 @contextmanager
