@@ -16,10 +16,11 @@
       it shrinks toward pure Gauss-Newton while the quadratic model predicts
       the decrease well and grows after a poor or rejected step.
     * Linear algebra: the normal equations of all active meshes are solved
-      together by a multifrontal Cholesky (:class:`_Frontal`): one
-      nested-dissection plan per layout, then per elimination-tree node one
-      batched dense factorisation over the meshes; ``J^T J`` is assembled from
-      the features' small outer products straight into the fronts.
+      together by a multifrontal Cholesky (:class:`_Frontal`, numpy and
+      scipy): one nested-dissection plan per layout, then per elimination-tree
+      node one batched dense factorisation over the meshes; ``J^T J`` is
+      assembled from the features' small outer products straight into the
+      fronts.
     * Gauge: the residuals do not change under the 6 rigid motions, so ``J^T
       J`` is singular. A damping floor ``lambda >= 1e-10`` keeps the system
       positive definite; ``J^T r`` is orthogonal to the rigid motions, so the
@@ -30,7 +31,17 @@
       residual <= ``tol`` x the mesh's median target length (exact), or an
       accepted step lowering the cost by less than ``ftol`` of it or shorter
       than ``xtol`` x that length (a least-squares minimum of inconsistent
-      features), or ``lambda`` beyond 1e16 (no descent left).
+      features), or ``lambda`` beyond 1e16 (no descent left), or the residual
+      at the *rounding floor* of the features (below).
+    * Rounding floor: features stored as float32 (``featurize``) are each off
+      by up to half a float32 ulp, so even the true mesh leaves a residual of
+      about ``|ulp * weight| / sqrt(12)``, and the least-squares minimum about
+      ``sqrt(1 - (3 nv - 6) / D)`` of that (:func:`rounding_floor`; within
+      +-5% on the 16x16 validation meshes). Iterating further only fits the
+      rounding noise: three or four iterations, 8x the cost of float64 input.
+      So a mesh whose residual norm reaches that expected minimum is done
+      (one iteration for about two thirds of 16x16 meshes, two for most of
+      the rest); one whose minimum happens to lie above it stops by ``ftol``.
     * Multi-start: a mesh whose first result is exact (RMS residual <=
       ``exact_tol`` x median length; float32 rounding of consistent features
       passes) is done. The others (inconsistent features, e.g. a decoder's
@@ -69,6 +80,7 @@ from shapemesh.integrate.layout import _expand, _Topology, constructive_layout, 
 from shapemesh.integrate.residuals import BatchJacobian, angle_weights, check_features, residuals
 
 LAMBDA_MIN = 1e-10
+CHUNK_DOUBLES = 1e6
 
 
 @dataclass
@@ -161,18 +173,22 @@ def _nested_dissection(topo: _Topology, leaf: int):
 class _Frontal:
     """Multifrontal Cholesky of ``J^T J + mu I`` for a batch sharing one layout.
 
-    The symbolic part (nested-dissection elimination tree, fronts, where each
-    feature's outer product is assembled) is built once per layout; the
-    numeric part runs node by node, each node one batched dense Cholesky,
-    triangular solve and update (torch, float64) over all meshes of the batch.
+    The symbolic part (nested-dissection elimination tree, fronts, and for
+    each front a sparse 0/1 matrix that sums the features' outer products and
+    the children's updates into it) is built once per layout; the numeric
+    part runs node by node, each node one batched dense Cholesky, triangular
+    solve and update (numpy and scipy, float64) over all meshes of the batch.
     ``J^T J`` is assembled from the features' 6 x 6 and 12 x 12 outer products
     straight into the fronts, so no global sparse matrix is ever formed.
+
+    numpy and scipy, not torch: importing torch takes 1.1-1.4 s here, more
+    than a whole 64x64 integration, and ``integrate one.obj`` paid it on
+    every call (3.3 s wall then, 0.57 s now). Assembly works meshes-last
+    (``(entries, M)``), so each sparse sum adds contiguous rows; the dense
+    factorisations meshes-first.
     """
 
     def __init__(self, layout: FeatureLayout, nv: int, leaf: int | None = None):
-        import torch
-
-        self.torch = torch
         topo = _Topology(layout, nv)
         # Leaves of ~24 vertices suit small meshes; big ones want fewer, larger
         # nodes (per-node overhead), about 64 leaves in all.
@@ -206,7 +222,6 @@ class _Frontal:
         self.nodes = []
         loc = np.full(nv, -1, dtype=np.int64)
         xyz = np.arange(3)
-        T = lambda a: torch.as_tensor(np.ascontiguousarray(a), dtype=torch.long)  # noqa: E731
         max_front = 0
         for t in order:
             I = I_list[t]
@@ -224,20 +239,29 @@ class _Frontal:
             # outer-product targets in the front, flattened (row * nf + col)
             cl = (3 * loc[pairs[lp]][:, :, None] + xyz).reshape(-1, 6)           # (nl, 6)
             ch = (3 * loc[hinges[lh]][:, :, None] + xyz).reshape(-1, 12)         # (nh, 12)
-            child_idx = []
+            targets = [(cl[:, :, None] * nf + cl[:, None, :]).ravel(),
+                       (ch[:, :, None] * nf + ch[:, None, :]).ravel()]
+            children = []
             for c in kids[t]:
                 q = (3 * loc[B[c]][:, None] + xyz).ravel()
-                child_idx.append((c, T((q[:, None] * nf + q[None, :]).ravel())))
+                targets.append((q[:, None] * nf + q[None, :]).ravel())
+                children.append(c)
+            rows = np.concatenate(targets)
+            # sums the stacked contributions (outer products, children's updates) into the front
+            assemble = _summing_matrix(rows, nf * nf)
             self.nodes.append(dict(
-                t=t, nI=3 * len(I), nf=nf, dofs=T(dofs),
-                vl=T((6 * lp[:, None] + np.arange(6)).ravel()), rl=T(lp),
-                vh=T((6 * P + 12 * lh[:, None] + np.arange(12)).ravel()), rh=T(P + lh),
-                ol=T((cl[:, :, None] * nf + cl[:, None, :]).ravel()),
-                oh=T((ch[:, :, None] * nf + ch[:, None, :]).ravel()),
-                gl=T(cl.ravel()), gh=T(ch.ravel()), children=child_idx))
+                t=t, nI=3 * len(I), nf=nf, dofs=dofs,
+                vl=(6 * lp[:, None] + np.arange(6)).ravel(),
+                vh=(6 * P + 12 * lh[:, None] + np.arange(12)).ravel(),
+                assemble=assemble, children=children))
             loc[front] = -1
         self.n = 3 * nv
         self.max_front = max_front
+        # g = J^T r, all meshes at once: one 0/1 matrix over the Jacobian's entries
+        jac = BatchJacobian(layout, nv)
+        self._row_of = np.repeat(np.arange(P + len(hinges)),
+                                 np.concatenate([np.full(P, 6), np.full(len(hinges), 12)]))
+        self._gather_g = _summing_matrix(jac._cols, self.n)
 
     def solve(self, vals: np.ndarray, r: np.ndarray, mu: np.ndarray):
         """Solve ``(J^T J + mu I) dx = -J^T r`` for every mesh.
@@ -255,69 +279,123 @@ class _Frontal:
         """
         M = vals.shape[0]
         # Chunks of meshes small enough for the fronts to stay in cache.
-        chunk = max(1, min(M, int(1e6 // max(self.max_front ** 2, 1))))
-        # One thread: these many small kernels gain little from threads, and
-        # threads that wait for a core someone else holds make them many times
-        # slower (parallelism comes from integrate_gn's workers instead).
-        threads = self.torch.get_num_threads()
-        self.torch.set_num_threads(1)
-        try:
-            out = [self._solve(vals[i:i + chunk], r[i:i + chunk], mu[i:i + chunk])
-                   for i in range(0, M, chunk)]
-        finally:
-            self.torch.set_num_threads(threads)
+        chunk = max(1, min(M, int(CHUNK_DOUBLES // max(self.max_front ** 2, 1))))
+        out = [self._solve(vals[i:i + chunk], r[i:i + chunk], mu[i:i + chunk]) for i in range(0, M, chunk)]
         return np.concatenate([o[0] for o in out]), np.concatenate([o[1] for o in out])
 
     def _solve(self, vals, r, mu):
-        torch = self.torch
         M = vals.shape[0]
-        V = torch.from_numpy(np.ascontiguousarray(vals))
-        R = torch.from_numpy(np.ascontiguousarray(r))
-        mu_t = torch.from_numpy(np.ascontiguousarray(mu, dtype=np.float64))
-        g = torch.zeros(M, self.n, dtype=torch.float64)
-        b = torch.zeros(M, self.n, dtype=torch.float64)
+        valsT = np.ascontiguousarray(vals.T)                        # (nnz, M)
+        g = (self._gather_g @ (valsT * r.T[self._row_of])).T        # (M, n)
+        b = -g                                                      # right-hand side, updated as nodes go
         pending, stored = {}, []
-        bad = torch.zeros(M, dtype=torch.bool)
+        bad = np.zeros(M, dtype=bool)
         for nd in self.nodes:
             nf, nI = nd["nf"], nd["nI"]
-            F = torch.zeros(M, nf * nf, dtype=torch.float64)
-            gl = V[:, nd["vl"]].view(M, -1, 6)
-            gh = V[:, nd["vh"]].view(M, -1, 12)
-            F.index_add_(1, nd["ol"], (gl[:, :, :, None] * gl[:, :, None, :]).reshape(M, -1))
-            F.index_add_(1, nd["oh"], (gh[:, :, :, None] * gh[:, :, None, :]).reshape(M, -1))
-            for c, idx in nd["children"]:
-                F.index_add_(1, idx, pending.pop(c).reshape(M, -1))
-            F = F.view(M, nf, nf)
-            gf = torch.zeros(M, nf, dtype=torch.float64)
-            gf.index_add_(1, nd["gl"], (gl * R[:, nd["rl"], None]).reshape(M, -1))
-            gf.index_add_(1, nd["gh"], (gh * R[:, nd["rh"], None]).reshape(M, -1))
-            g[:, nd["dofs"]] += gf
-            b[:, nd["dofs"]] -= gf
-            A = F[:, :nI, :nI] + mu_t[:, None, None] * torch.eye(nI, dtype=torch.float64)
-            L, info = torch.linalg.cholesky_ex(A)
-            if (info > 0).any():
-                bad |= info > 0
-                L = torch.where((info > 0)[:, None, None], torch.eye(nI, dtype=torch.float64), L)
-            rhs = torch.cat([F[:, :nI, nI:], b[:, nd["dofs"][:nI], None]], 2)
-            S = torch.linalg.solve_triangular(L, rhs, upper=False)
-            W, y = S[:, :, :-1], S[:, :, -1]
+            gl = valsT[nd["vl"]].reshape(-1, 6, M)
+            gh = valsT[nd["vh"]].reshape(-1, 12, M)
+            parts = [(gl[:, :, None] * gl[:, None]).reshape(-1, M), (gh[:, :, None] * gh[:, None]).reshape(-1, M)]
+            parts += [pending.pop(c).reshape(M, -1).T for c in nd["children"]]
+            F = (nd["assemble"] @ np.concatenate(parts)).T.reshape(M, nf, nf)
+            L, fail = _cholesky(F[:, :nI, :nI] + mu[:, None, None] * np.eye(nI))
+            bad |= fail
+            # The inverse factor, so that every triangular solve below is one
+            # batched matmul (numpy has no batched triangular solve, and
+            # scipy's loops in Python at ~40 us a matrix).
+            Li = _inverse_lower(L)
+            y = (Li @ b[:, nd["dofs"][:nI], None])[:, :, 0]
             if nf > nI:
-                pending[nd["t"]] = F[:, nI:, nI:] - W.transpose(1, 2) @ W
-                b[:, nd["dofs"][nI:]] -= (W.transpose(1, 2) @ y[:, :, None])[:, :, 0]
-            stored.append((L, W, y))
-        x = torch.zeros(M, self.n, dtype=torch.float64)
-        for nd, (L, W, y) in zip(reversed(self.nodes), reversed(stored)):
+                W = Li @ F[:, :nI, nI:]
+                Wt = W.transpose(0, 2, 1)
+                pending[nd["t"]] = F[:, nI:, nI:] - Wt @ W
+                b[:, nd["dofs"][nI:]] -= (Wt @ y[:, :, None])[:, :, 0]
+            else:
+                W = None
+            stored.append((Li, W, y))
+        x = np.zeros((M, self.n))
+        for nd, (Li, W, y) in zip(reversed(self.nodes), reversed(stored)):
             nI = nd["nI"]
-            if nd["nf"] > nI:
+            if W is not None:
                 y = y - (W @ x[:, nd["dofs"][nI:], None])[:, :, 0]
-            x[:, nd["dofs"][:nI]] = torch.linalg.solve_triangular(
-                L.transpose(1, 2), y[:, :, None], upper=True)[:, :, 0]
-        x[bad] = float("nan")
-        return x.numpy(), g.numpy()
+            x[:, nd["dofs"][:nI]] = (Li.transpose(0, 2, 1) @ y[:, :, None])[:, :, 0]
+        x[bad] = np.nan
+        return x, g
+
+
+def _inverse_lower(L: np.ndarray) -> np.ndarray:
+    """Inverses of lower-triangular ``L (M, n, n)``: LAPACK's dtrtri, one call a matrix
+    (a few microseconds each; a C-ordered ``L`` is the Fortran-ordered upper ``L^T``,
+    so nothing is copied on the way in)."""
+    from scipy.linalg.lapack import dtrtri
+
+    out = np.empty_like(L)
+    for i in range(len(L)):
+        out[i] = dtrtri(L[i].T, lower=0)[0].T
+    return out
+
+
+def _summing_matrix(rows: np.ndarray, n: int):
+    """The 0/1 matrix ``S (n, K)`` with ``(S @ c)[i] = sum of c[k] where rows[k] == i``.
+
+    One entry a column, so in CSC form it needs no sorting (scipy's COO to
+    CSR route took 0.3 s of the first call at 64x64).
+    """
+    import scipy.sparse as sp
+
+    rows = np.asarray(rows, dtype=np.int32 if n < 2 ** 31 else np.int64)
+    return sp.csc_matrix((np.ones(rows.size), rows, np.arange(rows.size + 1, dtype=rows.dtype)),
+                         shape=(n, rows.size))
+
+
+def _cholesky(A: np.ndarray):
+    """Batched Cholesky ``A (M, n, n)`` that marks, not raises on, matrices that are not
+    positive definite (numpy raises for the whole batch): ``L`` (identity for those) and
+    ``fail (M,)``."""
+    try:
+        return np.linalg.cholesky(A), np.zeros(len(A), dtype=bool)
+    except np.linalg.LinAlgError:  # rare (a poor start): find which, one by one
+        L = np.empty_like(A)
+        fail = np.zeros(len(A), dtype=bool)
+        for i in range(len(A)):
+            try:
+                L[i] = np.linalg.cholesky(A[i])
+            except np.linalg.LinAlgError:
+                L[i], fail[i] = np.eye(A.shape[1]), True
+        return L, fail
 
 
 # --------------------------------------------------------------------------
 # Damped Gauss-Newton over a batch
+
+
+def rounding_floor(features, layout: FeatureLayout, nv: int, w) -> np.ndarray:
+    """Expected residual norm of the least-squares fit to float32-rounded features.
+
+    Each stored feature is within half a float32 ulp of its true value; taken
+    as uniform over that interval, its error has standard deviation ``ulp /
+    sqrt(12)`` (angle residuals carry the angle weight, as in
+    :func:`~shapemesh.integrate.residuals.residuals`). The true mesh leaves
+    that noise's norm; the least-squares fit absorbs the part in the span of
+    the Jacobian's ``3 nv - 6`` columns, leaving ``sqrt(1 - (3 nv - 6) / D)``
+    of it.
+
+    Parameters
+    ----------
+    features : (N, D) array
+        The features as stored (float32 values, any dtype).
+    layout : FeatureLayout
+    nv : int
+    w : (N,) array
+        Angle weights.
+
+    Returns
+    -------
+    (N,) array
+    """
+    ulp = np.spacing(np.abs(np.asarray(features, dtype=np.float32))).astype(np.float64)
+    ulp[:, layout.n_lengths:] *= np.asarray(w, dtype=np.float64)[:, None]
+    kept = max(1 - (3 * nv - 6) / layout.dim, 0.0)
+    return np.sqrt((ulp * ulp).sum(1) / 12 * kept)
 
 
 @lru_cache(maxsize=64)
@@ -335,6 +413,7 @@ class _Problem:
         self.jac, self.frontal = _solvers(np.ascontiguousarray(layout.pairs, np.int32).tobytes(),
                                           np.ascontiguousarray(layout.hinges, np.int32).tobytes(), nv)
         self.scale = np.median(F[:, : layout.n_lengths], axis=1)
+        self.floor = np.zeros(len(F))  # residual norm at which a mesh is done (rounding_floor)
 
     def residuals(self, X, idx):
         return residuals(X, self.F[idx], self.layout, self.w[idx])
@@ -377,7 +456,8 @@ def _solve_batch_impl(prob, X0, idx, *, max_iter, tol, ftol, xtol, lam0, rule, p
     lam = np.full(M, float(lam0))
     nu = np.full(M, 2.0)
     its = np.zeros(M, dtype=np.int64)
-    active = np.sqrt(2 * cost / D) > tol * scale
+    floor = prob.floor[idx]
+    active = (np.sqrt(2 * cost / D) > tol * scale) & (np.sqrt(2 * cost) > floor)
     converged = ~active
     diag_scale = np.ones(M)
     first = np.ones(M, bool)
@@ -428,7 +508,7 @@ def _solve_batch_impl(prob, X0, idx, *, max_iter, tol, ftol, xtol, lam0, rule, p
         # stopping
         rms = np.sqrt(2 * cost[a] / D)
         step = np.sqrt((dx * dx).mean(1))
-        exact = rms <= tol * scale[a]
+        exact = (rms <= tol * scale[a]) | (np.sqrt(2 * cost[a]) <= floor[a])
         flat_cost = ok & (decrease <= ftol * old_cost)
         tiny_step = ok & (step <= xtol * scale[a])
         stuck = lam[a] > 1e16
@@ -461,6 +541,8 @@ def _integrate_chunk(F, layout, nv, starts, flat, opts, progress=None):
     N = F.shape[0]
     w = opts["angle_weight"]
     prob = _Problem(F, layout, nv, w)
+    if opts["floor"] is not None:
+        prob.floor = opts["floor"]
     solve = dict(max_iter=opts["max_iter"], tol=opts["tol"], ftol=opts["ftol"], xtol=opts["xtol"])
     roots = corner_roots(layout, nv, 4)
     if opts["constructive"]:
@@ -469,7 +551,8 @@ def _integrate_chunk(F, layout, nv, starts, flat, opts, progress=None):
         (X0, *starts), names = starts, ["starts[0]"]
     X, cost, its, conv = _solve_batch(prob, X0, np.arange(N), lam0=1e-6, **solve)
     start = np.zeros(N, dtype=np.int64)
-    todo = np.flatnonzero(np.sqrt(2 * cost / layout.dim) > opts["exact_tol"] * prob.scale)
+    todo = np.flatnonzero((np.sqrt(2 * cost / layout.dim) > opts["exact_tol"] * prob.scale)
+                          & (np.sqrt(2 * cost) > prob.floor))
     if progress is not None:
         progress(N - len(todo))
     if opts["multistart"] and todo.size:
@@ -491,16 +574,11 @@ def _integrate_chunk(F, layout, nv, starts, flat, opts, progress=None):
     return X, np.sqrt(2 * cost), its, conv, start, tuple(names)
 
 
-def _worker_init():
-    import torch
-
-    torch.set_num_threads(1)
-
-
 def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=None,
                  max_iter: int = 100, tol: float = 1e-10, ftol: float = 1e-10, xtol: float = 1e-12,
                  exact_tol: float = 1e-6, multistart: bool = True, corners: bool = True, angle_weight=None,
-                 constructive: bool = True, workers: int = 1, progress=None) -> GNResult:
+                 constructive: bool = True, float32_floor: bool | None = None, workers: int = 1,
+                 progress=None) -> GNResult:
     """Integrate features into vertex positions (sparse Gauss-Newton).
 
     Parameters
@@ -543,6 +621,11 @@ def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=
         Start from the constructive layout (True), or from ``starts[0]``
         (False: continuation, where a nearby solution is the start that
         stays in its basin).
+    float32_floor : bool, optional
+        Stop each mesh once its residual is down to what float32 rounding of
+        its features leaves at the least-squares fit (:func:`rounding_floor`)
+        rather than iterate into that noise. Default: when ``features`` is a
+        float32 array (as ``featurize`` stores them).
     workers : int
         Processes to split the batch over (``2`` uses both cores of a 2-core
         machine). The pool is started on first use (seconds) and kept for
@@ -561,6 +644,8 @@ def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=
     ShapemeshError
         Features that do not fit the layout, NaN or infinite values, bad starts.
     """
+    if float32_floor is None:
+        float32_floor = np.asarray(features).dtype == np.float32
     F = check_features(features, layout, nv)
     N = F.shape[0]
     if flat is not None:
@@ -576,22 +661,23 @@ def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=
     if N == 0:
         empty = np.zeros(0, dtype=np.int64)
         return GNResult(np.zeros((0, nv, 3)), np.zeros(0), empty, empty.astype(bool), empty)
+    floor = rounding_floor(F, layout, nv, w) if float32_floor else None
     opts = dict(max_iter=max_iter, tol=tol, ftol=ftol, xtol=xtol, exact_tol=exact_tol,
                 multistart=multistart, corners=corners, constructive=constructive)
+    part = lambda c: dict(opts, angle_weight=w[c], floor=None if floor is None else floor[c])  # noqa: E731
     chunks = _chunks(N, workers, progress, layout.dim)
     results = []
     if workers == 1 or len(chunks) == 1:
         done = 0
         for c in chunks:
             report = None if progress is None else (lambda base: (lambda k: progress(base + k)))(done)
-            results.append(_integrate_chunk(F[c], layout, nv, [S[c] for S in starts], flat,
-                                            dict(opts, angle_weight=w[c]), report))
+            results.append(_integrate_chunk(F[c], layout, nv, [S[c] for S in starts], flat, part(c), report))
             done += len(c)
     else:
         pool = _pool(min(workers, len(chunks)))  # no idle processes: each costs its start-up and memory
         try:
-            futs = [pool.submit(_integrate_chunk, F[c], layout, nv, [S[c] for S in starts], flat,
-                                dict(opts, angle_weight=w[c])) for c in chunks]
+            futs = [pool.submit(_integrate_chunk, F[c], layout, nv, [S[c] for S in starts], flat, part(c))
+                    for c in chunks]
             done = 0
             for c, f in zip(chunks, futs):
                 results.append(f.result())
@@ -619,13 +705,13 @@ _POOLS: dict[int, ProcessPoolExecutor] = {}
 
 def _pool(workers: int) -> ProcessPoolExecutor:
     """A pool of worker processes, started once and kept for later calls (starting
-    one costs seconds: each worker imports numpy, scipy and torch). Workers are
-    spawned, not forked, with single-threaded BLAS."""
+    one costs about 0.3 s: each worker imports numpy and scipy; it was seconds
+    while the solver imported torch). Workers are spawned, not forked, with
+    single-threaded BLAS."""
     pool = _POOLS.get(workers)
     if pool is None:
         with _single_threaded_env():
-            pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_init,
-                                       mp_context=multiprocessing.get_context("spawn"))
+            pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
             # start every process now, while the environment is set
             for f in [pool.submit(int, 0) for _ in range(workers)]:
                 f.result()
@@ -642,6 +728,13 @@ def _drop_pool(workers: int) -> None:
     for proc in list(getattr(pool, "_processes", {}).values()):  # ProcessPoolExecutor keeps them here
         proc.terminate()
     pool.shutdown(wait=False, cancel_futures=True)
+    # Let the pool's manager thread see the terminated workers and close its
+    # wake-up pipe now: left running, it can close it while Python's exit hook
+    # writes to it (a race in Python 3.11's concurrent.futures), which printed
+    # "OSError: Bad file descriptor" under the one-line error of an interrupt.
+    manager = getattr(pool, "_executor_manager_thread", None)
+    if manager is not None:
+        manager.join(timeout=2)
 
 
 @contextmanager
@@ -728,4 +821,4 @@ def integrate_lm_thesis(features, layout: FeatureLayout, start, *, max_iter: int
                     converged=conv, start=np.zeros(N, dtype=np.int64), start_names=("start",))
 
 
-__all__ = ["GNResult", "integrate_gn", "integrate_lm_thesis"]
+__all__ = ["GNResult", "integrate_gn", "integrate_lm_thesis", "rounding_floor"]
