@@ -101,7 +101,9 @@ SHAPES := $(foreach n,$(SIZES),$(R)/interp$(n)/strip.png $(R)/interp$(n)-net/str
 
 # One thread per job: with make -j2 two jobs share two cores, and torch's
 # threads spinning against each other make every job several times slower.
-reproduce reproduce-models: export OMP_NUM_THREADS = 1
+# (An OMP_NUM_THREADS in the environment wins; reproduce-quick, one job at a
+# time, passes the core count.)
+reproduce reproduce-models: export OMP_NUM_THREADS ?= 1
 
 reproduce: $(RESULTS_MD)
 	@echo "results: $(RESULTS_MD) (figures in $(RESULTS)/); working files in $(R)/"
@@ -111,7 +113,7 @@ reproduce-models: $(MODELS)
 # tests/test_reproduce.py runs this (with QUICK in a temporary folder).
 QUICK ?= reproduce-quick
 reproduce-quick:
-	$(MAKE) --no-print-directory reproduce R=$(QUICK) SIZES=4 COUNT=300 VAL=40 INT_EPOCHS=4 AE_EPOCHS=4 AE_EPOCHS_16=4 AE_IMPROVED_EPOCHS=4 \
+	OMP_NUM_THREADS=$$(nproc 2>/dev/null || echo 1) $(MAKE) --no-print-directory reproduce R=$(QUICK) SIZES=4 COUNT=300 VAL=40 INT_EPOCHS=4 AE_EPOCHS=4 AE_EPOCHS_16=4 AE_IMPROVED_EPOCHS=4 \
 	    RESULTS_MD=$(QUICK)/results.md RESULTS=$(QUICK)/results POINT_DX=0.3 SQUEEZE=0.2 PLANE_X=-1.1 \
 	    SCENARIO_ARGS="--quick --no-examples"
 
