@@ -127,3 +127,25 @@ def test_big_grids_stream_in_smaller_blocks():
     dim128 = 2 * 128 * 129 * 2 + 0                           # order of a 128x128 grid's features
     assert block_meshes(dim128 * 8) * dim128 * 8 <= BLOCK_BYTES
     assert block_meshes(10 * BLOCK_BYTES) == 1               # never fewer than one mesh
+
+
+def test_featurize_float64_stores_exact_features_that_gn_integrates_exactly(tmp_path):
+    from typer.testing import CliRunner
+
+    from shapemesh.cli import app
+    from shapemesh.data.generate import GenSettings, write_dataset
+    from shapemesh.data.store import open_dataset
+    from shapemesh.geometry.features import compute_features
+    from shapemesh.integrate.api import integrate
+
+    write_dataset(tmp_path / "g.h5", GenSettings(size=4, count=6, val=2, seed=1))
+    r = CliRunner().invoke(app, ["featurize", str(tmp_path / "g.h5"), "--float64", "-o", str(tmp_path / "f.h5")])
+    assert r.exit_code == 0 and "float64 features" in r.output, r.output
+    with open_dataset(tmp_path / "f.h5") as ds:
+        X, V, layout = ds.features(), ds.vertices(), ds.layout()
+    assert X.dtype == np.float64
+    assert np.array_equal(X, compute_features(V, layout))          # no rounding on the way
+    out = integrate(X, layout, V.shape[1], method="gn", size=4)
+    from shapemesh.geometry.align import kabsch
+
+    assert np.abs(kabsch(out.V, V) - V).max() < 1e-9               # exact, as on consistent float64 features

@@ -50,6 +50,9 @@ def featurize(
     out: Path = typer.Option(None, "-o", "--out", help="Output .h5 \\[default: the dataset itself, in place; "
                              "for an OBJ, the same name with .h5]."),
     weld: float = typer.Option(None, "--weld", metavar="TOL", help=WELD_HELP),
+    float64: bool = typer.Option(False, "--float64", help="Store the features as float64: twice the size; "
+                                 "gn then integrates them exactly and about 4x faster (16x16: 2.3 against 10 ms "
+                                 "per mesh)."),
 ):
     """Edge lengths and dihedral angles of every mesh (lengths first, then angles)."""
     from shapemesh.data.featurize import featurize_dataset, featurize_obj
@@ -65,15 +68,16 @@ def featurize(
         in_place = dst.exists() and dst.resolve() == src.resolve()
         check_output(dst, force_suffix=(".h5", ".hdf5"), makes=None if in_place else "dataset")
         with progress_bar(count, "featurize") as advance:
-            layout = featurize_dataset(src, dst, progress=advance)
-        say(f"wrote {dst}: {count} x {layout.dim} features ({layout.n_lengths} lengths, {layout.n_angles} angles)")
+            layout = featurize_dataset(src, dst, progress=advance, float64=float64)
+        say(f"wrote {dst}: {count} x {layout.dim} {'float64' if float64 else 'float32'} features "
+            f"({layout.n_lengths} lengths, {layout.n_angles} angles)")
     elif kind == "obj":
         dst = out or src.with_suffix(".h5")
         check_output(dst, src, force_suffix=(".h5", ".hdf5"), makes="dataset")
         if out is None:
             _refuse_replacing_another_file(dst, src)
         m = featurize_obj(src, weld)
-        _write_obj_features(dst, m, src)
+        _write_obj_features(dst, m, src, float64)
         grid = f"a {m.grid.n}x{m.grid.n} grid" if m.grid else "not a grid"
         say(f"wrote {dst}: {m.layout.dim} features ({m.layout.n_lengths} lengths, {m.layout.n_angles} angles) "
             f"of {src.name} ({len(m.V)} vertices, {len(m.F)} quads, {grid})")
@@ -102,7 +106,7 @@ def _refuse_replacing_another_file(dst: Path, src: Path) -> None:
                              f"give -o OUT.h5 to write the features elsewhere, or remove {dst}")
 
 
-def _write_obj_features(dst, m, src):
+def _write_obj_features(dst, m, src, float64: bool = False):
     from shapemesh.data.store import write_features, write_meshes
     from shapemesh.fileio import atomic_path
 
@@ -114,7 +118,8 @@ def _write_obj_features(dst, m, src):
         try:
             write_meshes(tmp_h5, m.V[None], m.F, size=m.grid.n if m.grid else 0,
                          settings={"source": str(src)}, extra=extra)
-            write_features(tmp_h5, tmp, m.layout, [(0, m.features[None].astype(np.float32))])
+            dtype = np.float64 if float64 else np.float32
+            write_features(tmp_h5, tmp, m.layout, [(0, m.features[None].astype(dtype))], dtype=dtype)
         except WriteError as e:  # the user knows the output, not the temporary file made on the way
             raise WriteError(str(e).replace(str(tmp_h5), str(dst)).replace(str(tmp), str(dst))) from None
         finally:

@@ -14,7 +14,7 @@ from shapemesh.mesh.obj import ObjMesh, read_obj
 from shapemesh.mesh.topology import GridMap, check_quad_mesh, recognise_grid
 
 
-def featurize_dataset(src, dst=None, *, progress=None) -> FeatureLayout:
+def featurize_dataset(src, dst=None, *, progress=None, float64: bool = False) -> FeatureLayout:
     """Compute features for every mesh of a dataset file, block by block.
 
     Parameters
@@ -25,6 +25,10 @@ def featurize_dataset(src, dst=None, *, progress=None) -> FeatureLayout:
         Output; ``src`` itself (in place, atomically) when None.
     progress : callable(k), optional
         Called with the number of meshes done per block.
+    float64 : bool
+        Store float64 features instead of float32: twice the size, and gn
+        integrates them exactly and without working down to float32's
+        rounding (docs/benchmarks.md).
 
     Returns
     -------
@@ -33,10 +37,11 @@ def featurize_dataset(src, dst=None, *, progress=None) -> FeatureLayout:
     with open_dataset(src, check_features=False) as ds:
         layout = feature_layout(ds.faces)
         count = ds.count
+    dtype = np.float64 if float64 else np.float32
 
     def compute(V):
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # reported below
-            return compute_features(V, layout).astype(np.float32)
+            return compute_features(V, layout).astype(dtype)
 
     # Blocks of at most 1024 meshes and ~64 MB of float64 features (so a
     # 128x128 dataset streams 32 meshes at a time in bounded memory).
@@ -61,7 +66,7 @@ def featurize_dataset(src, dst=None, *, progress=None) -> FeatureLayout:
                 if progress:
                     progress(len(V))
 
-    write_features(src, dst or src, layout, blocks())
+    write_features(src, dst or src, layout, blocks(), dtype=dtype)
     with open_dataset(dst or src) as ds:  # what was written reads back as what was computed
         check_stored_features(ds)
     return layout

@@ -4,7 +4,7 @@ A dataset file holds
 
 * ``vertices`` (N, V, 3) float64 and ``faces`` (F, 4) int32;
 * ``split/train`` and ``split/val``: index arrays into the meshes;
-* after featurize: ``features`` (N, D) float32 with ``layout/pairs`` (P, 2) and
+* after featurize: ``features`` (N, D) float32 (float64 with ``featurize --float64``) with ``layout/pairs`` (P, 2) and
   ``layout/hinges`` (H, 4) int32 (see :mod:`shapemesh.geometry.features`);
 * attributes ``schema_version``, ``size`` (grid size n, 0 for a mesh that is
   not a grid) and ``settings`` (the generator's settings, a JSON string).
@@ -155,7 +155,7 @@ class Dataset:
                              self.h5["layout/hinges"][()].astype(np.int32))
 
     def features(self, idx=None) -> np.ndarray:
-        """(k, D) float32 features of meshes ``idx`` (all when None)."""
+        """(k, D) features of meshes ``idx`` (all when None): float32, or float64 if featurized so."""
         self._need_features()
         return _read_rows(self.h5["features"], idx)
 
@@ -383,7 +383,7 @@ class DatasetWriter:
         return self._ctx.__exit__(*exc)
 
 
-def write_features(src, dst, layout: FeatureLayout, blocks) -> None:
+def write_features(src, dst, layout: FeatureLayout, blocks, dtype=np.float32) -> None:
     """Add (or replace) features in a dataset, writing ``dst`` atomically.
 
     Parameters
@@ -398,7 +398,8 @@ def write_features(src, dst, layout: FeatureLayout, blocks) -> None:
     with open_dataset(src, check_features=False) as ds:
         count = ds.count
     with atomic_path(dst) as tmp:
-        reserve_space(tmp, os.path.getsize(src) + count * layout.dim * 4)
+        item = np.dtype(dtype).itemsize  # float32 (the default) or float64
+        reserve_space(tmp, os.path.getsize(src) + count * layout.dim * item)
         shutil.copyfile(src, tmp)
         with _writing(tmp, "r+") as h5:
             for name in ("features", "layout"):
@@ -406,8 +407,8 @@ def write_features(src, dst, layout: FeatureLayout, blocks) -> None:
                     del h5[name]
             h5["layout/pairs"] = layout.pairs.astype(np.int32)
             h5["layout/hinges"] = layout.hinges.astype(np.int32)
-            dset = h5.create_dataset("features", (count, layout.dim), dtype="f4",
-                                     chunks=(min(block_meshes(layout.dim * 4), max(count, 1)), layout.dim))
+            dset = h5.create_dataset("features", (count, layout.dim), dtype=np.dtype(dtype),
+                                     chunks=(min(block_meshes(layout.dim * item), max(count, 1)), layout.dim))
             written = 0
             for start, X in blocks:
                 dset[start:start + len(X)] = X
