@@ -534,9 +534,13 @@ def _run_time(run: Path) -> str:
     first = min(p.stat().st_mtime for p in run.glob("grids*.h5"))
     last = max(p.stat().st_mtime for p in files)
     # A dataset is written at the end of its own gen and featurize; those took
-    # seconds, so the span from it is the run's time to within them.
+    # seconds, so the span from it is the run's time to within them. File times
+    # cannot tell a long training from an idle gap, so a folder remade in part
+    # is only flagged, not measured; the training times are in their table.
     return (f"Run time: {(last - first) / 60:.0f} min of wall time from the first dataset to the last file "
-            f"({len(files)} files in `{run.name}/`).")
+            f"({len(files)} files in `{run.name}/`). make redoes only what is missing or out of date, so for a "
+            "folder remade in part the span includes "
+            "the time between the runs; each training's own time is in the table below.")
 
 
 def write_report(run, sizes, out, figures, *, progress=None) -> Path:
