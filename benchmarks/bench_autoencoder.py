@@ -32,25 +32,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 
-def spikes(val: list[float], after: int = 10) -> float:
-    """Largest validation loss after epoch ``after`` over the best so far before it (1 = never worse)."""
-    best, worst = float("inf"), 0.0
-    for e, v in enumerate(val, 1):
-        if e > after and best < float("inf"):
-            worst = max(worst, v / best)
-        best = min(best, v)
-    return worst
-
-
 def pca_errors(X, V, train, val, k, net):
+    from shapemesh.geometry.align import relative_rms
+    from shapemesh.nn.autoencoder import principal_basis
     from shapemesh.nn.train import feature_statistics, predict_vertices
-    from shapemesh.shape_space import relative_rms
 
     mean, scale = feature_statistics(X[train].astype(np.float64))
-    S = (X[train] - mean) / scale
-    _, _, Wt = np.linalg.svd(S, full_matrices=False)
-    W = Wt[:k]
-    R = ((X[val] - mean) / scale) @ W.T @ W * scale + mean
+    B = principal_basis((X[train] - mean) / scale, k)           # (D, k), the model's own PCA (unsymmetrised)
+    R = ((X[val] - mean) / scale) @ B @ B.T * scale + mean
     return float(relative_rms(predict_vertices(net, R.astype(np.float32)), V[val]).mean())
 
 
@@ -70,8 +59,10 @@ def main(argv=None) -> int:
     from shapemesh.data.store import open_dataset
     from shapemesh.nn.autoencoder import train_autoencoder
     from shapemesh.nn.checkpoint import load_model
+    from shapemesh.geometry.align import relative_rms
     from shapemesh.nn.train import predict_vertices
-    from shapemesh.shape_space import reconstruct_features, relative_rms
+    from shapemesh.report import spike_ratio
+    from shapemesh.shape_space import reconstruct_features
 
     a.out.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -100,7 +91,7 @@ def main(argv=None) -> int:
                     if a.gn else float("nan")
                 e_pca = pca_errors(X, V, tr, va, k, net)
                 row = {"size": n, "recipe": recipe, "latent": k, "epochs": s["epochs"], "best_epoch": s["best_epoch"],
-                       "spikes": spikes(hist["val_loss"]), "net": e_net, "net_gn": e_gn, "pca": e_pca,
+                       "spikes": spike_ratio(hist["val_loss"]), "net": e_net, "net_gn": e_gn, "pca": e_pca,
                        "floor": floor, "seconds": secs, "val_feature_mse": s["val_feature_mse"]}
                 rows.append(row)
                 print(f"| {n}x{n} | {recipe} | {k} | {s['epochs']} | {s['best_epoch']} | {row['spikes']:.2f} | "

@@ -153,7 +153,7 @@ def spike_ratio(val_loss, after: int = 10) -> float:
     if len(v) <= after:
         return 1.0
     best = np.fmin.accumulate(v)
-    return float(np.nanmax(v[after:] / best[after - 1:-1]))
+    return max(1.0, float(np.nanmax(v[after:] / best[after - 1:-1])))
 
 
 def _collapse(run: Path, n: int, name: str = "ae{n}-thesis") -> str:

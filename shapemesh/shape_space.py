@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from shapemesh.errors import ShapemeshError
-from shapemesh.geometry.align import kabsch
+from shapemesh.geometry.align import kabsch, relative_rms
 from shapemesh.geometry.features import compute_features
 from shapemesh.integrate.api import integrate
 from shapemesh.mesh.grid import square_symmetries
@@ -35,25 +35,6 @@ from shapemesh.mesh.topology import GridMap, recognise_grid
 from shapemesh.mesh.user_grid import UserGrid, fit_user_grid
 from shapemesh.nn.autoencoder import decode_features, encode_features, integrator_of
 from shapemesh.nn.checkpoint import LoadedModel
-
-
-def relative_rms(V: np.ndarray, T: np.ndarray) -> np.ndarray:
-    """Shape error of ``V`` against ``T``: RMS vertex distance after the best rigid
-    alignment, over the bounding-box diagonal of ``T``.
-
-    Parameters
-    ----------
-    V, T : (N, nv, 3) arrays
-
-    Returns
-    -------
-    (N,) array
-        0.005 is 0.5% of the diagonal (the goal of the improved recipe).
-    """
-    A = kabsch(np.asarray(V, dtype=np.float64), np.asarray(T, dtype=np.float64))
-    rms = np.sqrt(((A - T) ** 2).sum(-1).mean(-1))
-    diag = np.linalg.norm(T.max(-2) - T.min(-2), axis=-1)
-    return rms / np.maximum(diag, 1e-300)
 
 
 @dataclass
@@ -384,14 +365,13 @@ def explore(V: np.ndarray, F: np.ndarray, model: LoadedModel, *, directions: int
         raise ShapemeshError(f"step {int(t[j]):+d} of direction {k + 1} decodes to edge lengths of zero or less: it "
                              "leaves what the model knows; use a smaller extent")
     nv = len(M)
-    r = integrate(X, model.layout, nv, method="net+gn", size=model.size, align=model.align,
-                  model=integrator_of(model), inconsistent=True)
-    W = kabsch(r.V, M)                                                                     # onto the design
+    # One batch: every step, then the design's own reconstruction dec(z0) (for how well the model knows it).
+    r = integrate(np.concatenate([X, Xd[:1]]), model.layout, nv, method="net+gn", size=model.size,
+                  align=model.align, model=integrator_of(model), inconsistent=True)
+    W = kabsch(r.V[:-1], M)                                                                # onto the design
     W = ug.to_user_mesh(W).reshape(directions, len(t), nv, 3)
     W = kabsch(W, V)
     disp = np.sqrt(((W - V) ** 2).sum(-1).mean(-1)) / max(canonical_diagonal(ug), 1e-300)
-    Xr = decode_features(model, z0[None])
-    rec = integrate(Xr, model.layout, nv, method="net+gn", size=model.size, align=model.align,
-                    model=integrator_of(model), inconsistent=True).V
     return Exploration(V=W, t=t.astype(float), directions=D, scale=scale * extent / steps, displacement=disp,
-                       reconstruction_error=float(relative_rms(rec, M[None])[0]), seconds=time.perf_counter() - t0)
+                       reconstruction_error=float(relative_rms(r.V[-1:], M[None])[0]),
+                       seconds=time.perf_counter() - t0)

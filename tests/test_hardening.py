@@ -489,6 +489,27 @@ CASES = [
     C("interp", "-o an existing file", "interp {b}/g4.obj {b}/g4.obj --model {i} -o {b}/notes.txt",
       "exists and is not a folder"),
 
+    # reconstruct and explore (the learned shape space)
+    C("reconstruct", "an integrator as --model", "reconstruct {b}/g4.obj --model {i}",
+      "is an integrator model; reconstruct needs an autoencoder"),
+    C("reconstruct", "grid size not the model's", "reconstruct {b}/g3.obj --model {a}",
+      "the mesh is a 3x3 grid but the model was trained on 4x4 grids"),
+    C("reconstruct", "no model in the store", "reconstruct {b}/g4.obj", "no 4x4 model in the model store"),
+    C("reconstruct", "--method gn", "reconstruct {d} --model {a} --method gn", "--method must be net+gn or net"),
+    C("reconstruct", "--split test", "reconstruct {d} --model {a} --split test", "--split must be val, train or all"),
+    C("reconstruct", "output is the input", "reconstruct {d} --model {a} -o {d}", "is also an input"),
+    C("reconstruct", "--weld on a dataset", "reconstruct {d} --model {a} --weld 0.1",
+      "--weld merges the vertices of an OBJ mesh"),
+    C("explore", "--directions 0", "explore {b}/g4.obj --model {a} --directions 0 -o {o}/e",
+      "--directions must be at least 1"),
+    C("explore", "--steps 0", "explore {b}/g4.obj --model {a} --steps 0 -o {o}/e", "--steps must be at least 1"),
+    C("explore", "--extent -1", "explore {b}/g4.obj --model {a} --extent -1 -o {o}/e",
+      "--extent must be a positive number"),
+    C("explore", "--basis random", "explore {b}/g4.obj --model {a} --basis random -o {o}/e",
+      "--basis must be one of data, jacobian"),
+    C("explore", "an integrator as --model", "explore {b}/g4.obj --model {i} -o {o}/e",
+      "is an integrator model; explore needs an autoencoder"),
+    C("explore", "-o a file", "explore {b}/g4.obj --model {a} -o {b}/g4.obj", "exists and is not a folder"),
     # constrain
     C("constrain", "missing mesh", "constrain {b}/missing.obj --model {a} --fix-point 0=0,0,0 -o {o}/c.obj",
       "OBJ file not found"),
@@ -710,7 +731,7 @@ def test_bad_input(bad, tiny_dataset, tiny_models, tmp_path, record_property, ar
     for flag, target in zip(argv, argv[1:]):
         t = Path(target)
         if flag in OUTPUT_FLAGS and t.parent.is_dir() and not t.exists():
-            if argv[0] == "interp":
+            if argv[0] in ("interp", "explore"):  # their -o is a folder
                 t.mkdir()
             else:
                 t.write_bytes(_previous(argv, t, bad, tiny_dataset, tiny_models))

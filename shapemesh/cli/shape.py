@@ -249,6 +249,17 @@ def constrain(
         raise Distorted(verdict)
 
 
+def _autoencoder(model: Path | None, n: int, device: str, needed_by: str):
+    """``--model`` (or the store's for n x n grids), checked to be an autoencoder for that size."""
+    net = load_any_model(model, device) if model is not None else default_model(n, device)
+    if net.kind != "autoencoder":
+        raise ShapemeshError(f"{model} is an {net.kind} model; {needed_by} needs an autoencoder "
+                             "(shapemesh train autoencoder DATA.h5 --integrator INT.pt -o AE.pt)")
+    if net.size != n:
+        raise ShapemeshError(f"the mesh is a {n}x{n} grid but the model was trained on {net.size}x{net.size} grids")
+    return net
+
+
 def autoencoder_for(model: Path | None, method: str, n: int, device: str):
     """What ``constrain_mesh`` takes as its model: a loaded autoencoder, or a loader called only when needed.
 
@@ -261,14 +272,7 @@ def autoencoder_for(model: Path | None, method: str, n: int, device: str):
 
             if find_entry(n) is None:
                 return None  # auto without a model: the projection alone
-        net = load_any_model(model, device) if model is not None else default_model(n, device)
-        if net.kind != "autoencoder":
-            raise ShapemeshError(f"{model} is an {net.kind} model; --method {method} needs an autoencoder "
-                                 "(shapemesh train autoencoder DATA.h5 --integrator INT.pt -o AE.pt)")
-        if net.size != n:
-            raise ShapemeshError(f"the mesh is a {n}x{n} grid but the model was trained on {net.size}x{net.size} "
-                                 "grids")
-        return net
+        return _autoencoder(model, n, device, f"--method {method}")
 
     return load() if method == "latent" or model is not None else load
 
@@ -288,17 +292,6 @@ def summary_line(out: Path, r) -> str:
             f"{d['edge_ratio_min']:.3f}..{d['edge_ratio_max']:.3f}, dihedral change up to "
             f"{d['dihedral_change_max_degrees']:.1f} deg, bending energy {d['bending_energy_before']:.3g} -> "
             f"{d['bending_energy_after']:.3g}; rigid motion: {moved}; {r.report['seconds']:.2f} s")
-
-
-def _autoencoder(model: Path | None, n: int, device: str):
-    """``--model`` (or the store's for n x n grids), checked to be an autoencoder for that size."""
-    net = load_any_model(model, device) if model is not None else default_model(n, device)
-    if net.kind != "autoencoder":
-        raise ShapemeshError(f"{model} is an {net.kind} model; this needs an autoencoder "
-                             "(shapemesh train autoencoder DATA.h5 --integrator INT.pt -o AE.pt)")
-    if net.size != n:
-        raise ShapemeshError(f"the mesh is a {n}x{n} grid but the model was trained on {net.size}x{net.size} grids")
-    return net
 
 
 @command(app)
@@ -348,7 +341,7 @@ def reconstruct(
         from shapemesh.mesh.topology import recognise_grid
 
         mesh, F = load_quad_mesh(src, weld)
-        net = _autoencoder(model, recognise_grid(F, len(mesh.V)).n, device)
+        net = _autoencoder(model, recognise_grid(F, len(mesh.V)).n, device, "reconstruct")
         r = reconstruct_mesh(mesh.V, F, net, method=method)
         summary = {"source": str(src), "model": str(model or "model store"), "method": method, "meshes": 1,
                    "error": [r.error], "mean_error": r.error, "rms": r.rms, "max_distance": r.max_distance}
@@ -370,7 +363,7 @@ def reconstruct(
                 raise ShapemeshError(f"split {split!r} of {src} holds no meshes")
             V, X, F, size = ds.vertices(idx), ds.features(idx), ds.faces, ds.size
             layout = ds.layout()
-        net = _autoencoder(model, size, device)
+        net = _autoencoder(model, size, device, "reconstruct")
         check_layout(net, layout, size, source=str(src))
         with progress_bar(len(idx), f"reconstruct ({method})") as advance:
             W, err = reconstruct_dataset(V, X, net, method=method, workers=workers,
@@ -434,7 +427,7 @@ def explore(
     if out.exists() and not out.is_dir():
         raise ShapemeshError(f"-o {out} exists and is not a folder")
     mesh, F = load_quad_mesh(src, weld_for(src, weld))
-    net = _autoencoder(model, recognise_grid(F, len(mesh.V)).n, device)
+    net = _autoencoder(model, recognise_grid(F, len(mesh.V)).n, device, "explore")
     if directions >= net.config.latent:
         raise ShapemeshError(f"--directions must be below the model's latent size {net.config.latent} (got "
                              f"{directions})")

@@ -30,6 +30,26 @@ def vertex_mse(V: np.ndarray, T: np.ndarray) -> np.ndarray:
     return ((np.asarray(V) - np.asarray(T)) ** 2).mean(axis=(-1, -2))
 
 
+def relative_rms(V: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """Shape error of ``V`` against ``T``: RMS vertex distance after the best rigid
+    alignment, over the bounding-box diagonal of ``T``.
+
+    Parameters
+    ----------
+    V, T : (N, nv, 3) arrays
+
+    Returns
+    -------
+    (N,) array
+        0.005 is 0.5% of the diagonal (the goal of the improved recipe).
+    """
+    T = np.asarray(T, dtype=np.float64)
+    A = kabsch(np.asarray(V, dtype=np.float64), T)
+    rms = np.sqrt(((A - T) ** 2).sum(-1).mean(-1))
+    diag = np.linalg.norm(T.max(-2) - T.min(-2), axis=-1)
+    return rms / np.maximum(diag, 1e-300)
+
+
 def centre(V: np.ndarray) -> np.ndarray:
     """Subtract the vertex mean: (..., nv, 3) -> (..., nv, 3)."""
     return V - V.mean(axis=-2, keepdims=True)

@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from shapemesh.data.store import open_dataset
-from shapemesh.geometry.align import kabsch, vertex_mse
+from shapemesh.geometry.align import kabsch, relative_rms, vertex_mse
 from shapemesh.integrate.api import METHODS, integrate
 
 OUTLIER_SHARE = 0.01
@@ -42,13 +42,10 @@ class MethodScore:
 
 def score(method: str, V: np.ndarray, T: np.ndarray, seconds: float) -> MethodScore:
     """Scores of integrated meshes ``V`` against the truth ``T``, both (N, nv, 3)."""
-    A = kabsch(V, T)
-    aligned = vertex_mse(A, T)
-    diag = np.linalg.norm(T.max(1) - T.min(1), axis=1)
-    rms = np.sqrt(3 * aligned)  # RMS vertex distance
+    aligned = vertex_mse(kabsch(V, T), T)
     return MethodScore(method=method, meshes=len(T), mse=float(vertex_mse(V, T).mean()),
                        mse_aligned=float(aligned.mean()), max_mse_aligned=float(aligned.max()),
-                       outliers=int((rms > OUTLIER_SHARE * diag).sum()),
+                       outliers=int((relative_rms(V, T) > OUTLIER_SHARE).sum()),
                        ms_per_mesh=1e3 * seconds / max(len(T), 1), per_mesh_mse_aligned=aligned.tolist())
 
 

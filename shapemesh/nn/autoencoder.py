@@ -30,6 +30,7 @@ import torch
 import torch.nn.functional as F
 
 from shapemesh.errors import ShapemeshError
+from shapemesh.geometry.align import relative_rms
 from shapemesh.nn.checkpoint import check_layout, load_model, load_plain, model_from_dict, save_model
 from shapemesh.nn.distributed import is_main
 from shapemesh.nn.device import resolve_device
@@ -151,7 +152,7 @@ def train_autoencoder(data_path, integrator_path, out_path, *, recipe: str | Aut
         ``val_feature_mse`` (standardised), ``val_vertex_mse`` (decoded and
         integrated by the network, against the true vertices),
         ``val_shape_error`` (the same meshes' RMS vertex error after a rigid
-        alignment over the diagonal, see :func:`shapemesh.shape_space.relative_rms`),
+        alignment over the diagonal, see :func:`shapemesh.geometry.align.relative_rms`),
         ``best_epoch``, ``seconds``, ``epochs``, ``recipe``, ``out``.
     """
     from shapemesh.data.store import open_dataset
@@ -227,8 +228,6 @@ def train_autoencoder(data_path, integrator_path, out_path, *, recipe: str | Aut
                "best_epoch": history.best_epoch, "seconds": history.seconds[-1], "epochs": history.epoch[-1],
                "recipe": name, "out": str(out_path)}
     if len(val_idx):
-        from shapemesh.shape_space import relative_rms
-
         with torch.inference_mode():
             Xv = torch.as_tensor(X[val_idx], dtype=torch.float32, device=dev)
             Vhat = integrator.module(model.unnormalise(model(Xv))).cpu().numpy()
