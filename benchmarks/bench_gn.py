@@ -38,7 +38,7 @@ from scipy.optimize import least_squares  # noqa: E402
 from shapemesh.geometry.align import kabsch  # noqa: E402
 from shapemesh.geometry.features import compute_features, feature_layout  # noqa: E402
 from shapemesh.integrate.gn import integrate_gn, integrate_lm_thesis  # noqa: E402
-from shapemesh.integrate.layout import constructive_layout  # noqa: E402
+from shapemesh.integrate.construct import constructive_layout  # noqa: E402
 from shapemesh.integrate.residuals import BatchJacobian, angle_weights, residuals  # noqa: E402
 from shapemesh.mesh.grid import flat_grid, grid_faces  # noqa: E402
 

@@ -1,19 +1,19 @@
-"""Numerical integration: residuals and their Jacobian, constructive layout, Gauss-Newton."""
+"""Gauss-Newton integration (shapemesh.integrate.gn): exactness, best fits, starts, workers, bad input.
+
+The residuals, the constructive start and the sparse solver have their own
+test files (test_residuals.py, test_construct.py, test_sparse.py)."""
 
 import os
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
-import scipy.sparse.linalg as spl
 
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import kabsch
 from shapemesh.geometry.features import compute_features, feature_layout
-from shapemesh.integrate.gn import _Frontal, integrate_gn, integrate_lm_thesis, rounding_floor
-from shapemesh.integrate.layout import constructive_layout, corner_roots, schedule
-from shapemesh.integrate.residuals import (BatchJacobian, angle_gradients, angle_weights, jacobian,
-                                           length_gradients, residuals)
+from shapemesh.integrate.construct import constructive_layout
+from shapemesh.integrate.gn import integrate_gn, integrate_lm_thesis, rounding_floor
+from shapemesh.integrate.residuals import angle_weights, residuals
 from shapemesh.mesh.grid import flat_grid, grid_faces
 
 
@@ -71,90 +71,7 @@ def rigid_error(X, V):
 
 
 # --------------------------------------------------------------------------
-# residuals and Jacobian
-
-
-def test_jacobian_matches_finite_differences():
-    n = 3
-    V = smooth_grid(n, 1, seed=1)[0]
-    lay = feature_layout(grid_faces(n))
-    target = compute_features(V, lay)[None] + 0.01
-    w = np.array([0.7])
-    J = jacobian(V, lay, w).toarray()
-    x = V.ravel()
-    eps = 1e-6
-
-    def r(xv):
-        return residuals(xv.reshape(1, -1, 3), target, lay, w)[0]
-
-    Jfd = np.stack([(r(x + eps * e) - r(x - eps * e)) / (2 * eps) for e in np.eye(x.size)], 1)
-    assert np.abs(J - Jfd).max() < 1e-6 * max(1.0, np.abs(J).max())
-
-
-def test_jacobian_matches_torch_autograd():
-    torch = pytest.importorskip("torch")
-    n = 2
-    V = smooth_grid(n, 1, seed=2)[0]
-    lay = feature_layout(grid_faces(n))
-    Jt = torch.autograd.functional.jacobian(
-        lambda t: compute_features(t, lay), torch.tensor(V, dtype=torch.float64))
-    Jt = Jt.reshape(lay.dim, -1).numpy()
-    J = jacobian(V, lay, 1.0).toarray()
-    assert np.abs(J - Jt).max() < 1e-10
-
-
-def test_gradients_are_blind_to_rigid_motions():
-    V = smooth_grid(3, 1, seed=3)[0]
-    lay = feature_layout(grid_faces(3))
-    G = angle_gradients(V, lay.hinges)                       # (H, 4, 3)
-    assert np.abs(G.sum(1)).max() < 1e-9                     # translations
-    torque = np.cross(V[lay.hinges], G).sum(1)               # rotations
-    assert np.abs(torque).max() < 1e-9
-    GL = length_gradients(V, lay.pairs)
-    assert np.abs(GL.sum(1)).max() < 1e-12
-
-
-def test_batch_jacobian_is_block_diagonal():
-    V = smooth_grid(2, 3, seed=4)
-    lay = feature_layout(grid_faces(2))
-    w = np.array([0.3, 0.5, 0.7])
-    J = BatchJacobian(lay, 9)(V, w)
-    assert J.shape == (3 * lay.dim, 3 * 27)
-    for n in range(3):
-        block = J[n * lay.dim:(n + 1) * lay.dim].toarray()
-        single = jacobian(V[n], lay, w[n]).toarray()
-        assert np.allclose(block[:, n * 27:(n + 1) * 27], single)
-        assert np.abs(np.delete(block, np.s_[n * 27:(n + 1) * 27], 1)).max() == 0
-
-
-def test_frontal_solver_matches_sparse_direct():
-    n, N = 6, 3
-    nv = (n + 1) ** 2
-    lay = feature_layout(grid_faces(n))
-    V = smooth_grid(n, N, seed=5)
-    target = compute_features(V, lay) + 0.01
-    w = angle_weights(target, lay)
-    BJ = BatchJacobian(lay, nv)
-    r, vals = BJ.residuals_and_values(V, target, w)
-    mu = np.array([1e-3, 1e-1, 1.0])
-    dx, g = _Frontal(lay, nv, leaf=8).solve(vals, r, mu)
-    J = BJ.matrix(vals)
-    A = (J.T @ J + sp.diags(np.repeat(mu, 3 * nv))).tocsc()
-    g_ref = J.T @ r.ravel()
-    assert np.allclose(g.ravel(), g_ref, atol=1e-12)
-    assert np.allclose(dx.ravel(), -spl.spsolve(A, g_ref), rtol=1e-8, atol=1e-10)
-
-
-# --------------------------------------------------------------------------
 # constructive layout and Gauss-Newton on consistent features
-
-
-@pytest.mark.parametrize("n", [2, 3, 4, 8])
-def test_constructive_layout_alone_is_close_to_truth(n):
-    V = smooth_grid(n, 5, seed=n)
-    lay = feature_layout(grid_faces(n))
-    X = constructive_layout(compute_features(V, lay), lay, (n + 1) ** 2)
-    assert rigid_error(X, V).max() < 1e-9
 
 
 @pytest.mark.parametrize("n", [2, 4, 8])
@@ -203,15 +120,6 @@ def test_non_grid_meshes():
         res = integrate_gn(feats, lay, nv)
         assert rigid_error(res.V, V).max() < 1e-9
         assert np.abs(compute_features(res.V, lay) - feats).max() < 1e-10
-
-
-def test_schedule_grows_a_grid_from_a_corner():
-    n = 5
-    lay = feature_layout(grid_faces(n))
-    s = schedule(lay, 36)
-    assert 0 in s.root
-    assert s.counts["C"] == 0 and s.counts["A"] > 0
-    assert sorted(corner_roots(lay, 36)) == [0, 5, 30, 35]
 
 
 def test_float32_features_count_as_exact():

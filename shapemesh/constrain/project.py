@@ -20,14 +20,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
-from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from shapemesh.constrain.constraints import Constraints
 from shapemesh.constrain.rigid import Motion, procrustes
 from shapemesh.geometry.features import FeatureLayout, compute_features, feature_layout
 from shapemesh.integrate.residuals import BatchJacobian, angle_weights, residuals
+from shapemesh.integrate.sparse import BandedSPD
 
 # Small: with the rigid motion free it only settles what the features leave free.
 ANCHOR = 1e-4
@@ -40,37 +39,6 @@ ANCHOR_HELD = 1e-2
 # the latent mesh had 0.15); at 1 the change spreads along the grid lines
 # (0.19) for a feature RMS 2-3 times larger (docs/benchmarks.md).
 SMOOTH = 1.0
-
-
-class BandedSPD:
-    """Solves ``A x = b`` for symmetric positive definite ``A`` of one sparsity pattern.
-
-    A grid's normal equations are banded once the unknowns are put in reverse
-    Cuthill-McKee order (computed once per pattern); LAPACK's banded Cholesky
-    then takes a few ms at 16x16, where SuperLU's general sparse LU took 20-35.
-    """
-
-    def __init__(self, A: sp.coo_matrix):
-        self.p = reverse_cuthill_mckee(A.tocsr(), symmetric_mode=True)
-        self.ip = np.empty_like(self.p)
-        self.ip[self.p] = np.arange(len(self.p))
-
-    def solve(self, A: sp.coo_matrix, diagonal: np.ndarray, b: np.ndarray) -> np.ndarray | None:
-        """The solution with ``A``'s diagonal replaced by ``diagonal``; None if not positive definite."""
-        r, c = self.ip[A.row], self.ip[A.col]
-        low = r > c
-        n = A.shape[0]
-        bw = int((r[low] - c[low]).max(initial=0))
-        ab = np.zeros((bw + 1, n))
-        np.add.at(ab, ((r - c)[low], c[low]), A.data[low])
-        ab[0, self.ip] = diagonal
-        try:
-            y = sla.solveh_banded(ab, b[self.p], lower=True, check_finite=False)
-        except (np.linalg.LinAlgError, ValueError):
-            return None
-        x = np.empty_like(y)
-        x[self.p] = y
-        return x
 
 
 def second_differences(lines: np.ndarray, nv: int) -> sp.csr_matrix:

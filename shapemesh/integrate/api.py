@@ -18,6 +18,10 @@ from shapemesh.geometry.align import canonical_frame, pca_align
 from shapemesh.geometry.features import FeatureLayout
 from shapemesh.mesh.grid import flat_grid
 
+# The solvers and the network are imported where a method needs them: the CLI
+# imports this module for METHODS on every start, and shapemesh.integrate.gn
+# (scipy) took 0.37 s to import here, the network's torch 1.1-1.4 s, while
+# `import shapemesh.cli` takes 0.38 s in all.
 METHODS = ("gn", "lm-thesis", "net", "net+gn")
 
 

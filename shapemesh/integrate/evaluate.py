@@ -19,7 +19,9 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from shapemesh.data.featurize import check_stored_features
 from shapemesh.data.store import open_dataset
+from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import kabsch, relative_rms, vertex_mse
 from shapemesh.integrate.api import METHODS, integrate
 
@@ -71,13 +73,9 @@ def evaluate(data_path, methods=("gn", "lm-thesis"), *, model=None, split: str =
     -------
     list of MethodScore
     """
-    from shapemesh.errors import ShapemeshError
-
     for m in methods:
         if m not in METHODS:
             raise ShapemeshError(f"unknown method {m!r}; choose from {', '.join(METHODS)}")
-    from shapemesh.data.featurize import check_stored_features
-
     with open_dataset(data_path) as ds:
         check_stored_features(ds)
         idx = ds.split(split)

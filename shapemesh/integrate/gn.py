@@ -5,7 +5,7 @@
     residuals and weighted, wrapped angle residuals) over the vertex positions
     ``X`` of every mesh of a batch at once.
 
-    * Start: the constructive layout (:mod:`shapemesh.integrate.layout`),
+    * Start: the constructive layout (:mod:`shapemesh.integrate.construct`),
       computed from the features alone. On consistent features it is already
       the answer up to rounding, and Gauss-Newton only polishes it (often 0
       or 1 iteration).
@@ -16,11 +16,11 @@
       it shrinks toward pure Gauss-Newton while the quadratic model predicts
       the decrease well and grows after a poor or rejected step.
     * Linear algebra: the normal equations of all active meshes are solved
-      together by a multifrontal Cholesky (:class:`_Frontal`, numpy and
-      scipy): one nested-dissection plan per layout, then per elimination-tree
-      node one batched dense factorisation over the meshes; ``J^T J`` is
-      assembled from the features' small outer products straight into the
-      fronts.
+      together by a multifrontal Cholesky
+      (:class:`shapemesh.integrate.sparse.FrontalCholesky`, numpy and scipy):
+      one nested-dissection plan per layout, then per elimination-tree node
+      one batched dense factorisation over the meshes; ``J^T J`` is assembled
+      from the features' small outer products straight into the fronts.
     * Gauge: the residuals do not change under the 6 rigid motions, so ``J^T
       J`` is singular. A damping floor ``lambda >= 1e-10`` keeps the system
       positive definite; ``J^T r`` is orthogonal to the rigid motions, so the
@@ -62,12 +62,7 @@
 
 from __future__ import annotations
 
-import atexit
 import math
-import multiprocessing
-import os
-from concurrent.futures import ProcessPoolExecutor
-from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -76,11 +71,12 @@ import numpy as np
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import kabsch
 from shapemesh.geometry.features import FeatureLayout
-from shapemesh.integrate.layout import _expand, _Topology, constructive_layout, corner_roots
+from shapemesh.integrate.construct import constructive_layout, corner_roots
+from shapemesh.integrate.pool import drop_pool, worker_pool
 from shapemesh.integrate.residuals import BatchJacobian, angle_weights, check_features, residuals
+from shapemesh.integrate.sparse import FrontalCholesky
 
 LAMBDA_MIN = 1e-10
-CHUNK_DOUBLES = 1e6
 
 
 @dataclass
@@ -108,260 +104,6 @@ class GNResult:
     converged: np.ndarray
     start: np.ndarray
     start_names: tuple = ()
-
-
-# --------------------------------------------------------------------------
-# Batched sparse Cholesky of J^T J + mu I (one sparsity pattern for the batch)
-
-
-def _nested_dissection(topo: _Topology, leaf: int):
-    """Elimination tree by nested dissection of the vertex graph (vertices that
-    share a feature are adjacent; a hinge's vertices are all paired, so the pair
-    graph is the whole graph). Separators are breadth-first levels from a
-    pseudo-peripheral vertex: every edge joins equal or adjacent levels, so a
-    level separates the ones before it from the ones after it.
-
-    Returns ``I`` (list of vertex arrays) and ``children`` (list of lists), one
-    entry per node, and the roots.
-    """
-    nv = topo.nv
-    I_list: list[np.ndarray] = []
-    kids: list[list[int]] = []
-    mask = np.zeros(nv, bool)
-    level = np.full(nv, -1, dtype=np.int64)
-
-    def levels(S, start):
-        level[S] = -1
-        level[start] = 0
-        front, d = np.array([start]), 0
-        while front.size:  # one vectorised step per level
-            d += 1
-            _, pos = _expand(topo.nbr_ptr, front)
-            nb = topo.nbr[pos]
-            nb = np.unique(nb[mask[nb] & (level[nb] < 0)])
-            level[nb] = d
-            front = nb
-        return level[S]
-
-    def node(I, children):
-        I_list.append(np.asarray(I, dtype=np.int64))
-        kids.append(children)
-        return len(I_list) - 1
-
-    def build(S):
-        if len(S) <= leaf:
-            return [node(S, [])]
-        mask[S] = True
-        lv = levels(S, S[0])
-        if (lv < 0).any():  # disconnected: each component on its own
-            mask[S] = False
-            return build(S[lv >= 0]) + build(S[lv < 0])
-        lv = levels(S, S[np.argmax(lv)])
-        mask[S] = False
-        top = lv.max()
-        if top < 2:
-            return [node(S, [])]
-        cum = np.cumsum(np.bincount(lv))
-        m = int(np.clip(np.argmin(np.abs(cum - len(S) / 2)), 1, top - 1))
-        children = build(S[lv < m]) + build(S[lv > m])
-        return [node(S[lv == m], children)]
-
-    roots = build(np.arange(nv))
-    return I_list, kids, roots
-
-
-class _Frontal:
-    """Multifrontal Cholesky of ``J^T J + mu I`` for a batch sharing one layout.
-
-    The symbolic part (nested-dissection elimination tree, fronts, and for
-    each front a sparse 0/1 matrix that sums the features' outer products and
-    the children's updates into it) is built once per layout; the numeric
-    part runs node by node, each node one batched dense Cholesky, triangular
-    solve and update (numpy and scipy, float64) over all meshes of the batch.
-    ``J^T J`` is assembled from the features' 6 x 6 and 12 x 12 outer products
-    straight into the fronts, so no global sparse matrix is ever formed.
-
-    numpy and scipy, not torch: importing torch takes 1.1-1.4 s here, more
-    than a whole 64x64 integration, and ``integrate one.obj`` paid it on
-    every call (3.3 s wall then, 0.57 s now). Assembly works meshes-last
-    (``(entries, M)``), so each sparse sum adds contiguous rows; the dense
-    factorisations meshes-first.
-    """
-
-    def __init__(self, layout: FeatureLayout, nv: int, leaf: int | None = None):
-        topo = _Topology(layout, nv)
-        # Leaves of ~24 vertices suit small meshes; big ones want fewer, larger
-        # nodes (per-node overhead), about 64 leaves in all.
-        leaf = leaf or max(24, nv // 64)
-        I_list, kids, roots = _nested_dissection(topo, leaf)
-        order = []
-
-        def post(t):
-            for c in kids[t]:
-                post(c)
-            order.append(t)
-
-        for t in roots:
-            post(t)
-        pos = np.empty(nv, dtype=np.int64)
-        ends = {}
-        k = 0
-        for t in order:
-            pos[I_list[t]] = np.arange(k, k + len(I_list[t]))
-            k += len(I_list[t])
-            ends[t] = k
-        node_of = np.empty(nv, dtype=np.int64)
-        for t in order:
-            node_of[I_list[t]] = t
-        P = len(layout.pairs)
-        pairs = layout.pairs.astype(np.int64)
-        hinges = layout.hinges.astype(np.int64)
-        pair_node = node_of[np.where(pos[pairs[:, 0]] < pos[pairs[:, 1]], pairs[:, 0], pairs[:, 1])]
-        hinge_node = node_of[hinges[np.arange(len(hinges)), np.argmin(pos[hinges], 1)]]
-        B: dict[int, np.ndarray] = {}
-        self.nodes = []
-        loc = np.full(nv, -1, dtype=np.int64)
-        xyz = np.arange(3)
-        max_front = 0
-        for t in order:
-            I = I_list[t]
-            _, p_ = _expand(topo.nbr_ptr, I)
-            cand = np.concatenate([topo.nbr[p_]] + [B[c] for c in kids[t]])
-            Bt = np.unique(cand[pos[cand] >= ends[t]])
-            B[t] = Bt
-            front = np.concatenate([I, Bt])
-            loc[front] = np.arange(len(front))
-            nf = 3 * len(front)
-            max_front = max(max_front, nf)
-            dofs = (3 * front[:, None] + xyz).ravel()
-            lp = np.flatnonzero(pair_node == t)
-            lh = np.flatnonzero(hinge_node == t)
-            # outer-product targets in the front, flattened (row * nf + col)
-            cl = (3 * loc[pairs[lp]][:, :, None] + xyz).reshape(-1, 6)           # (nl, 6)
-            ch = (3 * loc[hinges[lh]][:, :, None] + xyz).reshape(-1, 12)         # (nh, 12)
-            targets = [(cl[:, :, None] * nf + cl[:, None, :]).ravel(),
-                       (ch[:, :, None] * nf + ch[:, None, :]).ravel()]
-            children = []
-            for c in kids[t]:
-                q = (3 * loc[B[c]][:, None] + xyz).ravel()
-                targets.append((q[:, None] * nf + q[None, :]).ravel())
-                children.append(c)
-            rows = np.concatenate(targets)
-            # sums the stacked contributions (outer products, children's updates) into the front
-            assemble = _summing_matrix(rows, nf * nf)
-            self.nodes.append(dict(
-                t=t, nI=3 * len(I), nf=nf, dofs=dofs,
-                vl=(6 * lp[:, None] + np.arange(6)).ravel(),
-                vh=(6 * P + 12 * lh[:, None] + np.arange(12)).ravel(),
-                assemble=assemble, children=children))
-            loc[front] = -1
-        self.n = 3 * nv
-        self.max_front = max_front
-        # g = J^T r, all meshes at once: one 0/1 matrix over the Jacobian's entries
-        jac = BatchJacobian(layout, nv)
-        self._row_of = np.repeat(np.arange(P + len(hinges)),
-                                 np.concatenate([np.full(P, 6), np.full(len(hinges), 12)]))
-        self._gather_g = _summing_matrix(jac._cols, self.n)
-
-    def solve(self, vals: np.ndarray, r: np.ndarray, mu: np.ndarray):
-        """Solve ``(J^T J + mu I) dx = -J^T r`` for every mesh.
-
-        Parameters
-        ----------
-        vals : (M, nnz) Jacobian values in :class:`BatchJacobian` order
-        r : (M, D) residuals
-        mu : (M,) damping
-
-        Returns
-        -------
-        dx, g : (M, 3 nv) arrays (``g = J^T r``); ``dx`` is NaN for a mesh
-        whose matrix was not positive definite.
-        """
-        M = vals.shape[0]
-        # Chunks of meshes small enough for the fronts to stay in cache.
-        chunk = max(1, min(M, int(CHUNK_DOUBLES // max(self.max_front ** 2, 1))))
-        out = [self._solve(vals[i:i + chunk], r[i:i + chunk], mu[i:i + chunk]) for i in range(0, M, chunk)]
-        return np.concatenate([o[0] for o in out]), np.concatenate([o[1] for o in out])
-
-    def _solve(self, vals, r, mu):
-        M = vals.shape[0]
-        valsT = np.ascontiguousarray(vals.T)                        # (nnz, M)
-        g = (self._gather_g @ (valsT * r.T[self._row_of])).T        # (M, n)
-        b = -g                                                      # right-hand side, updated as nodes go
-        pending, stored = {}, []
-        bad = np.zeros(M, dtype=bool)
-        for nd in self.nodes:
-            nf, nI = nd["nf"], nd["nI"]
-            gl = valsT[nd["vl"]].reshape(-1, 6, M)
-            gh = valsT[nd["vh"]].reshape(-1, 12, M)
-            parts = [(gl[:, :, None] * gl[:, None]).reshape(-1, M), (gh[:, :, None] * gh[:, None]).reshape(-1, M)]
-            parts += [pending.pop(c).reshape(M, -1).T for c in nd["children"]]
-            F = (nd["assemble"] @ np.concatenate(parts)).T.reshape(M, nf, nf)
-            L, fail = _cholesky(F[:, :nI, :nI] + mu[:, None, None] * np.eye(nI))
-            bad |= fail
-            # The inverse factor, so that every triangular solve below is one
-            # batched matmul (numpy has no batched triangular solve, and
-            # scipy's loops in Python at ~40 us a matrix).
-            Li = _inverse_lower(L)
-            y = (Li @ b[:, nd["dofs"][:nI], None])[:, :, 0]
-            if nf > nI:
-                W = Li @ F[:, :nI, nI:]
-                Wt = W.transpose(0, 2, 1)
-                pending[nd["t"]] = F[:, nI:, nI:] - Wt @ W
-                b[:, nd["dofs"][nI:]] -= (Wt @ y[:, :, None])[:, :, 0]
-            else:
-                W = None
-            stored.append((Li, W, y))
-        x = np.zeros((M, self.n))
-        for nd, (Li, W, y) in zip(reversed(self.nodes), reversed(stored)):
-            nI = nd["nI"]
-            if W is not None:
-                y = y - (W @ x[:, nd["dofs"][nI:], None])[:, :, 0]
-            x[:, nd["dofs"][:nI]] = (Li.transpose(0, 2, 1) @ y[:, :, None])[:, :, 0]
-        x[bad] = np.nan
-        return x, g
-
-
-def _inverse_lower(L: np.ndarray) -> np.ndarray:
-    """Inverses of lower-triangular ``L (M, n, n)``: LAPACK's dtrtri, one call a matrix
-    (a few microseconds each; a C-ordered ``L`` is the Fortran-ordered upper ``L^T``,
-    so nothing is copied on the way in)."""
-    from scipy.linalg.lapack import dtrtri
-
-    out = np.empty_like(L)
-    for i in range(len(L)):
-        out[i] = dtrtri(L[i].T, lower=0)[0].T
-    return out
-
-
-def _summing_matrix(rows: np.ndarray, n: int):
-    """The 0/1 matrix ``S (n, K)`` with ``(S @ c)[i] = sum of c[k] where rows[k] == i``.
-
-    One entry a column, so in CSC form it needs no sorting (scipy's COO to
-    CSR route took 0.3 s of the first call at 64x64).
-    """
-    import scipy.sparse as sp
-
-    rows = np.asarray(rows, dtype=np.int32 if n < 2 ** 31 else np.int64)
-    return sp.csc_matrix((np.ones(rows.size), rows, np.arange(rows.size + 1, dtype=rows.dtype)),
-                         shape=(n, rows.size))
-
-
-def _cholesky(A: np.ndarray):
-    """Batched Cholesky ``A (M, n, n)`` that marks, not raises on, matrices that are not
-    positive definite (numpy raises for the whole batch): ``L`` (identity for those) and
-    ``fail (M,)``."""
-    try:
-        return np.linalg.cholesky(A), np.zeros(len(A), dtype=bool)
-    except np.linalg.LinAlgError:  # rare (a poor start): find which, one by one
-        L = np.empty_like(A)
-        fail = np.zeros(len(A), dtype=bool)
-        for i in range(len(A)):
-            try:
-                L[i] = np.linalg.cholesky(A[i])
-            except np.linalg.LinAlgError:
-                L[i], fail[i] = np.eye(A.shape[1]), True
-        return L, fail
 
 
 # --------------------------------------------------------------------------
@@ -402,7 +144,7 @@ def rounding_floor(features, layout: FeatureLayout, nv: int, w) -> np.ndarray:
 def _solvers(pairs_b: bytes, hinges_b: bytes, nv: int):
     layout = FeatureLayout(np.frombuffer(pairs_b, np.int32).reshape(-1, 2),
                            np.frombuffer(hinges_b, np.int32).reshape(-1, 4))
-    return BatchJacobian(layout, nv), _Frontal(layout, nv)
+    return BatchJacobian(layout, nv), FrontalCholesky(layout, nv)
 
 
 class _Problem:
@@ -674,7 +416,7 @@ def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=
             results.append(_integrate_chunk(F[c], layout, nv, [S[c] for S in starts], flat, part(c), report))
             done += len(c)
     else:
-        pool = _pool(min(workers, len(chunks)))  # no idle processes: each costs its start-up and memory
+        pool = worker_pool(min(workers, len(chunks)))  # no idle processes: each costs its start-up and memory
         try:
             futs = [pool.submit(_integrate_chunk, F[c], layout, nv, [S[c] for S in starts], flat, part(c))
                     for c in chunks]
@@ -687,7 +429,7 @@ def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=
         except BaseException:
             # Ctrl-C or a kill: stop the workers now, rather than wait (at exit) for
             # each to finish a chunk that may take minutes, or leave them running.
-            _drop_pool(workers)
+            drop_pool(workers)
             raise
     X = np.concatenate([r[0] for r in results])
     X = X - X.mean(1, keepdims=True)
@@ -698,59 +440,6 @@ def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=
                     converged=np.concatenate([r[3] for r in results]),
                     start=np.concatenate([r[4] for r in results]),
                     start_names=max((r[5] for r in results), key=len))
-
-
-_POOLS: dict[int, ProcessPoolExecutor] = {}
-
-
-def _pool(workers: int) -> ProcessPoolExecutor:
-    """A pool of worker processes, started once and kept for later calls (starting
-    one costs about 0.3 s: each worker imports numpy and scipy; it was seconds
-    while the solver imported torch). Workers are spawned, not forked, with
-    single-threaded BLAS."""
-    pool = _POOLS.get(workers)
-    if pool is None:
-        with _single_threaded_env():
-            pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
-            # start every process now, while the environment is set
-            for f in [pool.submit(int, 0) for _ in range(workers)]:
-                f.result()
-        _POOLS[workers] = pool
-        atexit.register(pool.shutdown, cancel_futures=True)
-    return pool
-
-
-def _drop_pool(workers: int) -> None:
-    """Terminate the pool's worker processes and forget it (a later call starts a new one)."""
-    pool = _POOLS.pop(workers, None)
-    if pool is None:
-        return
-    for proc in list(getattr(pool, "_processes", {}).values()):  # ProcessPoolExecutor keeps them here
-        proc.terminate()
-    pool.shutdown(wait=False, cancel_futures=True)
-    # Let the pool's manager thread see the terminated workers and close its
-    # wake-up pipe now: left running, it can close it while Python's exit hook
-    # writes to it (a race in Python 3.11's concurrent.futures), which printed
-    # "OSError: Bad file descriptor" under the one-line error of an interrupt.
-    manager = getattr(pool, "_executor_manager_thread", None)
-    if manager is not None:
-        manager.join(timeout=2)
-
-
-@contextmanager
-def _single_threaded_env():
-    """BLAS thread counts of 1 for processes started inside (restored after)."""
-    keys = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-    old = {k: os.environ.get(k) for k in keys}
-    os.environ.update({k: "1" for k in keys})
-    try:
-        yield
-    finally:
-        for k, v in old.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
 
 
 # A batch solve holds about this many bytes per mesh and feature (Jacobian values,

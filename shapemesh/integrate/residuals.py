@@ -44,6 +44,7 @@ import scipy.sparse as sp
 
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.features import FeatureLayout, compute_features, wrap_angle
+from shapemesh.integrate.vec3 import cross, dot
 
 # Keep the angle gradient finite at a degenerate (zero-area) triangle.
 _TINY_AREA2 = 1e-300
@@ -139,15 +140,6 @@ def residuals(V: np.ndarray, features: np.ndarray, layout: FeatureLayout, w) -> 
     return r
 
 
-def _cross(a, b):
-    """Cross product of coordinate-first arrays ``(3, ...)``."""
-    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-
-
-def _dot(a, b):
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
 def hinge_terms(xi, xj, xk, xl, grad: bool = True):
     """Dihedral angles and their gradients from coordinate-first corner arrays.
 
@@ -166,21 +158,21 @@ def hinge_terms(xi, xj, xk, xl, grad: bool = True):
     e = xj - xi
     dk = xk - xi
     dl = xl - xi
-    n1 = _cross(dk, e)
-    n2 = _cross(e, dl)
-    e2 = _dot(e, e)
+    n1 = cross(dk, e)
+    n2 = cross(e, dl)
+    e2 = dot(e, e)
     el = np.sqrt(e2)
-    theta = np.arctan2(_dot(e, _cross(n1, n2)) / el, _dot(n1, n2))
+    theta = np.arctan2(dot(e, cross(n1, n2)) / el, dot(n1, n2))
     if not grad:
         return theta, None
     # |d theta / dx_k| = 1 / (distance of x_k from the diagonal's line); capped
     # at 1e4 / |e| so that a collapsed triangle in a poor start (where the
     # angle is undefined) cannot swamp the normal equations.
     floor = (_MIN_WING_HEIGHT * e2) ** 2 + _TINY_AREA2
-    gk = n1 * (el / np.maximum(_dot(n1, n1), floor))
-    gl = n2 * (el / np.maximum(_dot(n2, n2), floor))
-    ak = _dot(dk, e) / e2
-    al = _dot(dl, e) / e2
+    gk = n1 * (el / np.maximum(dot(n1, n1), floor))
+    gl = n2 * (el / np.maximum(dot(n2, n2), floor))
+    ak = dot(dk, e) / e2
+    al = dot(dl, e) / e2
     gi = gk * (ak - 1.0) + gl * (al - 1.0)
     gj = -(gk * ak + gl * al)
     return theta, np.stack([gi, gj, gk, gl])
@@ -237,6 +229,12 @@ class BatchJacobian:
     row, in vertex-then-coordinate order) is built once; :meth:`__call__`
     fills in the values for any number of meshes.
 
+    Attributes
+    ----------
+    cols : (nnz,) int array
+        The column (``3 v + c``) of each Jacobian value of one mesh, in
+        pattern order: the 6 of each length row, then the 12 of each angle row.
+
     Parameters
     ----------
     layout : FeatureLayout
@@ -252,8 +250,8 @@ class BatchJacobian:
         xyz = np.arange(3)
         cols_len = (3 * self._pairs[:, :, None] + xyz).reshape(-1)
         cols_ang = (3 * self._hinges[:, :, None] + xyz).reshape(-1)
-        self._cols = np.concatenate([cols_len, cols_ang])
-        self.nnz = self._cols.size
+        self.cols = np.concatenate([cols_len, cols_ang])
+        self.nnz = self.cols.size
         self.D = layout.dim
         self._P = len(self._pairs)
         row_nnz = np.concatenate([np.full(self._P, 6), np.full(len(self._hinges), 12)])
@@ -265,7 +263,7 @@ class BatchJacobian:
         C = _coordinate_first(V)                         # (3, N, nv)
         a, b = self._pairs[:, 0], self._pairs[:, 1]
         d = C[:, :, b] - C[:, :, a]
-        L = np.sqrt(_dot(d, d))
+        L = np.sqrt(dot(d, d))
         u = d / L
         h = self._hinges
         theta, G = hinge_terms(C[:, :, h[:, 0]], C[:, :, h[:, 1]], C[:, :, h[:, 2]], C[:, :, h[:, 3]])
@@ -279,14 +277,14 @@ class BatchJacobian:
     def diag_median(self, data: np.ndarray) -> np.ndarray:
         """Median over the columns of the diagonal of ``J^T J``, per mesh ``(N,)``."""
         N, n = data.shape[0], 3 * self.nv
-        idx = (self._cols[None, :] + n * np.arange(N)[:, None]).ravel()
+        idx = (self.cols[None, :] + n * np.arange(N)[:, None]).ravel()
         d = np.bincount(idx, weights=(data * data).ravel(), minlength=N * n).reshape(N, n)
         return np.median(d, axis=1)
 
     def matrix(self, data: np.ndarray) -> sp.csr_matrix:
         """The ``(N D, N 3 nv)`` CSR matrix of values ``data (N, nnz)``."""
         N = data.shape[0]
-        cols = (self._cols[None, :] + (3 * self.nv) * np.arange(N)[:, None]).ravel()
+        cols = (self.cols[None, :] + (3 * self.nv) * np.arange(N)[:, None]).ravel()
         indptr = np.concatenate(
             [(self._indptr[:-1][None, :] + self.nnz * np.arange(N)[:, None]).ravel(), [self.nnz * N]])
         return sp.csr_matrix((data.ravel(), cols, indptr), shape=(N * self.D, N * 3 * self.nv))

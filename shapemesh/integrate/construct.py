@@ -53,7 +53,9 @@ import numpy as np
 
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.features import FeatureLayout, wrap_angle
-from shapemesh.integrate.residuals import _cross, _dot, angle_weights, check_features, hinge_terms
+from shapemesh.integrate.incidence import Incidence, expand_rows
+from shapemesh.integrate.residuals import angle_weights, check_features, hinge_terms
+from shapemesh.integrate.vec3 import cross, dot
 
 
 # --------------------------------------------------------------------------
@@ -137,111 +139,60 @@ def _pad(owner, m, *cols):
     return (*out, mask)
 
 
-def _expand(ptr, rows):
-    """For CSR rows: the row (0..len(rows)-1) of each entry, and the entry positions."""
-    counts = ptr[rows + 1] - ptr[rows]
-    owner = np.repeat(np.arange(len(rows)), counts)
-    start = np.repeat(ptr[rows] - (np.cumsum(counts) - counts), counts)
-    return owner, start + np.arange(counts.sum())
+def _unit(topo: Incidence, units, known, extra=None, primary=None) -> _Unit:
+    """Features of each unit whose vertices are placed (``known``, or in the
+    unit, or in the unit's ``extra`` vertices). Trilateration references for
+    ``units[:, 0]``: the ``primary`` hinge's other three vertices, or else
+    all its placed neighbours."""
+    units = np.asarray(units, dtype=np.int64)
+    m, k = units.shape
+    own = np.full(topo.nv, -1)
+    own[units.ravel()] = np.repeat(np.arange(m), k)
+    if extra is not None:
+        own[np.asarray(extra).ravel()] = np.repeat(np.arange(m), np.asarray(extra).shape[1])
+    P, H = len(topo.pairs), len(topo.hinges)
 
+    def collect(ptr, data, width_of, ok_of):
+        keys = []
+        for s in range(k):
+            owner, pos = expand_rows(ptr, units[:, s])
+            f = data[pos]
+            keys.append(owner[ok_of(owner, f)] * width_of + f[ok_of(owner, f)])
+        key = np.unique(np.concatenate(keys))
+        return key // width_of, key % width_of
 
-class _Topology:
-    """Vertex-to-length and vertex-to-hinge incidence of a layout (CSR)."""
+    def pair_ok(owner, f):
+        e = topo.pairs[f]
+        return (known[e] | (own[e] == owner[:, None])).all(1)
 
-    def __init__(self, layout: FeatureLayout, nv: int):
-        self.nv = nv
-        self.pairs = layout.pairs.astype(np.int64)
-        self.hinges = layout.hinges.astype(np.int64)
-        P, H = len(self.pairs), len(self.hinges)
-        ends = self.pairs.T.ravel()
-        o = np.argsort(ends, kind="stable")
-        self.nbr_ptr = np.concatenate([[0], np.cumsum(np.bincount(ends, minlength=nv))])
-        self.nbr = self.pairs[:, ::-1].T.ravel()[o]
-        self.nbr_f = np.tile(np.arange(P), 2)[o]
-        hv = self.hinges.ravel()
-        o = np.argsort(hv, kind="stable")
-        self.hin_ptr = np.concatenate([[0], np.cumsum(np.bincount(hv, minlength=nv))])
-        self.hin_of = np.repeat(np.arange(H), 4)[o]
-        key = self.pairs[:, 0] * nv + self.pairs[:, 1]
-        o = np.argsort(key)
-        self._pkey, self._pidx = key[o], o
-        # Compactness of each hinge: how many hinges share its six vertex
-        # pairs. Faces score higher than two-face quads (smaller, better shaped).
-        c = self.hinges
-        six = np.stack([c[:, [a, b]] for a in range(4) for b in range(a + 1, 4)], 1)  # (H, 6, 2)
-        pk = np.sort(six, -1)
-        pk = pk[..., 0] * nv + pk[..., 1]
-        _, inv, cnt = np.unique(pk.ravel(), return_inverse=True, return_counts=True)
-        self.compact = cnt[inv].reshape(H, 6).sum(1)
+    def hinge_ok(owner, h):
+        c = topo.hinges[h]
+        return (known[c] | (own[c] == owner[:, None])).all(1)
 
-    def pair_index(self, a, b) -> np.ndarray:
-        a, b = np.asarray(a), np.asarray(b)
-        key = np.minimum(a, b) * self.nv + np.maximum(a, b)
-        pos = np.minimum(np.searchsorted(self._pkey, key), len(self._pkey) - 1)
-        if not np.array_equal(self._pkey[pos], key):
-            raise ShapemeshError("the feature layout is inconsistent: a hinge's vertices are not all paired")
-        return self._pidx[pos]
-
-    def placed_refs(self, known: np.ndarray) -> np.ndarray:
-        """Number of placed neighbours of every vertex."""
-        a, b = self.pairs[:, 0], self.pairs[:, 1]
-        return (np.bincount(a, weights=known[b], minlength=self.nv)
-                + np.bincount(b, weights=known[a], minlength=self.nv)).astype(np.int64)
-
-    def unit(self, units, known, extra=None, primary=None) -> _Unit:
-        """Features of each unit whose vertices are placed (``known``, or in the
-        unit, or in the unit's ``extra`` vertices). Trilateration references for
-        ``units[:, 0]``: the ``primary`` hinge's other three vertices, or else
-        all its placed neighbours."""
-        units = np.asarray(units, dtype=np.int64)
-        m, k = units.shape
-        own = np.full(self.nv, -1)
-        own[units.ravel()] = np.repeat(np.arange(m), k)
-        if extra is not None:
-            own[np.asarray(extra).ravel()] = np.repeat(np.arange(m), np.asarray(extra).shape[1])
-        P, H = len(self.pairs), len(self.hinges)
-
-        def collect(ptr, data, width_of, ok_of):
-            keys = []
-            for s in range(k):
-                owner, pos = _expand(ptr, units[:, s])
-                f = data[pos]
-                keys.append(owner[ok_of(owner, f)] * width_of + f[ok_of(owner, f)])
-            key = np.unique(np.concatenate(keys))
-            return key // width_of, key % width_of
-
-        def pair_ok(owner, f):
-            e = self.pairs[f]
-            return (known[e] | (own[e] == owner[:, None])).all(1)
-
-        def hinge_ok(owner, h):
-            c = self.hinges[h]
-            return (known[c] | (own[c] == owner[:, None])).all(1)
-
-        ow, f = collect(self.nbr_ptr, self.nbr_f, P, pair_ok)
-        pr_f, pr_m = _pad(ow, m, f)
-        pr_v = self.pairs[pr_f]
-        pr_s = ((pr_v[..., None] == units[:, None, None, :]) & pr_m[..., None, None]).astype(np.float64)
-        ow, h = collect(self.hin_ptr, self.hin_of, H, hinge_ok)
-        hg_h, hg_m = _pad(ow, m, h)
-        hg_c = self.hinges[hg_h]
-        hg_s = ((hg_c[..., None] == units[:, None, None, :]) & hg_m[..., None, None]).astype(np.float64)
-        v0 = units[:, 0]
-        if primary is not None:
-            prim_h = np.asarray(primary, dtype=np.int64)
-            c = self.hinges[prim_h]
-            prim_r = np.argmax(c == v0[:, None], axis=1)
-            tri_v = c[c != v0[:, None]].reshape(m, 3)  # keeps the order: (i, j, other wing) for a wing
-            tri_f = self.pair_index(np.repeat(v0, 3), tri_v.ravel()).reshape(m, 3)
-            tri_m = np.ones((m, 3), bool)
-        else:
-            prim_h = prim_r = np.full(m, -1)
-            owner, pos = _expand(self.nbr_ptr, v0)
-            nb = self.nbr[pos]
-            keep = known[nb]
-            tri_v, tri_f, tri_m = _pad(owner[keep], m, nb[keep], self.nbr_f[pos][keep])
-        return _Unit(units, pr_f, pr_v, pr_s, pr_m, hg_h, hg_c, hg_s, hg_m, tri_v, tri_f, tri_m,
-                     prim_h, prim_r)
+    ow, f = collect(topo.nbr_ptr, topo.nbr_f, P, pair_ok)
+    pr_f, pr_m = _pad(ow, m, f)
+    pr_v = topo.pairs[pr_f]
+    pr_s = ((pr_v[..., None] == units[:, None, None, :]) & pr_m[..., None, None]).astype(np.float64)
+    ow, h = collect(topo.hin_ptr, topo.hin_of, H, hinge_ok)
+    hg_h, hg_m = _pad(ow, m, h)
+    hg_c = topo.hinges[hg_h]
+    hg_s = ((hg_c[..., None] == units[:, None, None, :]) & hg_m[..., None, None]).astype(np.float64)
+    v0 = units[:, 0]
+    if primary is not None:
+        prim_h = np.asarray(primary, dtype=np.int64)
+        c = topo.hinges[prim_h]
+        prim_r = np.argmax(c == v0[:, None], axis=1)
+        tri_v = c[c != v0[:, None]].reshape(m, 3)  # keeps the order: (i, j, other wing) for a wing
+        tri_f = topo.pair_index(np.repeat(v0, 3), tri_v.ravel()).reshape(m, 3)
+        tri_m = np.ones((m, 3), bool)
+    else:
+        prim_h = prim_r = np.full(m, -1)
+        owner, pos = expand_rows(topo.nbr_ptr, v0)
+        nb = topo.nbr[pos]
+        keep = known[nb]
+        tri_v, tri_f, tri_m = _pad(owner[keep], m, nb[keep], topo.nbr_f[pos][keep])
+    return _Unit(units, pr_f, pr_v, pr_s, pr_m, hg_h, hg_c, hg_s, hg_m, tri_v, tri_f, tri_m,
+                 prim_h, prim_r)
 
 
 def default_root(layout: FeatureLayout, nv: int) -> int:
@@ -261,7 +212,7 @@ def corner_roots(layout: FeatureLayout, nv: int, count: int = 4) -> list[int]:
     deg = np.bincount(layout.pairs.ravel().astype(np.int64), minlength=nv)
     cand = np.flatnonzero(deg == deg[deg > 0].min())
     roots = [default_root(layout, nv)]
-    topo = _Topology(layout, nv)
+    topo = Incidence(layout, nv)
     while len(roots) < min(count, len(cand)):
         dist = _hop_distance(topo, roots)
         nxt = int(cand[np.argmax(dist[cand])])
@@ -271,7 +222,7 @@ def corner_roots(layout: FeatureLayout, nv: int, count: int = 4) -> list[int]:
     return roots
 
 
-def _hop_distance(topo: _Topology, sources) -> np.ndarray:
+def _hop_distance(topo: Incidence, sources) -> np.ndarray:
     """Graph distance (over lengths) from the nearest of ``sources``."""
     dist = np.full(topo.nv, -1, dtype=np.int64)
     front = np.asarray(sources, dtype=np.int64)
@@ -279,7 +230,7 @@ def _hop_distance(topo: _Topology, sources) -> np.ndarray:
     d = 0
     while front.size:  # one vectorised step per ring
         d += 1
-        _, pos = _expand(topo.nbr_ptr, front)
+        _, pos = expand_rows(topo.nbr_ptr, front)
         nb = np.unique(topo.nbr[pos])
         nb = nb[dist[nb] < 0]
         dist[nb] = d
@@ -314,10 +265,10 @@ def schedule(layout: FeatureLayout, nv: int, root: int | None = None) -> Schedul
 def _schedule_cached(pairs_b: bytes, hinges_b: bytes, nv: int, root: int) -> Schedule:
     pairs = np.frombuffer(pairs_b, dtype=np.int32).reshape(-1, 2)
     hinges = np.frombuffer(hinges_b, dtype=np.int32).reshape(-1, 4)
-    return _build_schedule(_Topology(FeatureLayout(pairs, hinges), nv), root)
+    return _build_schedule(Incidence(FeatureLayout(pairs, hinges), nv), root)
 
 
-def _build_schedule(topo: _Topology, root: int) -> Schedule:
+def _build_schedule(topo: Incidence, root: int) -> Schedule:
     nv, hinges = topo.nv, topo.hinges
     if not (0 <= root < nv) or topo.hin_ptr[root + 1] == topo.hin_ptr[root]:
         raise ShapemeshError(f"root vertex {root} belongs to no hinge")
@@ -332,7 +283,7 @@ def _build_schedule(topo: _Topology, root: int) -> Schedule:
 
     def mark(verts):
         known[verts] = True
-        _, pos = _expand(topo.hin_ptr, np.asarray(verts, dtype=np.int64))
+        _, pos = expand_rows(topo.hin_ptr, np.asarray(verts, dtype=np.int64))
         np.add.at(cnt, topo.hin_of[pos], 1)
 
     while not known.all():
@@ -340,16 +291,16 @@ def _build_schedule(topo: _Topology, root: int) -> Schedule:
         complete = np.flatnonzero(cnt == 3)
         if complete.size:
             verts, primary = _choose_primary(topo, known, complete)
-            steps.append(_Step("A", topo.unit(verts[:, None], known, primary=primary)))
+            steps.append(_Step("A", _unit(topo, verts[:, None], known, primary=primary)))
             mark(verts)
             continue
         # --- B: pairs (v, u) in a hinge whose other two vertices are placed.
         chosen = _choose_b_pairs(topo, known, cnt)
         if chosen is not None:
             v, u, hb = chosen
-            unit_v = topo.unit(v[:, None], known)
-            unit_u = topo.unit(u[:, None], known, extra=v[:, None], primary=hb)
-            joint = topo.unit(np.stack([v, u], 1), known)
+            unit_v = _unit(topo, v[:, None], known)
+            unit_u = _unit(topo, u[:, None], known, extra=v[:, None], primary=hb)
+            joint = _unit(topo, np.stack([v, u], 1), known)
             steps.append(_Step("B", unit_v, unit_u, joint))
             mark(np.concatenate([v, u]))
             continue
@@ -360,12 +311,12 @@ def _build_schedule(topo: _Topology, root: int) -> Schedule:
             raise ShapemeshError(
                 f"the features do not fix the position of vertex {missing[0]} ({len(missing)} vertices "
                 "in all): the mesh has parts joined by less than an edge; integrate each part separately")
-        steps.append(_Step("C", topo.unit(cand[:, None], known)))
+        steps.append(_Step("C", _unit(topo, cand[:, None], known)))
         mark(cand)
     return Schedule(nv=nv, root=tri, root_f=root_f, steps=tuple(steps))
 
 
-def _choose_primary(topo: _Topology, known, complete):
+def _choose_primary(topo: Incidence, known, complete):
     """One primary hinge per newly placeable vertex: the vertex as a wing (the
     angle then fixes it directly) of the most compact quad (a face)."""
     c = topo.hinges[complete]
@@ -377,18 +328,18 @@ def _choose_primary(topo: _Topology, known, complete):
     return unk_s[first], comp_s[first]
 
 
-def _has_placed_triangle(topo: _Topology, known: np.ndarray, verts: np.ndarray) -> np.ndarray:
+def _has_placed_triangle(topo: Incidence, known: np.ndarray, verts: np.ndarray) -> np.ndarray:
     """Whether three of each vertex's placed neighbours lie in one hinge.
 
     Three corners of a virtual quad are never collinear, so trilateration from
     them is well posed; three placed neighbours along a grid row would not be.
     """
     verts, back = np.unique(verts, return_inverse=True)
-    owner, pos = _expand(topo.nbr_ptr, verts)
+    owner, pos = expand_rows(topo.nbr_ptr, verts)
     nb = topo.nbr[pos]
     keep = known[nb]
     owner, nb = owner[keep], nb[keep]
-    o2, pos = _expand(topo.hin_ptr, nb)
+    o2, pos = expand_rows(topo.hin_ptr, nb)
     H = len(topo.hinges)
     k, c = np.unique(owner[o2] * H + topo.hin_of[pos], return_counts=True)
     ok = np.zeros(len(verts), bool)
@@ -396,7 +347,7 @@ def _has_placed_triangle(topo: _Topology, known: np.ndarray, verts: np.ndarray) 
     return ok[back]
 
 
-def _choose_b_pairs(topo: _Topology, known: np.ndarray, cnt: np.ndarray):
+def _choose_b_pairs(topo: Incidence, known: np.ndarray, cnt: np.ndarray):
     """Non-overlapping pairs ``(v, u, hinge)`` to place together.
 
     Candidates: the two unplaced vertices of a hinge with two placed ones,
@@ -525,15 +476,15 @@ def _wing(X, g: _Unit, F, P_len):
     dvi, dvj = F[:, g.tri_f[:, 0]], F[:, g.tri_f[:, 1]]
     theta = F[:, P_len + np.maximum(g.prim_h, 0)]
     e = xj - xi
-    le = np.maximum(np.sqrt(_dot(e, e)), 1e-300)
+    le = np.maximum(np.sqrt(dot(e, e)), 1e-300)
     eh = e / le
     t = (dvi * dvi - dvj * dvj + le * le) / (2 * le)
     rho = np.sqrt(np.maximum(dvi * dvi - t * t, 0.0))
     a = xo - xi
-    a = a - _dot(a, eh) * eh
-    ah = a / np.maximum(np.sqrt(_dot(a, a)), 1e-300)
+    a = a - dot(a, eh) * eh
+    ah = a / np.maximum(np.sqrt(dot(a, a)), 1e-300)
     phi = np.where(g.prim_r == 2, theta, -theta)
-    return xi + t * eh + rho * (np.sin(phi) * _cross(eh, ah) - np.cos(phi) * ah)
+    return xi + t * eh + rho * (np.sin(phi) * cross(eh, ah) - np.cos(phi) * ah)
 
 
 def _local(X, g: _Unit, F, P_len, w, jac=True):
@@ -541,7 +492,7 @@ def _local(X, g: _Unit, F, P_len, w, jac=True):
     (``jac``) their Jacobians ``(C, N, m, R + K, 3 k)`` w.r.t. the unit's vertices."""
     ends = X[..., g.pr_v]                                 # (3, C, N, m, R, 2)
     d = ends[..., 1] - ends[..., 0]
-    dist = np.sqrt(_dot(d, d))
+    dist = np.sqrt(dot(d, d))
     r_d = np.where(g.pr_m, dist - F[:, g.pr_f], 0.0)
     corners = X[..., g.hg_c]                              # (3, C, N, m, K, 4)
     theta, G = hinge_terms(corners[..., 0], corners[..., 1], corners[..., 2], corners[..., 3], grad=jac)
