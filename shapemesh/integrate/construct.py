@@ -106,12 +106,18 @@ class Schedule:
         Length indices of ``ab``, ``ac``, ``bc``.
     steps : tuple
         The waves in order.
+    roots, roots_f : (R, 3) int arrays
+        Every root triangle and its lengths, ``root`` and ``root_f`` first:
+        one per part of a layout of several disjoint parts, grown together
+        (:mod:`shapemesh.integrate.patches`).
     """
 
     nv: int
     root: np.ndarray
     root_f: np.ndarray
     steps: tuple
+    roots: np.ndarray | None = None
+    roots_f: np.ndarray | None = None
 
     @property
     def counts(self) -> dict:
@@ -268,16 +274,28 @@ def _schedule_cached(pairs_b: bytes, hinges_b: bytes, nv: int, root: int) -> Sch
     return _build_schedule(Incidence(FeatureLayout(pairs, hinges), nv), root)
 
 
-def _build_schedule(topo: Incidence, root: int) -> Schedule:
-    nv, hinges = topo.nv, topo.hinges
-    if not (0 <= root < nv) or topo.hin_ptr[root + 1] == topo.hin_ptr[root]:
+def _root_triangle(topo: Incidence, root: int) -> np.ndarray:
+    """The root triangle at ``root``: three corners of its most compact hinge."""
+    if not (0 <= root < topo.nv) or topo.hin_ptr[root + 1] == topo.hin_ptr[root]:
         raise ShapemeshError(f"root vertex {root} belongs to no hinge")
     hs = topo.hin_of[topo.hin_ptr[root]:topo.hin_ptr[root + 1]]
     h0 = int(hs[np.argmax(topo.compact[hs])])
-    tri = hinges[h0, :3].copy()
-    root_f = topo.pair_index(tri[[0, 0, 1]], tri[[1, 2, 2]])
+    return topo.hinges[h0, :3].copy()
+
+
+def _build_schedule(topo: Incidence, root, part: np.ndarray | None = None) -> Schedule:
+    """The schedule from ``root`` (a vertex), or from several roots at once (a
+    sequence: one per disjoint part of the layout, ``part (nv,)`` naming each
+    vertex's). With parts, a part whose front has no complete hinge takes its
+    ``B`` pairs in the same round as the others take their ``A`` wave, so
+    that the parts grow side by side rather than in turn."""
+    nv, hinges = topo.nv, topo.hinges
+    tris = np.array([_root_triangle(topo, int(r)) for r in np.atleast_1d(root)]).reshape(-1, 3)
+    tri = tris[0]
+    tris_f = topo.pair_index(tris[:, [0, 0, 1]], tris[:, [1, 2, 2]])
+    root_f = tris_f[0]
     known = np.zeros(nv, bool)
-    known[tri] = True
+    known[tris] = True
     steps: list[_Step] = []
     cnt = known[hinges].sum(1)
 
@@ -286,16 +304,26 @@ def _build_schedule(topo: Incidence, root: int) -> Schedule:
         _, pos = expand_rows(topo.hin_ptr, np.asarray(verts, dtype=np.int64))
         np.add.at(cnt, topo.hin_of[pos], 1)
 
+    hinge_part = None if part is None else part[hinges[:, 0]]
     while not known.all():
         # --- A wave: every vertex with a complete hinge.
         complete = np.flatnonzero(cnt == 3)
+        allow = None
+        if part is not None:  # the unfinished parts without a complete hinge
+            stalled = np.zeros(int(part.max()) + 1, bool)
+            stalled[part[~known]] = True
+            stalled[part[hinges[complete, 0]]] = False
+            allow = stalled[hinge_part]
         if complete.size:
             verts, primary = _choose_primary(topo, known, complete)
             steps.append(_Step("A", _unit(topo, verts[:, None], known, primary=primary)))
             mark(verts)
-            continue
+            if allow is None or not allow.any():
+                continue
         # --- B: pairs (v, u) in a hinge whose other two vertices are placed.
-        chosen = _choose_b_pairs(topo, known, cnt)
+        chosen = _choose_b_pairs(topo, known, cnt, allow, part)
+        if chosen is None and complete.size:
+            continue
         if chosen is not None:
             v, u, hb = chosen
             unit_v = _unit(topo, v[:, None], known)
@@ -313,7 +341,7 @@ def _build_schedule(topo: Incidence, root: int) -> Schedule:
                 "in all): the mesh has parts joined by less than an edge; integrate each part separately")
         steps.append(_Step("C", _unit(topo, cand[:, None], known)))
         mark(cand)
-    return Schedule(nv=nv, root=tri, root_f=root_f, steps=tuple(steps))
+    return Schedule(nv=nv, root=tri, root_f=root_f, steps=tuple(steps), roots=tris, roots_f=tris_f)
 
 
 def _choose_primary(topo: Incidence, known, complete):
@@ -347,16 +375,18 @@ def _has_placed_triangle(topo: Incidence, known: np.ndarray, verts: np.ndarray) 
     return ok[back]
 
 
-def _choose_b_pairs(topo: Incidence, known: np.ndarray, cnt: np.ndarray):
+def _choose_b_pairs(topo: Incidence, known: np.ndarray, cnt: np.ndarray, allow=None, part=None):
     """Non-overlapping pairs ``(v, u, hinge)`` to place together.
 
     Candidates: the two unplaced vertices of a hinge with two placed ones,
     ``v`` having three placed neighbours in one quad. Preferred: compact
     hinges, then many placed neighbours; only pairs that give some other
     vertex a complete hinge (when any does), each such vertex unlocked once.
+    With ``part`` (the part of each vertex), all that per part, among the
+    hinges that ``allow`` marks.
     """
     hinges, nv = topo.hinges, topo.nv
-    two = np.flatnonzero(cnt == 2)
+    two = np.flatnonzero((cnt == 2) if allow is None else (cnt == 2) & allow)
     if two.size == 0:
         return None
     c2 = hinges[two][~known[hinges[two]]].reshape(-1, 2)
@@ -406,20 +436,24 @@ def _choose_b_pairs(topo: Incidence, known: np.ndarray, cnt: np.ndarray):
     unlocked: dict[int, list[int]] = {}
     for p, w in R.tolist():
         unlocked.setdefault(p, []).append(w)
-    need_unlock = bool((score > 0).any())
+    pp = np.zeros(len(v), dtype=np.int64) if part is None else part[v]
+    need_unlock = np.zeros(int(pp.max(initial=0)) + 1, bool)
+    need_unlock[pp[score > 0]] = True
     order = np.lexsort((-score, -(nref[v] + nref[u]), -topo.compact[hb]))
     used: set[int] = set()
+    single: set[int] = set()   # parts where nothing unlocks: one pair each
     chosen = []
     for p in order.tolist():  # greedy along the front, at schedule time only
-        if need_unlock and score[p] == 0:
+        q = int(pp[p])
+        if need_unlock[q] and score[p] == 0 or q in single:
             continue
         touch = {int(v[p]), int(u[p]), *unlocked.get(p, [])}
         if touch & used:
             continue
         chosen.append(p)
         used |= touch
-        if not need_unlock:
-            break
+        if not need_unlock[q]:
+            single.add(q)
     chosen = np.array(chosen, dtype=np.int64)
     return v[chosen], u[chosen], hb[chosen]
 
@@ -634,12 +668,12 @@ def constructive_layout(features, layout: FeatureLayout, nv: int, *, root: int |
 def _run_schedule(sched: Schedule, F: np.ndarray, P_len: int, w: np.ndarray, iters: int) -> np.ndarray:
     N = F.shape[0]
     X = np.zeros((3, 1, N, sched.nv))
-    a, b, c = sched.root
-    dab, dac, dbc = (F[:, f] for f in sched.root_f)
-    X[0, 0, :, b] = dab
+    a, b, c = sched.roots.T
+    dab, dac, dbc = (F[:, f] for f in sched.roots_f.T)
+    X[0, 0, :, b] = dab.T  # (roots, meshes): the advanced indices come first
     xc = (dac ** 2 - dbc ** 2 + dab ** 2) / (2 * dab)
-    X[0, 0, :, c] = xc
-    X[1, 0, :, c] = np.sqrt(np.maximum(dac ** 2 - xc ** 2, 0.0))
+    X[0, 0, :, c] = xc.T
+    X[1, 0, :, c] = np.sqrt(np.maximum(dac ** 2 - xc ** 2, 0.0)).T
     for s in sched.steps:  # one vectorised wave at a time
         if s.kind == "B":
             _place_pairs(X, s, F, P_len, w, iters)

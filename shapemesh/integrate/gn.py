@@ -71,7 +71,8 @@ import numpy as np
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import kabsch
 from shapemesh.geometry.features import FeatureLayout
-from shapemesh.integrate.construct import constructive_layout, corner_roots
+from shapemesh.integrate import patches
+from shapemesh.integrate.construct import constructive_layout, corner_roots, default_root
 from shapemesh.integrate.pool import drop_pool, worker_pool
 from shapemesh.integrate.residuals import BatchJacobian, angle_weights, check_features, residuals
 from shapemesh.integrate.sparse import FrontalCholesky
@@ -152,10 +153,22 @@ class _Problem:
 
     def __init__(self, F: np.ndarray, layout: FeatureLayout, nv: int, w: np.ndarray):
         self.F, self.layout, self.nv, self.w = F, layout, nv, w
-        self.jac, self.frontal = _solvers(np.ascontiguousarray(layout.pairs, np.int32).tobytes(),
-                                          np.ascontiguousarray(layout.hinges, np.int32).tobytes(), nv)
         self.scale = np.median(F[:, : layout.n_lengths], axis=1)
         self.floor = np.zeros(len(F))  # residual norm at which a mesh is done (rounding_floor)
+
+    def _plan(self):
+        # Planned on first use only (cached per layout): a batch whose starts are
+        # exact never iterates, and the factorisation plan took 0.33 s at 64x64.
+        return _solvers(np.ascontiguousarray(self.layout.pairs, np.int32).tobytes(),
+                        np.ascontiguousarray(self.layout.hinges, np.int32).tobytes(), self.nv)
+
+    @property
+    def jac(self) -> BatchJacobian:
+        return self._plan()[0]
+
+    @property
+    def frontal(self) -> FrontalCholesky:
+        return self._plan()[1]
 
     def residuals(self, X, idx):
         return residuals(X, self.F[idx], self.layout, self.w[idx])
@@ -278,6 +291,20 @@ def _check_starts(starts, N: int, nv: int, name: str) -> list[np.ndarray]:
     return out
 
 
+def _first_start(F, layout, nv, w):
+    """The constructive start and its name: in patches on large meshes (one root's
+    errors grow with the mesh: 1e-8 to 1e-5 at 64x64, 0.3 at 128x128), from
+    the default root (a corner) otherwise or where the layout does not cut
+    into patches that can be laid out."""
+    if nv >= patches.MIN_VERTICES:
+        try:
+            return patches.patch_layout(F, layout, nv, angle_weight=w), "patches"
+        except ShapemeshError:
+            pass
+    root = default_root(layout, nv)
+    return constructive_layout(F, layout, nv, root=root, angle_weight=w), f"constructive@{root}"
+
+
 def _integrate_chunk(F, layout, nv, starts, flat, opts, progress=None):
     """integrate_gn on one chunk of meshes (also the body of a worker process)."""
     N = F.shape[0]
@@ -286,9 +313,9 @@ def _integrate_chunk(F, layout, nv, starts, flat, opts, progress=None):
     if opts["floor"] is not None:
         prob.floor = opts["floor"]
     solve = dict(max_iter=opts["max_iter"], tol=opts["tol"], ftol=opts["ftol"], xtol=opts["xtol"])
-    roots = corner_roots(layout, nv, 4)
     if opts["constructive"]:
-        X0, names = constructive_layout(F, layout, nv, root=roots[0], angle_weight=w), [f"constructive@{roots[0]}"]
+        X0, name = _first_start(F, layout, nv, w)
+        names = [name]
     else:  # the caller's first start instead (continuation from a neighbouring solution)
         (X0, *starts), names = starts, ["starts[0]"]
     X, cost, its, conv = _solve_batch(prob, X0, np.arange(N), lam0=1e-6, **solve)
@@ -298,7 +325,9 @@ def _integrate_chunk(F, layout, nv, starts, flat, opts, progress=None):
     if progress is not None:
         progress(N - len(todo))
     if opts["multistart"] and todo.size:
-        others = roots[1:] if opts["constructive"] else roots  # the first root's layout is tried already
+        roots = corner_roots(layout, nv, 4)
+        # the first root's layout is tried already, unless the first start was the patches'
+        others = roots[1:] if opts["constructive"] and names[0] != "patches" else roots
         cands = [(f"constructive@{r}", 1e-6, lambda r=r: constructive_layout(
             F[todo], layout, nv, root=r, angle_weight=w[todo])) for r in others] if opts["corners"] else []
         if flat is not None and opts["corners"]:

@@ -1,0 +1,57 @@
+"""shapemesh.integrate.patches: the constructive layout in patches, merged by rigid fits."""
+
+import numpy as np
+import pytest
+
+from shapemesh.geometry.features import compute_features, feature_layout
+from shapemesh.integrate.gn import integrate_gn
+from shapemesh.integrate.incidence import Incidence
+from shapemesh.integrate.patches import MIN_VERTICES, kabsch_rotation, patch_layout, pieces, plan
+from shapemesh.mesh.grid import grid_faces
+from tests.conftest import random_rotation
+from tests.test_gn import cylinder_strip, rigid_error, smooth_grid
+
+
+@pytest.mark.parametrize("n,piece", [(8, 20), (12, 40)])
+def test_patches_are_exact_on_consistent_features(n, piece):
+    V = smooth_grid(n, 3, seed=50 + n)
+    lay = feature_layout(grid_faces(n))
+    nv = (n + 1) ** 2
+    pp = plan(lay, nv, piece=piece, overlap=2)
+    assert len(pp.patch_ptr) - 1 > 2                     # several patches, merged
+    X = patch_layout(compute_features(V, lay), lay, nv, piece=piece, overlap=2)
+    assert rigid_error(X, V).max() < 1e-9
+
+
+def test_pieces_cover_every_vertex_once_and_stay_small():
+    n = 20
+    nv = (n + 1) ** 2
+    cells = pieces(Incidence(feature_layout(grid_faces(n)), nv), 50)
+    assert np.array_equal(np.sort(np.concatenate(cells)), np.arange(nv))
+    assert max(len(c) for c in cells) <= 50
+
+
+def test_patches_on_a_mesh_that_is_not_a_grid():
+    V, F = cylinder_strip(around=24, rows=6, seed=3)
+    lay = feature_layout(F)
+    X = patch_layout(compute_features(V, lay), lay, V.shape[1], piece=30, overlap=2)
+    assert rigid_error(X, V).max() < 1e-9
+
+
+def test_kabsch_rotation_recovers_a_rotation():
+    rng = np.random.default_rng(0)
+    A = rng.standard_normal((1, 10, 3))
+    A -= A.mean(1, keepdims=True)
+    R = random_rotation(rng)
+    assert np.allclose(kabsch_rotation(A, A @ R.T)[0], R)
+
+
+def test_gn_on_a_large_grid_starts_from_patches_and_is_exact():
+    n = 44
+    nv = (n + 1) ** 2
+    assert nv >= MIN_VERTICES
+    V = smooth_grid(n, 1, seed=3)
+    lay = feature_layout(grid_faces(n))
+    r = integrate_gn(compute_features(V, lay), lay, nv)
+    assert r.start_names[0] == "patches" and (r.start == 0).all()
+    assert rigid_error(r.V, V).max() < 1e-9
