@@ -84,6 +84,9 @@ RESULTS    ?= docs/results
 POINT_DX   ?= -0.4 -0.2 0.2 0.4
 SQUEEZE    ?= 0.1 0.2 0.3
 PLANE_X    ?= -1.2 -1.1 -0.9 -0.8
+# A rectangular grid beside the thesis's sizes (gen --size 12x7: 7 rows of 12
+# quads): gn, the improved networks, reconstruction and the constraint sweeps.
+RECT       ?= 12x7
 
 # A failed step leaves no target behind (so the next run redoes it); training
 # runs --resume, so an interrupted one continues from its checkpoint.
@@ -98,6 +101,8 @@ MODELS := $(foreach n,$(SIZES),$(R)/eval$(n).json $(R)/eval$(n)-thesis.json $(R)
 SHAPES := $(foreach n,$(SIZES),$(R)/interp$(n)/strip.png $(R)/interp$(n)-net/strip.png \
               $(R)/interp$(n)-latent/strip.png $(R)/interp$(n)-latent-net/strip.png $(R)/constrain$(n)/done $(R)/constrain$(n)-latent/done \
               $(R)/constrain$(n)-thesis/done $(R)/scenarios$(n).json)
+RECTS  := $(foreach r,$(RECT),$(R)/grids$(r).h5 $(R)/int$(r)-improved.pt $(R)/ae$(r).pt $(R)/eval$(r).json \
+              $(R)/reconstruct$(r).json $(R)/a$(r).obj $(R)/constrain$(r)/done)
 
 # One thread per job: with make -j2 two jobs share two cores, and torch's
 # threads spinning against each other make every job several times slower.
@@ -108,17 +113,17 @@ reproduce reproduce-models: export OMP_NUM_THREADS ?= 1
 reproduce: $(RESULTS_MD)
 	@echo "results: $(RESULTS_MD) (figures in $(RESULTS)/); working files in $(R)/"
 
-reproduce-models: $(MODELS)
+reproduce-models: $(MODELS) $(RECTS)
 
 # tests/test_reproduce.py runs this (with QUICK in a temporary folder).
 QUICK ?= reproduce-quick
 reproduce-quick:
 	OMP_NUM_THREADS=$$(nproc 2>/dev/null || echo 1) $(MAKE) --no-print-directory reproduce R=$(QUICK) SIZES=4 COUNT=300 VAL=40 INT_EPOCHS=4 AE_EPOCHS=4 AE_EPOCHS_16=4 AE_IMPROVED_EPOCHS=4 \
-	    RESULTS_MD=$(QUICK)/results.md RESULTS=$(QUICK)/results POINT_DX=0.3 SQUEEZE=0.2 PLANE_X=-1.1 \
+	    RESULTS_MD=$(QUICK)/results.md RESULTS=$(QUICK)/results POINT_DX=0.3 SQUEEZE=0.2 PLANE_X=-1.1 RECT=5x3 \
 	    SCENARIO_ARGS="--quick --no-examples"
 
-$(RESULTS_MD): $(INPUTS) $(MODELS) $(SHAPES) | $(STAMP)
-	$(SM) report $(R) --sizes "$(SIZES)" -o $@ --figures $(RESULTS)
+$(RESULTS_MD): $(INPUTS) $(MODELS) $(SHAPES) $(RECTS) | $(STAMP)
+	$(SM) report $(R) --sizes "$(SIZES)" --rect "$(RECT)" -o $@ --figures $(RESULTS)
 
 $(R)/grids%.h5: | $(STAMP)
 	@mkdir -p $(R)
@@ -176,7 +181,7 @@ $(R)/interp%-latent-net/strip.png: $(R)/a%.obj $(R)/b%.obj $(R)/ae%.pt
 # (met only by distorting) is a result to report, not a failure.
 define sweep
 @mkdir -p $(2)
-@corner=$$(( ($(1)+1)*($(1)+1)-1 )); set -e; ok() { s=$$?; [ $$s -eq 0 ] || [ $$s -eq 3 ]; }; \
+@g=$(1); m=$${g%x*}; n=$${g#*x}; corner=$$(( (m+1)*(n+1)-1 )); set -e; ok() { s=$$?; [ $$s -eq 0 ] || [ $$s -eq 3 ]; }; \
 for dx in $(POINT_DX); do \
     f=$(2)/point_dx$$dx; \
     $(SM) constrain $(R)/a$(1).obj $(3) --move-point $$corner=$$dx,0,0 \

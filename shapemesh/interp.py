@@ -36,7 +36,7 @@ from shapemesh.geometry.align import kabsch
 from shapemesh.geometry.features import compute_features, edge_lengths, feature_layout
 from shapemesh.integrate.api import integrate
 from shapemesh.integrate.residuals import default_angle_weight
-from shapemesh.mesh.grid import grid_faces, square_symmetries
+from shapemesh.mesh.grid import grid_faces, grid_vertex_count, size_label, symmetry_perms
 from shapemesh.mesh.topology import GridMap, recognise_grid
 from shapemesh.mesh.user_grid import fit_user_grid
 
@@ -103,18 +103,18 @@ def match_grids(VA: np.ndarray, gA: GridMap, VB: np.ndarray, gB: GridMap, layout
     XA = compute_features(gA.to_canonical(VA), layout)
     w = float(default_angle_weight(XA[None], layout)[0])
     if mode == "none":
-        g = GridMap(gA.n, gA.perm.copy())
+        g = GridMap(gA.size, gA.perm.copy())
         XB = compute_features(g.to_canonical(VB), layout)
         d = float(np.sqrt(np.mean((_weighted(XB - XA, layout.n_lengths, w)) ** 2)) / w)
         return g, {"mode": "none", "symmetry": None, "feature_distance": d}
-    perms = square_symmetries(gA.n)
+    perms = symmetry_perms(gA.size)
     cands = np.stack([gB.to_canonical(VB)[p] for p in perms])
     XB = compute_features(cands, layout)
     diff = XB - XA
     diff[:, layout.n_lengths:] = np.arctan2(np.sin(diff[:, layout.n_lengths:]), np.cos(diff[:, layout.n_lengths:]))
     d = np.sqrt(np.mean(_weighted(diff, layout.n_lengths, w) ** 2, axis=1)) / w
     k = int(np.argmin(d))
-    return GridMap(gA.n, gB.perm[perms[k]]), {"mode": "auto", "symmetry": k, "feature_distance": float(d[k]),
+    return GridMap(gA.size, gB.perm[perms[k]]), {"mode": "auto", "symmetry": k, "feature_distance": float(d[k]),
                                               "distances": d.tolist()}
 
 
@@ -158,7 +158,7 @@ def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", meth
     VA, VB : (nv, 3) arrays
         The two meshes, in any frame and numbering.
     FA, FB : (m, 4) int arrays
-        Their faces; both must be n x n grids of the same n (the model's).
+        Their faces; both grids of the same size (the model's), B possibly transposed (N x M for M x N).
     steps : int
         Number of meshes, A and B included (at least 2).
     space : {'features', 'latent'}
@@ -196,13 +196,15 @@ def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", meth
     if method != "gn" and model is None:
         raise ShapemeshError(f"--method {method} needs --model (an integration network or autoencoder)")
     VA, VB = np.asarray(VA, float), np.asarray(VB, float)
-    gA = recognise_grid(FA, len(VA), VA)
-    n = model.size if model is not None else gA.n
-    if gA.n != n:
-        raise ShapemeshError(f"A is a {gA.n}x{gA.n} grid but the model was trained on {n}x{n} grids")
-    gB = recognise_grid(FB, len(VB), VB)
-    if gB.n != n:
-        raise ShapemeshError(f"B is a {gB.n}x{gB.n} grid but A (and the model) are {n}x{n}")
+    found_A = recognise_grid(FA, len(VA), VA)
+    n = model.size if model is not None else found_A.size
+    gA = found_A.oriented(n)
+    if gA is None:
+        raise ShapemeshError(f"A is a {found_A.label} grid but the model was trained on {size_label(n)} grids")
+    found_B = recognise_grid(FB, len(VB), VB)
+    gB = found_B.oriented(n)  # an N x M B is read with its rows as A's columns
+    if gB is None:
+        raise ShapemeshError(f"B is a {found_B.label} grid but A (and the model) are {size_label(n)}")
     layout = model.layout if model is not None else feature_layout(grid_faces(n))
     align = model.align if model is not None else "grid"
     gB, matched = match_grids(VA, gA, VB, gB, layout, match)
@@ -213,7 +215,7 @@ def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", meth
     MA, MB = A.model_vertices, B.model_vertices
     XA, XB = compute_features(MA, layout), compute_features(MB, layout)
     t = np.linspace(0.0, 1.0, steps)
-    nv = (n + 1) ** 2
+    nv = grid_vertex_count(n)
     t0 = time.perf_counter()
     if space == "features":
         X = (1 - t)[:, None] * XA + t[:, None] * XB

@@ -27,6 +27,10 @@ Makefile's targets make these files)::
     constrainN-latent/...         the same, --method latent
     constrainN-thesis/...         the same, the thesis's search with aeN-thesis.pt
     scenariosN.json               benchmarks/bench_constrain.py: design scenarios, every pipeline
+
+and for each rectangular grid R (``make reproduce RECT=12x7``, the default;
+``gen --size 12x7`` makes 7 rows of 12 quads): gridsR.h5, intR-improved.pt,
+aeR.pt, evalR.json, reconstructR.json, aR.obj and constrainR/ as above.
 """
 
 from __future__ import annotations
@@ -543,7 +547,61 @@ def _run_time(run: Path) -> str:
             "the time between the runs; each training's own time is in the table below.")
 
 
-def write_report(run, sizes, out, figures, *, progress=None) -> Path:
+def _rect_section(run: Path, rects: list[str], figs: _Figures) -> list[str]:
+    """The rectangular grids: the same integration, reconstruction and constraint figures, one table each."""
+    from shapemesh.mesh.grid import size_label
+
+    out = ["## Rectangular grids", "",
+           "The same workflow on a rectangular grid (`gen --size 12x7`: 7 rows of 12 quads, the longer side "
+           "along x, square quads, 6000 meshes as above; the improved recipes; the 4 symmetries of a rectangle "
+           "in the augmentation). The thesis has no rectangular experiment, so there is nothing of theirs to "
+           "set beside these.", ""]
+    rows, recon, cons, pictures = [], [], [], []
+    for r in rects:
+        with _open(run / f"grids{r}.h5") as ds:
+            label = f"{r} ({size_label(ds.size)} quads)"
+        ev = _by_method(_load_json(run / f"eval{r}.json"))
+        for method in ("lm-thesis", "net", "gn", "net+gn"):
+            if method in ev:
+                mse, outliers, ms = _cells(ev[method])
+                rows.append([label, method, _sci(mse), str(outliers), f"{ms:.3g}"])
+        rc = _load_json(run / f"reconstruct{r}.json")
+        h = _training(run / f"ae{r}.pt").get("history", {})
+        recon.append([label, f"{spike_ratio(h.get('val_loss', [])):.2f}", f"{100 * rc['mean_error']:.2f}%",
+                      f"{100 * rc['median_error']:.2f}%", f"{100 * rc['max_error']:.2f}%",
+                      f"{rc['over_0.5%']} / {rc['meshes']}"])
+        for kind, value, path in _cases(run / f"constrain{r}"):
+            c = _load_json(path)
+            d = c["distortion"]
+            cons.append([label, EXPERIMENTS[kind][0], f"{value:+g}", f"{c['method']}, {c['status']}",
+                         _sci(c["residual_max_over_diagonal"]), f"{d['stretch']:.3f}",
+                         f"{d['dihedral_change_max_degrees']:.1f}",
+                         f"{c['input_roughness']:.3f} / {c['roughness']:.3f}"])
+            if path.with_suffix(".png").exists() and kind == "plane_x" and value == max(
+                    v for k, v, _ in _cases(run / f"constrain{r}") if k == "plane_x"):
+                pictures.append((label, value, figs.copy(path.with_suffix(".png"), f"constrain{r}_{path.stem}.png")))
+    out += ["Integration of the validation split (as in Figure 6.2's table: MSE in the canonical frame, "
+            "outliers over 1% of the diagonal, ms per mesh):", "",
+            _table(["grid", "method", "MSE", "outliers", "ms/mesh"], rows), "",
+            "Reconstruction through the learned space (`shapemesh reconstruct`, net+gn; error as in the "
+            "reconstruction section):", "",
+            _table(["grid", "spikes", "mean error", "median", "max", "meshes over 0.5%"], recon), "",
+            "Constraints on validation mesh 0 (`shapemesh constrain`, the default pipeline; the cases of the "
+            "square grids' sweeps, the corner being vertex (M, N)):", "",
+            _table(["grid", "experiment", "value", "method, status", "residual", "stretch", "dihedral change (deg)",
+                    "roughness input / result"], cons), ""]
+    for label, value, link in pictures:
+        out += [f"![{label} column 0 onto x = {value:+g}: input, result]({link})", ""]
+    return out
+
+
+def _open(path: Path):
+    from shapemesh.data.store import open_dataset
+
+    return open_dataset(_need(path))
+
+
+def write_report(run, sizes, out, figures, *, progress=None, rects=()) -> Path:
     """Write the results page of a ``make reproduce`` run.
 
     Parameters
@@ -552,6 +610,8 @@ def write_report(run, sizes, out, figures, *, progress=None) -> Path:
         The run folder (layout in this module's docstring).
     sizes : list of int
         Grid sizes to report, e.g. [4, 8, 16].
+    rects : list of str
+        Rectangular grids, as the run folder names them (e.g. ['12x7']).
     out : path
         The Markdown page.
     figures : path
@@ -593,6 +653,9 @@ def write_report(run, sizes, out, figures, *, progress=None) -> Path:
     say("constraints")
     page += _constrain_section(run, sizes, figs)
     page += _scenario_section(run, sizes)
+    if rects:
+        say("rectangular grids")
+        page += _rect_section(run, list(rects), figs)
     page += ["## Where shapemesh departs from the thesis", ""] + [f"- {d}" for d in DEPARTURES] + [""]
     with atomic_path(out) as tmp:
         tmp.write_text("\n".join(page))

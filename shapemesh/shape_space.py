@@ -30,7 +30,7 @@ from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import kabsch, relative_rms
 from shapemesh.geometry.features import compute_features
 from shapemesh.integrate.api import integrate
-from shapemesh.mesh.grid import square_symmetries
+from shapemesh.mesh.grid import size_label, symmetry_perms
 from shapemesh.mesh.topology import GridMap, recognise_grid
 from shapemesh.mesh.user_grid import UserGrid, fit_user_grid
 from shapemesh.nn.autoencoder import decode_features, encode_features, integrator_of
@@ -94,7 +94,8 @@ def reconstruct_features(model: LoadedModel, X: np.ndarray, *, method: str = "ne
 
 
 def best_numbering(model: LoadedModel, V: np.ndarray, F: np.ndarray, grid: GridMap) -> UserGrid:
-    """The grid numbering, of the square's 8, whose features the autoencoder reconstructs best.
+    """The grid numbering, of the grid's symmetries (a square's 8, a rectangle's 4), whose features the
+    autoencoder reconstructs best.
 
     Recognition numbers a grid from the file's vertex order; this picks the
     numbering from the shape itself, so a renumbered file gives the same
@@ -114,8 +115,12 @@ def best_numbering(model: LoadedModel, V: np.ndarray, F: np.ndarray, grid: GridM
     UserGrid
         The mesh in the model's frame, in that numbering.
     """
+    g = grid.oriented(model.size)
+    if g is None:
+        raise ShapemeshError(f"the mesh is a {grid.label} grid but the model was trained on "
+                             f"{size_label(model.size)} grids")
     fits = [fit_user_grid(V, F, size=model.size, layout=model.layout, mean_length=float(model.extra["mean_length"]),
-                          align=model.align, grid=GridMap(grid.n, grid.perm[p])) for p in square_symmetries(grid.n)]
+                          align=model.align, grid=g.renumbered(p)) for p in symmetry_perms(model.size)]
     X = np.stack([compute_features(g.model_vertices, model.layout) for g in fits])
     with torch.inference_mode():
         Xt = torch.as_tensor(X, dtype=torch.float32, device=model.device)
@@ -154,7 +159,7 @@ def reconstruct_mesh(V: np.ndarray, F: np.ndarray, model: LoadedModel, *, method
     Parameters
     ----------
     V : (nv, 3) array, F : (m, 4) int array
-        An n x n grid mesh, n the model's grid size.
+        A grid mesh of the model's grid size (an M x N model takes N x M meshes too).
     model : LoadedModel
         An autoencoder.
     method : {'net+gn', 'net'}

@@ -37,6 +37,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from shapemesh.errors import ShapemeshError
+from shapemesh.mesh.grid import grid_shape, grid_size, plain_size, size_label
 
 
 
@@ -85,15 +86,22 @@ FAMILY = "mix"
 FAMILY_ORDER = ("mix", "eigen", "shells")
 
 
-def entry_name(size: int, family: str = FAMILY) -> str:
-    return f"{size}x{size}-{family}"
+def store_size(size):
+    """The size an entry is built and named for: a rectangle with its longer side along x, as ``gen`` makes it."""
+    m, n = grid_shape(size)
+    return grid_size((min(m, n), max(m, n)))
 
 
-def entry_path(size: int, family: str = FAMILY, root: Path | None = None) -> Path:
+def entry_name(size, family: str = FAMILY) -> str:
+    """``8x8-mix``, ``7x12-mix`` (for a 12 x 7 or a 7 x 12 grid: one entry serves both)."""
+    return f"{size_label(store_size(size))}-{family}"
+
+
+def entry_path(size, family: str = FAMILY, root: Path | None = None) -> Path:
     return (root or home()) / "models" / entry_name(size, family)
 
 
-def find_entry(size: int, family: str | None = None, root: Path | None = None) -> Path | None:
+def find_entry(size, family: str | None = None, root: Path | None = None) -> Path | None:
     """The built entry for ``size`` (``family``'s, or the first built of :data:`FAMILY_ORDER`), or None."""
     for f in (family,) if family else FAMILY_ORDER:
         p = entry_path(size, f, root)
@@ -102,8 +110,9 @@ def find_entry(size: int, family: str | None = None, root: Path | None = None) -
     return None
 
 
-def build_command(size: int) -> str:
-    return f"shapemesh models build --size {size}"
+def build_command(size) -> str:
+    m, n = grid_shape(store_size(size))
+    return f"shapemesh models build --size {m if m == n else size_label((m, n))}"
 
 
 def entries(root: Path | None = None) -> list[dict]:
@@ -128,24 +137,24 @@ def entries(root: Path | None = None) -> list[dict]:
     return out
 
 
-def _default(size: int, family: str | None, root: Path | None, filename: str, flag: str) -> Path:
+def _default(size, family: str | None, root: Path | None, filename: str, flag: str) -> Path:
     p = find_entry(size, family, root)
     if p is None:
-        raise ShapemeshError(f"no {size}x{size} model in the model store ({(root or home()) / 'models'}): build one "
+        raise ShapemeshError(f"no {size_label(store_size(size))} model in the model store ({(root or home()) / 'models'}): build one "
                              f"with '{build_command(size)}' (a few minutes), or give {flag}")
     return p / filename
 
 
-def default_autoencoder(size: int, family: str | None = None, root: Path | None = None) -> Path:
-    """The store's autoencoder for ``size`` x ``size`` grids, or a one-line error naming the build command.
+def default_autoencoder(size, family: str | None = None, root: Path | None = None) -> Path:
+    """The store's autoencoder for grids of ``size`` (either orientation), or a one-line error naming the build command.
 
     ``family`` None: the default family's if built, else another built family's (:func:`find_entry`).
     """
     return _default(size, family, root, "autoencoder.pt", "--model AE.pt")
 
 
-def default_integrator(size: int, family: str | None = None, root: Path | None = None) -> Path:
-    """The store's integration network for ``size`` x ``size`` grids, or a one-line error."""
+def default_integrator(size, family: str | None = None, root: Path | None = None) -> Path:
+    """The store's integration network for grids of ``size`` (either orientation), or a one-line error."""
     return _default(size, family, root, "integrator.pt", "--model INT.pt")
 
 
@@ -165,14 +174,15 @@ def _lock(path: Path, on_wait=None):
             fcntl.flock(f, fcntl.LOCK_UN)
 
 
-def build(size: int, *, family: str = FAMILY, recipe: BuildRecipe | None = None, seed: int = 0,
+def build(size, *, family: str = FAMILY, recipe: BuildRecipe | None = None, seed: int = 0,
           device: str = "auto", force: bool = False, progress: bool = True, root: Path | None = None,
           say=None) -> dict:
-    """Build the store's model for ``size`` x ``size`` grids (data, integrator, autoencoder).
+    """Build the store's model for grids of ``size`` (data, integrator, autoencoder).
 
     Parameters
     ----------
-    size : int
+    size : int or (int, int)
+        ``n`` or ``(M, N)``; a rectangle is built with its longer side along x.
     family : str
         The dataset family (``gen --family``'s): 'eigen', 'shells' or 'mix'.
     recipe : BuildRecipe, optional
@@ -195,8 +205,9 @@ def build(size: int, *, family: str = FAMILY, recipe: BuildRecipe | None = None,
 
     if family not in FAMILIES:
         raise ShapemeshError(f"unknown family {family!r}; the store builds {', '.join(FAMILIES)}")
-    if not 2 <= size <= 64:
-        raise ShapemeshError(f"--size must be between 2 and 64 for the store's recipe (got {size})")
+    size = store_size(size)
+    if not (1 <= min(grid_shape(size)) and 2 <= max(grid_shape(size)) <= 64):
+        raise ShapemeshError(f"--size must be between 2 and 64 for the store's recipe (got {size_label(size)})")
     recipe = recipe or BuildRecipe()
     say = say or (lambda s: None)
     final = entry_path(size, family, root)
@@ -225,7 +236,7 @@ def build(size: int, *, family: str = FAMILY, recipe: BuildRecipe | None = None,
         t0 = time.perf_counter()
         try:
             data = tmp / "data.h5"
-            say(f"[1/3] {recipe.count} {size}x{size} grids of family {family} and their features")
+            say(f"[1/3] {recipe.count} {size_label(size)} grids of family {family} and their features")
             write_dataset(data, GenSettings(size=size, count=recipe.count, val=recipe.val, seed=seed, family=family))
             featurize_dataset(data)
             say(f"[2/3] integration network, improved recipe, {recipe.int_epochs} epochs")
@@ -242,7 +253,7 @@ def build(size: int, *, family: str = FAMILY, recipe: BuildRecipe | None = None,
 
             from shapemesh import __version__
 
-            info = {"name": final.name, "size": size, "family": family, "seed": seed, "recipe": asdict(recipe),
+            info = {"name": final.name, "size": plain_size(size), "family": family, "seed": seed, "recipe": asdict(recipe),
                     "integrator": {"val_mse": si["val_mse"], "val_mse_rigid": si["val_mse_rigid"],
                                    "mean_shape_mse": si["mean_shape_mse"], "seconds": si["seconds"]},
                     "autoencoder": {"val_feature_mse": sa["val_feature_mse"],

@@ -453,10 +453,10 @@ def test_wrong_mesh_or_model(tmp_path, tiny_models):
     r = run("constrain", DATA / "hypar.obj", "--model", tiny_models[1], "--fix-point", "0=0,0,0",
             "-o", tmp_path / "o.obj")
     assert r.exit_code == 2 and "8x8 grid but the model was trained on 4x4" in r.output
-    strip = [[j, j + 1, 6 + j, 5 + j] for j in range(4)]
-    write_obj(tmp_path / "strip.obj", smooth_grid(4)[:10], strip)
-    r = run("constrain", tmp_path / "strip.obj", "--fix-point", "0=0,0,0", "-o", tmp_path / "o.obj")
-    assert r.exit_code == 2 and "not an n x n quad grid" in r.output
+    ell = grid_faces(2)[:3]  # an L of three quads: counts like a 1 x 3 strip, but no grid
+    write_obj(tmp_path / "ell.obj", smooth_grid(2)[:8], ell)
+    r = run("constrain", tmp_path / "ell.obj", "--fix-point", "0=0,0,0", "-o", tmp_path / "o.obj")
+    assert r.exit_code == 2 and "not a quad grid: 5 corner vertices" in r.output
     write_obj(tmp_path / "in.obj", smooth_grid(4), grid_faces(4))
     r = run("constrain", tmp_path / "in.obj", "--model", tiny_models[0], "--fix-point", "0=0,0,0",
             "-o", tmp_path / "o.obj")

@@ -76,7 +76,9 @@ def bad(tmp_path_factory, tiny_dataset, tiny_models) -> Path:
         "mixed.obj": g4 + "v 9 9 9\nf 25 24 26\n",
         "nonmanifold.obj": "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 1 -1 0\nv 0 -1 0\nv 1 0 1\nv 0 0 1\n"
                            "f 1 2 3 4\nf 1 2 5 6\nf 1 2 7 8\n",
-        "strip.obj": "v 0 0 0\nv 1 0 0\nv 2 0 0\nv 0 1 0\nv 1 1 0\nv 2 1 0\nf 1 2 5 4\nf 2 3 6 5\n",
+        "strip.obj": "v 0 0 0\nv 1 0 0\nv 2 0 0\nv 0 1 0\nv 1 1 0\nv 2 1 0\nf 1 2 5 4\nf 2 3 6 5\n",  # a 1x2 grid
+        "ell.obj": "v 0 0 0\nv 1 0 0\nv 2 0 0\nv 0 1 0\nv 1 1 0\nv 2 1 0\nv 0 2 0\nv 1 2 0\n"
+                   "f 1 2 5 4\nf 2 3 6 5\nf 4 5 8 7\n",  # an L of three quads: no grid
         "unused.obj": g4 + "v 9 9 9\n",
         "collapsed.obj": "\n".join("v 0 0 0" if line.startswith("v ") else line for line in g4.splitlines()),
         "notes.txt": "hello", "text.h5": "not HDF5", "text.pt": "not a model",
@@ -257,7 +259,8 @@ CASES = [
     # gen
     C("gen", "-n 0", "gen --size 4 -n 0 -o {o}/x.h5", "-n must be at least 1 (got 0)"),
     C("gen", "-n negative", "gen --size 4 -n -3 -o {o}/x.h5", "-n must be at least 1 (got -3)"),
-    C("gen", "--size 1", "gen --size 1 -n 5 -o {o}/x.h5", "--size must be at least 2 (got 1)"),
+    C("gen", "--size 1", "gen --size 1 -n 5 -o {o}/x.h5", "--size must be at least 2 (or MxN with sides at least 1 "
+      "and 2; got 1x1)"),
     C("gen", "--val above -n", "gen --size 4 -n 5 --val 6 -o {o}/x.h5", "--val must lie in 0..5 (got 6)"),
     C("gen", "--modes 0", "gen --size 4 -n 5 --modes 0 -o {o}/x.h5", "--modes must be at least 1"),
     C("gen", "--amplitude nan", "gen --size 4 -n 5 --amplitude nan -o {o}/x.h5",
@@ -363,10 +366,12 @@ CASES = [
       "model was trained on 4x4 grids (230 features); this data has 5x5 grids (368 features)"),
     C("integrate", "dataset grid size not the model's", "integrate {b}/size3.h5 --method net+gn --model {i} -o {o}/x.h5",
       "model was trained on 4x4 grids (230 features); this data has 3x3 grids (124 features)"),
-    C("integrate", "non-grid mesh with net", "integrate {b}/strip.obj --method net --model {i} -o {o}/x.obj",
-      "model was trained on 4x4 grids (230 features); this data has 21 features"),
-    C("integrate", "non-grid mesh with lm-thesis", "integrate {b}/strip.obj --method lm-thesis -o {o}/x.obj",
-      "--method lm-thesis starts from the flat grid, so it needs an n x n grid mesh"),
+    C("integrate", "grid of another size with net", "integrate {b}/strip.obj --method net --model {i} -o {o}/x.obj",
+      "model was trained on 4x4 grids (230 features); this data has 1x2 grids (21 features)"),
+    C("integrate", "non-grid mesh with net", "integrate {b}/ell.obj --method net --model {i} -o {o}/x.obj",
+      "model was trained on 4x4 grids (230 features); this data has 34 features"),
+    C("integrate", "non-grid mesh with lm-thesis", "integrate {b}/ell.obj --method lm-thesis -o {o}/x.obj",
+      "--method lm-thesis starts from the flat grid, so it needs a grid mesh"),
     C("integrate", "triangles", "integrate {b}/tri.obj -o {o}/x.obj", "face 1 is a triangle"),
     C("integrate", "non-manifold", "integrate {b}/nonmanifold.obj -o {o}/x.obj", "not manifold"),
     C("integrate", "collapsed mesh", "integrate {b}/collapsed.obj -o {o}/x.obj", "the mesh is degenerate"),
@@ -465,7 +470,10 @@ CASES = [
     C("interp", "A missing", "interp {b}/missing.obj {b}/g4.obj --model {i} -o {o}/s", "OBJ file not found"),
     C("interp", "B malformed", "interp {b}/g4.obj {b}/number.obj --model {i} -o {o}/s", "number.obj:2: not a number"),
     C("interp", "A triangles", "interp {b}/tri.obj {b}/g4.obj --model {i} -o {o}/s", "face 1 is a triangle"),
-    C("interp", "A not a grid", "interp {b}/strip.obj {b}/g4.obj --model {i} -o {o}/s", "not an n x n quad grid"),
+    C("interp", "A not a grid", "interp {b}/ell.obj {b}/g4.obj --model {i} -o {o}/s",
+      "not a quad grid: 5 corner vertices, a grid has 4"),
+    C("interp", "A a grid of another size", "interp {b}/strip.obj {b}/g4.obj --model {i} -o {o}/s",
+      "A is a 1x2 grid but the model was trained on 4x4 grids"),
     C("interp", "A non-manifold", "interp {b}/nonmanifold.obj {b}/g4.obj --model {i} -o {o}/s", "not manifold"),
     C("interp", "B collapsed", "interp {b}/g4.obj {b}/collapsed.obj --model {i} -o {o}/s", "the mesh is degenerate"),
     C("interp", "B of another size", "interp {b}/g4.obj {b}/g5.obj --model {i} -o {o}/s",
@@ -514,8 +522,10 @@ CASES = [
     C("constrain", "missing mesh", "constrain {b}/missing.obj --model {a} --fix-point 0=0,0,0 -o {o}/c.obj",
       "OBJ file not found"),
     C("constrain", "triangles", "constrain {b}/tri.obj --model {a} --fix-point 0=0,0,0 -o {o}/c.obj", "is a triangle"),
-    C("constrain", "not a grid", "constrain {b}/strip.obj --model {a} --fix-point 0=0,0,0 -o {o}/c.obj",
-      "not an n x n quad grid: 6 vertices and 2 faces"),
+    C("constrain", "not a grid", "constrain {b}/ell.obj --model {a} --fix-point 0=0,0,0 -o {o}/c.obj",
+      "not a quad grid: 5 corner vertices, a grid has 4"),
+    C("constrain", "grid of another size", "constrain {b}/strip.obj --model {a} --fix-point 0=0,0,0 -o {o}/c.obj",
+      "the mesh is a 1x2 grid but the model was trained on 4x4 grids"),
     C("constrain", "non-manifold", "constrain {b}/nonmanifold.obj --model {a} --fix-point 0=0,0,0 -o {o}/c.obj",
       "not manifold"),
     C("constrain", "collapsed mesh", "constrain {b}/collapsed.obj --model {a} --fix-point 0=0,0,0 -o {o}/c.obj",
@@ -674,7 +684,7 @@ CASES = [
     C("train integrator", "HDF5 virtual dataset", "train integrator {b}/virtual.h5 -o {o}/m.pt", "is refused"),
     # issue 15: unwelded exports
     C("interp", "unwelded export", "interp {b}/unwelded.obj {b}/g4.obj --model {i} -o {o}/s",
-      "not an n x n quad grid: 64 vertices and 16 faces (an n x n grid has (n+1)^2 vertices and n^2 faces) "
+      "not an M x N quad grid: 64 vertices and 16 faces (an M x N grid has (M+1)(N+1) vertices and M N faces) "
       "(39 vertices coincide with another: the file looks unwelded"),
     C("constrain", "unwelded export", "constrain {b}/unwelded.obj --fix-point 0=0,0,0 -o {o}/c.obj",
       "the file looks unwelded, each face with its own corners, as some CAD exports write it; --weld"),

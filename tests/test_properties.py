@@ -151,7 +151,7 @@ def test_a_broken_grid_is_refused_never_misread(case, mutation, data):
         F = np.vstack([F, F[k][::-1]])
     elif mutation == "retarget":      # one corner points at another vertex
         F[k, data.draw(st.integers(0, 3))] = data.draw(st.integers(0, nv - 1))
-    elif mutation == "rectangle":     # an n x (n+1) grid: right counts of nothing
+    elif mutation == "rectangle":     # an n x (n+1) grid: a grid, recognised as one
         m = n + 1
         idx = np.arange((n + 1) * (m + 1)).reshape(n + 1, m + 1)
         F = np.stack([idx[:-1, :-1], idx[:-1, 1:], idx[1:, 1:], idx[1:, :-1]], -1).reshape(-1, 4)
@@ -166,7 +166,7 @@ def test_a_broken_grid_is_refused_never_misread(case, mutation, data):
     except ShapemeshError:
         return
     check_grid_map(g, F, nv)
-    assert len(F) == g.n ** 2
+    assert len(F) == g.shape[0] * g.shape[1]
 
 
 @examples(12)

@@ -21,7 +21,8 @@ def test_reproduce_quick_writes_the_results_page(tmp_path):
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     page = (quick / "results.md").read_text()
     for heading in ("Figure 6.2", "Figures 6.1 and 6.9", "Figures 6.3-6.5", "Figures 6.6-6.8", "Figures 6.10-6.18",
-                    "Does the learned space earn its place?", "In words, 4x4", "departs from the thesis"):
+                    "Does the learned space earn its place?", "In words, 4x4", "Rectangular grids",
+                    "departs from the thesis"):
         assert heading in page
     # Every picture the page shows exists.
     links = re.findall(r"\]\(([^)]+\.png)\)", page)
@@ -33,9 +34,12 @@ def test_reproduce_quick_writes_the_results_page(tmp_path):
     assert gn and float(gn.group(1)) < 1e-12
     worst = re.search(r"Largest residual of the default, over every case and size: (\S+) of the diagonal", page)
     assert worst and float(worst.group(1)) < 1e-9
+    # The rectangular grid (RECT=5x3: 3 rows of 5 quads) went through the same workflow, gn exact there too.
+    rect = re.search(r"\| 5x3 \(3x5 quads\) \| gn \| ([0-9.e+-]+) \|", page)
+    assert rect and float(rect.group(1)) < 1e-12
     # A re-run finds everything up to date and does nothing.
     again = subprocess.run(["make", "-s", "-q", f"{quick}/results.md", f"R={quick}", "SIZES=4", f"RESULTS_MD={quick}/results.md",
-                            f"RESULTS={quick}/results", "POINT_DX=0.3", "SQUEEZE=0.2", "PLANE_X=-1.1"],
+                            f"RESULTS={quick}/results", "POINT_DX=0.3", "SQUEEZE=0.2", "PLANE_X=-1.1", "RECT=5x3"],
                            cwd=ROOT, capture_output=True, text=True)
     assert again.returncode == 0, again.stdout + again.stderr
 

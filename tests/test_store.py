@@ -85,8 +85,9 @@ def test_constrain_latent_takes_the_store_model(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("args, message", [
-    (["models", "build", "--size", "8x9"], "expected N or NxN (square grids)"),
-    (["models", "build", "--size", "eight"], "expected N or NxN"),
+    (["models", "build", "--size", "8x9x2"], "expected N or MxN, e.g. --size 8 or --size 12x7"),
+    (["models", "build", "--size", "eight"], "expected N or MxN"),
+    (["models", "build", "--size", "1x1"], "--size must be between 2 and 64 for the store's recipe (got 1x1)"),
     (["models", "build", "--size", "1"], "--size must be between 2 and 64"),
     (["models", "build", "--size", "4", "--family", "cones"], "unknown family 'cones'"),
     (["models", "build", "--size", "4", "--count", "100"], "--count must exceed 210"),

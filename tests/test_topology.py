@@ -63,12 +63,13 @@ def test_rhino_exports_are_grids():
 
 def test_non_grids_are_refused():
     F = grid_faces(4)
-    with pytest.raises(ShapemeshError, match="not an n x n quad grid"):
+    with pytest.raises(ShapemeshError, match="not an M x N quad grid"):
         recognise_grid(np.delete(F, 5, axis=0), 25)  # an interior face missing: a hole
-    # A 2 x 8 strip has the vertex count of no square grid.
+    # A 1 x 8 strip is a grid (rectangles are recognised); two strips side by side are not.
     strip = np.array([[vertex_index(8, 0, j), vertex_index(8, 0, j + 1), 9 + j + 1, 9 + j] for j in range(8)])
-    with pytest.raises(ShapemeshError, match="not an n x n quad grid"):
-        recognise_grid(strip, 18)
+    assert recognise_grid(strip, 18).size == (1, 8)
+    with pytest.raises(ShapemeshError, match="not an M x N quad grid"):
+        recognise_grid(np.concatenate([strip, strip + 18]), 36)
     # Right counts, wrong connectivity: a 3x3 grid with two faces' diagonals swapped.
     F = grid_faces(3).copy()
     F[4] = F[4][[0, 2, 1, 3]]

@@ -195,3 +195,15 @@ def weld_for(path, weld: float | None) -> float | None:
     if weld is not None and Path(path).suffix.lower() != ".obj":
         raise ShapemeshError(f"--weld merges the vertices of an OBJ mesh; {path} is not an .obj")
     return weld
+
+
+def grid_size_option(value: str | None):
+    """typer callback for ``--size N|MxN``: the size (``n`` or ``(M, N)``), or typer's usage error."""
+    from shapemesh.mesh.grid import parse_size
+
+    if value is None:
+        return None
+    try:
+        return parse_size(value)
+    except ValueError as e:
+        raise typer.BadParameter(str(e)) from None

@@ -8,21 +8,24 @@ import numpy as np
 import typer
 
 from shapemesh.cli import app
-from shapemesh.cli.common import WELD_HELP, check_output, command, progress_bar, say, weld_for
+from shapemesh.cli.common import WELD_HELP, check_output, command, grid_size_option, progress_bar, say, weld_for
 from shapemesh.errors import ShapemeshError
 
 
 @command(app)
 def gen(
-    size: int = typer.Option(..., "--size", help="Grid size n: n x n quads, (n+1)^2 vertices."),
+    size: str = typer.Option(..., "--size", metavar="N|MxN", callback=grid_size_option, help="Grid size: N for N x N quads, (N+1)^2 vertices; "
+                             "MxN (e.g. 12x7) for a rectangle, generated with its longer side along x (7 rows of "
+                             "12 quads, both 12x7 and 7x12)."),
     count: int = typer.Option(..., "-n", "--count", help="Number of meshes."),
     out: Path = typer.Option(..., "-o", "--out", help="Output dataset (.h5)."),
     val: int = typer.Option(None, "--val", help="Validation meshes \\[default: 200, or a fifth when -n < 1000]."),
     seed: int = typer.Option(0, "--seed", help="Seeds the coefficients and the split."),
     align: str = typer.Option("grid", "--align", help="Canonical frame: 'grid' (best rigid fit to the start "
                               "grid) or 'pca' (the thesis's principal axes)."),
-    modes: int = typer.Option(100, "--modes", help="Smoothest eigenmodes used (capped at (n+1)^2 - 1)."),
-    amplitude: float = typer.Option(0.8, "--amplitude", help="Std of the smoothest mode's z coefficient (grid side 2)."),
+    modes: int = typer.Option(100, "--modes", help="Smoothest eigenmodes used (capped at vertices - 1)."),
+    amplitude: float = typer.Option(0.8, "--amplitude", help="Std of the smoothest mode's z coefficient (grid's "
+                                    "longer side 2)."),
     inplane: float = typer.Option(0.25, "--inplane", help="In-plane (x, y) amplitude relative to z."),
     decay: float = typer.Option(2.0, "--decay", help="sigma_k = amplitude * (lambda_1/lambda_k)^decay."),
     lam: float = typer.Option(2.0, "--lam", help="Lambda of the Alexa-Wardetzky Laplacian."),
@@ -32,16 +35,18 @@ def gen(
     detail: float = typer.Option(0.3, "--detail", help="For shells: the eigenmode detail's amplitude relative to "
                                  "eigen's."),
 ):
-    """Generate a dataset of n x n grids deformed by smooth Laplacian eigenmodes (or shell surfaces, --family)."""
+    """Generate a dataset of grids deformed by smooth Laplacian eigenmodes (or shell surfaces, --family)."""
     from shapemesh.data.generate import GenSettings, write_dataset
+    from shapemesh.mesh.grid import size_label
 
     check_output(out, force_suffix=(".h5", ".hdf5"), makes="dataset")
     settings = GenSettings(size=size, count=count, val=val, seed=seed, modes=modes, amplitude=amplitude,
                            inplane=inplane, decay=decay, lam=lam, align=align, family=family,
                            detail=detail).check()
-    with progress_bar(count, f"gen {size}x{size}") as advance:
+    label = size_label(settings.size)  # the longer side along x: 7x12 for --size 12x7
+    with progress_bar(count, f"gen {label}") as advance:
         write_dataset(out, settings, progress=advance)
-    say(f"wrote {out}: {count} meshes of {size}x{size} quads ({count - settings.val} train, {settings.val} val)")
+    say(f"wrote {out}: {count} meshes of {label} quads ({count - settings.val} train, {settings.val} val)")
 
 
 @command(app)
@@ -78,7 +83,7 @@ def featurize(
             _refuse_replacing_another_file(dst, src)
         m = featurize_obj(src, weld)
         _write_obj_features(dst, m, src, float64)
-        grid = f"a {m.grid.n}x{m.grid.n} grid" if m.grid else "not a grid"
+        grid = f"a {m.grid.label} grid" if m.grid else "not a grid"
         say(f"wrote {dst}: {m.layout.dim} features ({m.layout.n_lengths} lengths, {m.layout.n_angles} angles) "
             f"of {src.name} ({len(m.V)} vertices, {len(m.F)} quads, {grid})")
     else:
@@ -116,7 +121,7 @@ def _write_obj_features(dst, m, src, float64: bool = False):
     with atomic_path(dst) as tmp:
         tmp_h5 = tmp.with_name(tmp.name + ".h5")
         try:
-            write_meshes(tmp_h5, m.V[None], m.F, size=m.grid.n if m.grid else 0,
+            write_meshes(tmp_h5, m.V[None], m.F, size=m.grid.size if m.grid else 0,
                          settings={"source": str(src)}, extra=extra)
             dtype = np.float64 if float64 else np.float32
             write_features(tmp_h5, tmp, m.layout, [(0, m.features[None].astype(dtype))], dtype=dtype)
@@ -155,11 +160,12 @@ def info(file: Path = typer.Argument(..., help="A .h5 dataset, .pt model, .ckpt 
     t = Table(show_header=False, title=str(file), title_justify="left")
     if kind == "h5":
         from shapemesh.data.store import SCHEMA_VERSION, open_dataset
+        from shapemesh.mesh.grid import size_label
 
         with open_dataset(file) as ds:
             t.add_row("kind", "shapemesh dataset (schema version %d)" % SCHEMA_VERSION)
             t.add_row("meshes", str(ds.count))
-            t.add_row("grid", f"{ds.size}x{ds.size} quads" if ds.size else "not a grid")
+            t.add_row("grid", f"{size_label(ds.size)} quads (rows x columns)" if ds.size else "not a grid")
             t.add_row("vertices / faces", f"{ds.n_vertices} / {len(ds.faces)}")
             t.add_row("split", ", ".join(f"{k} {len(ds.h5['split'][k])}" for k in ds.h5.get("split", {})))
             if ds.has_features:
@@ -184,7 +190,7 @@ def info(file: Path = typer.Argument(..., help="A .h5 dataset, .pt model, .ckpt 
         t.add_row("bounding box", f"{np.array2string(lo, precision=4)} .. {np.array2string(hi, precision=4)}")
         try:
             g = recognise_grid(mesh.quads(), len(mesh.V), mesh.V)
-            t.add_row("grid", f"{g.n}x{g.n} quads")
+            t.add_row("grid", f"{g.label} quads (rows x columns)")
             t.add_row("row 0 (input indices)", " ".join(map(str, g.row(0))))
             t.add_row("column 0 (input indices)", " ".join(map(str, g.column(0))))
         except ShapemeshError as e:

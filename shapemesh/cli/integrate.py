@@ -32,11 +32,11 @@ def _load_model(model: Path | None, device: str):
 
 
 def _store_integrator(method: str, net, size: int, device: str):
-    """``net``, or for net and net+gn without --model the model store's integrator for ``size`` x ``size`` grids."""
+    """``net``, or for net and net+gn without --model the model store's integrator for grids of ``size``."""
     if net is not None or method not in ("net", "net+gn"):
         return net
     if not size:
-        raise ShapemeshError(f"--method {method} needs --model INT.pt for a mesh that is no n x n grid")
+        raise ShapemeshError(f"--method {method} needs --model INT.pt for a mesh that is no grid")
     from shapemesh.store import default_integrator
 
     return _load_model(default_integrator(size), device)
@@ -102,14 +102,16 @@ def integrate(
             grid = recognise_grid(F, nv)
         except ShapemeshError:
             grid = None
+        net = _store_integrator(method, net, grid.size if grid else 0, device)
+        if grid is not None and net is not None:
+            grid = grid.oriented(net.size) or grid  # an M x N network reads an N x M mesh transposed
         if grid is not None:
-            size, align, perm = grid.n, "grid", grid.perm
+            size, align, perm = grid.size, "grid", grid.perm
             layout, V0 = feature_layout(grid_faces(size)), grid.to_canonical(mesh.V)
         else:
             size, align, perm = 0, "pca", None
             layout, V0 = feature_layout(F), mesh.V
         X = mesh_features(V0, layout, src)[None]
-        net = _store_integrator(method, net, size, device)
         if net is not None:
             # A user's mesh is in its own units (metres, say): the network needs the
             # training data's scale, and the result goes back to the user's.
@@ -124,7 +126,7 @@ def integrate(
         if perm is not None:
             from shapemesh.mesh.topology import GridMap
 
-            V = GridMap(n=size, perm=perm).to_input(V)
+            V = GridMap(size=size, perm=perm).to_input(V)
         if want_obj:
             write_obj(out, V[0], F, header=f"shapemesh integrate --method {method} {src.name}")
         else:

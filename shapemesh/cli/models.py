@@ -13,12 +13,14 @@ models_app = typer.Typer(help="The model store: default models built here, used 
                          no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False)
 
 
-def parse_size(text: str) -> int:
-    """``'8'`` or ``'8x8'`` -> 8."""
-    a, _, b = text.lower().partition("x")
-    if not a.strip().isdigit() or (b and (not b.strip().isdigit() or int(b) != int(a))):
-        raise ShapemeshError(f"--size {text!r}: expected N or NxN (square grids), e.g. --size 8")
-    return int(a)
+def parse_size(text: str):
+    """``'8'``, ``'8x8'`` -> 8; ``'12x7'`` -> (12, 7) (built as 7 x 12, the longer side along x)."""
+    from shapemesh.mesh.grid import parse_size as parse
+
+    try:
+        return parse(text)
+    except ValueError:
+        raise ShapemeshError(f"--size {text!r}: expected N or MxN, e.g. --size 8 or --size 12x7") from None
 
 
 @command(models_app, "list")
@@ -27,6 +29,7 @@ def list_models(as_json: bool = typer.Option(False, "--json", help="Print the en
     from rich.table import Table
 
     from shapemesh.cli.common import out_console
+    from shapemesh.mesh.grid import read_size, size_label
     from shapemesh.store import entries, home
 
     es = entries()
@@ -42,7 +45,7 @@ def list_models(as_json: bool = typer.Option(False, "--json", help="Print the en
         t.add_column(c)
     for e in es:
         r = e["recipe"]
-        t.add_row(e["name"], f"{e['size']}x{e['size']}", f"{r['count']} {e['family']}, seed {e['seed']}",
+        t.add_row(e["name"], size_label(read_size(e["size"])), f"{r['count']} {e['family']}, seed {e['seed']}",
                   f"{e['integrator']['val_mse']:.3g}", f"{e['autoencoder']['val_vertex_mse']:.3g}",
                   f"{e['bytes'] / 2 ** 20:.1f} MiB", f"{e['seconds']:.0f} s", e["built"])
     out_console.print(t)
@@ -50,7 +53,7 @@ def list_models(as_json: bool = typer.Option(False, "--json", help="Print the en
 
 @command(models_app, "build")
 def build_model(
-    size: str = typer.Option(..., "--size", help="Grid size: N or NxN (square grids)."),
+    size: str = typer.Option(..., "--size", help="Grid size: N, or MxN for a rectangle (either orientation)."),
     family: str = typer.Option("mix", "--family", help="Dataset family (gen's): mix (eigen and shells: measured "
                                "best, docs/benchmarks.md), eigen (the thesis's data) or shells."),
     seed: int = typer.Option(0, "--seed", help="Seeds the data and both trainings: the same seed, the same model."),

@@ -10,6 +10,7 @@ import typer
 from shapemesh.cli import app
 from shapemesh.cli.common import WELD_HELP, command, say, weld_for
 from shapemesh.errors import ShapemeshError
+from shapemesh.mesh.grid import grid_shape, size_label
 
 
 def load_any_model(path: Path | None, device: str):
@@ -22,8 +23,8 @@ def load_any_model(path: Path | None, device: str):
     return load_model(path, resolve_device(device))
 
 
-def default_model(size: int, device: str):
-    """The model store's autoencoder for ``size`` x ``size`` grids (a one-line error if there is none)."""
+def default_model(size, device: str):
+    """The model store's autoencoder for grids of ``size`` (a one-line error if there is none)."""
     from shapemesh.store import default_autoencoder
 
     return load_any_model(default_autoencoder(size), device)
@@ -98,7 +99,7 @@ def interp(
         from shapemesh.mesh.topology import recognise_grid
         from shapemesh.store import default_autoencoder, default_integrator
 
-        n = recognise_grid(FA, len(ma.V), ma.V).n
+        n = recognise_grid(FA, len(ma.V), ma.V).size
         net = load_any_model(default_autoencoder(n) if space == "latent" else default_integrator(n), device)
     r = interpolate(ma.V, FA, mb.V, FB, steps=steps, space=space, method=method, model=net, match=match)
     out.mkdir(parents=True, exist_ok=True)
@@ -215,7 +216,7 @@ def constrain(
     grid = recognise_grid(F, len(mesh.V), mesh.V)
     C = build_constraints(mesh.V, grid, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
                           column=column, vertices=vertices)
-    autoencoder = autoencoder_for(model, method, grid.n, device)
+    autoencoder = autoencoder_for(model, method, grid.size, device)
     r = constrain_mesh(mesh.V, F, autoencoder, C, method=method, weight=weight, smooth=smooth,
                        project_exactly=not no_project, keep_detail=not no_detail, motion=motion,
                        allow_scale=allow_scale, max_stretch=max_stretch)
@@ -249,18 +250,20 @@ def constrain(
         raise Distorted(verdict)
 
 
-def _autoencoder(model: Path | None, n: int, device: str, needed_by: str):
-    """``--model`` (or the store's for n x n grids), checked to be an autoencoder for that size."""
+def _autoencoder(model: Path | None, n, device: str, needed_by: str):
+    """``--model`` (or the store's for grids of size ``n``), checked to be an autoencoder for that size
+    (or its transpose: an M x N model reads an N x M mesh with rows and columns exchanged)."""
     net = load_any_model(model, device) if model is not None else default_model(n, device)
     if net.kind != "autoencoder":
         raise ShapemeshError(f"{model} is an {net.kind} model; {needed_by} needs an autoencoder "
                              "(shapemesh train autoencoder DATA.h5 --integrator INT.pt -o AE.pt)")
-    if net.size != n:
-        raise ShapemeshError(f"the mesh is a {n}x{n} grid but the model was trained on {net.size}x{net.size} grids")
+    if grid_shape(net.size) not in (grid_shape(n), grid_shape(n)[::-1]):
+        raise ShapemeshError(f"the mesh is a {size_label(n)} grid but the model was trained on "
+                             f"{size_label(net.size)} grids")
     return net
 
 
-def autoencoder_for(model: Path | None, method: str, n: int, device: str):
+def autoencoder_for(model: Path | None, method: str, n, device: str):
     """What ``constrain_mesh`` takes as its model: a loaded autoencoder, or a loader called only when needed.
 
     ``--method latent`` (or a ``--model`` given) loads and checks it now, before any work; ``auto`` without
@@ -341,7 +344,7 @@ def reconstruct(
         from shapemesh.mesh.topology import recognise_grid
 
         mesh, F = load_quad_mesh(src, weld)
-        net = _autoencoder(model, recognise_grid(F, len(mesh.V)).n, device, "reconstruct")
+        net = _autoencoder(model, recognise_grid(F, len(mesh.V)).size, device, "reconstruct")
         r = reconstruct_mesh(mesh.V, F, net, method=method)
         summary = {"source": str(src), "model": str(model or "model store"), "method": method, "meshes": 1,
                    "error": [r.error], "mean_error": r.error, "rms": r.rms, "max_distance": r.max_distance}
@@ -427,7 +430,7 @@ def explore(
     if out.exists() and not out.is_dir():
         raise ShapemeshError(f"-o {out} exists and is not a folder")
     mesh, F = load_quad_mesh(src, weld_for(src, weld))
-    net = _autoencoder(model, recognise_grid(F, len(mesh.V)).n, device, "explore")
+    net = _autoencoder(model, recognise_grid(F, len(mesh.V)).size, device, "explore")
     if directions >= net.config.latent:
         raise ShapemeshError(f"--directions must be below the model's latent size {net.config.latent} (got "
                              f"{directions})")

@@ -423,8 +423,9 @@ def build_constraints(V: np.ndarray, grid, *, fix_point=(), move_point=(), fix_p
         if kind == "vertices":
             idx = k
         else:
-            if not 0 <= k <= grid.n:
-                raise ShapemeshError(f"--{kind} {k} is out of range: the mesh has {kind}s 0..{grid.n}")
+            last = grid.shape[0] if kind == "row" else grid.shape[1]  # vertex rows 0..M, columns 0..N
+            if not 0 <= k <= last:
+                raise ShapemeshError(f"--{kind} {k} is out of range: the mesh has {kind}s 0..{last}")
             idx = grid.row(k) if kind == "row" else grid.column(k)
         if ":" in s.text:
             label = f"--fix-plane {s.text}"

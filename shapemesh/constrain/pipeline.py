@@ -36,7 +36,7 @@ from shapemesh.constrain.rigid import MOTIONS, Motion, fit_motion
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import proper_rotation
 from shapemesh.geometry.features import compute_features
-from shapemesh.mesh.grid import grid_faces, line_triples, square_symmetries
+from shapemesh.mesh.grid import grid_faces, line_triples, size_label, symmetry_perms
 from shapemesh.mesh.topology import GridMap, recognise_grid
 from shapemesh.shape_space import best_numbering
 
@@ -93,8 +93,8 @@ class ConstrainResult:
             grow = "stretched" if d["worst_edge_ratio"] > 1 else "shrunk"
             hint = ""
             if self.report.get("stretch_tried", {}).get("latent", 0) is None:
-                n = self.report["mesh"]["grid"].split("x")[0]
-                hint = (f"; the learned space was not tried: no {n}x{n} model (shapemesh models build --size {n}, "
+                n = self.report["mesh"]["grid"]
+                hint = (f"; the learned space was not tried: no {n} model (shapemesh models build --size {n}, "
                         "or --model AE.pt)")
             return (f"constraints met only by distorting the mesh: edge {i}-{j} {grow} by a factor of "
                     f"{d['stretch']:.3g} (limit {self.report['max_stretch']:g}); the output is written, see the "
@@ -116,7 +116,7 @@ def _stage(constraints: Constraints, V_in: np.ndarray, W: np.ndarray, diag: floa
     top = float(r.max(initial=0.0))
     return {"constraints": items, "residual_max": top, "residual_mean": float(r.mean()) if len(r) else 0.0,
             "residual_max_over_diagonal": top / diag, "moved_max": float(d.max()),
-            "moved_rms": float(np.sqrt((d ** 2).mean())), "roughness": roughness(grid.to_canonical(W), grid.n)}
+            "moved_rms": float(np.sqrt((d ** 2).mean())), "roughness": roughness(grid.to_canonical(W), grid.size)}
 
 
 def rigid_part(V_in: np.ndarray, V_out: np.ndarray) -> Motion:
@@ -126,13 +126,13 @@ def rigid_part(V_in: np.ndarray, V_out: np.ndarray) -> Motion:
     return Motion(R, m - c, 1.0, c)
 
 
-def roughness(V: np.ndarray, n: int) -> float:
+def roughness(V: np.ndarray, size) -> float:
     """RMS second difference along grid rows and columns over the mean edge length.
 
     A straight, evenly spaced grid line scores 0; a kink adds its turning.
-    ``V`` in canonical numbering, ((n+1)^2, 3).
+    ``V`` in canonical numbering of a grid of ``size``, ((M+1)(N+1), 3).
     """
-    t = line_triples(n)
+    t = line_triples(size)
     d2 = V[t[:, 0]] - 2 * V[t[:, 1]] + V[t[:, 2]]
     h = np.linalg.norm(V[t[:, 1]] - V[t[:, 0]], axis=1).mean()
     return float(np.sqrt((d2 ** 2).sum(1).mean()) / h)
@@ -201,7 +201,7 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
         best = first
         if first.status == "distorted":
             net = model() if callable(model) else model
-            if net is not None and net.kind == "autoencoder" and net.size == recognise_grid(F, len(V), V).n:
+            if net is not None and net.kind == "autoencoder" and recognise_grid(F, len(V), V).oriented(net.size) is not None:
                 second = constrain_mesh(V, F, net, constraints, method="latent", **kw)
                 tried["latent"] = second.report["distortion"]["stretch"]
                 # the better status first (met over distorted), then the less stretched
@@ -222,16 +222,16 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     grid = recognise_grid(F, len(V), V)
     first = fit_motion(V, constraints, kind=motion, allow_scale=allow_scale)
     V1 = first(V)
-    report = {"mesh": {"vertices": len(V), "grid": f"{grid.n}x{grid.n}", "bbox_diagonal": diag},
+    report = {"mesh": {"vertices": len(V), "grid": grid.label, "bbox_diagonal": diag},
               "method": method, "motion": motion, "allow_scale": allow_scale, "max_stretch": max_stretch}
     V_latent = None
     Y = V1
     if method == "latent":
         if model is None or model.kind != "autoencoder":
             raise ShapemeshError("method 'latent' needs an autoencoder model")
-        if grid.n != model.size:
-            raise ShapemeshError(f"the mesh is a {grid.n}x{grid.n} grid but the model was trained on "
-                                 f"{model.size}x{model.size} grids")
+        if grid.oriented(model.size) is None:
+            raise ShapemeshError(f"the mesh is a {grid.label} grid but the model was trained on "
+                                 f"{size_label(model.size)} grids")
         V_latent, report["latent"] = _latent(V1, F, model, grid, constraints, weight=weight,
                                              keep_detail=keep_detail, rigid=motion == "rigid", max_iter=max_iter)
         report["latent"].update(_stage(constraints, V, V_latent, diag, grid))
@@ -240,13 +240,13 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     V_out = Y
     if method == "project" or project_exactly:
         t = time.perf_counter()
-        P = project(Y, F, constraints, anchor=anchor, smooth=smooth, lines=grid.perm[line_triples(grid.n)],
+        P = project(Y, F, constraints, anchor=anchor, smooth=smooth, lines=grid.perm[line_triples(grid.size)],
                     motion=motion)
         V_out = P.V
         report["projection"] = {"iterations": P.iterations, "seconds": time.perf_counter() - t, "smooth": smooth,
                                 "anchor": anchor, "feature_rms": P.feature_rms,
                                 **_stage(constraints, V, V_out, diag, grid)}
-    n, Fc = grid.n, grid_faces(grid.n)
+    n, Fc = grid.size, grid_faces(grid.size)
     Vc, Wc = grid.to_canonical(V), grid.to_canonical(V_out)
     dist = distortion(Vc, Wc, Fc, scale=first.scale)
     dist["worst_edge"] = [int(grid.perm[k]) for k in dist["worst_edge"]]  # the user's vertex indices

@@ -39,7 +39,7 @@ import numpy as np
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import ALIGN_CHOICES, canonical_frame
 from shapemesh.geometry.laplacian import smooth_modes
-from shapemesh.mesh.grid import flat_grid, grid_faces
+from shapemesh.mesh.grid import flat_grid, grid_faces, grid_shape, grid_size, size_label
 
 FAMILIES = ("eigen", "shells", "mix")
 SHELLS = ("hypar", "barrel", "dome", "saddle", "translational", "ruled")
@@ -51,8 +51,11 @@ class GenSettings:
 
     Attributes
     ----------
-    size : int
-        Grid size n (n x n quads, (n+1)^2 vertices), at least 2.
+    size : int or (int, int)
+        Grid size: ``n`` (n x n quads, (n+1)^2 vertices) or ``(M, N)`` (M rows
+        and N columns of quads). Generated grids have their longer side along
+        x: ``(12, 7)`` and ``(7, 12)`` both mean 7 rows of 12 quads (stored as
+        ``(7, 12)``). Each side at least 1 quad, the longer at least 2.
     count : int
         Number of meshes.
     val : int or None
@@ -61,7 +64,7 @@ class GenSettings:
     seed : int
         Seeds every random choice (coefficients and split).
     modes : int
-        Eigenmodes used, at most (n+1)^2 - 1.
+        Eigenmodes used, at most (M+1)(N+1) - 1.
     amplitude : float
         Standard deviation of the smoothest mode's coefficient (z offsets);
         the grid has side 2.
@@ -79,7 +82,7 @@ class GenSettings:
         For shells: the eigenmode detail's amplitude relative to eigen's.
     """
 
-    size: int
+    size: int | tuple[int, int]
     count: int
     val: int | None = None
     seed: int = 0
@@ -93,12 +96,18 @@ class GenSettings:
     detail: float = 0.3
 
     def __post_init__(self):
+        try:
+            m, n = grid_shape(self.size)
+        except ValueError:
+            raise ShapemeshError(f"--size must be N or MxN (got {self.size!r})") from None
+        object.__setattr__(self, "size", grid_size((min(m, n), max(m, n))))  # the longer side along x
         if self.val is None:
             object.__setattr__(self, "val", min(200, self.count // 5))
 
     def check(self) -> "GenSettings":
-        if self.size < 2:
-            raise ShapemeshError(f"--size must be at least 2 (got {self.size})")
+        m, n = grid_shape(self.size)
+        if m < 1 or n < 2:
+            raise ShapemeshError(f"--size must be at least 2 (or MxN with sides at least 1 and 2; got {size_label(self.size)})")
         if self.count < 1:
             raise ShapemeshError(f"-n must be at least 1 (got {self.count})")
         if not 0 <= self.val <= self.count:
@@ -131,9 +140,8 @@ class Generator:
 
     def __init__(self, settings: GenSettings):
         self.settings = settings.check()
-        n = settings.size
-        self.start = flat_grid(n)
-        self.faces = grid_faces(n)
+        self.start = flat_grid(settings.size)
+        self.faces = grid_faces(settings.size)
         self.eigenvalues, self.modes = smooth_modes(self.start, self.faces, count=settings.modes, lam=settings.lam)
         self.sigma = settings.amplitude * (self.eigenvalues[0] / self.eigenvalues) ** settings.decay
         self._rng = np.random.default_rng(settings.seed)
@@ -143,7 +151,7 @@ class Generator:
 
         Returns
         -------
-        V : (k, (n+1)^2, 3) float64 array
+        V : (k, (M+1)(N+1), 3) float64 array
         """
         s = self.settings
         coef = self._rng.standard_normal((k, 3, len(self.sigma))) * self.sigma
@@ -172,7 +180,7 @@ def shell_surfaces(start: np.ndarray, rng: np.random.Generator, k: int) -> np.nd
     Parameters
     ----------
     start : (nv, 3) array
-        The flat start grid, side 2, centred (z = 0).
+        The flat start grid, longer side 2, centred (z = 0).
     rng : numpy Generator
     k : int
 
@@ -234,8 +242,8 @@ def generate(settings: GenSettings) -> tuple[np.ndarray, np.ndarray]:
 
     Returns
     -------
-    V : (count, (n+1)^2, 3) float64 array
-    F : (n^2, 4) int32 array
+    V : (count, (M+1)(N+1), 3) float64 array
+    F : (M N, 4) int32 array
     """
     g = Generator(settings)
     return g.draw(settings.count), g.faces

@@ -6,8 +6,9 @@ A dataset file holds
 * ``split/train`` and ``split/val``: index arrays into the meshes;
 * after featurize: ``features`` (N, D) float32 (float64 with ``featurize --float64``) with ``layout/pairs`` (P, 2) and
   ``layout/hinges`` (H, 4) int32 (see :mod:`shapemesh.geometry.features`);
-* attributes ``schema_version``, ``size`` (grid size n, 0 for a mesh that is
-  not a grid) and ``settings`` (the generator's settings, a JSON string).
+* attributes ``schema_version``, ``size`` (grid size: ``n`` for n x n quads,
+  the pair ``[M, N]`` for M rows and N columns, 0 for a mesh that is not a
+  grid; see :mod:`shapemesh.mesh.grid`) and ``settings`` (the generator's settings, a JSON string).
 
 Every write goes to a temporary file that is renamed into place. Data kept
 outside the file (HDF5 external storage, virtual datasets) is refused on
@@ -29,6 +30,7 @@ import numpy as np
 from shapemesh.errors import ShapemeshError
 from shapemesh.fileio import atomic_path, existing_file, reserve_space
 from shapemesh.geometry.features import FeatureLayout
+from shapemesh.mesh.grid import grid_face_count, grid_shape, grid_vertex_count, plain_size, read_size, size_label
 from shapemesh.mesh.topology import check_quad_mesh
 
 SCHEMA_VERSION = 1
@@ -121,8 +123,9 @@ class Dataset:
         return int(self.h5["vertices"].shape[1])
 
     @property
-    def size(self) -> int:
-        return int(self.h5.attrs["size"])
+    def size(self) -> int | tuple[int, int]:
+        """Grid size in normal form (``n`` or ``(M, N)``), 0 for a mesh that is not a grid."""
+        return read_size(self.h5.attrs["size"])
 
     @property
     def faces(self) -> np.ndarray:
@@ -245,9 +248,12 @@ def _validate(path: Path, h5: h5py.File, check_features: bool = True) -> None:
         raise bad(f"its faces do not fit its {nv} vertices ({e})") from None
     if "size" not in h5.attrs:
         raise bad("no 'size' attribute")
-    size = int(h5.attrs["size"])
-    if size and (size < 0 or nv != (size + 1) ** 2 or F.shape[0] != size * size):
-        raise bad(f"size {size} but {nv} vertices and {F.shape[0]} faces")
+    try:
+        size = read_size(h5.attrs["size"])
+    except ValueError:
+        raise bad(f"its 'size' attribute {h5.attrs['size']!r} is not n, [M, N] or 0") from None
+    if size and (min(grid_shape(size)) < 1 or nv != grid_vertex_count(size) or F.shape[0] != grid_face_count(size)):
+        raise bad(f"size {size_label(size)} but {nv} vertices and {F.shape[0]} faces")
     try:
         settings = json.loads(h5.attrs.get("settings", "{}"))
     except (json.JSONDecodeError, TypeError):
@@ -329,7 +335,7 @@ class DatasetWriter:
     The file appears at ``path`` only when the block exits without error.
     """
 
-    def __init__(self, path, count: int, faces: np.ndarray, *, size: int, settings: dict):
+    def __init__(self, path, count: int, faces: np.ndarray, *, size, settings: dict):
         self.path = Path(path)
         self.count = count
         self.faces = np.asarray(faces, dtype=np.int32)
@@ -348,7 +354,7 @@ class DatasetWriter:
             self._file = _writing(tmp, "w")
             self.h5 = self._file.__enter__()
             self.h5.attrs["schema_version"] = SCHEMA_VERSION
-            self.h5.attrs["size"] = self.size
+            self.h5.attrs["size"] = plain_size(self.size)
             self.h5.attrs["settings"] = json.dumps(self.settings, sort_keys=True)
             self.h5["faces"] = self.faces
             self.vertices = self.h5.create_dataset(
@@ -417,7 +423,7 @@ def write_features(src, dst, layout: FeatureLayout, blocks, dtype=np.float32) ->
                 raise RuntimeError(f"wrote features for {written} of {count} meshes")
 
 
-def write_meshes(path, V: np.ndarray, faces: np.ndarray, *, size: int = 0, settings: dict | None = None,
+def write_meshes(path, V: np.ndarray, faces: np.ndarray, *, size=0, settings: dict | None = None,
                  extra: dict | None = None) -> None:
     """Write a small batch of meshes (e.g. integration results) as a dataset file.
 

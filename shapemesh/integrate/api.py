@@ -136,7 +136,7 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
         from shapemesh.integrate.gn import integrate_lm_thesis
 
         if flat is None:
-            raise ShapemeshError("--method lm-thesis starts from the flat grid, so it needs an n x n grid mesh")
+            raise ShapemeshError("--method lm-thesis starts from the flat grid, so it needs a grid mesh")
         r = integrate_lm_thesis(X, layout, flat)
         V, residual = r.V, r.residual
         if progress:

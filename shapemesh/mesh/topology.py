@@ -8,7 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from shapemesh.errors import ShapemeshError
-from shapemesh.mesh.grid import grid_faces, size_from_vertex_count
+from shapemesh.mesh.grid import (column_vertices, grid_faces, grid_shape, grid_size, row_vertices, size_label,
+                                 transpose_perm, transpose_size)
 
 
 def _half_edges(F: np.ndarray):
@@ -144,20 +145,38 @@ def interior_edge_faces(F: np.ndarray):
 
 @dataclass(frozen=True)
 class GridMap:
-    """How an input quad mesh maps onto the canonical n x n grid.
+    """How an input quad mesh maps onto the canonical M x N grid.
 
     Attributes
     ----------
-    n : int
-        Grid size (n x n quads).
-    perm : ((n+1)**2,) int64 array
+    size : int or (int, int)
+        Grid size, normal form (:func:`shapemesh.mesh.grid.grid_size`): ``n``
+        for n x n quads, ``(M, N)`` for M rows and N columns.
+    perm : ((M+1)(N+1),) int64 array
         ``perm[c]`` is the input index of canonical vertex ``c``; so
         ``V_input[perm]`` is in canonical numbering and
         ``V_canonical[inverse]`` is back in the input's.
     """
 
-    n: int
+    size: int | tuple[int, int]
     perm: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(rows, cols) of quads."""
+        return grid_shape(self.size)
+
+    @property
+    def n(self) -> int:
+        """The side of a square grid (the size of first-round code, square only)."""
+        m, n = self.shape
+        if m != n:
+            raise ValueError(f"a {m}x{n} grid has no single side n")
+        return n
+
+    @property
+    def label(self) -> str:
+        return size_label(self.size)
 
     @property
     def inverse(self) -> np.ndarray:
@@ -175,19 +194,37 @@ class GridMap:
 
     def row(self, r: int) -> np.ndarray:
         """Input indices of the vertices of row ``r``."""
-        return self.perm[r * (self.n + 1):(r + 1) * (self.n + 1)]
+        return self.perm[row_vertices(self.size, r)]
 
     def column(self, c: int) -> np.ndarray:
         """Input indices of the vertices of column ``c``."""
-        return self.perm[c::self.n + 1]
+        return self.perm[column_vertices(self.size, c)]
+
+    def renumbered(self, sym: np.ndarray) -> "GridMap":
+        """The same mesh in the numbering of a grid symmetry (a row of :func:`symmetry_perms`)."""
+        return GridMap(size=self.size, perm=self.perm[sym])
+
+    def transposed(self) -> "GridMap":
+        """The same mesh with rows and columns exchanged: an N x M grid map."""
+        return GridMap(size=transpose_size(self.size), perm=self.perm[transpose_perm(self.size)])
+
+    def oriented(self, size) -> "GridMap | None":
+        """This map for a grid of ``size``: itself, its transpose, or None if neither fits."""
+        want = grid_shape(size)
+        if self.shape == want:
+            return self
+        if self.shape[::-1] == want:
+            return self.transposed()
+        return None
 
 
 def recognise_grid(F: np.ndarray, nv: int, V: np.ndarray | None = None) -> GridMap:
-    """Recognise a quad mesh as an n x n grid, in any numbering and winding.
+    """Recognise a quad mesh as an M x N grid, in any numbering and winding.
 
     Vertex (0, 0) is the corner with the lowest index; row 0 runs from it toward
-    the lower-indexed of its two boundary neighbours. A mesh already in the
-    canonical numbering maps to itself.
+    the lower-indexed of its two boundary neighbours, up to the next corner,
+    so the file decides which side is a row. A mesh already in the canonical
+    numbering maps to itself.
 
     Parameters
     ----------
@@ -205,17 +242,18 @@ def recognise_grid(F: np.ndarray, nv: int, V: np.ndarray | None = None) -> GridM
     Raises
     ------
     ShapemeshError
-        If the faces do not form an n x n grid.
+        If the faces do not form a grid.
     """
     F = check_quad_mesh(F, nv)
     m = len(F)
-    n = size_from_vertex_count(nv)
-    if n is None or n * n != m:
+    # An M x N grid has M N faces and (M+1)(N+1) = M N + (M + N) + 1 vertices: M + N = nv - m - 1.
+    s = nv - m - 1
+    if not any(r * (s - r) == m for r in range(1, max(s, 1))):
         from shapemesh.mesh.obj import unwelded_hint
 
         raise ShapemeshError(
-            f"not an n x n quad grid: {nv} vertices and {m} faces "
-            "(an n x n grid has (n+1)^2 vertices and n^2 faces)" + ("" if V is None else unwelded_hint(V)))
+            f"not an M x N quad grid: {nv} vertices and {m} faces "
+            "(an M x N grid has (M+1)(N+1) vertices and M N faces)" + ("" if V is None else unwelded_hint(V)))
     F = orient_faces(F)
     u, v, face, corner = _half_edges(F)
     key = np.minimum(u, v) * nv + np.maximum(u, v)
@@ -225,6 +263,7 @@ def recognise_grid(F: np.ndarray, nv: int, V: np.ndarray | None = None) -> GridM
     if len(corners) != 4:
         raise ShapemeshError(f"not a quad grid: {len(corners)} corner vertices, a grid has 4")
     boundary = uniq[counts == 1]
+    half = len(boundary) // 2
     bu, bv = boundary // nv, boundary % nv
     c0 = int(corners.min())
     nbrs = np.sort(np.concatenate([bv[bu == c0], bu[bv == c0]]))
@@ -260,21 +299,28 @@ def recognise_grid(F: np.ndarray, nv: int, V: np.ndarray | None = None) -> GridM
             fcs[idx] = f
         return out_a, out_b, fcs
 
-    grid = np.full((n + 1, n + 1), -1, dtype=np.int64)
-    used = np.zeros(m, bool)
-    # Row 0 walks the boundary from (0,0) through its lower-indexed neighbour.
-    grid[0, 0], grid[0, 1] = c0, nbrs[0]
+    # Row 0 walks the boundary from (0,0) through its lower-indexed neighbour
+    # to the next corner: its length is the number of columns.
     bnbr: dict[int, list[int]] = {}
     for x, y in zip(bu.tolist(), bv.tolist()):
         bnbr.setdefault(x, []).append(y)
         bnbr.setdefault(y, []).append(x)
-    for j in range(2, n + 1):  # O(n) walk along one boundary row
-        prev, cur = grid[0, j - 2], grid[0, j - 1]
-        nxt = [w for w in bnbr.get(int(cur), []) if w != prev]
-        if len(nxt) != 1:
+    is_corner = faces_per_vertex == 1
+    row0 = [c0, int(nbrs[0])]
+    while not is_corner[row0[-1]]:  # O(N) walk along one boundary row
+        nxt = [w for w in bnbr.get(row0[-1], []) if w != row0[-2]]
+        if len(nxt) != 1 or len(row0) > half:
             raise ShapemeshError("not a quad grid: the boundary is not a simple loop")
-        grid[0, j] = nxt[0]
-    for i in range(n):  # one vectorised step per row
+        row0.append(nxt[0])
+    cols = len(row0) - 1
+    if m % cols or (m // cols + 1) * (cols + 1) != nv:
+        raise ShapemeshError(f"not a quad grid: its first row has {cols} quads, which does not divide {m} faces "
+                             "into rows")
+    rows = m // cols
+    grid = np.full((rows + 1, cols + 1), -1, dtype=np.int64)
+    used = np.zeros(m, bool)
+    grid[0] = row0
+    for i in range(rows):  # one vectorised step per row
         a, b = grid[i, :-1], grid[i, 1:]
         na, nb, fcs = across(a, b)
         if (fcs < 0).any() or (na[1:] != nb[:-1]).any():
@@ -284,9 +330,10 @@ def recognise_grid(F: np.ndarray, nv: int, V: np.ndarray | None = None) -> GridM
     perm = grid.ravel()
     if np.unique(perm).size != nv or perm.min() < 0:
         raise ShapemeshError("not a quad grid: the rows do not cover every vertex once")
+    size = grid_size((rows, cols))
     # The canonical faces, renumbered, must be the input's faces as vertex sets.
-    want = np.sort(perm[grid_faces(n)], axis=1)
+    want = np.sort(perm[grid_faces(size)], axis=1)
     have = np.sort(F, axis=1)
     if not np.array_equal(np.unique(want, axis=0), np.unique(have, axis=0)):
         raise ShapemeshError("not a quad grid: its faces differ from a grid's")
-    return GridMap(n=n, perm=perm)
+    return GridMap(size=size, perm=perm)

@@ -16,7 +16,7 @@ import numpy as np
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import canonical_frame, similarity
 from shapemesh.geometry.features import FeatureLayout, edge_lengths
-from shapemesh.mesh.grid import flat_grid
+from shapemesh.mesh.grid import flat_grid, size_label
 from shapemesh.mesh.topology import GridMap, recognise_grid
 
 
@@ -44,12 +44,13 @@ class UserGrid:
     t: np.ndarray
 
     @property
-    def n(self) -> int:
-        return self.grid.n
+    def size(self):
+        """The grid size, in the model's orientation (normal form: ``n`` or ``(M, N)``)."""
+        return self.grid.size
 
     @property
     def model_vertices(self) -> np.ndarray:
-        """((n+1)^2, 3): the mesh in the model's frame, canonical numbering."""
+        """((M+1)(N+1), 3): the mesh in the model's frame, canonical numbering."""
         return self.to_model(self.grid.to_canonical(self.V))
 
     def to_model(self, X: np.ndarray) -> np.ndarray:
@@ -61,7 +62,7 @@ class UserGrid:
         return (X - self.t) @ self.R / self.scale
 
     def to_user_mesh(self, X: np.ndarray) -> np.ndarray:
-        """(..., (n+1)^2, 3) model-frame canonical vertices -> user coordinates and numbering."""
+        """(..., (M+1)(N+1), 3) model-frame canonical vertices -> user coordinates and numbering."""
         return self.grid.to_input(self.to_user(X))
 
     def points_to_model(self, P: np.ndarray) -> np.ndarray:
@@ -73,7 +74,7 @@ class UserGrid:
         return self.grid.inverse[np.asarray(user_index)]
 
 
-def fit_user_grid(V: np.ndarray, F: np.ndarray, *, size: int, layout: FeatureLayout,
+def fit_user_grid(V: np.ndarray, F: np.ndarray, *, size, layout: FeatureLayout,
                   mean_length: float, align: str = "grid", grid: GridMap | None = None) -> UserGrid:
     """Recognise ``(V, F)`` as a grid of ``size`` and fit it into a model's frame.
 
@@ -83,8 +84,9 @@ def fit_user_grid(V: np.ndarray, F: np.ndarray, *, size: int, layout: FeatureLay
     Parameters
     ----------
     V : (nv, 3) float array, F : (m, 4) int array
-    size : int
-        The model's grid size.
+    size : int or (int, int)
+        The model's grid size. An M x N model takes an N x M mesh too, its
+        rows read as the model's columns (:meth:`GridMap.oriented`).
     layout : FeatureLayout
         The model's (canonical) feature layout.
     mean_length : float
@@ -95,9 +97,10 @@ def fit_user_grid(V: np.ndarray, F: np.ndarray, *, size: int, layout: FeatureLay
         The grid numbering to use, if already known (recognised, or renumbered
         by a symmetry); default: :func:`recognise_grid`'s.
     """
-    g = grid if grid is not None else recognise_grid(F, len(V), V)
-    if g.n != size:
-        raise ShapemeshError(f"the mesh is a {g.n}x{g.n} grid but the model was trained on {size}x{size} grids")
+    found = grid if grid is not None else recognise_grid(F, len(V), V)
+    g = found.oriented(size)
+    if g is None:
+        raise ShapemeshError(f"the mesh is a {found.label} grid but the model was trained on {size_label(size)} grids")
     Xc = g.to_canonical(np.asarray(V, dtype=np.float64))
     ml = float(edge_lengths(Xc, layout.pairs).mean())
     if not ml > 0:

@@ -31,6 +31,7 @@ import torch.nn.functional as F
 
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import relative_rms
+from shapemesh.mesh.grid import grid_vertex_count, size_label
 from shapemesh.nn.checkpoint import check_layout, load_model, load_plain, model_from_dict, save_model
 from shapemesh.nn.distributed import is_main
 from shapemesh.nn.device import resolve_device
@@ -192,8 +193,9 @@ def train_autoencoder(data_path, integrator_path, out_path, *, recipe: str | Aut
         raise ShapemeshError(f"{data_path} has no training meshes")
     sym = None
     if recipe.augment:
-        if size < 2 or V.shape[1] != (size + 1) ** 2:
-            raise ShapemeshError(f"{data_path}: the improved recipe's symmetry augmentation needs an n x n grid")
+        if not size or V.shape[1] != grid_vertex_count(size):
+            raise ShapemeshError(f"{data_path}: the improved recipe's symmetry augmentation needs a grid dataset "
+                                 "(its meshes are not a grid)")
         sym = grid_symmetries(size, layout)
 
     torch.manual_seed(seed)
@@ -220,7 +222,7 @@ def train_autoencoder(data_path, integrator_path, out_path, *, recipe: str | Aut
     train = tensors(X[train_idx])
     batch = SymmetryAugment(sym, *train) if sym is not None else None
     history = fit(model, reconstruction_loss, train, tensors(X[val_idx]), cfg, out=out_path, device=dev,
-                  run=run, resume=resume, progress=progress, title=f"autoencoder {size}x{size} {name}", batch=batch,
+                  run=run, resume=resume, progress=progress, title=f"autoencoder {size_label(size)} {name}", batch=batch,
                   on_epoch=on_epoch)
     model.eval()
     summary = {"val_feature_mse": (history.best_val if cfg.keep_best else history.val_loss[-1])

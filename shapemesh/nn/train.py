@@ -62,6 +62,7 @@ from torch import nn
 
 from shapemesh.errors import ShapemeshError
 from shapemesh.fileio import atomic_path
+from shapemesh.mesh.grid import grid_vertex_count, size_label
 from shapemesh.nn import distributed
 from shapemesh.nn.checkpoint import (CHECKPOINT_FORMAT, LoadedModel, check_layout, check_optimizer_state,
                                      read_checkpoint, save_model, save_plain)
@@ -502,7 +503,7 @@ def normalisation(X: np.ndarray, V: np.ndarray, recipe: Recipe, sym=None) -> dic
     Parameters
     ----------
     X : (N, D) training features
-    V : (N, nv, 3) or, augmented, (N, 16, nv, 3) training vertices
+    V : (N, nv, 3) or, augmented, (N, T, nv, 3) training vertices
     recipe : Recipe
     sym : GridSymmetries, optional
         With augmentation: the feature statistics are those of all 16 images.
@@ -620,10 +621,11 @@ def train_integrator(data_path, out_path, *, epochs: int | None = None, batch_si
     if recipe.augment:
         from shapemesh.nn.augment import grid_symmetries
 
-        if size < 2 or V.shape[1] != (size + 1) ** 2:
-            raise ShapemeshError(f"{data_path}: the improved recipe's symmetry augmentation needs an n x n grid")
+        if not size or V.shape[1] != grid_vertex_count(size):
+            raise ShapemeshError(f"{data_path}: the improved recipe's symmetry augmentation needs a grid dataset "
+                                 "(its meshes are not a grid)")
         sym = grid_symmetries(size, layout)
-        Vt = sym.vertices(Vt, align).astype(np.float32)  # (N, 16, nv, 3)
+        Vt = sym.vertices(Vt, align).astype(np.float32)  # (N, T, nv, 3)
 
     torch.manual_seed(seed)
     config = IntegratorConfig(n_in=X.shape[1], n_vertices=V.shape[1], hidden=recipe.hidden, layers=recipe.layers,
@@ -650,7 +652,7 @@ def train_integrator(data_path, out_path, *, epochs: int | None = None, batch_si
     else:
         batch = None
     history = fit(model, vertex_loss, train, tensors(X[val_idx], V[val_idx]), cfg, out=out_path, device=dev,
-                  run=run, resume=resume, progress=progress, title=f"integrator {size}x{size} {name}",
+                  run=run, resume=resume, progress=progress, title=f"integrator {size_label(size)} {name}",
                   batch=batch, on_epoch=on_epoch)
     del Xt, Vt, train, batch
 
