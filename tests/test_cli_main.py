@@ -47,3 +47,30 @@ def test_help_shows_defaults_written_in_the_text(argv, shown):
     """rich reads '[default: ...]' as markup and drops it unless escaped."""
     r = CliRunner().invoke(app, argv, env={"COLUMNS": "200"})
     assert r.exit_code == 0 and shown in " ".join(r.output.split())
+
+
+def test_parameter_errors_speak_names_in_python_and_flags_on_the_command_line():
+    import typer
+    from typer.testing import CliRunner
+
+    from shapemesh.cli.common import command
+    from shapemesh.errors import ParameterError
+
+    e = ParameterError("max_stretch", "must be above 1 (got 0.5)")
+    assert str(e) == "max_stretch must be above 1 (got 0.5)"
+    assert e.as_flag() == "--max-stretch must be above 1 (got 0.5)"
+    assert e.as_flag({"max_stretch": "-s"}) == "-s must be above 1 (got 0.5)"
+    app = typer.Typer()
+
+    @command(app, "go", flags={"count": "-n"})
+    def go(which: str):
+        raise ParameterError(which, "must be at least 1 (got 0)")
+
+    @command(app, "other")
+    def other():  # pragma: no cover - a second command, so typer keeps the names
+        pass
+
+    r = CliRunner().invoke(app, ["go", "count"])
+    assert r.exit_code == 2 and r.output.strip() == "error: -n must be at least 1 (got 0)"
+    r = CliRunner().invoke(app, ["go", "max_stretch"])
+    assert r.exit_code == 2 and r.output.strip() == "error: --max-stretch must be at least 1 (got 0)"

@@ -12,7 +12,7 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from shapemesh.errors import ShapemeshError
+from shapemesh.errors import ParameterError, ShapemeshError
 
 err_console = Console(stderr=True)
 out_console = Console()
@@ -24,11 +24,14 @@ def fail(message: str, code: int = 2):
     raise typer.Exit(code)
 
 
-def command(app: typer.Typer, name: str | None = None, **kwargs):
+def command(app: typer.Typer, name: str | None = None, flags: dict[str, str] | None = None, **kwargs):
     """Register a command whose user-caused errors become one line and exit 2.
 
     Every command goes through here, so no user ever sees a traceback for bad
     input, and Ctrl-C says that nothing was written (writers are atomic).
+    ``flags`` maps library parameter names to this command's flags where they
+    differ from ``--name-with-dashes`` (e.g. ``{"count": "-n"}``), for
+    :class:`~shapemesh.errors.ParameterError`'s messages.
     """
 
     def decorate(fn):
@@ -37,6 +40,8 @@ def command(app: typer.Typer, name: str | None = None, **kwargs):
             try:
                 with _signals_as_exceptions():
                     return fn(*args, **kw)
+            except ParameterError as e:
+                fail(e.as_flag(flags), e.exit_code)
             except ShapemeshError as e:
                 fail(str(e), e.exit_code)
             except Terminated:
