@@ -556,7 +556,7 @@ def _rect_section(run: Path, rects: list[str], figs: _Figures) -> list[str]:
            "along x, square quads, 6000 meshes as above; the improved recipes; the 4 symmetries of a rectangle "
            "in the augmentation). The thesis has no rectangular experiment, so there is nothing of theirs to "
            "set beside these.", ""]
-    rows, recon, cons, pictures = [], [], [], []
+    rows, recon, cons, pictures, trained = [], [], [], [], []
     for r in rects:
         with _open(run / f"grids{r}.h5") as ds:
             label = f"{r} ({size_label(ds.size)} quads)"
@@ -566,7 +566,12 @@ def _rect_section(run: Path, rects: list[str], figs: _Figures) -> list[str]:
                 mse, outliers, ms = _cells(ev[method])
                 rows.append([label, method, _sci(mse), str(outliers), f"{ms:.3g}"])
         rc = _load_json(run / f"reconstruct{r}.json")
-        h = _training(run / f"ae{r}.pt").get("history", {})
+        ti, ta = _training(run / f"int{r}-improved.pt"), _training(run / f"ae{r}.pt")
+        h = ta.get("history", {})
+        trained.append(f"{label}: integrator {ti.get('fit', {}).get('epochs', '-')} epochs in "
+                       f"{ti.get('history', {}).get('seconds', [float('nan')])[-1]:.0f} s (validation MSE "
+                       f"{_sci(ti.get('val_mse', float('nan')))}), autoencoder {ta.get('fit', {}).get('epochs', '-')} "
+                       f"epochs in {h.get('seconds', [float('nan')])[-1]:.0f} s")
         recon.append([label, f"{spike_ratio(h.get('val_loss', [])):.2f}", f"{100 * rc['mean_error']:.2f}%",
                       f"{100 * rc['median_error']:.2f}%", f"{100 * rc['max_error']:.2f}%",
                       f"{rc['over_0.5%']} / {rc['meshes']}"])
@@ -586,6 +591,7 @@ def _rect_section(run: Path, rects: list[str], figs: _Figures) -> list[str]:
             "Reconstruction through the learned space (`shapemesh reconstruct`, net+gn; error as in the "
             "reconstruction section):", "",
             _table(["grid", "spikes", "mean error", "median", "max", "meshes over 0.5%"], recon), "",
+            "Training (one thread, on this machine): " + "; ".join(trained) + ".", "",
             "Constraints on validation mesh 0 (`shapemesh constrain`, the default pipeline; the cases of the "
             "square grids' sweeps, the corner being vertex (M, N)):", "",
             _table(["grid", "experiment", "value", "method, status", "residual", "stretch", "dihedral change (deg)",
