@@ -1,4 +1,5 @@
-"""Rewrite the 'Every case' and 'Faults' tables of docs/bad-input.md from a run of tests/test_hardening.py.
+"""Rewrite the 'Every case' and 'Faults' tables of docs/bad-input.md from a run of the bad-input tests
+(tests/test_bad_input_*.py, one file per command group, and tests/test_hardening.py).
 
     .venv/bin/python docs/bad_input_table.py
 
@@ -19,6 +20,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "bad-input.md"
+TESTS = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "tests").glob("test_bad_input_*.py")) + ["tests/test_hardening.py"]
 
 
 def rows() -> tuple[list[str], list[str]]:
@@ -26,10 +28,11 @@ def rows() -> tuple[list[str], list[str]]:
     with tempfile.TemporaryDirectory() as d:
         xml = Path(d) / "junit.xml"
         subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                        "tests/test_hardening.py", f"--junitxml={xml}"], cwd=ROOT, check=True)
+                        *TESTS, f"--junitxml={xml}"], cwd=ROOT, check=True)
         cases, faults = [], []
         for case in ET.parse(xml).getroot().iter("testcase"):
             name = case.get("name")
+            test_file = case.get("classname").replace(".", "/") + ".py"  # tests.test_hardening -> its file
             props = {p.get("name"): p.get("value") for p in case.iter("property")}
             if name.startswith("test_bad_input["):
                 cid = name[name.index("[") + 1:-1]
@@ -42,7 +45,7 @@ def rows() -> tuple[list[str], list[str]]:
             # a temporary test folder (.../pytest-N/bad0/) goes; what the test put below it stays
             message = re.sub(r"/\S*?/pytest-\d+/[^/\s'\"]+/", "", props["message"]).replace("|", "\\|")
             rows_.append(f"| {command} | {what} | `{message}` | {props['exit_code']} | "
-                         f"`tests/test_hardening.py::{name}` |")
+                         f"`{test_file}::{name}` |")
     return cases, faults
 
 
@@ -58,7 +61,7 @@ def main():
     text = _replace_table(text, "| command | case | message | exit | test |\n|---|---|---|---|---|\n", cases)
     text = _replace_table(text, "| command | fault | message | exit | test |\n|---|---|---|---|---|\n", faults)
     new = cases + faults
-    total = sum(1 for line in text.splitlines() if line.startswith("| ") and "tests/test_hardening.py::" in line)
+    total = sum(1 for line in text.splitlines() if line.startswith("| ") and any(f"`{f}::" in line for f in TESTS))
     text = re.sub(r"\d+ cases in all\.", f"{total} cases in all.", text, count=1)
     PAGE.write_text(text)
     print(f"{PAGE}: {len(new)} cases")
