@@ -7,12 +7,13 @@ SM      := .venv/bin/shapemesh
 STAMP   := .venv/.installed
 DEMO    := demo-out
 
-.PHONY: install demo test bench clean help reproduce reproduce-quick reproduce-models
+.PHONY: install demo test test-fast bench clean help reproduce reproduce-quick reproduce-models
 .DEFAULT_GOAL := help
 
 help:
 	@echo "make demo    set up .venv and run the whole pipeline on a small 4x4 case (outputs in $(DEMO)/)"
-	@echo "make test    set up .venv and run the test suite"
+	@echo "make test    set up .venv and run the test suite (all of it: about 4 minutes on 2 cores)"
+	@echo "make test-fast  the same without the tests marked slow (end-to-end runs, training; under a minute)"
 	@echo "make install set up .venv only (puts the shapemesh command at .venv/bin/shapemesh)"
 	@echo "make bench   run the benchmarks in benchmarks/ (prints figures for docs/benchmarks.md)"
 	@echo "make reproduce        the thesis's experiments at 4x4, 8x8, 16x16 -> docs/results.md (about 1.5 hours with make -j2 on 2 cores)"
@@ -32,6 +33,11 @@ install: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest
+
+# Every command and module keeps tests here; the slow ones (make reproduce-quick,
+# two-process training, the model store's builds, long trainings) run in make test.
+test-fast: $(STAMP)
+	$(PY) -m pytest -m "not slow"
 
 # The whole pipeline on a small 4x4 case (a couple of minutes on 2 cores).
 demo: $(STAMP)

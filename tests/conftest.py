@@ -301,12 +301,21 @@ def unframe(text: str) -> str:
     return " ".join(text.replace("│", " ").replace("╭", " ").replace("╰", " ").replace("─", " ").split())
 
 
-def snapshot(*folders: Path) -> dict[str, bytes | None]:
-    """Every file under ``folders`` and its bytes (None for a folder)."""
+def snapshot(own: Path, *shared: Path) -> dict[str, bytes | tuple | None]:
+    """Every file under the test's ``own`` folder and its bytes, and every file under the ``shared`` folders
+    with its inode, size and modification and change times (None for a folder).
+
+    The shared folders' files were written when the session began; any later write, replacement or
+    truncation sets a later change time (st_ctime, which no program can set back), so comparing the stat
+    finds what comparing the 28 MB of their bytes would, in a hundredth of the time.
+    """
     out = {}
-    for folder in folders:
+    for p in sorted(own.rglob("*")):
+        out[str(p)] = None if p.is_dir() else p.read_bytes()
+    for folder in shared:
         for p in sorted(folder.rglob("*")):
-            out[str(p)] = None if p.is_dir() else p.read_bytes()
+            s = p.stat()
+            out[str(p)] = None if p.is_dir() else (s.st_ino, s.st_size, s.st_mtime_ns, s.st_ctime_ns)
     return out
 
 

@@ -17,9 +17,11 @@ def shapemesh(*args):
 
 @pytest.mark.parametrize("args, message", [
     (["gen", "--size", "four", "-o", "x.h5"], "error: Invalid value for '--size'"),
-    (["train", "integrator", "d.h5", "-o", "x.pt", "--recipe", "best"], "'best' is not one of 'thesis', 'improved'"),
-    (["bogus"], "error: No such command 'bogus'"),
-    (["gen", "--size", "4"], "error: Missing option '-n' / '--count'"),
+    # each a Python start-up (a second on two cores): typer's other usage errors in the slow lane
+    pytest.param(["train", "integrator", "d.h5", "-o", "x.pt", "--recipe", "best"],
+                 "'best' is not one of 'thesis', 'improved'", marks=pytest.mark.slow),
+    pytest.param(["bogus"], "error: No such command 'bogus'", marks=pytest.mark.slow),
+    pytest.param(["gen", "--size", "4"], "error: Missing option '-n' / '--count'", marks=pytest.mark.slow),
     (["gen", "--size", "4", "-n", "0", "-o", "x.h5"], "error: -n must be at least 1 (got 0)"),
 ])
 def test_usage_errors_are_one_line(args, message, tmp_path):

@@ -57,6 +57,7 @@ def data(tmp_path_factory):
     return path
 
 
+@pytest.mark.slow
 def test_two_processes_train_like_one(data, tmp_path):
     """The improved recipe (augmented batches) on two processes: one set of files, a loadable model,
     the one-process run's losses, one progress report."""
@@ -83,6 +84,7 @@ def test_two_processes_train_like_one(data, tmp_path):
     assert model.training["val_mse"] == pytest.approx(load_model(one / "m.pt").training["val_mse"], rel=1e-3)
 
 
+@pytest.mark.slow
 def test_two_process_checkpoint_resumes_on_one(data, tmp_path):
     """Two epochs on two processes, the third on one process with --resume: the losses of three on one.
 

@@ -20,6 +20,7 @@ import traceback
 from collections import Counter
 
 import numpy as np
+import pytest
 
 from shapemesh.errors import ShapemeshError
 from shapemesh.mesh.obj import parse_obj
@@ -151,6 +152,7 @@ def fuzz(count: int, seed: int = 0, real_share: float = 0.1):
     return outcomes, crashes
 
 
+@pytest.mark.slow
 def test_fuzzed_obj_files_are_read_or_refused():
     t0 = time.perf_counter()
     outcomes, crashes = fuzz(3000, seed=1)

@@ -251,6 +251,7 @@ def test_unwritable_output_folder_is_refused_before_the_work(tiny_dataset, tmp_p
     assert list(out.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_restart_starts_over_beside_a_checkpoint(tiny_dataset, tmp_path):
     args = ["train", "integrator", str(tiny_dataset), "-o", str(tmp_path / "m.pt"), "--epochs", "2",
             "--batch-size", "20", "--device", "cpu"]
@@ -311,6 +312,7 @@ def test_backslash_continues_a_line(tmp_path):
         read_obj(p)
 
 
+@pytest.mark.slow  # writes 25 MB, and times the answer
 def test_big_obj_without_faces_fails_fast(tmp_path, record_property):
     """200 MB of vertices took 17 s and 1.5 GB before 'no faces'; one scan of the bytes finds none at once."""
     import time

@@ -136,7 +136,8 @@ def _previous(out: Path, kind: str) -> None:
         write_meshes(out, flat_grid(2)[None], grid_faces(2), size=2, settings=settings)
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL], ids=["INT", "TERM", "KILL"])
+@pytest.mark.parametrize("sig", [signal.SIGINT, pytest.param(signal.SIGTERM, marks=pytest.mark.slow),
+                                 pytest.param(signal.SIGKILL, marks=pytest.mark.slow)], ids=["INT", "TERM", "KILL"])
 def test_gen_killed_keeps_the_previous_dataset(tmp_path, sig):
     out = tmp_path / "d.h5"
     _previous(out, "dataset")
@@ -153,6 +154,7 @@ def test_gen_killed_keeps_the_previous_dataset(tmp_path, sig):
         assert rc == 0 and digest(out) != before and tmp_files(tmp_path) == []
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["INT", "KILL"])
 def test_featurize_in_place_killed_keeps_the_dataset(tmp_path, big16, sig):
     data = tmp_path / "d.h5"
@@ -170,6 +172,7 @@ def test_featurize_in_place_killed_keeps_the_dataset(tmp_path, big16, sig):
         assert not ds.has_features
 
 
+@pytest.mark.slow
 def test_train_interrupted_then_resumed(tmp_path, feat8):
     out = tmp_path / "m.pt"
     _previous(out, "model")
@@ -197,6 +200,7 @@ def test_train_interrupted_then_resumed(tmp_path, feat8):
 
 # SIGINT only: SIGTERM takes the same path (test_gen_killed_keeps_the_previous_dataset[TERM]), and each
 # run here spends seconds starting workers.
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT], ids=["INT"])
 def test_batch_integrate_killed_stops_its_workers(tmp_path, feat8, sig):
     out = tmp_path / "o.h5"

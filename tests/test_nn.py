@@ -71,7 +71,7 @@ def _same_weights(a, b):
 
 # ----------------------------------------------------------------- training
 
-@pytest.mark.parametrize("recipe", ["thesis", "improved"])
+@pytest.mark.parametrize("recipe", [pytest.param("thesis", marks=pytest.mark.slow), "improved"])
 def test_loss_falls(data4, tmp_path, recipe):
     s = train_integrator(data4, tmp_path / "m.pt", recipe=recipe, **(FAST | {"epochs": 6}))
     rows = np.genfromtxt(tmp_path / "m.losses.csv", delimiter=",", names=True)
@@ -89,6 +89,7 @@ def test_improved_beats_mean_shape(trained):
     assert s["ratio"] < 0.5
 
 
+@pytest.mark.slow
 def test_same_seed_same_weights_other_seed_other_weights(data4, tmp_path):
     for name, seed in (("a", 3), ("b", 3), ("c", 4)):
         train_integrator(data4, tmp_path / f"{name}.pt", seed=seed, **(FAST | {"epochs": 2}))

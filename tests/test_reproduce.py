@@ -13,6 +13,7 @@ from shapemesh.cli import app
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("make") is None, reason="needs make")
 def test_reproduce_quick_writes_the_results_page(tmp_path):
     quick = tmp_path / "quick"

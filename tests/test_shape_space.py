@@ -77,6 +77,7 @@ def test_symmetrised_basis_is_the_basis_of_all_images(tiny_dataset):
     assert np.allclose(B @ B.T, B_images @ B_images.T, atol=1e-6)  # the same subspace
 
 
+@pytest.mark.slow
 def test_improved_recipe_keeps_the_best_epoch_and_beats_the_thesis(tiny_dataset, tiny_models, tmp_path):
     integrator, _ = tiny_models
     s = train_autoencoder(tiny_dataset, integrator, tmp_path / "ae.pt", epochs=6, batch_size=20, latent=16,
@@ -95,6 +96,7 @@ def test_improved_recipe_keeps_the_best_epoch_and_beats_the_thesis(tiny_dataset,
     assert s["val_shape_error"] < t["val_shape_error"]         # PCA underneath: better from the first epoch
 
 
+@pytest.mark.slow
 def test_improved_autoencoder_resumes_to_the_same_weights_and_best_epoch(tiny_dataset, tiny_models, tmp_path):
     opts = dict(epochs=4, batch_size=20, latent=8, hidden=16, layers=2, device="cpu", progress=False)
     train_autoencoder(tiny_dataset, tiny_models[0], tmp_path / "whole.pt", **opts)
@@ -130,6 +132,7 @@ def test_clip_and_recipe_settings_are_checked(tiny_dataset, tiny_models, tmp_pat
         train_autoencoder(tiny_dataset, tiny_models[0], tmp_path / "a.pt", recipe="best", progress=False)
 
 
+@pytest.mark.slow
 def test_cli_recipe_defaults_to_improved(tiny_dataset, tiny_models, tmp_path):
     code, out = run("train", "autoencoder", tiny_dataset, "--integrator", tiny_models[0], "-o", tmp_path / "a.pt",
                     "--epochs", "2", "--latent", "8", "--batch-size", "20", "--device", "cpu")
@@ -170,6 +173,7 @@ def test_relative_rms_closed_form():
     assert e <= 0.15 / np.sqrt(len(T)) / diag + 1e-12 and e > 0.1 / np.sqrt(len(T)) / diag
 
 
+@pytest.mark.slow
 def test_cli_reconstructs_a_mesh_and_a_dataset(tiny_models, tiny_dataset, design, tmp_path):
     V, F = design
     U, G, _ = user_copy(V, F, seed=1)
@@ -221,7 +225,7 @@ def test_cli_reconstruct_other_grid_size_is_one_line(tiny_models, tmp_path):
 
 # --- explore --------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("basis", ["data", "jacobian"])
+@pytest.mark.parametrize("basis", ["data", pytest.param("jacobian", marks=pytest.mark.slow)])
 def test_explore_directions_are_orthonormal_and_step_0_is_the_design(tiny_models, design, basis):
     V, F = design
     ae = load_model(tiny_models[1])
@@ -257,6 +261,7 @@ def test_explore_leaves_size_out(tiny_models, design):
     assert np.abs(D @ g).max() < 1e-6 * np.linalg.norm(g)
 
 
+@pytest.mark.slow
 def test_explore_of_a_renumbered_design_is_the_same(tiny_models, design):
     V, F = design
     ae = load_model(tiny_models[1])
@@ -266,6 +271,7 @@ def test_explore_of_a_renumbered_design_is_the_same(tiny_models, design):
     assert np.allclose(a.displacement, b.displacement, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_cli_explore_writes_grids_json_and_picture(tiny_models, design, tmp_path):
     V, F = design
     write_obj(tmp_path / "d.obj", V, F)
@@ -287,6 +293,7 @@ def test_cli_explore_writes_grids_json_and_picture(tiny_models, design, tmp_path
     assert img.shape[1] > 2 * img.shape[0] and img[..., :3].std() > 0.05  # a strip of rows, not blank
 
 
+@pytest.mark.slow
 def test_cli_explore_never_overwrites_the_design_or_a_users_mesh(tiny_models, design, tmp_path):
     V, F = design
     write_obj(tmp_path / "d1_+0.obj", V, F)                     # the design, named like an output
@@ -396,6 +403,7 @@ def test_gen_family_cli(tmp_path):
     assert not (tmp_path / "c.h5").exists()
 
 
+@pytest.mark.slow
 def test_reconstruct_and_explore_use_the_model_store_without_model(tmp_path, monkeypatch):
     from shapemesh.store import BuildRecipe, build
 

@@ -24,6 +24,7 @@ def test_home_follows_the_environment(tmp_path, monkeypatch):
     assert home() == tmp_path / "cache" / "shapemesh"
 
 
+@pytest.mark.slow
 def test_build_list_and_use(tmp_path, monkeypatch):
     monkeypatch.setenv("SHAPEMESH_HOME", str(tmp_path))
     with pytest.raises(ShapemeshError, match="no 3x3 model in the model store .* 'shapemesh models build --size 3'"):
@@ -53,6 +54,7 @@ def test_build_list_and_use(tmp_path, monkeypatch):
     assert r.exit_code == 0 and r.stdout.strip() == str(folder / "autoencoder.pt")
 
 
+@pytest.mark.slow
 def test_two_builds_at_once_do_the_work_once(tmp_path, monkeypatch):
     monkeypatch.setenv("SHAPEMESH_HOME", str(tmp_path))
     said, results = [], []
@@ -70,6 +72,7 @@ def test_two_builds_at_once_do_the_work_once(tmp_path, monkeypatch):
     assert sum(s.startswith("[1/3]") for s in said) == 1
 
 
+@pytest.mark.slow
 def test_constrain_latent_takes_the_store_model(tmp_path, monkeypatch):
     """`models build --size 8` then `constrain --method latent` on hypar.obj needs no --model."""
     monkeypatch.setenv("SHAPEMESH_HOME", str(tmp_path / "home"))
@@ -103,6 +106,7 @@ def test_empty_store_lists_how_to_build():
     assert r.exit_code == 0 and "is empty; build a model with 'shapemesh models build --size 8'" in r.output
 
 
+@pytest.mark.slow
 def test_what_a_killed_build_left_is_not_listed_and_is_cleared(tmp_path, monkeypatch):
     monkeypatch.setenv("SHAPEMESH_HOME", str(tmp_path))
     folder = tmp_path / "models"
@@ -116,6 +120,7 @@ def test_what_a_killed_build_left_is_not_listed_and_is_cleared(tmp_path, monkeyp
     assert sorted(p.name for p in folder.iterdir()) == ["2x2-mix", "2x2-mix.lock"]
 
 
+@pytest.mark.slow
 def test_a_model_of_another_family_is_used_when_the_default_is_not_built(tmp_path, monkeypatch):
     """A store with only an eigen model (built before mix became the default) still serves it."""
     monkeypatch.setenv("SHAPEMESH_HOME", str(tmp_path))
