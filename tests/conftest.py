@@ -34,6 +34,18 @@ def smooth_grid(n: int, seed: int = 0, amp: float = 0.3) -> np.ndarray:
     return V
 
 
+def picture(path) -> np.ndarray:
+    """A written PNG decoded, (height, width, channels), after checking it is a picture: it decodes, it
+    is at least 16 pixels each way, and it is not blank (it holds more than one colour)."""
+    from matplotlib.image import imread
+
+    img = imread(path)
+    assert img.ndim == 3 and img.shape[0] >= 16 and img.shape[1] >= 16, (path, img.shape)
+    colours = np.unique(img.reshape(-1, img.shape[2]), axis=0)
+    assert len(colours) > 1, f"{path} is blank: one colour, {colours[0]}"
+    return img
+
+
 @pytest.fixture(scope="session")
 def tiny_dataset(tmp_path_factory) -> Path:
     """A featurized 4x4 dataset of 60 meshes (10 val)."""

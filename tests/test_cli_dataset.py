@@ -1,12 +1,14 @@
 """The CLI as a user runs it: exit codes, messages, outputs, and nothing half-written."""
 
+import re
+
 import numpy as np
 import pytest
 from typer.testing import CliRunner
 
 from shapemesh.cli import app
 from shapemesh.data.store import open_dataset
-from tests.conftest import DATA
+from tests.conftest import DATA, picture
 
 runner = CliRunner()
 
@@ -18,9 +20,10 @@ def run(*args):
 def test_version_and_help():
     r = run("--version")
     assert r.exit_code == 0 and r.output.startswith("shapemesh ")
-    r = run("--help")
+    r = runner.invoke(app, ["--help"], env={"COLUMNS": "120"})
+    commands = re.findall(r"^│ (\w+) {2,}", r.output, flags=re.M)  # the first word of each row of the Commands box
     for name in ("gen", "featurize", "info", "render"):
-        assert name in r.output
+        assert name in commands, r.output
 
 
 def test_gen_featurize_info_render(tmp_path):
@@ -34,7 +37,8 @@ def test_gen_featurize_info_render(tmp_path):
     r = run("info", d)
     assert r.exit_code == 0 and "230 (150 lengths, 80 angles)" in r.output
     r = run("render", d, "-o", tmp_path / "s.png", "--count", 3)
-    assert r.exit_code == 0 and (tmp_path / "s.png").stat().st_size > 1000
+    assert r.exit_code == 0, r.output
+    picture(tmp_path / "s.png")
 
 
 def test_featurize_obj_and_info_of_rhino_meshes(tmp_path):

@@ -16,7 +16,7 @@ from shapemesh.mesh.grid import flat_grid, grid_faces, line_triples, row_vertice
 from shapemesh.mesh.obj import read_obj, write_obj
 from shapemesh.mesh.topology import recognise_grid
 from shapemesh.nn.checkpoint import load_model
-from tests.conftest import DATA, random_rotation, smooth_grid
+from tests.conftest import DATA, picture, random_rotation, smooth_grid
 
 runner = CliRunner()
 
@@ -287,6 +287,7 @@ def test_no_project_is_the_thesis_method(tiny_models, tiny_dataset):
     assert r.report["latent"]["residual_max"] > 0
 
 
+@pytest.mark.slow
 def test_latent_search_does_not_import_dynamo(tiny_models, tiny_dataset):
     """torch.optim.LBFGS imports torch._dynamo on first use (seconds per CLI call); we use scipy's."""
     import subprocess
@@ -415,6 +416,7 @@ def test_constrain_in_a_user_frame_with_a_model(tiny_dataset, tiny_models, tmp_p
     from PIL import Image
 
     assert Image.open(png).size[0] > 2 * Image.open(png).size[1]  # three panels side by side
+    picture(png)
 
 
 @pytest.mark.parametrize("extra, message", [

@@ -11,7 +11,7 @@ from shapemesh.errors import ShapemeshError
 from shapemesh.interp import interpolate, length_deviation
 from shapemesh.mesh.grid import grid_faces
 from shapemesh.mesh.obj import read_obj, write_obj
-from tests.conftest import random_rotation, smooth_grid
+from tests.conftest import picture, random_rotation, smooth_grid
 
 
 def user_copy(V, F, seed, scale=3.0):
@@ -68,6 +68,8 @@ def test_cli_writes_steps_and_strip(tmp_path):
     assert r.exit_code == 0, r.output
     names = sorted(p.name for p in (tmp_path / "out").iterdir())
     assert names == ["interp.json", "step_000.obj", "step_001.obj", "step_002.obj", "strip.png"]
+    strip = picture(tmp_path / "out" / "strip.png")
+    assert strip.shape[1] > strip.shape[0]  # the steps side by side
     A = read_obj(tmp_path / "a.obj").V
     assert np.abs(read_obj(tmp_path / "out" / "step_000.obj").V - A).max() < 1e-9
     info = json.loads((tmp_path / "out" / "interp.json").read_text())

@@ -21,6 +21,7 @@ from shapemesh.nn.device import resolve_device
 from shapemesh.nn.models import AutoencoderConfig, FeatureAutoencoder, IntegrationNet, IntegratorConfig
 from shapemesh.nn.train import (RECIPES, FitConfig, History, fit, learning_rate, predict_vertices, side_files,
                                 train_integrator)
+from tests.conftest import picture
 
 FAST = dict(epochs=4, batch_size=64, device="cpu", progress=False)
 
@@ -81,7 +82,8 @@ def test_loss_falls(data4, tmp_path, recipe):
     # The summary's figure is the validation loss (same MSE over the same meshes).
     assert s["val_mse"] == pytest.approx(rows["val_loss"][-1], rel=1e-4)
     assert s["ratio"] == pytest.approx(s["val_mse"] / s["mean_shape_mse"])
-    assert (tmp_path / "m.losses.png").stat().st_size > 0 and (tmp_path / "m.ckpt").exists()
+    picture(tmp_path / "m.losses.png")
+    assert (tmp_path / "m.ckpt").exists()
 
 
 def test_improved_beats_mean_shape(trained):
@@ -370,21 +372,45 @@ def test_cli_trains_and_writes_files(cli, data4, tmp_path):
     for p in (out, *side_files(out).values()):
         assert p.exists()
     assert load_model(out).training["fit"]["epochs"] == 2
+    losses = (tmp_path / "int.losses.csv").read_bytes()
     r = cli("train", "integrator", data4, "-o", out, "--epochs", 2, "--batch-size", 64, "--device", "cpu",
             "--recipe", "improved", "--seed", 1, "--resume")
     assert r.exit_code == 0, r.output
+    assert (tmp_path / "int.losses.csv").read_bytes() == losses  # a finished run: no epoch trained again
+
+    # --resume of a run stopped after epoch 1 trains epoch 2 only, and ends where the whole run ended.
+    cut = tmp_path / "cut.pt"
+
+    def stop(epoch, history):
+        if epoch == 1:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train_integrator(data4, cut, epochs=2, batch_size=64, device="cpu", recipe="improved", seed=1,
+                         progress=False, on_epoch=stop)
+    first = (tmp_path / "cut.losses.csv").read_text().splitlines()
+    assert len(first) == 2  # the header and epoch 1
+    r = cli("train", "integrator", data4, "-o", cut, "--epochs", 2, "--batch-size", 64, "--device", "cpu",
+            "--recipe", "improved", "--seed", 1, "--resume")
+    assert r.exit_code == 0, r.output
+    rows = (tmp_path / "cut.losses.csv").read_text().splitlines()
+    assert rows[:2] == first and [row.split(",")[0] for row in rows[1:]] == ["1", "2"]  # epoch 1 kept as it was
+    assert load_model(cut).training["history"]["epoch"] == [1, 2]
+    assert _same_weights(_weights(out), _weights(cut))
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--epochs", "0"], "--epochs"),
-    (["--batch-size", "-3"], "--batch-size"),
-    (["--lr", "0"], "--lr"),
-    (["--recipe", "fancy"], "--recipe"),
-    (["--device", "gpu"], "--device"),
+    (["--epochs", "0"], "error: --epochs must be at least 1 (got 0)"),
+    (["--batch-size", "-3"], "error: --batch-size must be at least 1 (got -3)"),
+    (["--lr", "0"], "error: --lr must be a positive number (got 0.0)"),
+    (["--recipe", "fancy"], "Invalid value for '--recipe': Value error, 'fancy' is not one of 'thesis', 'improved'"),
+    (["--device", "gpu"], "Invalid value for '--device': Value error, 'gpu' is not one of 'auto', 'cpu', 'cuda'"),
 ])
 def test_cli_bad_options_exit_2(cli, data4, tmp_path, args, message):
+    """The option's own check answers (typer's "No such option" would name the flag too)."""
     r = cli("train", "integrator", data4, "-o", tmp_path / "m.pt", *args)
-    assert r.exit_code == 2 and message in r.output
+    text = " ".join(r.output.replace("│", " ").split())  # typer frames its usage errors
+    assert r.exit_code == 2 and message in text, r.output
     assert not (tmp_path / "m.pt").exists()
 
 
@@ -392,7 +418,7 @@ def test_cli_user_errors_are_one_line(cli, data4, tmp_path, monkeypatch):
     r = cli("train", "integrator", tmp_path / "nope.h5", "-o", tmp_path / "m.pt")
     assert r.exit_code == 2 and "not found" in r.output and "Traceback" not in r.output
     r = cli("train", "integrator", data4, "-o", tmp_path / "m.txt")
-    assert r.exit_code == 2 and ".pt" in r.output
+    assert r.exit_code == 2 and "must end in .pt" in r.output
     monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
     r = cli("train", "integrator", data4, "-o", tmp_path / "m.pt", "--device", "cuda")
     assert r.exit_code == 2 and "CUDA is not available" in r.output

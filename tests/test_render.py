@@ -18,6 +18,7 @@ from shapemesh.render import (
     RenderInputError, draw_mesh, face_normals, plot_losses, render_comparison,
     render_constrained, render_grid, render_mesh, render_strip, vertex_mse,
 )
+from tests.conftest import picture
 
 DPI = 40
 
@@ -46,7 +47,8 @@ def test_render_mesh_size_and_no_leftovers(tmp_path):
     out = tmp_path / "mesh.png"
     ret = render_mesh(V, F, out, title="t", size=(5, 4), dpi=DPI,
                       points=V[:2], targets=V[:2] + 0.1, planes=[("x", 0.3), ("z", 0)])
-    assert ret == out and out.stat().st_size > 0
+    assert ret == out
+    picture(out)  # decodes, not blank
     assert png_shape(out) == (4 * DPI, 5 * DPI)
     only_file(tmp_path, "mesh.png")
 

@@ -9,6 +9,7 @@ import pytest
 from typer.testing import CliRunner
 
 from shapemesh.cli import app
+from tests.conftest import picture
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -28,7 +29,7 @@ def test_reproduce_quick_writes_the_results_page(tmp_path):
     links = re.findall(r"\]\(([^)]+\.png)\)", page)
     assert len(links) >= 8
     for link in links:
-        assert (quick / link).stat().st_size > 1000, link
+        picture(quick / link)
     # The exact methods are exact, and every constraint holds after projection.
     gn = re.search(r"\| ours: gn \(exact\) \| ([0-9.e+-]+) \|", page)
     assert gn and float(gn.group(1)) < 1e-12
