@@ -291,34 +291,6 @@ def test_same_size_other_numbering_is_refused(trained):
         check_layout(m, other, size=4)
 
 
-# ------------------------------------------------------------- augmentation
-
-def test_grid_symmetries_give_exact_training_pairs(data4):
-    """Each image's features are the permuted (sign-flipped) features, and its
-    vertices are already in the canonical frame: exact pairs of the same map."""
-    from shapemesh.data.store import open_dataset
-    from shapemesh.geometry.align import canonical_frame
-    from shapemesh.geometry.features import compute_features
-    from shapemesh.mesh.grid import flat_grid
-    from shapemesh.nn.augment import SymmetryAugment, grid_symmetries
-
-    with open_dataset(data4) as ds:
-        layout, X, V, align = ds.layout(), ds.features(np.arange(20)), ds.vertices(np.arange(20)), ds.settings["align"]
-    sym = grid_symmetries(4, layout)
-    Y = sym.vertices(V, align)
-    assert len(sym) == 16 and Y.shape == (20, 16, 25, 3)
-    assert np.allclose(Y[:, 0], V, atol=1e-9)  # the identity comes first
-    for t in range(16):
-        assert np.allclose(compute_features(Y[:, t], layout), X[:, sym.feature_index[t]] * sym.feature_sign[t],
-                           atol=1e-5)
-        assert np.allclose(canonical_frame(Y[:, t], align, reference=flat_grid(4)), Y[:, t], atol=1e-9)
-    assert np.all(sym.feature_sign[:, :layout.n_lengths] == 1)  # lengths only move
-    assert sorted(np.linalg.det(sym.M).round(9).tolist()) == [-1.0] * 8 + [1.0] * 8  # 8 mirror images
-    assert len({Y[0, t].round(6).tobytes() for t in range(16)}) == 16  # 16 different meshes
-    x, y = SymmetryAugment(sym, torch.as_tensor(X), torch.as_tensor(Y, dtype=torch.float32))(torch.arange(5))
-    assert x.shape == (5, layout.dim) and y.shape == (5, 25, 3)
-
-
 def test_model_file_describes_itself(trained):
     from shapemesh.nn.checkpoint import describe_model
 

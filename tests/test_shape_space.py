@@ -1,4 +1,7 @@
-"""The learned shape space: the improved autoencoder recipe, reconstruct, explore, gen's families."""
+"""The learned shape space: training by the improved autoencoder recipe, reconstruct, explore, gen's families.
+
+The autoencoder module's own facts (PCA underneath, its model file) are in test_autoencoder.py.
+"""
 
 import json
 
@@ -14,9 +17,8 @@ from shapemesh.errors import ShapemeshError
 from shapemesh.mesh.grid import flat_grid, grid_faces
 from shapemesh.mesh.obj import read_obj, write_obj
 from shapemesh.mesh.topology import recognise_grid
-from shapemesh.nn.autoencoder import principal_basis, train_autoencoder
+from shapemesh.nn.autoencoder import train_autoencoder
 from shapemesh.nn.checkpoint import load_model
-from shapemesh.nn.models import AutoencoderConfig, FeatureAutoencoder
 from shapemesh.shape_space import explore, latent_directions, reconstruct_mesh, relative_rms
 from tests.conftest import random_rotation
 
@@ -42,40 +44,6 @@ def design(tiny_dataset):
 
 
 # --- the improved recipe --------------------------------------------------------------------------
-
-def test_untrained_improved_autoencoder_is_pca_exactly():
-    rng = np.random.default_rng(0)
-    D, k = 12, 5
-    S = rng.normal(size=(200, D)) @ rng.normal(size=(D, D))
-    S -= S.mean(0)
-    B = principal_basis(S, k)
-    assert np.allclose(B.T @ B, np.eye(k), atol=1e-12)
-    _, _, Wt = np.linalg.svd(S, full_matrices=False)          # the same subspace as the SVD's
-    assert np.allclose(np.abs(B.T @ Wt[:k].T), np.eye(k), atol=1e-8)
-    m = FeatureAutoencoder(AutoencoderConfig(n_in=D, hidden=16, layers=2, latent=k + 2, linear=True))
-    m.start_at_pca(torch.as_tensor(B, dtype=torch.float32), residual=0.1)
-    x = torch.as_tensor(S[:7], dtype=torch.float32)          # x_mean 0, x_scale 1: features are standardised
-    with torch.no_grad():
-        rec = m(x).double().numpy()
-    assert np.allclose(rec, S[:7] @ B @ B.T, atol=1e-5)        # the projection onto the top k components
-
-
-def test_symmetrised_basis_is_the_basis_of_all_images(tiny_dataset):
-    from shapemesh.nn.augment import grid_symmetries
-    from shapemesh.nn.train import feature_statistics
-
-    with open_dataset(tiny_dataset) as ds:
-        X, layout = ds.features().astype(np.float64), ds.layout()
-    sym = grid_symmetries(4, layout)
-    mean, scale = feature_statistics(X, sym)
-    images = np.concatenate([X[:, i] * g for i, g in zip(sym.feature_index, sym.feature_sign)])
-    S = (images - mean) / scale
-    assert np.allclose(S.mean(0), 0, atol=1e-9)                # the statistics are the images'
-    w = np.linalg.eigvalsh(S.T @ S / len(S))[::-1]
-    k = 1 + int(np.argmax((w[:-1] - w[1:])[:20] / w[0]))       # a cut at a gap: symmetric data has equal pairs
-    B, B_images = principal_basis((X - mean) / scale, k, sym), principal_basis(S, k)
-    assert np.allclose(B @ B.T, B_images @ B_images.T, atol=1e-6)  # the same subspace
-
 
 @pytest.mark.slow
 def test_improved_recipe_keeps_the_best_epoch_and_beats_the_thesis(tiny_dataset, tiny_models, tmp_path):
