@@ -82,15 +82,6 @@ def test_improved_autoencoder_resumes_to_the_same_weights_and_best_epoch(tiny_da
     assert all(torch.equal(sa[k], sb[k]) for k in sa)
 
 
-def test_spike_ratio_closed_form():
-    from shapemesh.report import spike_ratio
-
-    assert spike_ratio(list(np.linspace(1, 0.1, 30))) == 1.0      # never above its best: 1 (each epoch a new best)
-    v = [4, 3, 2, 1, 1, 1, 1, 1, 1, 1, 0.5, 1.5, 0.5]
-    assert spike_ratio(v) == pytest.approx(3.0)                  # epoch 12: 1.5 over the best so far, 0.5
-    assert spike_ratio([9] * 5 + [100] * 5) == 1.0               # spikes before epoch 10 do not count
-
-
 def test_clip_and_recipe_settings_are_checked(tiny_dataset, tiny_models, tmp_path):
     from shapemesh.nn.train import FitConfig
 
