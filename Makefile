@@ -12,8 +12,8 @@ DEMO    := demo-out
 
 help:
 	@echo "make demo    set up .venv and run the whole pipeline on a small 4x4 case (outputs in $(DEMO)/)"
-	@echo "make test    set up .venv and run the test suite (all of it: about 4 minutes on 2 cores)"
-	@echo "make test-fast  the same without the tests marked slow (end-to-end runs, training; under a minute)"
+	@echo "make test    set up .venv and run the whole test suite (about 5 minutes on 2 cores)"
+	@echo "make test-fast  the same without the tests marked slow (end-to-end runs, long trainings): about a minute"
 	@echo "make install set up .venv only (puts the shapemesh command at .venv/bin/shapemesh)"
 	@echo "make bench   run the benchmarks in benchmarks/ (prints figures for docs/benchmarks.md)"
 	@echo "make reproduce        the thesis's experiments at 4x4, 8x8, 16x16 -> docs/results.md (about 1.5 hours with make -j2 on 2 cores)"

@@ -32,6 +32,7 @@ def test_usage_errors_are_one_line(args, message, tmp_path):
     assert r.stdout == ""
 
 
+@pytest.mark.slow  # two Python start-ups; test_cli_dataset checks --version and --help in-process
 def test_help_and_version_still_work():
     assert shapemesh("--version").stdout.strip().startswith("shapemesh ")
     r = shapemesh("gen", "--help")

@@ -391,6 +391,7 @@ def test_auto_tries_the_learned_space_only_when_the_projection_distorts(tiny_mod
     assert r.report["distortion"]["stretch"] == min(r.report["stretch_tried"].values())
 
 
+@pytest.mark.slow
 def test_constrain_in_a_user_frame_with_a_model(tiny_dataset, tiny_models, tmp_path):
     from shapemesh.data.store import open_dataset
 

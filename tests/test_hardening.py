@@ -167,6 +167,7 @@ main()
 """
 
 
+@pytest.mark.slow  # a subprocess generating meshes until the file-size limit
 def test_disk_full_during_gen_is_one_line(tiny_dataset, tmp_path, record_property):
     """The disk fills up halfway (a file-size limit stands in for it): one line, exit 1, no crash, nothing left.
 

@@ -72,7 +72,8 @@ def _same_weights(a, b):
 
 # ----------------------------------------------------------------- training
 
-@pytest.mark.parametrize("recipe", [pytest.param("thesis", marks=pytest.mark.slow), "improved"])
+@pytest.mark.slow
+@pytest.mark.parametrize("recipe", ["thesis", "improved"])
 def test_loss_falls(data4, tmp_path, recipe):
     s = train_integrator(data4, tmp_path / "m.pt", recipe=recipe, **(FAST | {"epochs": 6}))
     rows = np.genfromtxt(tmp_path / "m.losses.csv", delimiter=",", names=True)

@@ -94,6 +94,7 @@ def check_grid_map(g, F: np.ndarray, nv: int) -> None:
         assert edges(inv[f]) in canon, f"face {f.tolist()} is not a grid face under the map"
 
 
+@pytest.mark.slow
 @examples(40)
 @given(grid_obj())
 def test_reader_reads_what_was_written(case):
