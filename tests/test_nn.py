@@ -21,6 +21,7 @@ from shapemesh.nn.device import resolve_device
 from shapemesh.nn.models import AutoencoderConfig, FeatureAutoencoder, IntegrationNet, IntegratorConfig
 from shapemesh.nn.train import (RECIPES, FitConfig, History, fit, learning_rate, predict_vertices, side_files,
                                 train_integrator)
+from tests.conftest import picture
 
 FAST = dict(epochs=4, batch_size=64, device="cpu", progress=False)
 
@@ -71,6 +72,7 @@ def _same_weights(a, b):
 
 # ----------------------------------------------------------------- training
 
+@pytest.mark.slow
 @pytest.mark.parametrize("recipe", ["thesis", "improved"])
 def test_loss_falls(data4, tmp_path, recipe):
     s = train_integrator(data4, tmp_path / "m.pt", recipe=recipe, **(FAST | {"epochs": 6}))
@@ -81,7 +83,8 @@ def test_loss_falls(data4, tmp_path, recipe):
     # The summary's figure is the validation loss (same MSE over the same meshes).
     assert s["val_mse"] == pytest.approx(rows["val_loss"][-1], rel=1e-4)
     assert s["ratio"] == pytest.approx(s["val_mse"] / s["mean_shape_mse"])
-    assert (tmp_path / "m.losses.png").stat().st_size > 0 and (tmp_path / "m.ckpt").exists()
+    picture(tmp_path / "m.losses.png")
+    assert (tmp_path / "m.ckpt").exists()
 
 
 def test_improved_beats_mean_shape(trained):
@@ -89,6 +92,7 @@ def test_improved_beats_mean_shape(trained):
     assert s["ratio"] < 0.5
 
 
+@pytest.mark.slow
 def test_same_seed_same_weights_other_seed_other_weights(data4, tmp_path):
     for name, seed in (("a", 3), ("b", 3), ("c", 4)):
         train_integrator(data4, tmp_path / f"{name}.pt", seed=seed, **(FAST | {"epochs": 2}))
@@ -288,34 +292,6 @@ def test_same_size_other_numbering_is_refused(trained):
         check_layout(m, other, size=4)
 
 
-# ------------------------------------------------------------- augmentation
-
-def test_grid_symmetries_give_exact_training_pairs(data4):
-    """Each image's features are the permuted (sign-flipped) features, and its
-    vertices are already in the canonical frame: exact pairs of the same map."""
-    from shapemesh.data.store import open_dataset
-    from shapemesh.geometry.align import canonical_frame
-    from shapemesh.geometry.features import compute_features
-    from shapemesh.mesh.grid import flat_grid
-    from shapemesh.nn.augment import SymmetryAugment, grid_symmetries
-
-    with open_dataset(data4) as ds:
-        layout, X, V, align = ds.layout(), ds.features(np.arange(20)), ds.vertices(np.arange(20)), ds.settings["align"]
-    sym = grid_symmetries(4, layout)
-    Y = sym.vertices(V, align)
-    assert len(sym) == 16 and Y.shape == (20, 16, 25, 3)
-    assert np.allclose(Y[:, 0], V, atol=1e-9)  # the identity comes first
-    for t in range(16):
-        assert np.allclose(compute_features(Y[:, t], layout), X[:, sym.feature_index[t]] * sym.feature_sign[t],
-                           atol=1e-5)
-        assert np.allclose(canonical_frame(Y[:, t], align, reference=flat_grid(4)), Y[:, t], atol=1e-9)
-    assert np.all(sym.feature_sign[:, :layout.n_lengths] == 1)  # lengths only move
-    assert sorted(np.linalg.det(sym.M).round(9).tolist()) == [-1.0] * 8 + [1.0] * 8  # 8 mirror images
-    assert len({Y[0, t].round(6).tobytes() for t in range(16)}) == 16  # 16 different meshes
-    x, y = SymmetryAugment(sym, torch.as_tensor(X), torch.as_tensor(Y, dtype=torch.float32))(torch.arange(5))
-    assert x.shape == (5, layout.dim) and y.shape == (5, 25, 3)
-
-
 def test_model_file_describes_itself(trained):
     from shapemesh.nn.checkpoint import describe_model
 
@@ -369,21 +345,45 @@ def test_cli_trains_and_writes_files(cli, data4, tmp_path):
     for p in (out, *side_files(out).values()):
         assert p.exists()
     assert load_model(out).training["fit"]["epochs"] == 2
+    losses = (tmp_path / "int.losses.csv").read_bytes()
     r = cli("train", "integrator", data4, "-o", out, "--epochs", 2, "--batch-size", 64, "--device", "cpu",
             "--recipe", "improved", "--seed", 1, "--resume")
     assert r.exit_code == 0, r.output
+    assert (tmp_path / "int.losses.csv").read_bytes() == losses  # a finished run: no epoch trained again
+
+    # --resume of a run stopped after epoch 1 trains epoch 2 only, and ends where the whole run ended.
+    cut = tmp_path / "cut.pt"
+
+    def stop(epoch, history):
+        if epoch == 1:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train_integrator(data4, cut, epochs=2, batch_size=64, device="cpu", recipe="improved", seed=1,
+                         progress=False, on_epoch=stop)
+    first = (tmp_path / "cut.losses.csv").read_text().splitlines()
+    assert len(first) == 2  # the header and epoch 1
+    r = cli("train", "integrator", data4, "-o", cut, "--epochs", 2, "--batch-size", 64, "--device", "cpu",
+            "--recipe", "improved", "--seed", 1, "--resume")
+    assert r.exit_code == 0, r.output
+    rows = (tmp_path / "cut.losses.csv").read_text().splitlines()
+    assert rows[:2] == first and [row.split(",")[0] for row in rows[1:]] == ["1", "2"]  # epoch 1 kept as it was
+    assert load_model(cut).training["history"]["epoch"] == [1, 2]
+    assert _same_weights(_weights(out), _weights(cut))
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--epochs", "0"], "--epochs"),
-    (["--batch-size", "-3"], "--batch-size"),
-    (["--lr", "0"], "--lr"),
-    (["--recipe", "fancy"], "--recipe"),
-    (["--device", "gpu"], "--device"),
+    (["--epochs", "0"], "error: --epochs must be at least 1 (got 0)"),
+    (["--batch-size", "-3"], "error: --batch-size must be at least 1 (got -3)"),
+    (["--lr", "0"], "error: --lr must be a positive number (got 0.0)"),
+    (["--recipe", "fancy"], "Invalid value for '--recipe': Value error, 'fancy' is not one of 'thesis', 'improved'"),
+    (["--device", "gpu"], "Invalid value for '--device': Value error, 'gpu' is not one of 'auto', 'cpu', 'cuda'"),
 ])
 def test_cli_bad_options_exit_2(cli, data4, tmp_path, args, message):
+    """The option's own check answers (typer's "No such option" would name the flag too)."""
     r = cli("train", "integrator", data4, "-o", tmp_path / "m.pt", *args)
-    assert r.exit_code == 2 and message in r.output
+    text = " ".join(r.output.replace("│", " ").split())  # typer frames its usage errors
+    assert r.exit_code == 2 and message in text, r.output
     assert not (tmp_path / "m.pt").exists()
 
 
@@ -391,7 +391,7 @@ def test_cli_user_errors_are_one_line(cli, data4, tmp_path, monkeypatch):
     r = cli("train", "integrator", tmp_path / "nope.h5", "-o", tmp_path / "m.pt")
     assert r.exit_code == 2 and "not found" in r.output and "Traceback" not in r.output
     r = cli("train", "integrator", data4, "-o", tmp_path / "m.txt")
-    assert r.exit_code == 2 and ".pt" in r.output
+    assert r.exit_code == 2 and "must end in .pt" in r.output
     monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
     r = cli("train", "integrator", data4, "-o", tmp_path / "m.pt", "--device", "cuda")
     assert r.exit_code == 2 and "CUDA is not available" in r.output

@@ -1,4 +1,7 @@
-"""The learned shape space: the improved autoencoder recipe, reconstruct, explore, gen's families."""
+"""The learned shape space: training by the improved autoencoder recipe, reconstruct, explore, gen's families.
+
+The autoencoder module's own facts (PCA underneath, its model file) are in test_autoencoder.py.
+"""
 
 import json
 
@@ -14,9 +17,8 @@ from shapemesh.errors import ShapemeshError
 from shapemesh.mesh.grid import flat_grid, grid_faces
 from shapemesh.mesh.obj import read_obj, write_obj
 from shapemesh.mesh.topology import recognise_grid
-from shapemesh.nn.autoencoder import principal_basis, train_autoencoder
+from shapemesh.nn.autoencoder import train_autoencoder
 from shapemesh.nn.checkpoint import load_model
-from shapemesh.nn.models import AutoencoderConfig, FeatureAutoencoder
 from shapemesh.shape_space import explore, latent_directions, reconstruct_mesh, relative_rms
 from tests.conftest import random_rotation
 
@@ -43,40 +45,7 @@ def design(tiny_dataset):
 
 # --- the improved recipe --------------------------------------------------------------------------
 
-def test_untrained_improved_autoencoder_is_pca_exactly():
-    rng = np.random.default_rng(0)
-    D, k = 12, 5
-    S = rng.normal(size=(200, D)) @ rng.normal(size=(D, D))
-    S -= S.mean(0)
-    B = principal_basis(S, k)
-    assert np.allclose(B.T @ B, np.eye(k), atol=1e-12)
-    _, _, Wt = np.linalg.svd(S, full_matrices=False)          # the same subspace as the SVD's
-    assert np.allclose(np.abs(B.T @ Wt[:k].T), np.eye(k), atol=1e-8)
-    m = FeatureAutoencoder(AutoencoderConfig(n_in=D, hidden=16, layers=2, latent=k + 2, linear=True))
-    m.start_at_pca(torch.as_tensor(B, dtype=torch.float32), residual=0.1)
-    x = torch.as_tensor(S[:7], dtype=torch.float32)          # x_mean 0, x_scale 1: features are standardised
-    with torch.no_grad():
-        rec = m(x).double().numpy()
-    assert np.allclose(rec, S[:7] @ B @ B.T, atol=1e-5)        # the projection onto the top k components
-
-
-def test_symmetrised_basis_is_the_basis_of_all_images(tiny_dataset):
-    from shapemesh.nn.augment import grid_symmetries
-    from shapemesh.nn.train import feature_statistics
-
-    with open_dataset(tiny_dataset) as ds:
-        X, layout = ds.features().astype(np.float64), ds.layout()
-    sym = grid_symmetries(4, layout)
-    mean, scale = feature_statistics(X, sym)
-    images = np.concatenate([X[:, i] * g for i, g in zip(sym.feature_index, sym.feature_sign)])
-    S = (images - mean) / scale
-    assert np.allclose(S.mean(0), 0, atol=1e-9)                # the statistics are the images'
-    w = np.linalg.eigvalsh(S.T @ S / len(S))[::-1]
-    k = 1 + int(np.argmax((w[:-1] - w[1:])[:20] / w[0]))       # a cut at a gap: symmetric data has equal pairs
-    B, B_images = principal_basis((X - mean) / scale, k, sym), principal_basis(S, k)
-    assert np.allclose(B @ B.T, B_images @ B_images.T, atol=1e-6)  # the same subspace
-
-
+@pytest.mark.slow
 def test_improved_recipe_keeps_the_best_epoch_and_beats_the_thesis(tiny_dataset, tiny_models, tmp_path):
     integrator, _ = tiny_models
     s = train_autoencoder(tiny_dataset, integrator, tmp_path / "ae.pt", epochs=6, batch_size=20, latent=16,
@@ -95,6 +64,7 @@ def test_improved_recipe_keeps_the_best_epoch_and_beats_the_thesis(tiny_dataset,
     assert s["val_shape_error"] < t["val_shape_error"]         # PCA underneath: better from the first epoch
 
 
+@pytest.mark.slow
 def test_improved_autoencoder_resumes_to_the_same_weights_and_best_epoch(tiny_dataset, tiny_models, tmp_path):
     opts = dict(epochs=4, batch_size=20, latent=8, hidden=16, layers=2, device="cpu", progress=False)
     train_autoencoder(tiny_dataset, tiny_models[0], tmp_path / "whole.pt", **opts)
@@ -112,15 +82,6 @@ def test_improved_autoencoder_resumes_to_the_same_weights_and_best_epoch(tiny_da
     assert all(torch.equal(sa[k], sb[k]) for k in sa)
 
 
-def test_spike_ratio_closed_form():
-    from shapemesh.report import spike_ratio
-
-    assert spike_ratio(list(np.linspace(1, 0.1, 30))) == 1.0      # never above its best: 1 (each epoch a new best)
-    v = [4, 3, 2, 1, 1, 1, 1, 1, 1, 1, 0.5, 1.5, 0.5]
-    assert spike_ratio(v) == pytest.approx(3.0)                  # epoch 12: 1.5 over the best so far, 0.5
-    assert spike_ratio([9] * 5 + [100] * 5) == 1.0               # spikes before epoch 10 do not count
-
-
 def test_clip_and_recipe_settings_are_checked(tiny_dataset, tiny_models, tmp_path):
     from shapemesh.nn.train import FitConfig
 
@@ -130,6 +91,7 @@ def test_clip_and_recipe_settings_are_checked(tiny_dataset, tiny_models, tmp_pat
         train_autoencoder(tiny_dataset, tiny_models[0], tmp_path / "a.pt", recipe="best", progress=False)
 
 
+@pytest.mark.slow
 def test_cli_recipe_defaults_to_improved(tiny_dataset, tiny_models, tmp_path):
     code, out = run("train", "autoencoder", tiny_dataset, "--integrator", tiny_models[0], "-o", tmp_path / "a.pt",
                     "--epochs", "2", "--latent", "8", "--batch-size", "20", "--device", "cpu")
@@ -170,6 +132,7 @@ def test_relative_rms_closed_form():
     assert e <= 0.15 / np.sqrt(len(T)) / diag + 1e-12 and e > 0.1 / np.sqrt(len(T)) / diag
 
 
+@pytest.mark.slow
 def test_cli_reconstructs_a_mesh_and_a_dataset(tiny_models, tiny_dataset, design, tmp_path):
     V, F = design
     U, G, _ = user_copy(V, F, seed=1)
@@ -221,7 +184,7 @@ def test_cli_reconstruct_other_grid_size_is_one_line(tiny_models, tmp_path):
 
 # --- explore --------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("basis", ["data", "jacobian"])
+@pytest.mark.parametrize("basis", ["data", pytest.param("jacobian", marks=pytest.mark.slow)])
 def test_explore_directions_are_orthonormal_and_step_0_is_the_design(tiny_models, design, basis):
     V, F = design
     ae = load_model(tiny_models[1])
@@ -257,6 +220,7 @@ def test_explore_leaves_size_out(tiny_models, design):
     assert np.abs(D @ g).max() < 1e-6 * np.linalg.norm(g)
 
 
+@pytest.mark.slow
 def test_explore_of_a_renumbered_design_is_the_same(tiny_models, design):
     V, F = design
     ae = load_model(tiny_models[1])
@@ -266,6 +230,7 @@ def test_explore_of_a_renumbered_design_is_the_same(tiny_models, design):
     assert np.allclose(a.displacement, b.displacement, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_cli_explore_writes_grids_json_and_picture(tiny_models, design, tmp_path):
     V, F = design
     write_obj(tmp_path / "d.obj", V, F)
@@ -287,6 +252,7 @@ def test_cli_explore_writes_grids_json_and_picture(tiny_models, design, tmp_path
     assert img.shape[1] > 2 * img.shape[0] and img[..., :3].std() > 0.05  # a strip of rows, not blank
 
 
+@pytest.mark.slow
 def test_cli_explore_never_overwrites_the_design_or_a_users_mesh(tiny_models, design, tmp_path):
     V, F = design
     write_obj(tmp_path / "d1_+0.obj", V, F)                     # the design, named like an output
@@ -396,6 +362,7 @@ def test_gen_family_cli(tmp_path):
     assert not (tmp_path / "c.h5").exists()
 
 
+@pytest.mark.slow
 def test_reconstruct_and_explore_use_the_model_store_without_model(tmp_path, monkeypatch):
     from shapemesh.store import BuildRecipe, build
 
