@@ -255,6 +255,7 @@ def rect_models(tmp_path_factory):
     return d / "r.h5", d / "int.pt", d / "ae.pt"
 
 
+@pytest.mark.slow  # trains the module's tiny 3x5 models (about 10 s) and runs every command
 def test_models_state_their_size_and_refuse_other_grids(rect_models, tmp_path):
     from shapemesh.nn.checkpoint import load_model
 
@@ -273,6 +274,7 @@ def _val_mesh(data, k=0):
         return ds.vertices([ds.split("val")[k]])[0]
 
 
+@pytest.mark.slow  # trains the module's tiny 3x5 models (about 10 s) and runs every command
 def test_every_command_gives_the_same_result_on_the_transposed_file(rect_models, tmp_path):
     """A 3 x 5 mesh and the same mesh written as 5 x 3 (rows as columns): the same geometry out of each command."""
     data, integ, ae = rect_models
@@ -323,6 +325,7 @@ def test_every_command_gives_the_same_result_on_the_transposed_file(rect_models,
     assert np.abs(B - A).max() < 1e-4 * diagonal(A)
 
 
+@pytest.mark.slow  # trains the module's tiny 3x5 models (about 10 s) and runs every command
 def test_dataset_commands_on_rectangles(rect_models, tmp_path):
     data, integ, ae = rect_models
     r = run("eval", data, "--model", integ, "--methods", "net,net+gn,gn", "--limit", "4")
