@@ -35,7 +35,8 @@ import numpy as np  # noqa: E402
 def pca_errors(X, V, train, val, k, net):
     from shapemesh.geometry.align import relative_rms
     from shapemesh.nn.autoencoder import principal_basis
-    from shapemesh.nn.train import feature_statistics, predict_vertices
+    from shapemesh.nn.integrator import predict_vertices
+    from shapemesh.nn.training_data import feature_statistics
 
     mean, scale = feature_statistics(X[train].astype(np.float64))
     B = principal_basis((X[train] - mean) / scale, k)           # (D, k), the model's own PCA (unsymmetrised)
@@ -60,7 +61,7 @@ def main(argv=None) -> int:
     from shapemesh.nn.autoencoder import train_autoencoder
     from shapemesh.nn.checkpoint import load_model
     from shapemesh.geometry.align import relative_rms
-    from shapemesh.nn.train import predict_vertices
+    from shapemesh.nn.integrator import predict_vertices
     from shapemesh.report import spike_ratio
     from shapemesh.shape_space import reconstruct_features
 

@@ -161,7 +161,7 @@ def quick_model(folder: Path) -> tuple[Path, Path]:
     from shapemesh.data.featurize import featurize_dataset
     from shapemesh.data.generate import GenSettings, write_dataset
     from shapemesh.nn.autoencoder import train_autoencoder
-    from shapemesh.nn.train import train_integrator
+    from shapemesh.nn.integrator import train_integrator
 
     data = folder / "grids4.h5"
     write_dataset(data, GenSettings(size=4, count=400, val=50, seed=0))

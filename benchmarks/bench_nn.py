@@ -57,7 +57,7 @@ def dataset(out: Path, n: int, count: int, val: int) -> Path:
 def throughput(model_path: Path, data: Path, batch: int = 10_000, repeats: int = 3) -> dict:
     from shapemesh.data.store import open_dataset
     from shapemesh.nn.checkpoint import load_model
-    from shapemesh.nn.train import predict_vertices
+    from shapemesh.nn.integrator import predict_vertices
 
     m = load_model(model_path, "cpu")
     with open_dataset(data) as ds:
@@ -113,7 +113,7 @@ def main(argv=None):
         a.out = a.out / "quick"
 
     from shapemesh.nn.checkpoint import load_model
-    from shapemesh.nn.train import train_integrator
+    from shapemesh.nn.integrator import train_integrator
     from shapemesh.render import plot_losses
 
     torch.set_num_threads(a.threads)

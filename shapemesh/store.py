@@ -201,7 +201,7 @@ def build(size, *, family: str = FAMILY, recipe: BuildRecipe | None = None, seed
     from shapemesh.data.featurize import featurize_dataset
     from shapemesh.data.generate import FAMILIES, GenSettings, write_dataset
     from shapemesh.nn.autoencoder import train_autoencoder
-    from shapemesh.nn.train import train_integrator
+    from shapemesh.nn.integrator import train_integrator
 
     if family not in FAMILIES:
         raise ShapemeshError(f"unknown family {family!r}; the store builds {', '.join(FAMILIES)}")

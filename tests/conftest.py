@@ -42,7 +42,7 @@ def tiny_dataset(tmp_path_factory) -> Path:
 def tiny_models(tiny_dataset, tmp_path_factory):
     """A tiny integrator and autoencoder for tiny_dataset (a few epochs: wiring, not quality)."""
     from shapemesh.nn.autoencoder import train_autoencoder
-    from shapemesh.nn.train import train_integrator
+    from shapemesh.nn.integrator import train_integrator
 
     d = tmp_path_factory.mktemp("models")
     train_integrator(tiny_dataset, d / "int.pt", epochs=3, batch_size=20, recipe="thesis", device="cpu",

@@ -19,8 +19,8 @@ from shapemesh.errors import ShapemeshError
 from shapemesh.nn.checkpoint import check_layout, load_model, load_plain, save_model
 from shapemesh.nn.device import resolve_device
 from shapemesh.nn.models import AutoencoderConfig, FeatureAutoencoder, IntegrationNet, IntegratorConfig
-from shapemesh.nn.train import (RECIPES, FitConfig, History, fit, learning_rate, predict_vertices, side_files,
-                                train_integrator)
+from shapemesh.nn.integrator import RECIPES, predict_vertices, train_integrator
+from shapemesh.nn.train import FitConfig, History, fit, learning_rate, side_files
 
 FAST = dict(epochs=4, batch_size=64, device="cpu", progress=False)
 
@@ -171,7 +171,7 @@ def test_bad_training_settings_are_refused(data4, tmp_path, bad):
 def test_unknown_recipe_and_unfeaturized_data_are_refused(data4, tmp_path):
     from shapemesh.data.generate import GenSettings, write_dataset
 
-    with pytest.raises(ShapemeshError, match="--recipe"):
+    with pytest.raises(ShapemeshError, match="recipe must be one of"):
         train_integrator(data4, tmp_path / "m.pt", recipe="bogus", **FAST)
     write_dataset(tmp_path / "raw.h5", GenSettings(size=3, count=10, val=2))
     with pytest.raises(ShapemeshError, match="featurize"):
@@ -185,7 +185,7 @@ def test_model_file_round_trips(trained, data4):
 
     out, s = trained
     raw = torch.load(out, weights_only=True)  # plain tensors and values only
-    assert raw["kind"] == "integrator" and raw["config"]["hidden"] == RECIPES["improved"].hidden
+    assert raw["kind"] == "integrator" and raw["config"]["hidden"] == RECIPES["improved"].network.hidden
     m = load_model(out, "cpu", kind="integrator")
     assert not m.module.training
     with open_dataset(data4) as ds:
@@ -346,7 +346,7 @@ def test_modules_have_the_thesis_shapes():
     ae = FeatureAutoencoder(AutoencoderConfig(n_in=230))
     assert [l.out_features for l in ae.encoder.modules() if isinstance(l, torch.nn.Linear)] == [512] * 5 + [256]
     assert [l.out_features for l in ae.decoder.modules() if isinstance(l, torch.nn.Linear)] == [512] * 5 + [230]
-    assert RECIPES["thesis"].hidden == 128 and RECIPES["thesis"].layers == 8
+    assert RECIPES["thesis"].network.hidden == 128 and RECIPES["thesis"].network.layers == 8
 
 
 # ----------------------------------------------------------------------- CLI

@@ -244,7 +244,7 @@ def rect_models(tmp_path_factory):
     from shapemesh.data.featurize import featurize_dataset
     from shapemesh.data.generate import GenSettings, write_dataset
     from shapemesh.nn.autoencoder import train_autoencoder
-    from shapemesh.nn.train import train_integrator
+    from shapemesh.nn.integrator import train_integrator
 
     d = tmp_path_factory.mktemp("rect")
     write_dataset(d / "r.h5", GenSettings(size=(5, 3), count=60, val=10, seed=2))

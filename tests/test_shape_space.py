@@ -62,7 +62,7 @@ def test_untrained_improved_autoencoder_is_pca_exactly():
 
 def test_symmetrised_basis_is_the_basis_of_all_images(tiny_dataset):
     from shapemesh.nn.augment import grid_symmetries
-    from shapemesh.nn.train import feature_statistics
+    from shapemesh.nn.training_data import feature_statistics
 
     with open_dataset(tiny_dataset) as ds:
         X, layout = ds.features().astype(np.float64), ds.layout()

@@ -31,12 +31,14 @@ import torch.nn.functional as F
 
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import relative_rms
-from shapemesh.mesh.grid import grid_vertex_count, size_label
-from shapemesh.nn.checkpoint import check_layout, load_model, load_plain, model_from_dict, save_model
-from shapemesh.nn.distributed import is_main
+from shapemesh.mesh.grid import size_label
+from shapemesh.nn.augment import SymmetryAugment
+from shapemesh.nn.checkpoint import load_model, load_plain, model_from_dict, save_model
 from shapemesh.nn.device import resolve_device
+from shapemesh.nn.distributed import is_main
 from shapemesh.nn.models import AutoencoderConfig, FeatureAutoencoder
 from shapemesh.nn.train import FitConfig, fit
+from shapemesh.nn.training_data import load_training_data, pick_recipe, standardise_inputs, writable_model_path
 
 
 def reconstruction_loss(model: FeatureAutoencoder, features: torch.Tensor) -> torch.Tensor:
@@ -156,15 +158,7 @@ def train_autoencoder(data_path, integrator_path, out_path, *, recipe: str | Aut
         alignment over the diagonal, see :func:`shapemesh.geometry.align.relative_rms`),
         ``best_epoch``, ``seconds``, ``epochs``, ``recipe``, ``out``.
     """
-    from shapemesh.data.store import open_dataset
-    from shapemesh.nn.augment import SymmetryAugment, grid_symmetries
-    from shapemesh.nn.train import feature_statistics
-
-    name = recipe if isinstance(recipe, str) else "custom"
-    if isinstance(recipe, str):
-        if recipe not in RECIPES:
-            raise ShapemeshError(f"recipe must be one of {', '.join(RECIPES)} (got {recipe!r})")
-        recipe = RECIPES[recipe]
+    name, recipe = pick_recipe(recipe, RECIPES)
     latent = recipe.latent if latent is None else latent
     hidden = recipe.hidden if hidden is None else hidden
     layers = recipe.layers if layers is None else layers
@@ -175,38 +169,17 @@ def train_autoencoder(data_path, integrator_path, out_path, *, recipe: str | Aut
                     **(recipe.fit | ({"schedule": schedule} if schedule else {}))).check()
     if latent < 1 or hidden < 1 or layers < 1:
         raise ShapemeshError("--latent, --hidden and --layers must be at least 1")
-    out_path = Path(out_path)
-    if not out_path.parent.is_dir():
-        raise ShapemeshError(f"cannot write {out_path}: folder {out_path.parent} does not exist")
+    out_path = writable_model_path(out_path)
     integrator = load_model(integrator_path, dev, kind="integrator")
-    from shapemesh.data.featurize import check_stored_features
-
-    with open_dataset(data_path) as ds:
-        layout, faces, size, align = ds.layout(), ds.faces, ds.size, ds.settings.get("align", "grid")
-        check_layout(integrator, layout, size, source=str(data_path))
-        check_stored_features(ds)
-        train_idx, val_idx = ds.split("train"), ds.split("val")
-        X, V = ds.features(), ds.vertices()
-    if not (np.isfinite(X).all() and np.isfinite(V).all()):
-        raise ShapemeshError(f"{data_path}: features or vertices contain NaN or infinite values")
-    if len(train_idx) == 0:
-        raise ShapemeshError(f"{data_path} has no training meshes")
-    sym = None
-    if recipe.augment:
-        if not size or V.shape[1] != grid_vertex_count(size):
-            raise ShapemeshError(f"{data_path}: the improved recipe's symmetry augmentation needs a grid dataset "
-                                 "(its meshes are not a grid)")
-        sym = grid_symmetries(size, layout)
+    data = load_training_data(data_path, augment=recipe.augment, integrator=integrator)
+    X, V, train_idx, val_idx, sym = data.X, data.V, data.train_idx, data.val_idx, data.sym
 
     torch.manual_seed(seed)
     config = AutoencoderConfig(n_in=X.shape[1], hidden=hidden, layers=layers, latent=latent,
                                linear=recipe.linear, recipe=name)
     model = FeatureAutoencoder(config)
     Xt = X[train_idx].astype(np.float64)
-    mean, scale = feature_statistics(Xt, sym)
-    with torch.no_grad():
-        model.x_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
-        model.x_scale.copy_(torch.as_tensor(scale, dtype=torch.float32))
+    mean, scale = standardise_inputs(model, Xt, sym)
     if recipe.linear:
         S = (Xt - mean) / scale
         basis = principal_basis(S, latent, sym)
@@ -217,13 +190,13 @@ def train_autoencoder(data_path, integrator_path, out_path, *, recipe: str | Aut
     def tensors(A):
         return (torch.as_tensor(A, dtype=torch.float32, device=dev),)
 
-    run = {"kind": "autoencoder", "config": asdict(config), "recipe": asdict(recipe), "count": len(X),
-           "size": size, "integrator": str(integrator_path)}
+    run = {"kind": "autoencoder", "config": asdict(config), "recipe": asdict(recipe), "count": data.count,
+           "size": data.size, "integrator": str(integrator_path)}
     train = tensors(X[train_idx])
     batch = SymmetryAugment(sym, *train) if sym is not None else None
     history = fit(model, reconstruction_loss, train, tensors(X[val_idx]), cfg, out=out_path, device=dev,
-                  run=run, resume=resume, progress=progress, title=f"autoencoder {size_label(size)} {name}", batch=batch,
-                  on_epoch=on_epoch)
+                  run=run, resume=resume, progress=progress, title=f"autoencoder {size_label(data.size)} {name}",
+                  batch=batch, on_epoch=on_epoch)
     model.eval()
     summary = {"val_feature_mse": (history.best_val if cfg.keep_best else history.val_loss[-1])
                if history.val_loss and history.val_loss[-1] is not None else math.nan,
@@ -241,8 +214,8 @@ def train_autoencoder(data_path, integrator_path, out_path, *, recipe: str | Aut
                 "history": asdict(history)} | {k: v for k, v in summary.items() if k != "out"}
     if is_main():  # under torchrun every rank holds the same model; one writes it
         save_model(out_path, "autoencoder", model, config, {
-            "layout": layout, "faces": faces, "size": size, "align": align, "training": training,
-            "mean_length": float(Xt[:, :layout.n_lengths].mean()),
+            "layout": data.layout, "faces": data.faces, "size": data.size, "align": data.align, "training": training,
+            "mean_length": float(Xt[:, :data.layout.n_lengths].mean()),
             "latent_pca": latent_pca(model, X[train_idx], dev),
             "integrator": load_plain(integrator_path)})
     return summary

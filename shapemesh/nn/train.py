@@ -1,7 +1,8 @@
-"""Training: one loop, :func:`fit`, for every network; the integrator's recipes.
+"""Training: one loop, :func:`fit`, for every network.
 
 :func:`fit` is the whole training loop in plain sight: shuffle, batch, step,
-validate, log, checkpoint. A network's trainer (:func:`train_integrator`,
+validate, log, checkpoint. A network's trainer
+(:func:`shapemesh.nn.integrator.train_integrator`,
 :func:`shapemesh.nn.autoencoder.train_autoencoder`) builds its module, its
 data tensors and its loss, and hands them to :func:`fit`. On the CPU a run
 repeats exactly for a seed (with the same torch thread count: the order of
@@ -19,30 +20,6 @@ Files beside the model ``OUT.pt``:
   settings after every epoch, so ``resume=True`` loses at most the epoch in
   progress. It is kept after the run, so resuming a finished run just writes
   the model file again.
-
-The integrator's recipes (:data:`RECIPES`). Validation MSE in the canonical
-frame, the thesis's settings (6000 meshes, 5800/200, batch 800, 500 epochs
-unless said), seed 0, CPU; thesis's own figures 0.018586 / 0.084803 / 0.050732:
-
-=====================================================  ======  ======  ===========
-recipe                                                  4x4     8x8     16x16
-=====================================================  ======  ======  ===========
-thesis (8 x 128 plain, raw in/out, Adam 1e-3 constant)  1.9e-3  1.6e-3  1.5e-3
-+ standardised in/out, warm-up + cosine from 3e-3       9.6e-4
-+ residual blocks                                       6.2e-4
-  (train 1.1e-4: it overfits; 4 x 256 plain: 5.5e-4)
-+ the 16 symmetric images of each mesh (augment)        2.1e-4          6.9e-4 [1]_
-  4 x 256 plain instead of 8 x 128 residual             1.6e-4          3.0e-4 [1]_
-  4 x 192, 16x16 input through 64 units: 'improved'     2.0e-4  1.3e-4  1.3e-4
-=====================================================  ======  ======  ===========
-
-.. [1] 100 epochs (the others at 16x16 500); at 100 epochs 'improved' is
-   4.0e-4, 4 x 256 with the 64-unit input 3.2e-4, with 32 units 3.8e-4, a
-   peak lr of 1e-3 instead of 3e-3 6.2e-4, residual 4 x 256 6.0e-4, a rank-64
-   output layer 6.5e-4. Width 192 rather than 256 and the 64-unit input keep
-   16x16 inference above 50,000 meshes/s on two cores (256: 44,000); on 4x4
-   the 64-unit input costs accuracy (4 x 192: 2.8e-4 with it), so it applies
-   only to features wider than 1024.
 """
 
 from __future__ import annotations
@@ -55,20 +32,16 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable
 
-import numpy as np
 import torch
-import torch.nn.functional as F
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from torch import nn
 
-from shapemesh.errors import ShapemeshError
+from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.fileio import atomic_path
-from shapemesh.mesh.grid import grid_vertex_count, size_label
 from shapemesh.nn import distributed
-from shapemesh.nn.checkpoint import (CHECKPOINT_FORMAT, LoadedModel, check_layout, check_optimizer_state,
-                                     read_checkpoint, save_model, save_plain)
-from shapemesh.nn.device import resolve_device
+from shapemesh.nn.checkpoint import CHECKPOINT_FORMAT, check_optimizer_state, read_checkpoint, save_plain
 from shapemesh.nn.distributed import Group
-from shapemesh.nn.models import IntegrationNet, IntegratorConfig
 
 SCHEDULES = ("constant", "cosine", "onecycle")
 PLOT_EVERY_S = 60.0
@@ -117,13 +90,13 @@ class FitConfig:
 
     def check(self) -> "FitConfig":
         if self.epochs < 1:
-            raise ShapemeshError(f"--epochs must be at least 1 (got {self.epochs})")
+            raise ParameterError("epochs", f"must be at least 1 (got {self.epochs})")
         if self.batch_size < 1:
-            raise ShapemeshError(f"--batch-size must be at least 1 (got {self.batch_size})")
+            raise ParameterError("batch_size", f"must be at least 1 (got {self.batch_size})")
         if not (self.lr > 0 and math.isfinite(self.lr)):
-            raise ShapemeshError(f"--lr must be a positive number (got {self.lr})")
+            raise ParameterError("lr", f"must be a positive number (got {self.lr})")
         if self.schedule not in SCHEDULES:
-            raise ShapemeshError(f"schedule must be one of {', '.join(SCHEDULES)} (got {self.schedule!r})")
+            raise ParameterError("schedule", f"must be one of {', '.join(SCHEDULES)} (got {self.schedule!r})")
         if not 0 <= self.warmup < 1 or not 0 <= self.final_lr <= 1 or self.weight_decay < 0 or self.clip < 0:
             raise ShapemeshError("warmup must lie in [0, 1), final_lr in [0, 1], weight_decay and clip >= 0")
         return self
@@ -407,10 +380,6 @@ class _Bar:
 
     def __enter__(self):
         if self.enabled:
-            from rich.console import Console
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, \
-                TimeRemainingColumn
-
             self.progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                                      TimeElapsedColumn(), TextColumn("left"), TimeRemainingColumn(),
                                      console=Console(stderr=True))
@@ -433,290 +402,18 @@ class _Bar:
             self.progress.__exit__(*exc)
 
 
-# --------------------------------------------------------------------------
-# the integration network
-# --------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Recipe:
-    """A way to train the integration network.
-
-    Attributes
-    ----------
-    hidden, layers, activation, residual, in_rank, out_rank :
-        The network (see :class:`IntegratorConfig`); ``in_rank`` applies only
-        to features wider than ``16 * in_rank`` (where the first layer would
-        be most of the work: 16x16 grids and larger).
-    normalise_inputs : bool
-        Standardise each feature with the training split's mean and std.
-    normalise_outputs : str
-        'none' (raw coordinates), 'global' (offset from the training mean
-        shape, divided by one overall std: the loss weights every coordinate
-        as the metric does) or 'coordinate' (one std per coordinate).
-    augment : bool
-        Train on the 16 symmetric images of every training mesh
-        (:mod:`shapemesh.nn.augment`), one drawn at random per mesh and batch.
-    fit : dict
-        :class:`FitConfig` fields other than epochs, batch size, lr and seed.
-    lr : float
-        Default (peak) learning rate.
-    """
-
-    hidden: int = 128
-    layers: int = 8
-    activation: str = "elu"
-    residual: bool = False
-    in_rank: int = 0
-    out_rank: int = 0
-    normalise_inputs: bool = False
-    normalise_outputs: str = "none"
-    augment: bool = False
-    fit: dict = field(default_factory=dict)
-    lr: float = 1e-3
+# The integrator's trainer moved to shapemesh.nn.integrator (which imports this module, so it cannot be imported
+# back at the top); `from shapemesh.nn.train import train_integrator` keeps working for the CLI and
+# shapemesh.integrate, which import it from here.
+_MOVED_TO_INTEGRATOR = ("RECIPES", "Recipe", "predict_vertices", "train_integrator")
 
 
-RECIPES = {
-    # The thesis (4.3, 5.1): MLP 8 x 128, ELU, features to vertices, Adam at
-    # 1e-3, batch 800, 500 epochs, PyTorch's MSE. What it leaves unsaid, and
-    # what we assume: no normalisation of inputs or outputs (raw lengths and
-    # angles in, raw canonical-frame coordinates out), a constant learning
-    # rate, no weight decay, PyTorch's default initialisation, a reshuffle
-    # every epoch with the last, short batch kept (5800 = 7 x 800 + 200), and
-    # the weights of the last epoch (the validation split is watched, never
-    # used to choose).
-    "thesis": Recipe(),
-    # Measured on the thesis's settings (see module docstring and
-    # benchmarks/bench_nn.py): standardised inputs and outputs, a warm-up then
-    # cosine decay from a higher peak, a wide and shallow MLP instead of a
-    # deep and narrow one, and training on the 16 symmetric images of each
-    # mesh (shapemesh.nn.augment), which removes the overfitting that
-    # otherwise sets in. On 16x16 grids the input goes through 64 linear
-    # units first, which keeps inference at 50,000 meshes/s on two cores.
-    "improved": Recipe(hidden=192, layers=4, in_rank=64, normalise_inputs=True, normalise_outputs="global",
-                       augment=True, fit={"schedule": "cosine", "warmup": 0.02, "final_lr": 0.0}, lr=3e-3),
-}
+def __getattr__(name):
+    if name in _MOVED_TO_INTEGRATOR:
+        from shapemesh.nn import integrator
+
+        return getattr(integrator, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def normalisation(X: np.ndarray, V: np.ndarray, recipe: Recipe, sym=None) -> dict[str, torch.Tensor]:
-    """Buffers of :class:`IntegrationNet` from the training split.
-
-    Parameters
-    ----------
-    X : (N, D) training features
-    V : (N, nv, 3) or, augmented, (N, T, nv, 3) training vertices
-    recipe : Recipe
-    sym : GridSymmetries, optional
-        With augmentation: the feature statistics are those of all 16 images.
-    """
-    D, n_out = X.shape[1], V.shape[-2] * 3
-    stats = {"x_mean": torch.zeros(D), "x_scale": torch.ones(D),
-             "y_mean": torch.zeros(n_out), "y_scale": torch.ones(n_out)}
-    if recipe.normalise_inputs:
-        mean, scale = feature_statistics(X, sym)
-        stats["x_mean"] = torch.as_tensor(mean, dtype=torch.float32)
-        stats["x_scale"] = torch.as_tensor(scale, dtype=torch.float32)
-    if recipe.normalise_outputs != "none":
-        mean, m2 = _moments(V.reshape(-1, n_out))
-        var = np.maximum(m2 - mean ** 2, 0.0)
-        std = np.sqrt(var) if recipe.normalise_outputs == "coordinate" else np.full(n_out, np.sqrt(var.mean()))
-        stats["y_mean"] = torch.as_tensor(mean, dtype=torch.float32)
-        stats["y_scale"] = torch.as_tensor(np.maximum(std, 1e-8), dtype=torch.float32)
-    return stats
-
-
-def feature_statistics(X: np.ndarray, sym=None) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and scale that standardise features: (N, D) -> (D,), (D,) float64.
-
-    With ``sym`` (GridSymmetries) they are those of all 16 images of every
-    mesh, computed without making the images, so they are the same for every
-    image. A feature constant over the data keeps scale 1: it carries no
-    information, and dividing by its tiny spread would only amplify noise.
-    """
-    m1, m2 = _moments(X)
-    if sym is not None:
-        m1 = np.mean([m1[i] * s for i, s in zip(sym.feature_index, sym.feature_sign)], axis=0)
-        m2 = np.mean([m2[i] for i in sym.feature_index], axis=0)
-    std = np.sqrt(np.maximum(m2 - m1 ** 2, 0.0))
-    return m1, np.where(std > 1e-6 * max(std.max(), 1e-30), std, 1.0)
-
-
-def _moments(A: np.ndarray, chunk: int = 8192) -> tuple[np.ndarray, np.ndarray]:
-    """Column means of A and of A**2, in float64, a block of rows at a time (no full copy)."""
-    s1, s2 = np.zeros(A.shape[1]), np.zeros(A.shape[1])
-    for i in range(0, len(A), chunk):
-        a = A[i:i + chunk].astype(np.float64)
-        s1 += a.sum(0)
-        s2 += (a * a).sum(0)
-    return s1 / len(A), s2 / len(A)
-
-
-def vertex_loss(model: IntegrationNet, features: torch.Tensor, vertices: torch.Tensor) -> torch.Tensor:
-    """PyTorch's MSE on vertex coordinates (the thesis's loss, every recipe's)."""
-    return F.mse_loss(model(features), vertices)
-
-
-def train_integrator(data_path, out_path, *, epochs: int | None = None, batch_size: int | None = None,
-                     lr: float | None = None, recipe: str | Recipe = "improved", seed: int = 0, device="auto",
-                     resume: bool = False, progress: bool = True, on_epoch: Callable | None = None) -> dict:
-    """Train an integration network on a featurized dataset and write ``out_path``.
-
-    Parameters
-    ----------
-    data_path : path
-        A dataset with features (``shapemesh gen`` then ``featurize``).
-    out_path : path
-        The model file (``.pt``); CSV, PNG and checkpoint go beside it.
-    epochs, batch_size, lr : optional
-        Default: the thesis's 500, 800 and 1e-3 (the improved recipe's lr:
-        its own peak, 3e-3).
-    recipe : 'improved' (default), 'thesis' or a Recipe
-    seed : int
-        Seeds the initial weights and the shuffling: a CPU run repeats exactly.
-    device : 'auto', 'cpu', 'cuda' or torch.device
-    resume : bool
-        Continue from ``OUT.ckpt``.
-    progress : bool
-    on_epoch : callable(epoch, history), optional
-
-    Returns
-    -------
-    dict
-        ``val_mse`` (mean over validation meshes of the per-mesh vertex MSE in
-        the canonical frame), ``mean_shape_mse`` (the same for predicting the
-        training split's mean shape), ``ratio`` (their quotient),
-        ``val_mse_rigid`` (after moving each prediction rigidly onto its
-        truth: the shape error alone), ``train_mse``,
-        ``seconds`` (training time), ``epochs``, ``recipe``, ``out``.
-    """
-    from shapemesh.data.store import open_dataset
-    from shapemesh.geometry.align import kabsch
-
-    name = recipe if isinstance(recipe, str) else "custom"
-    if isinstance(recipe, str):
-        if recipe not in RECIPES:
-            raise ShapemeshError(f"--recipe must be one of {', '.join(RECIPES)} (got {recipe!r})")
-        recipe = RECIPES[recipe]
-    dev = device if isinstance(device, torch.device) else resolve_device(device)
-    cfg = FitConfig(epochs=500 if epochs is None else epochs, batch_size=800 if batch_size is None else batch_size,
-                    lr=recipe.lr if lr is None else lr, seed=seed, **recipe.fit).check()
-    out_path = Path(out_path)
-    if not out_path.parent.is_dir():
-        raise ShapemeshError(f"cannot write {out_path}: folder {out_path.parent} does not exist")
-
-    from shapemesh.data.featurize import check_stored_features
-
-    with open_dataset(data_path) as ds:
-        check_stored_features(ds)
-        layout, faces, size, align = ds.layout(), ds.faces, ds.size, ds.settings.get("align", "grid")
-        train_idx, val_idx = ds.split("train"), ds.split("val")
-        X, V = ds.features(), ds.vertices()
-        count = ds.count
-    if not (np.isfinite(X).all() and np.isfinite(V).all()):
-        raise ShapemeshError(f"{data_path}: features or vertices contain NaN or infinite values")
-    if len(train_idx) == 0:
-        raise ShapemeshError(f"{data_path} has no training meshes")
-
-    Xt, Vt = X[train_idx], V[train_idx]
-    sym = None
-    if recipe.augment:
-        from shapemesh.nn.augment import grid_symmetries
-
-        if not size or V.shape[1] != grid_vertex_count(size):
-            raise ShapemeshError(f"{data_path}: the improved recipe's symmetry augmentation needs a grid dataset "
-                                 "(its meshes are not a grid)")
-        sym = grid_symmetries(size, layout)
-        Vt = sym.vertices(Vt, align).astype(np.float32)  # (N, T, nv, 3)
-
-    torch.manual_seed(seed)
-    config = IntegratorConfig(n_in=X.shape[1], n_vertices=V.shape[1], hidden=recipe.hidden, layers=recipe.layers,
-                              activation=recipe.activation, residual=recipe.residual,
-                              in_rank=recipe.in_rank if X.shape[1] > 16 * recipe.in_rank else 0,
-                              out_rank=recipe.out_rank, recipe=name)
-    model = IntegrationNet(config)
-    with torch.no_grad():
-        for k, v in normalisation(Xt, Vt, recipe, sym).items():
-            getattr(model, k).copy_(v)
-    model.to(dev)
-
-    def tensors(X, V):
-        return (torch.as_tensor(X, dtype=torch.float32, device=dev),
-                torch.as_tensor(V, dtype=torch.float32, device=dev))
-
-    run = {"kind": "integrator", "config": asdict(config), "recipe": asdict(recipe), "count": count,
-           "n_train": len(train_idx), "n_val": len(val_idx), "size": size}
-    train = tensors(Xt, Vt)
-    if sym is not None:
-        from shapemesh.nn.augment import SymmetryAugment
-
-        batch = SymmetryAugment(sym, *train)
-    else:
-        batch = None
-    history = fit(model, vertex_loss, train, tensors(X[val_idx], V[val_idx]), cfg, out=out_path, device=dev,
-                  run=run, resume=resume, progress=progress, title=f"integrator {size_label(size)} {name}",
-                  batch=batch, on_epoch=on_epoch)
-    del Xt, Vt, train, batch
-
-    mean_shape = V[train_idx].mean(0)
-    model.eval()
-    P = _predict(model, X[val_idx], dev)
-    val_mse = float(((P - V[val_idx]) ** 2).mean(axis=(1, 2)).mean()) if len(val_idx) else math.nan
-    base = float(((V[val_idx] - mean_shape) ** 2).mean(axis=(1, 2)).mean()) if len(val_idx) else math.nan
-    rigid = float(((kabsch(P, V[val_idx]) - V[val_idx]) ** 2).mean()) if len(val_idx) else math.nan
-    summary = {"val_mse": val_mse, "mean_shape_mse": base, "ratio": val_mse / base if base else math.nan,
-               "val_mse_rigid": rigid,
-               "train_mse": history.train_loss[-1], "seconds": history.seconds[-1], "epochs": history.epoch[-1],
-               "recipe": name, "size": size, "out": str(out_path)}
-    training = {"recipe": name, "recipe_settings": asdict(recipe), "fit": asdict(cfg), "data": str(data_path),
-                "n_train": len(train_idx), "n_val": len(val_idx), "device": str(dev), "torch": torch.__version__,
-                "history": asdict(history)} | {k: summary[k] for k in ("val_mse", "mean_shape_mse", "seconds")}
-    # The training data's scale, for tools that bring a user's mesh into the model's frame (interp).
-    mean_length = float(X[train_idx][:, :layout.n_lengths].mean(dtype=np.float64))
-    if distributed.is_main():  # under torchrun every rank holds the same model; one writes it
-        save_model(out_path, "integrator", model, config, {"layout": layout, "faces": faces, "size": size,
-                                                           "align": align, "training": training,
-                                                           "mean_length": mean_length})
-    return summary
-
-
-def _predict(module: IntegrationNet, features: np.ndarray, device, chunk: int = 4096) -> np.ndarray:
-    X = torch.as_tensor(np.asarray(features), dtype=torch.float32)
-    out = np.empty((len(X), module.config.n_vertices, 3), dtype=np.float64)
-    with torch.inference_mode():
-        for i in range(0, len(X), chunk):
-            out[i:i + chunk] = module(X[i:i + chunk].to(device)).cpu().numpy()
-    return out
-
-
-def predict_vertices(model: LoadedModel, features, *, chunk: int = 4096) -> np.ndarray:
-    """Vertices from features with a loaded integration network (``integrate --method net``).
-
-    Parameters
-    ----------
-    model : LoadedModel
-        An integrator (:func:`shapemesh.nn.checkpoint.load_model`).
-    features : (N, D) or (D,) array
-        Features in the model's layout (check it with
-        :func:`shapemesh.nn.checkpoint.check_layout`).
-    chunk : int
-        Meshes per forward pass (bounds memory).
-
-    Returns
-    -------
-    V : (N, nv, 3) float64 array
-        In the canonical frame of the training data; (nv, 3) for one mesh.
-    """
-    if model.kind != "integrator":
-        raise ShapemeshError(f"{model.path} is an {model.kind} model; integrating needs an integrator")
-    X = np.asarray(features)
-    single = X.ndim == 1
-    X = X[None] if single else X
-    if X.ndim != 2 or X.shape[1] != model.layout.dim:
-        raise ShapemeshError(f"model was trained on {model.describe()}; these features have shape {X.shape}")
-    if not np.isfinite(X).all():
-        raise ShapemeshError("features contain NaN or infinite values")
-    V = _predict(model.module, X, model.device, chunk)
-    return V[0] if single else V
-
-
-__all__ = ["FitConfig", "History", "RECIPES", "Recipe", "check_layout", "fit", "learning_rate", "predict_vertices",
-           "side_files", "train_integrator"]
+__all__ = ["FitConfig", "History", "fit", "learning_rate", "side_files"]
