@@ -17,7 +17,7 @@ import sys
 import pytest
 import torch
 
-from shapemesh.errors import ShapemeshError
+from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.nn.checkpoint import load_model, read_checkpoint
 from shapemesh.nn.device import resolve_device
 from shapemesh.nn.distributed import Group, launched, world_size
@@ -113,8 +113,9 @@ def test_torchrun_environment(monkeypatch):
     assert launched() and world_size() == 2
     if not torch.cuda.is_available():
         assert resolve_device("auto").type == "cpu"
-        with pytest.raises(ShapemeshError, match=r"^--device cuda: CUDA is not available"):
+        with pytest.raises(ParameterError, match=r"^device cuda: CUDA is not available") as e:
             resolve_device("cuda")
+        assert e.value.as_flag().startswith("--device cuda: CUDA is not available")
     elif torch.cuda.device_count() > 1:  # pragma: no cover (no GPU in CI): LOCAL_RANK's GPU
         assert resolve_device("cuda") == resolve_device("auto") == torch.device("cuda", 1)
     else:  # pragma: no cover

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import torch
 
-from shapemesh.errors import ShapemeshError
+from shapemesh.errors import ParameterError, ShapemeshError
+from shapemesh.nn.distributed import launched, local_rank
 
 DEVICE_CHOICES = ("auto", "cpu", "cuda")
 
@@ -17,18 +18,18 @@ def resolve_device(name: str = "auto") -> torch.device:
 
     Raises
     ------
+    ParameterError
+        CUDA asked for and not available, or too few GPUs for torchrun's
+        processes (parameter ``device``).
     ShapemeshError
-        CUDA asked for and not available, too few GPUs for torchrun's
-        processes, or an unknown name.
+        An unknown name.
     """
-    from shapemesh.nn.distributed import launched, local_rank
-
     name = str(name).strip().lower()
     if name == "auto":
         name = "cuda" if torch.cuda.is_available() else "cpu"
     if name == "cuda" and launched() and torch.cuda.is_available():  # without CUDA: the error below
         if local_rank() >= torch.cuda.device_count():
-            raise ShapemeshError(f"--device cuda: torchrun's process {local_rank()} on this machine has no GPU of "
+            raise ParameterError("device", f"cuda: torchrun's process {local_rank()} on this machine has no GPU of "
                                  f"its own (this machine has {torch.cuda.device_count()}): start at most that "
                                  "many processes per machine (--nproc-per-node)")
         name = f"cuda:{local_rank()}"
@@ -36,11 +37,11 @@ def resolve_device(name: str = "auto") -> torch.device:
         return torch.device("cpu")
     if name == "cuda" or name.startswith("cuda:"):
         if not torch.cuda.is_available():
-            raise ShapemeshError(f"--device {name}: CUDA is not available on this machine "
+            raise ParameterError("device", f"{name}: CUDA is not available on this machine "
                                  f"(torch {torch.__version__}, built with CUDA {torch.version.cuda or 'no'}); "
                                  "use --device cpu or auto")
         index = name.partition(":")[2]
         if index and (not index.isdigit() or int(index) >= torch.cuda.device_count()):
-            raise ShapemeshError(f"--device {name}: this machine has {torch.cuda.device_count()} CUDA device(s)")
+            raise ParameterError("device", f"{name}: this machine has {torch.cuda.device_count()} CUDA device(s)")
         return torch.device(name)
     raise ShapemeshError(f"unknown device {name!r}; choose one of {', '.join(DEVICE_CHOICES)}")

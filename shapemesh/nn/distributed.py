@@ -37,6 +37,7 @@ import os
 from dataclasses import dataclass
 
 import torch
+import torch.distributed as dist
 from torch import nn
 
 from shapemesh.errors import ShapemeshError
@@ -103,7 +104,7 @@ class Group:
     def sum(self, *values: float) -> list[float]:
         """The sums over all ranks of each of ``values`` (float64: the same on every rank)."""
         t = torch.tensor(values, dtype=torch.float64, device=self.device)
-        torch.distributed.all_reduce(t)
+        dist.all_reduce(t)
         return t.tolist()
 
     def wrap(self, model: nn.Module) -> nn.Module:
@@ -140,8 +141,6 @@ def start(device: torch.device) -> Group | None:
     """
     if world_size() <= 1:
         return None
-    import torch.distributed as dist
-
     if not dist.is_available():
         raise ShapemeshError(f"this torch ({torch.__version__}) has no torch.distributed: train in one process")
     if not dist.is_initialized():
@@ -154,8 +153,6 @@ def start(device: torch.device) -> Group | None:
 
 
 def _stop():
-    import torch.distributed as dist
-
     if dist.is_initialized():
         dist.destroy_process_group()
 
