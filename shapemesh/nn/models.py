@@ -4,8 +4,8 @@ Both carry their normalisation statistics as buffers, so a model's
 ``state_dict`` is everything needed to apply it to raw features: no side
 files, and the statistics cannot drift apart from the weights they were
 trained with. The statistics come from the training split (see
-:mod:`shapemesh.nn.train`); a freshly built module normalises nothing
-(mean 0, scale 1).
+:mod:`shapemesh.nn.training_data` and :mod:`shapemesh.nn.integrator`); a
+freshly built module normalises nothing (mean 0, scale 1).
 """
 
 from __future__ import annotations
