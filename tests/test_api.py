@@ -20,7 +20,7 @@ from shapemesh.geometry.features import compute_features, feature_layout
 from shapemesh.integrate.api import METHODS, Integration, integrate
 from shapemesh.mesh.grid import flat_grid, grid_faces
 from shapemesh.nn.checkpoint import load_model
-from shapemesh.nn.train import predict_vertices
+from shapemesh.nn.integrator import predict_vertices
 from tests.conftest import smooth_grid
 
 N = 4

@@ -22,7 +22,8 @@ from shapemesh.nn.autoencoder import (
 )
 from shapemesh.nn.checkpoint import load_model, load_plain, save_model
 from shapemesh.nn.models import AutoencoderConfig, FeatureAutoencoder
-from shapemesh.nn.train import feature_statistics, predict_vertices
+from shapemesh.nn.integrator import predict_vertices
+from shapemesh.nn.training_data import feature_statistics
 
 
 @pytest.fixture(scope="module")

@@ -119,7 +119,7 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
         if model is None:
             raise ShapemeshError(f"--method {method} needs an integration network: pass --model INT.pt")
         from shapemesh.nn.checkpoint import check_layout
-        from shapemesh.nn.train import predict_vertices
+        from shapemesh.nn.integrator import predict_vertices
 
         check_layout(model, layout, size or None)
         V = predict_vertices(model, X)
