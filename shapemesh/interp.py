@@ -31,14 +31,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from shapemesh.errors import ShapemeshError
+from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.geometry.align import kabsch
 from shapemesh.geometry.features import compute_features, edge_lengths, feature_layout
 from shapemesh.integrate.api import integrate
 from shapemesh.integrate.residuals import default_angle_weight
 from shapemesh.mesh.grid import grid_faces, grid_vertex_count, size_label, symmetry_perms
 from shapemesh.mesh.topology import GridMap, recognise_grid
-from shapemesh.mesh.user_grid import fit_user_grid
+from shapemesh.app.user_mesh import fit_user_grid
 
 SPACES = ("features", "latent")
 MATCHES = ("auto", "none")
@@ -150,7 +150,7 @@ def _continue(X: np.ndarray, layout, nv: int, start: np.ndarray) -> tuple[np.nda
 
 
 def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", method: str = "gn",
-                model=None, workers: int = 1, match: str = "auto") -> Interpolation:
+                model=None, workers: int = 1, match: str = "auto", grids: tuple | None = None) -> Interpolation:
     """Interpolate from mesh A to mesh B.
 
     Parameters
@@ -172,23 +172,25 @@ def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", meth
         An integrator (or, for 'latent', an autoencoder).
     match : {'auto', 'none'}
         How B's vertices correspond to A's (:func:`match_grids`).
+    grids : (GridMap or None, GridMap or None), optional
+        A's and B's recognised numberings, where already known (:attr:`UserMesh.grid`).
 
     Returns
     -------
     Interpolation
     """
     if steps < 2:
-        raise ShapemeshError(f"--steps must be at least 2 (A and B themselves), got {steps}")
+        raise ParameterError("steps", f"must be at least 2 (A and B themselves), got {steps}")
     if space not in SPACES:
         raise ShapemeshError(f"unknown --space {space!r}; choose one of {', '.join(SPACES)}")
     if method not in ("gn", "net", "net+gn"):
-        raise ShapemeshError(f"--method must be gn, net or net+gn for interpolation (got {method!r})")
+        raise ParameterError("method", f"must be gn, net or net+gn for interpolation (got {method!r})")
     if method == "net+gn":
         method = "gn"  # continuation needs no network start
     if match not in MATCHES:
-        raise ShapemeshError(f"--match must be one of {', '.join(MATCHES)} (got {match!r})")
+        raise ParameterError("match", f"must be one of {', '.join(MATCHES)} (got {match!r})")
     if space == "latent" and (model is None or model.kind != "autoencoder"):
-        raise ShapemeshError("--space latent needs an autoencoder model (shapemesh train autoencoder)")
+        raise ParameterError("space", "latent needs an autoencoder model (shapemesh train autoencoder)")
     if space == "features" and model is not None and model.kind == "autoencoder":
         from shapemesh.nn.autoencoder import integrator_of
 
@@ -196,12 +198,13 @@ def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", meth
     if method != "gn" and model is None:
         raise ShapemeshError(f"--method {method} needs --model (an integration network or autoencoder)")
     VA, VB = np.asarray(VA, float), np.asarray(VB, float)
-    found_A = recognise_grid(FA, len(VA), VA)
+    known_A, known_B = grids or (None, None)
+    found_A = known_A if known_A is not None else recognise_grid(FA, len(VA), VA)
     n = model.size if model is not None else found_A.size
     gA = found_A.oriented(n)
     if gA is None:
         raise ShapemeshError(f"A is a {found_A.label} grid but the model was trained on {size_label(n)} grids")
-    found_B = recognise_grid(FB, len(VB), VB)
+    found_B = known_B if known_B is not None else recognise_grid(FB, len(VB), VB)
     gB = found_B.oriented(n)  # an N x M B is read with its rows as A's columns
     if gB is None:
         raise ShapemeshError(f"B is a {found_B.label} grid but A (and the model) are {size_label(n)}")

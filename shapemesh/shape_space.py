@@ -32,7 +32,7 @@ from shapemesh.geometry.features import compute_features
 from shapemesh.integrate.api import integrate
 from shapemesh.mesh.grid import size_label, symmetry_perms
 from shapemesh.mesh.topology import GridMap, recognise_grid
-from shapemesh.mesh.user_grid import UserGrid, fit_user_grid
+from shapemesh.app.user_mesh import UserGrid, fit_user_grid
 from shapemesh.nn.autoencoder import decode_features, encode_features, integrator_of
 from shapemesh.nn.checkpoint import LoadedModel
 
@@ -153,7 +153,8 @@ class MeshReconstruction:
     max_distance: float
 
 
-def reconstruct_mesh(V: np.ndarray, F: np.ndarray, model: LoadedModel, *, method: str = "net+gn") -> MeshReconstruction:
+def reconstruct_mesh(V: np.ndarray, F: np.ndarray, model: LoadedModel, *, method: str = "net+gn",
+                     grid: GridMap | None = None) -> MeshReconstruction:
     """Reconstruct a user's grid mesh (any numbering, frame and scale) through the learned space.
 
     Parameters
@@ -163,13 +164,15 @@ def reconstruct_mesh(V: np.ndarray, F: np.ndarray, model: LoadedModel, *, method
     model : LoadedModel
         An autoencoder.
     method : {'net+gn', 'net'}
+    grid : GridMap, optional
+        The mesh's recognised numbering, if already known (:attr:`UserMesh.grid`).
 
     Returns
     -------
     MeshReconstruction
     """
     V = np.asarray(V, dtype=np.float64)
-    ug = best_numbering(model, V, F, recognise_grid(F, len(V)))
+    ug = best_numbering(model, V, F, grid if grid is not None else recognise_grid(F, len(V)))
     X = compute_features(ug.model_vertices, model.layout)[None]
     r = reconstruct_features(model, X, method=method)
     W = kabsch(ug.to_user_mesh(r.V[0])[None], V[None])[0]
@@ -321,7 +324,7 @@ class Exploration:
 
 
 def explore(V: np.ndarray, F: np.ndarray, model: LoadedModel, *, directions: int = 4, steps: int = 3,
-            extent: float = 2.0, basis: str = "data") -> Exploration:
+            extent: float = 2.0, basis: str = "data", grid: GridMap | None = None) -> Exploration:
     """Walk the ``directions`` main latent directions around a user's design, ``steps`` each way.
 
     Each step decodes ``z0 + s * extent / steps * scale_k * d_k`` and keeps the
@@ -343,6 +346,8 @@ def explore(V: np.ndarray, F: np.ndarray, model: LoadedModel, *, directions: int
         :func:`latent_directions`: standard deviations of the data for the
         'data' basis).
     basis : {'data', 'jacobian'}
+    grid : GridMap, optional
+        The design's recognised numbering, if already known (:attr:`UserMesh.grid`).
 
     Returns
     -------
@@ -354,7 +359,7 @@ def explore(V: np.ndarray, F: np.ndarray, model: LoadedModel, *, directions: int
         raise ShapemeshError(f"extent must be a positive number (got {extent})")
     t0 = time.perf_counter()
     V = np.asarray(V, dtype=np.float64)
-    ug = best_numbering(model, V, F, recognise_grid(F, len(V)))
+    ug = best_numbering(model, V, F, grid if grid is not None else recognise_grid(F, len(V)))
     M = ug.model_vertices
     X0 = compute_features(M, model.layout)
     z0 = encode_features(model, X0[None])[0]

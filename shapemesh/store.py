@@ -36,7 +36,7 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from shapemesh.errors import ShapemeshError
+from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.mesh.grid import grid_shape, grid_size, plain_size, size_label
 
 
@@ -207,7 +207,7 @@ def build(size, *, family: str = FAMILY, recipe: BuildRecipe | None = None, seed
         raise ShapemeshError(f"unknown family {family!r}; the store builds {', '.join(FAMILIES)}")
     size = store_size(size)
     if not (1 <= min(grid_shape(size)) and 2 <= max(grid_shape(size)) <= 64):
-        raise ShapemeshError(f"--size must be between 2 and 64 for the store's recipe (got {size_label(size)})")
+        raise ParameterError("size", f"must be between 2 and 64 for the store's recipe (got {size_label(size)})")
     recipe = recipe or BuildRecipe()
     say = say or (lambda s: None)
     final = entry_path(size, family, root)

@@ -1,5 +1,7 @@
 """Dataset generation and the HDF5 store: determinism, smoothness, schema, bad files."""
 
+import re
+
 import h5py
 import numpy as np
 import pytest
@@ -63,9 +65,12 @@ def test_the_modes_are_the_laplacians():
     (dict(amplitude=-1), "must be >= 0"),
 ])
 def test_bad_settings(kw, message):
+    """The parameter's name in Python; gen's flag (as the CLI says it) on the command line."""
     base = dict(size=4, count=10, val=2)
-    with pytest.raises(ShapemeshError, match=message):
+    with pytest.raises(ShapemeshError) as e:
         GenSettings(**(base | kw)).check()
+    assert re.search(message, e.value.as_flag({"count": "-n"})), e.value
+    assert str(e.value).startswith(next(iter(kw)))
 
 
 def test_featurize_in_place_matches_direct_computation(tmp_path):

@@ -867,12 +867,12 @@ def test_byte_order_mark_and_form_feed(tmp_path):
 
 def test_integrate_streams_a_dataset_in_blocks(tiny_dataset, tmp_path, monkeypatch):
     """integrate writes a dataset BLOCK meshes at a time (bounded memory); the result is the one-block result."""
-    from shapemesh.cli import integrate as cli_integrate
+    from shapemesh.app import integrate as app_integrate
     from shapemesh.data.store import open_dataset
 
     whole, blocks = tmp_path / "whole.h5", tmp_path / "blocks.h5"
     assert runner.invoke(app, ["integrate", str(tiny_dataset), "--limit", "23", "-o", str(whole)]).exit_code == 0
-    monkeypatch.setattr(cli_integrate, "BLOCK", 5)
+    monkeypatch.setattr(app_integrate, "BLOCK", 5)
     r = runner.invoke(app, ["integrate", str(tiny_dataset), "--limit", "23", "-o", str(blocks)])
     assert r.exit_code == 0 and "wrote" in r.stderr and "23 mesh(es)" in r.stderr, r.stderr
     with open_dataset(whole) as a, open_dataset(blocks) as b:

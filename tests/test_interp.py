@@ -49,7 +49,7 @@ def test_ends_reproduce_a_and_b_in_a_frame():
 def test_bad_requests():
     F = grid_faces(3)
     V = smooth_grid(3)
-    with pytest.raises(ShapemeshError, match="--steps must be at least 2"):
+    with pytest.raises(ShapemeshError, match="^steps must be at least 2"):
         interpolate(V, F, V, F, steps=1, method="gn")
     with pytest.raises(ShapemeshError, match="needs --model"):
         interpolate(V, F, V, F, steps=3, method="net")
@@ -156,5 +156,5 @@ def test_far_apart_pair_has_no_jump():
 def test_bad_match():
     F = grid_faces(3)
     V = smooth_grid(3)
-    with pytest.raises(ShapemeshError, match="--match must be one of auto, none"):
+    with pytest.raises(ShapemeshError, match="^match must be one of auto, none"):
         interpolate(V, F, V, F, steps=3, method="gn", match="nearest")

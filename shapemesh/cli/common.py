@@ -12,6 +12,8 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
+from shapemesh.app import common as app_common
+from shapemesh.app.common import MAKES, check_output, weld_for  # noqa: F401  (the commands' checks, one home)
 from shapemesh.errors import ParameterError, ShapemeshError
 
 err_console = Console(stderr=True)
@@ -131,75 +133,18 @@ def progress_bar(total: int, description: str):
             raise
 
 
-# What a command's output is, in words: an existing file of another kind is not replaced.
-MAKES = {"dataset": "a shapemesh dataset", "integrated": "meshes from 'shapemesh integrate'",
-         "integrator": "an integrator model", "autoencoder": "an autoencoder model"}
-
-
-def check_output(path, *inputs, force_suffix: tuple[str, ...] | None = None, makes: str | None = None):
-    """Check an output path before any work: suffix, a writable folder, not a folder itself, not one of the inputs,
-    and, with ``makes`` (a key of :data:`MAKES`), not an existing file of another kind (a gen dataset where
-    integrate writes, an autoencoder where train integrator writes, someone else's HDF5 or torch file).
-    """
-    from pathlib import Path
-
-    from shapemesh.fileio import check_writable
-
-    p = Path(path)
-    if force_suffix and p.suffix.lower() not in force_suffix:
-        raise ShapemeshError(f"output {p} must end in {' or '.join(force_suffix)}")
-    check_writable(p)
-    for i in inputs:
-        if i is not None and Path(i).exists() and p.exists() and p.resolve() == Path(i).resolve():
-            raise ShapemeshError(f"output {p} is also an input; choose another name")
-    if makes is not None and p.is_file() and p.stat().st_size > 0:
-        if makes in ("integrator", "autoencoder"):
-            from shapemesh.nn.checkpoint import model_kind as kind_of
-        else:
-            from shapemesh.data.store import dataset_kind as kind_of
-        kind, what = kind_of(p)
-        if kind != makes:
-            raise ShapemeshError(f"output {p} exists and is {what}, not {MAKES[makes]}: refusing to replace it "
-                                 "(remove it, or choose another name)")
-    return p
-
-
 def say(message: str) -> None:
     """A status line on stderr, so stdout stays clean for data (e.g. --json -)."""
     print(message, file=sys.stderr)
 
 
 def cap_workers(workers: int, work: int) -> int:
-    """``--workers`` (0: auto) capped at this machine's cores and at the work, saying so when it caps.
-
-    More processes than cores only share them, and each costs its start-up
-    and its memory; more than the pieces of work have nothing to do.
-    """
-    import os
-
-    if workers < 0:
-        raise ShapemeshError(f"--workers must be 0 (auto) or more (got {workers})")
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    cap = max(1, min(cores, work))
-    if workers > cap:
-        why = (f"this machine has {cores} core{'s' * (cores != 1)}" if cap == cores else
-               "there is 1 mesh" if work == 1 else f"there are {work} meshes")
-        say(f"--workers {workers}: using {cap} ({why})")
-        return cap
-    return workers
+    """:func:`shapemesh.app.common.cap_workers`, saying on stderr when it caps."""
+    return app_common.cap_workers(workers, work, say)
 
 
 WELD_HELP = ("Merge the OBJ's vertices closer than TOL (its units) first: for exports that give each face its own "
              "corners (Rhino often does).")
-
-
-def weld_for(path, weld: float | None) -> float | None:
-    """``--weld``, which only an OBJ input takes."""
-    from pathlib import Path
-
-    if weld is not None and Path(path).suffix.lower() != ".obj":
-        raise ShapemeshError(f"--weld merges the vertices of an OBJ mesh; {path} is not an .obj")
-    return weld
 
 
 def grid_size_option(value: str | None):

@@ -1,4 +1,7 @@
-"""``shapemesh train ...``: the networks' training commands (thin over :mod:`shapemesh.nn.train`)."""
+"""``shapemesh train ...``: the networks' training commands (over :mod:`shapemesh.app.train`).
+
+The app module is imported inside each command: it loads torch, which ``--help`` need not wait for.
+"""
 
 from __future__ import annotations
 
@@ -7,55 +10,11 @@ from typing import Literal
 
 import typer
 
-from shapemesh.cli.common import check_output, command, say
-from shapemesh.errors import ShapemeshError
+from shapemesh.cli.common import command, say
 
 train_app = typer.Typer(help="Train the networks: the integration network (features -> vertices) and the "
                         "autoencoder (features -> latent -> features).",
                         no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False)
-
-
-class Interrupted(ShapemeshError):
-    exit_code = 130
-
-    @classmethod
-    def of(cls, out: Path) -> "Interrupted":
-        """Ctrl-C during training: the model file is untouched, the checkpoint resumes."""
-        from shapemesh.nn.train import side_files
-
-        return cls(f"interrupted; {out} was not written. {side_files(out)['ckpt']} holds the last finished "
-                   "epoch: run the same command with --resume to continue")
-
-
-def check_checkpoint(out: Path, resume: bool, restart: bool) -> None:
-    """Before any work: the files beside OUT can be written, and a run beside an earlier run's checkpoint
-    continues it (--resume) or replaces it (--restart).
-
-    A bare rerun would silently start over and overwrite OUT.ckpt (after a
-    kill -9, the only copy of hours of training); a damaged checkpoint is
-    refused here, in one line, before the data is loaded.
-    """
-    from shapemesh.fileio import check_writable
-    from shapemesh.nn.checkpoint import read_checkpoint
-    from shapemesh.nn.train import side_files
-
-    if resume and restart:
-        raise ShapemeshError("--resume continues OUT.ckpt and --restart replaces it: give one of them")
-    for side in side_files(out).values():  # written after the first epoch: checked now
-        check_writable(side)
-    ckpt = side_files(out)["ckpt"]
-    if restart or not (ckpt.exists() or ckpt.is_symlink()):
-        return
-    if resume:
-        read_checkpoint(ckpt)
-        return
-    try:
-        d = read_checkpoint(ckpt)
-        what = f"an earlier run's checkpoint (epoch {d['epoch']} of {d['fit'].get('epochs', '?')})"
-    except ShapemeshError:
-        what = "a file that is no valid checkpoint"
-    raise ShapemeshError(f"{ckpt} holds {what}: run with --resume to continue it, or --restart to start over "
-                         "(and replace it)")
 
 
 # Ranges (--epochs >= 1, ...) are checked by the library, not by typer's min=: its
@@ -81,16 +40,12 @@ def integrator(
                                  "replaced); without --resume or --restart such a run is refused."),
 ):
     """Train the integration network (features -> vertices in the canonical frame) on a featurized dataset."""
+    from shapemesh.app.train import train_integrator_file
     from shapemesh.nn.distributed import is_main
-    from shapemesh.nn.train import side_files, train_integrator
+    from shapemesh.nn.train import side_files
 
-    check_output(out, data, force_suffix=(".pt",), makes="integrator")
-    check_checkpoint(out, resume, restart)
-    try:
-        s = train_integrator(data, out, epochs=epochs, batch_size=batch_size, lr=lr, recipe=recipe, seed=seed,
-                             device=device, resume=resume, progress=True)
-    except KeyboardInterrupt:
-        raise Interrupted.of(out) from None
+    s = train_integrator_file(data, out, epochs=epochs, batch_size=batch_size, lr=lr, recipe=recipe, seed=seed,
+                              device=device, resume=resume, restart=restart, progress=True)
     files = side_files(out)
     if is_main():  # under torchrun, rank 0 speaks for all
         say(f"wrote {out}: validation MSE {s['val_mse']:.3g} in the canonical frame "
@@ -122,17 +77,13 @@ def autoencoder(
     restart: bool = typer.Option(False, "--restart", help="Start over when OUT.ckpt holds an earlier run."),
 ):
     """Train the feature autoencoder (features -> latent -> features) over a frozen integration network."""
-    from shapemesh.nn.autoencoder import train_autoencoder
+    from shapemesh.app.train import train_autoencoder_file
     from shapemesh.nn.distributed import is_main
     from shapemesh.nn.train import side_files
 
-    check_output(out, data, integrator_path, force_suffix=(".pt",), makes="autoencoder")
-    check_checkpoint(out, resume, restart)
-    try:
-        s = train_autoencoder(data, integrator_path, out, recipe=recipe, epochs=epochs, batch_size=batch_size,
-                              lr=lr, latent=latent, schedule=schedule, seed=seed, device=device, resume=resume)
-    except KeyboardInterrupt:
-        raise Interrupted.of(out) from None
+    s = train_autoencoder_file(data, integrator_path, out, recipe=recipe, epochs=epochs, batch_size=batch_size,
+                               lr=lr, latent=latent, schedule=schedule, seed=seed, device=device, resume=resume,
+                               restart=restart)
     files = side_files(out)
     if is_main():
         say(f"wrote {out}: validation feature MSE {s['val_feature_mse']:.3g} (standardised, epoch "

@@ -142,7 +142,7 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
                    weight: float = WEIGHT, project_exactly: bool = True, anchor: float | None = None,
                    smooth: float = SMOOTH, keep_detail: bool = True, motion: str = "rigid",
                    allow_scale: bool = False, max_stretch: float = MAX_STRETCH,
-                   max_iter: int = 200) -> ConstrainResult:
+                   max_iter: int = 200, grid: GridMap | None = None) -> ConstrainResult:
     """Constrain a user's grid mesh: free rigid motion, then the shape change, then exactness.
 
     Parameters
@@ -179,6 +179,8 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     max_stretch : float
         The edge-length ratio (or its inverse) beyond which the result is
         'distorted'.
+    grid : GridMap, optional
+        The mesh's recognised numbering, if already known (:attr:`UserMesh.grid`).
     """
     if method not in METHODS:
         raise ShapemeshError(f"method must be one of {', '.join(METHODS)} (got {method!r})")
@@ -193,7 +195,7 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     if anchor is None:
         anchor = ANCHOR if motion == "rigid" else ANCHOR_HELD
     kw = dict(weight=weight, project_exactly=project_exactly, anchor=anchor, smooth=smooth, keep_detail=keep_detail,
-              motion=motion, allow_scale=allow_scale, max_stretch=max_stretch, max_iter=max_iter)
+              motion=motion, allow_scale=allow_scale, max_stretch=max_stretch, max_iter=max_iter, grid=grid)
     if method == "auto":
         t_all = time.perf_counter()
         first = constrain_mesh(V, F, None, constraints, method="project", **kw)
@@ -201,7 +203,8 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
         best = first
         if first.status == "distorted":
             net = model() if callable(model) else model
-            if net is not None and net.kind == "autoencoder" and recognise_grid(F, len(V), V).oriented(net.size) is not None:
+            found = grid if grid is not None else recognise_grid(F, len(V), V)
+            if net is not None and net.kind == "autoencoder" and found.oriented(net.size) is not None:
                 second = constrain_mesh(V, F, net, constraints, method="latent", **kw)
                 tried["latent"] = second.report["distortion"]["stretch"]
                 # the better status first (met over distorted), then the less stretched
@@ -219,7 +222,8 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     if len(constraints):
         constraints.check(len(V), diag)
     t_all = time.perf_counter()
-    grid = recognise_grid(F, len(V), V)
+    if grid is None:
+        grid = recognise_grid(F, len(V), V)
     first = fit_motion(V, constraints, kind=motion, allow_scale=allow_scale)
     V1 = first(V)
     report = {"mesh": {"vertices": len(V), "grid": grid.label, "bbox_diagonal": diag},

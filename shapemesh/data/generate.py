@@ -36,7 +36,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from shapemesh.errors import ShapemeshError
+from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.geometry.align import ALIGN_CHOICES, canonical_frame
 from shapemesh.geometry.laplacian import smooth_modes
 from shapemesh.mesh.grid import flat_grid, grid_faces, grid_shape, grid_size, size_label
@@ -99,7 +99,7 @@ class GenSettings:
         try:
             m, n = grid_shape(self.size)
         except ValueError:
-            raise ShapemeshError(f"--size must be N or MxN (got {self.size!r})") from None
+            raise ParameterError("size", f"must be N or MxN (got {self.size!r})") from None
         object.__setattr__(self, "size", grid_size((min(m, n), max(m, n))))  # the longer side along x
         if self.val is None:
             object.__setattr__(self, "val", min(200, self.count // 5))
@@ -107,26 +107,26 @@ class GenSettings:
     def check(self) -> "GenSettings":
         m, n = grid_shape(self.size)
         if m < 1 or n < 2:
-            raise ShapemeshError(f"--size must be at least 2 (or MxN with sides at least 1 and 2; got {size_label(self.size)})")
+            raise ParameterError("size", f"must be at least 2 (or MxN with sides at least 1 and 2; got {size_label(self.size)})")
         if self.count < 1:
-            raise ShapemeshError(f"-n must be at least 1 (got {self.count})")
+            raise ParameterError("count", f"must be at least 1 (got {self.count})")
         if not 0 <= self.val <= self.count:
-            raise ShapemeshError(f"--val must lie in 0..{self.count} (got {self.val})")
+            raise ParameterError("val", f"must lie in 0..{self.count} (got {self.val})")
         if self.modes < 1:
-            raise ShapemeshError(f"--modes must be at least 1 (got {self.modes})")
+            raise ParameterError("modes", f"must be at least 1 (got {self.modes})")
         for name, x in (("amplitude", self.amplitude), ("inplane", self.inplane), ("decay", self.decay)):
             if not (math.isfinite(x) and x >= 0):
-                raise ShapemeshError(f"--{name} must be >= 0 and finite (got {x})")
+                raise ParameterError(name, f"must be >= 0 and finite (got {x})")
         if not (math.isfinite(self.lam) and self.lam > 0):
-            raise ShapemeshError(f"--lam must be > 0 and finite (got {self.lam})")
+            raise ParameterError("lam", f"must be > 0 and finite (got {self.lam})")
         if self.seed < 0:
-            raise ShapemeshError(f"--seed must be 0 or more (got {self.seed})")
+            raise ParameterError("seed", f"must be 0 or more (got {self.seed})")
         if self.family not in FAMILIES:
-            raise ShapemeshError(f"--family must be one of {', '.join(FAMILIES)} (got {self.family!r})")
+            raise ParameterError("family", f"must be one of {', '.join(FAMILIES)} (got {self.family!r})")
         if not (math.isfinite(self.detail) and self.detail >= 0):
-            raise ShapemeshError(f"--detail must be >= 0 and finite (got {self.detail})")
+            raise ParameterError("detail", f"must be >= 0 and finite (got {self.detail})")
         if self.align not in ALIGN_CHOICES:
-            raise ShapemeshError(f"--align must be one of {', '.join(ALIGN_CHOICES)} (got {self.align!r})")
+            raise ParameterError("align", f"must be one of {', '.join(ALIGN_CHOICES)} (got {self.align!r})")
         return self
 
 

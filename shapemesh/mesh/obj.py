@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from shapemesh.errors import ShapemeshError
+from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.fileio import atomic_path, existing_file
 
 _MAX_INDEX = 2 ** 62
@@ -229,7 +229,7 @@ def weld_vertices(mesh: ObjMesh, tol: float) -> ObjMesh:
         ``tol`` not a positive number, or so large that a face loses a corner.
     """
     if not (np.isfinite(tol) and tol > 0):
-        raise ShapemeshError(f"--weld must be a positive number (got {tol})")
+        raise ParameterError("weld", f"must be a positive number (got {tol})")
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree

@@ -1,23 +1,97 @@
-"""A user's grid mesh (any numbering, position, rotation and scale) in a model's frame.
+"""A user's mesh at the boundary: as read, its grid numbering, and its map into a model's frame.
 
 Models are trained on grids of side about 2 in the canonical numbering and
 frame. A mesh from Rhino is in metres, anywhere in space, numbered as Rhino
-wrote it. :class:`UserGrid` holds the similarity that takes it into the model's
-frame, and its inverse, so results go back to the user's coordinates and vertex
-order.
+wrote it. :class:`UserMesh` is such a mesh as a command reads it, recognised
+as a grid once; :meth:`UserMesh.fit` (or :func:`fit_user_grid`) gives a
+:class:`UserGrid`, the similarity that takes it into a model's frame, and its
+inverse, so results go back to the user's coordinates and vertex order.
+
+This module imports only the layers below the library's (errors, mesh, geometry, data), so that the library's
+functions over a user's mesh (:mod:`shapemesh.interp`,
+:mod:`shapemesh.shape_space`) map meshes with the same type the commands use.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
+from shapemesh.data.featurize import load_quad_mesh
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import canonical_frame, similarity
 from shapemesh.geometry.features import FeatureLayout, edge_lengths
 from shapemesh.mesh.grid import flat_grid, size_label
 from shapemesh.mesh.topology import GridMap, recognise_grid
+
+
+@dataclass
+class UserMesh:
+    """A user's quad mesh, in the user's numbering and coordinates, recognised as a grid once.
+
+    Attributes
+    ----------
+    V : (nv, 3) float64 array
+        The vertices, as the file has them.
+    F : (m, 4) int array
+        The faces, checked to form a manifold quad mesh.
+    source : str
+        Where the mesh came from (a path), for messages.
+    grid : GridMap or None
+        The canonical numbering (:func:`~shapemesh.mesh.topology.recognise_grid`'s),
+        None when the mesh is no grid (:attr:`grid_error` says why).
+    grid_error : ShapemeshError or None
+        Why the mesh is no grid, raised by :meth:`require_grid` (without the unwelded-export hint).
+    """
+
+    V: np.ndarray
+    F: np.ndarray
+    source: str = "the mesh"
+    grid: GridMap | None = None
+    grid_error: ShapemeshError | None = None
+
+    @classmethod
+    def from_arrays(cls, V: np.ndarray, F: np.ndarray, source: str = "the mesh") -> "UserMesh":
+        """``(V, F)`` (already checked to be a quad mesh), recognised as a grid if it is one."""
+        V = np.asarray(V, dtype=np.float64)
+        try:
+            grid, error = recognise_grid(F, len(V)), None
+        except ShapemeshError as e:
+            grid, error = None, e
+        return cls(V=V, F=np.asarray(F), source=str(source), grid=grid, grid_error=error)
+
+    @classmethod
+    def read(cls, path, weld: float | None = None) -> "UserMesh":
+        """Read an OBJ quad mesh (:func:`~shapemesh.data.featurize.load_quad_mesh`'s checks; ``weld`` merges
+        vertices closer than this first)."""
+        mesh, F = load_quad_mesh(path, weld)
+        return cls.from_arrays(mesh.V, F, source=str(Path(path)))
+
+    def require_grid(self, hint: bool = True) -> GridMap:
+        """The grid numbering; raises why the mesh is no grid (recognition's own error) if it is not.
+
+        ``hint``: the error says when the vertices show an unwelded export (which costs a search for
+        coinciding vertices, so it is made only here, on the way to the error). reconstruct and explore
+        pass False: their messages never had it.
+        """
+        if self.grid is None:
+            if hint:
+                recognise_grid(self.F, len(self.V), self.V)  # raises, naming an unwelded file
+            raise self.grid_error or ShapemeshError(f"{self.source}: not a grid")
+        return self.grid
+
+    @property
+    def size(self):
+        """The grid size as recognised (``n`` or ``(M, N)``), or 0 for a mesh that is no grid."""
+        return self.grid.size if self.grid is not None else 0
+
+    def fit(self, *, size, layout: FeatureLayout, mean_length: float, align: str = "grid",
+            grid: GridMap | None = None) -> "UserGrid":
+        """This mesh in a model's frame: :func:`fit_user_grid` with the recognised numbering (or ``grid``)."""
+        return fit_user_grid(self.V, self.F, size=size, layout=layout, mean_length=mean_length, align=align,
+                             grid=grid if grid is not None else self.require_grid())
 
 
 @dataclass

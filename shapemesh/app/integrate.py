@@ -1,0 +1,276 @@
+"""integrate and eval: features back to vertices, for an OBJ mesh or a dataset's meshes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from shapemesh.app.common import Progress, cap_workers, check_output, no_progress, silent, weld_for, write_json
+from shapemesh.app.user_mesh import UserMesh
+from shapemesh.data.featurize import mesh_features
+from shapemesh.data.store import DatasetWriter, open_dataset, write_meshes
+from shapemesh.errors import ParameterError, ShapemeshError
+from shapemesh.fileio import existing_file
+from shapemesh.geometry.features import feature_layout
+from shapemesh.integrate.api import METHODS, integrate
+from shapemesh.integrate.evaluate import MethodScore, evaluate, scores_json
+from shapemesh.mesh.grid import grid_faces
+from shapemesh.mesh.obj import write_obj
+from shapemesh.mesh.topology import GridMap
+from shapemesh.store import default_integrator
+
+BLOCK = 4096  # meshes of a dataset integrated, then written, at a time
+
+
+def auto_workers(count: int) -> int:
+    """Both cores for big batches; one process where a pool's start-up would dominate."""
+    return 2 if count >= 400 else 1
+
+
+def load_integrator(model: Path | None, device: str):
+    """The integration network in ``model`` (a LoadedModel), or None for no path."""
+    if model is None:
+        return None
+    # torch (seconds to import) only for the methods that use a network
+    from shapemesh.nn.checkpoint import load_model
+    from shapemesh.nn.device import resolve_device
+
+    return load_model(model, resolve_device(device), kind="integrator")
+
+
+def store_integrator(method: str, net, size, device: str):
+    """``net``, or for net and net+gn without a model the model store's integrator for grids of ``size``."""
+    if net is not None or method not in ("net", "net+gn"):
+        return net
+    if not size:
+        raise ShapemeshError(f"--method {method} needs --model INT.pt for a mesh that is no grid")
+    return load_integrator(default_integrator(size), device)
+
+
+def unused_model(model: Path | None) -> None:
+    """A model that the method does not use must still exist: a typo should not pass unnoticed."""
+    if model is not None:
+        existing_file(model, "model file")
+    return None
+
+
+def check_method(method: str) -> str:
+    """``method`` if it is one of :data:`~shapemesh.integrate.api.METHODS`."""
+    if method not in METHODS:
+        raise ShapemeshError(f"unknown --method {method!r}; choose one of {', '.join(METHODS)}")
+    return method
+
+
+@dataclass
+class Integrated:
+    """What :func:`integrate_file` wrote.
+
+    Attributes
+    ----------
+    out : Path
+    count : int
+        Meshes integrated.
+    seconds : float
+        Integration time, all meshes.
+    residual : (count,) array or None
+        Least-squares residual per mesh (None for the network alone).
+    """
+
+    out: Path
+    count: int
+    seconds: float
+    residual: np.ndarray | None
+
+
+def integrate_file(src, out, *, method: str = "gn", model=None, split: str = "all", index: int | None = None,
+                   limit: int | None = None, workers: int = 0, device: str = "auto", weld: float | None = None,
+                   progress: Progress = no_progress, say: Callable[[str], None] = silent,
+                   block: int | None = None) -> Integrated:
+    """Integrate an OBJ mesh's or a featurized dataset's features back to vertices; write .obj or .h5.
+
+    Parameters
+    ----------
+    src : path
+        A featurized dataset (.h5) or a quad mesh (.obj). A grid OBJ is
+        integrated in the canonical numbering and written in the file's.
+    out : path
+        .h5 (all meshes, with ``source_index`` and ``residual``) or .obj (one mesh).
+    method : str
+        One of :data:`~shapemesh.integrate.api.METHODS`.
+    model : path, optional
+        Integration network for net and net+gn [default: the model store's for the grid size].
+    split, index, limit
+        A dataset's meshes: ``split`` ('all', 'train', 'val'), one of them
+        (``index``) or its first ``limit``.
+    workers : int
+        Processes for gn (0: auto).
+    weld : float, optional
+        Merge an OBJ's vertices closer than this first.
+    progress : Progress
+        ``progress(total, description)`` context yielding ``advance(k)``.
+    say : callable(str)
+        Notes (workers capped).
+    block : int, optional
+        Meshes of a dataset integrated, then written, at a time [default: :data:`BLOCK`].
+
+    Returns
+    -------
+    Integrated
+    """
+    src, out = Path(src), Path(out)
+    check_method(method)
+    if workers < 0:
+        raise ParameterError("workers", f"must be 0 (auto) or more (got {workers})")
+    if limit is not None and limit < 1:
+        raise ParameterError("limit", f"must be at least 1 (got {limit})")
+    if limit is not None and index is not None:
+        raise ShapemeshError("--index picks one mesh and --limit the first meshes: give one of them")
+    check_output(out, src, force_suffix=(".h5", ".hdf5", ".obj"),
+                 makes=None if out.suffix.lower() == ".obj" else "integrated")
+    weld_for(src, weld)
+    net = load_integrator(model, device) if method in ("net", "net+gn") else unused_model(model)
+    kw = dict(method=method, net=net, workers=workers, device=device, progress=progress, say=say)
+    if src.suffix.lower() == ".obj":
+        return _integrate_obj(src, out, weld=weld, **kw)
+    return _integrate_dataset(src, out, split=split, index=index, limit=limit, block=block or BLOCK, **kw)
+
+
+def _integrate_obj(src: Path, out: Path, *, method, net, workers, device, weld, progress, say) -> Integrated:
+    user = UserMesh.read(src, weld)
+    F, nv, grid = user.F, len(user.V), user.grid
+    net = store_integrator(method, net, user.size, device)
+    if grid is not None and net is not None:
+        grid = grid.oriented(net.size) or grid  # an M x N network reads an N x M mesh transposed
+    if grid is not None:
+        size, align, perm = grid.size, "grid", grid.perm
+        layout, V0 = feature_layout(grid_faces(size)), grid.to_canonical(user.V)
+    else:
+        size, align, perm = 0, "pca", None
+        layout, V0 = feature_layout(F), user.V
+    X = mesh_features(V0, layout, src)[None]
+    scale = 1.0
+    if net is not None:
+        # A user's mesh is in its own units (metres, say): the network needs the
+        # training data's scale, and the result goes back to the user's.
+        scale = float(net.extra["mean_length"]) / float(X[0, :layout.n_lengths].mean())
+        X[:, :layout.n_lengths] *= scale
+    workers = cap_workers(workers, 1, say) or 1
+    with progress(1, f"integrate ({method})") as advance:
+        r = integrate(X, layout, nv, method=method, size=size, align=align, model=net, workers=workers,
+                      progress=advance)
+    V = r.V / scale
+    if perm is not None:
+        V = GridMap(size=size, perm=perm).to_input(V)
+    if out.suffix.lower() == ".obj":
+        write_obj(out, V[0], F, header=f"shapemesh integrate --method {method} {src.name}")
+    else:
+        extra = {"source_index": np.arange(1)} | ({} if r.residual is None else {"residual": r.residual})
+        write_meshes(out, V, F, size=size if perm is None else 0, settings={"integrated_from": str(src),
+                     "method": method, "align": align}, extra=extra)
+    return Integrated(out=out, count=1, seconds=r.seconds, residual=r.residual)
+
+
+def _integrate_dataset(src: Path, out: Path, *, method, net, split, index, limit, workers, device, progress, say,
+                       block: int) -> Integrated:
+    want_obj = out.suffix.lower() == ".obj"
+    with open_dataset(src) as ds:
+        idx = ds.split(split)
+        if index is not None:
+            if not 0 <= index < len(idx):
+                raise ShapemeshError(f"--index {index} is out of range: split {split!r} of {src} holds "
+                                     f"{len(idx)} meshes")
+            idx = idx[[index]]
+        elif limit is not None:
+            idx = idx[:limit]
+        if want_obj and len(idx) != 1:
+            raise ShapemeshError(f"an .obj output holds one mesh but {len(idx)} were selected: pass --index I "
+                                 "or write .h5")
+        layout, F, nv = ds.layout(), ds.faces, ds.n_vertices
+        size, align = ds.size, ds.settings.get("align", "grid")
+        if "grid/perm" in ds.h5:  # a featurized OBJ: features in the file's own numbering
+            size, align = 0, "pca"
+        net = store_integrator(method, net, size, device)
+        workers = cap_workers(workers, len(idx), say) or auto_workers(len(idx))
+
+        def blocks():
+            """Integrate ``block`` meshes at a time, so memory stays bounded however many there are."""
+            for start in range(0, len(idx), block):
+                yield start, integrate(ds.features(idx[start:start + block]), layout, nv, method=method,
+                                       size=size, align=align, model=net, workers=workers, progress=advance)
+
+        with progress(len(idx), f"integrate ({method})") as advance:
+            if want_obj:
+                (_, r), = blocks()
+                write_obj(out, r.V[0], F, header=f"shapemesh integrate --method {method} {src.name}")
+                return Integrated(out=out, count=1, seconds=r.seconds, residual=r.residual)
+            seconds, parts = 0.0, []
+            with DatasetWriter(out, len(idx), F, size=size, settings={
+                    "integrated_from": str(src), "method": method, "align": align}) as w:
+                for start, r in blocks():
+                    w.write(start, r.V)
+                    seconds += r.seconds
+                    parts.append(r.residual)
+                residual = None if parts[0] is None else np.concatenate(parts)
+                w.set_split(np.arange(len(idx)), np.arange(0))
+                w.h5["source_index"] = idx
+                if residual is not None:
+                    w.h5["residual"] = residual
+    return Integrated(out=out, count=len(idx), seconds=seconds, residual=residual)
+
+
+@dataclass
+class Evaluation:
+    """What :func:`evaluate_file` measured: the scores per method, and the JSON rows written (if any)."""
+
+    scores: list[MethodScore]
+    rows: list[dict]
+
+
+def evaluate_file(data, methods, *, model=None, split: str = "val", limit: int | None = None, workers: int = 0,
+                  device: str = "auto", json_out=None, progress: Progress = no_progress,
+                  say: Callable[[str], None] = silent) -> Evaluation:
+    """Integration error per method on a split of a featurized dataset (the thesis's Figure 6.2).
+
+    Parameters
+    ----------
+    data : path
+        A featurized dataset (.h5).
+    methods : list of str
+        From :data:`~shapemesh.integrate.api.METHODS`.
+    model : path, optional
+        Integration network, for net and net+gn.
+    split, limit
+        The meshes: 'val', 'train' or 'all'; the first ``limit``.
+    json_out : path, optional
+        Also write the rows as JSON ('-': no file; the caller prints ``rows``).
+
+    Returns
+    -------
+    Evaluation
+    """
+    names = list(methods)
+    for m in names:
+        check_method(m)
+    if not names:
+        raise ShapemeshError("--methods is empty")
+    if limit is not None and limit < 1:
+        raise ParameterError("limit", f"must be at least 1 (got {limit})")
+    to_file = json_out is not None and str(json_out) != "-"
+    if to_file:
+        check_output(json_out, data, force_suffix=(".json",))
+    net = load_integrator(model, device) if {"net", "net+gn"} & set(names) else unused_model(model)
+    if net is None and {"net", "net+gn"} & set(names):
+        raise ShapemeshError("methods net and net+gn need --model INT.pt")
+    with open_dataset(data) as ds:
+        n = len(ds.split(split)) if limit is None else min(limit, len(ds.split(split)))
+    workers = cap_workers(workers, n, say) or auto_workers(n)
+    with progress(n * len(names), "eval") as advance:
+        scores = evaluate(data, names, model=net, split=split, limit=limit, workers=workers,
+                          progress=lambda m, k: advance(k))
+    rows = scores_json(scores)
+    if to_file:
+        write_json(json_out, rows)
+    return Evaluation(scores=scores, rows=rows)

@@ -1,0 +1,421 @@
+"""interp, constrain, reconstruct and explore: new shapes from a user's meshes and the learned shape space.
+
+Each function reads the user's mesh once (:class:`~shapemesh.app.user_mesh.UserMesh`: its grid recognised
+once), finds the model (``model`` or the model store's for the grid size), calls the library and writes
+the outputs in the user's frame and numbering.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from shapemesh.app.common import Progress, check_output, no_progress, weld_for, write_json
+from shapemesh.app.user_mesh import UserMesh
+from shapemesh.constrain import METHODS as CONSTRAIN_METHODS
+from shapemesh.constrain import MOTIONS, Constraints, build_constraints, constrain_mesh
+from shapemesh.data.store import open_dataset, write_meshes
+from shapemesh.errors import ParameterError, ShapemeshError
+from shapemesh.fileio import check_writable
+from shapemesh.interp import Interpolation, interpolate, jump_ratio, length_deviation
+from shapemesh.mesh.grid import grid_shape, size_label
+from shapemesh.mesh.obj import write_obj
+from shapemesh.nn.checkpoint import check_layout, load_model
+from shapemesh.nn.device import resolve_device
+from shapemesh.shape_space import BASES, reconstruct_dataset, reconstruct_mesh
+from shapemesh.shape_space import explore as walk
+from shapemesh.store import default_autoencoder, default_integrator, find_entry
+
+
+def load_any_model(path: Path | None, device: str):
+    """An integrator or an autoencoder model file (a LoadedModel), or None."""
+    if path is None:
+        return None
+    return load_model(path, resolve_device(device))
+
+
+def default_model(size, device: str):
+    """The model store's autoencoder for grids of ``size`` (a one-line error if there is none)."""
+    return load_any_model(default_autoencoder(size), device)
+
+
+def checked_autoencoder(model: Path | None, size, device: str, needed_by: str):
+    """``model`` (or the store's for grids of ``size``), checked to be an autoencoder for that size
+    (or its transpose: an M x N model reads an N x M mesh with rows and columns exchanged)."""
+    net = load_any_model(model, device) if model is not None else default_model(size, device)
+    if net.kind != "autoencoder":
+        raise ShapemeshError(f"{model} is an {net.kind} model; {needed_by} needs an autoencoder "
+                             "(shapemesh train autoencoder DATA.h5 --integrator INT.pt -o AE.pt)")
+    if grid_shape(net.size) not in (grid_shape(size), grid_shape(size)[::-1]):
+        raise ShapemeshError(f"the mesh is a {size_label(size)} grid but the model was trained on "
+                             f"{size_label(net.size)} grids")
+    return net
+
+
+def autoencoder_for(model: Path | None, method: str, size, device: str):
+    """What ``constrain_mesh`` takes as its model: a loaded autoencoder, or a loader called only when needed.
+
+    ``method`` 'latent' (or a ``model`` given) loads and checks it now, before any work; 'auto' without
+    a model loads the store's only if the projection distorts, and does without when the store has none.
+    """
+    def load():
+        if model is None and method == "auto" and find_entry(size) is None:
+            return None  # auto without a model: the projection alone
+        return checked_autoencoder(model, size, device, f"--method {method}")
+
+    return load() if method == "latent" or model is not None else load
+
+
+def refuse_overwriting_inputs(out: Path, names: list[str], command: str, *inputs) -> None:
+    """interp and explore write many files into ``out``: none may be an input (``interp st/step_000.obj ... -o
+    st``), nor a mesh that an earlier run of the same command did not write (a user's own step_001.obj), and
+    ``out`` must be writable. Every OBJ they write starts with ``# shapemesh COMMAND ``."""
+    if not out.is_dir():
+        return
+    check_writable(out / names[-1])
+    header = f"# shapemesh {command} ".encode()
+    given = {Path(i).resolve(): i for i in inputs if i is not None and Path(i).exists()}
+    for name in names:
+        target = (out / name).resolve()
+        if target in given:
+            raise ShapemeshError(f"output {out / name} is also an input ({given[target]}): choose another -o folder")
+        if name.endswith(".obj") and target.is_file():
+            with open(target, "rb") as f:
+                ours = f.read(len(header)) == header
+            if not ours:
+                raise ShapemeshError(f"output {out / name} exists and was not written by 'shapemesh {command}': "
+                                     "choose another -o folder")
+
+
+def _output_folder(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise ShapemeshError(f"-o {out} exists and is not a folder")
+
+
+@dataclass
+class Interpolated:
+    """What :func:`interpolate_files` wrote into ``out``: the steps (``r``), the summary (interp.json)."""
+
+    out: Path
+    r: Interpolation
+    summary: dict
+    deviation: np.ndarray
+    jumps: dict
+    png: Path | None
+
+
+def interpolate_files(a, b, out, *, model=None, steps: int = 8, space: str = "features", method: str = "gn",
+                      match: str = "auto", png: bool = False, device: str = "auto",
+                      weld: float | None = None) -> Interpolated:
+    """Interpolate from mesh A to mesh B; write OUT/step_000.obj ... (A's numbering), OUT/interp.json and,
+    with ``png``, OUT/strip.png.
+
+    Parameters
+    ----------
+    a, b : path
+        The two meshes (.obj grids of the same size, in any numbering and frame).
+    out : path
+        The output folder.
+    model : path, optional
+        Integration network or autoencoder [default: the model store's for A's grid size, when
+        ``method`` 'net' or ``space`` 'latent' needs one].
+    steps, space, method, match
+        As :func:`shapemesh.interp.interpolate`'s ('net+gn' without a model is 'gn').
+
+    Returns
+    -------
+    Interpolated
+    """
+    a, b, out = Path(a), Path(b), Path(out)
+    if steps < 2:
+        raise ParameterError("steps", f"must be at least 2 (A and B themselves), got {steps}")
+    _output_folder(out)
+    refuse_overwriting_inputs(out, [f"step_{k:03d}.obj" for k in range(steps)] + (["strip.png"] if png else [])
+                              + ["interp.json"], "interp", a, b, model)
+    A = UserMesh.read(a, weld_for(a, weld))
+    B = UserMesh.read(b, weld_for(b, weld))
+    if method == "net+gn" and model is None:
+        method = "gn"  # the same here (continuation), and it needs no model
+    net = load_any_model(model, device)
+    if net is None and (space == "latent" or method != "gn"):  # the model store's, for A's grid size
+        n = A.require_grid().size
+        net = load_any_model(default_autoencoder(n) if space == "latent" else default_integrator(n), device)
+    r = interpolate(A.V, A.F, B.V, B.F, steps=steps, space=space, method=method, model=net, match=match,
+                    grids=(A.grid, B.grid))
+    out.mkdir(parents=True, exist_ok=True)
+    for k, V in enumerate(r.V):
+        write_obj(out / f"step_{k:03d}.obj", V, A.F, header=f"shapemesh interp t={r.t[k]:.6g} ({space}, {method})")
+    dev = length_deviation(r.V, A.F, r.t)
+    jumps = {"ours": jump_ratio(r.V) if steps > 2 else 1.0,
+             "vertex_blend": jump_ratio(r.V_vertex) if steps > 2 else 1.0}
+    summary = {"a": str(a), "b": str(b), "space": space, "method": method, "steps": steps, "t": r.t.tolist(),
+               "match": r.match, "b_index": r.b_index.tolist(), "jump_ratio": jumps,
+               "seconds": r.seconds, "ms_per_step": 1e3 * r.seconds / steps,
+               "length_deviation": dev.tolist(),
+               "vertex_blend_length_deviation": length_deviation(r.V_vertex, A.F, r.t).tolist(),
+               "residual": None if r.residual is None else np.asarray(r.residual, float).tolist()}
+    write_json(out / "interp.json", summary)
+    if png:
+        from shapemesh.render import render_strip  # matplotlib: only to draw
+
+        render_strip(None, A.F, out / "strip.png", rows=[r.V, r.V_vertex],
+                     row_labels=[f"{space} ({method})", "vertex blend (thesis)"],
+                     titles=[f"t = {x:.2f}" for x in r.t])
+    return Interpolated(out=out, r=r, summary=summary, deviation=dev, jumps=jumps,
+                        png=out / "strip.png" if png else None)
+
+
+@dataclass
+class Constrained:
+    """What :func:`constrain_file` wrote: the result ``r`` (a ConstrainResult) at ``out``, its report and picture."""
+
+    out: Path
+    r: object
+    constraints: Constraints
+    report: Path | None = None
+    png: Path | None = None
+
+
+def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row: int | None = None,
+                   column: int | None = None, vertices: str | None = None, method: str = "auto", model=None,
+                   motion: str = "rigid", allow_scale: bool = False, max_stretch: float = 1.25,
+                   weight: float = 1e4, smooth: float = 1.0, no_detail: bool = False, no_project: bool = False,
+                   out=None, report=None, png=None, device: str = "cpu",
+                   weld: float | None = None) -> Constrained:
+    """Fix vertices to points and rows to planes, keeping the shape; write the OBJ (and a JSON report, a PNG).
+
+    Parameters
+    ----------
+    src : path
+        The mesh (.obj grid, any numbering and frame).
+    fix_point, move_point, fix_plane : list of str, optional
+        The constraints as text (``I=x,y,z``, ``I=dx,dy,dz``, ``x=0:row=0``; see
+        :func:`~shapemesh.constrain.build_constraints`), with ``row``, ``column``, ``vertices``.
+    method, motion, allow_scale, max_stretch, weight, smooth
+        As :func:`~shapemesh.constrain.constrain_mesh`'s; ``no_detail``, ``no_project`` negate its
+        ``keep_detail`` and ``project_exactly``.
+    model : path, optional
+        Autoencoder for 'latent' and 'auto' [default: the model store's for the grid size].
+    out : path, optional
+        The output OBJ [default: SRC.constrained.obj].
+
+    Returns
+    -------
+    Constrained
+        Its ``r.status`` is 'distorted' when the constraints were met only by distorting beyond
+        ``max_stretch`` (the outputs are written all the same).
+    """
+    src = Path(src)
+    if method not in CONSTRAIN_METHODS:
+        raise ParameterError("method", f"must be one of {', '.join(CONSTRAIN_METHODS)} (got {method!r})")
+    if motion not in MOTIONS:
+        raise ParameterError("motion", f"must be one of {', '.join(MOTIONS)} (got {motion!r})")
+    for name, value, ok, what in (("weight", weight, weight > 0, "a positive number"),
+                                  ("smooth", smooth, smooth >= 0, "a number >= 0"),
+                                  ("max_stretch", max_stretch, max_stretch >= 1, "a number >= 1")):
+        if not (ok and np.isfinite(value)):
+            raise ParameterError(name, f"must be {what} (got {value})")
+    if method != "latent" and (no_detail or no_project):
+        raise ShapemeshError("--no-detail and --no-project go with --method latent")
+    if method == "project" and model is not None:
+        raise ShapemeshError("--model goes with --method latent or auto; --method project uses no model")
+    out = Path(out) if out is not None else src.with_name(src.stem + ".constrained.obj")
+    check_output(out, src, force_suffix=(".obj",))
+    if report:
+        check_output(report, src, force_suffix=(".json",))
+    if png:
+        check_output(png, src, force_suffix=(".png",))
+    user = UserMesh.read(src, weld_for(src, weld))
+    grid = user.require_grid()
+    C = build_constraints(user.V, grid, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
+                          column=column, vertices=vertices)
+    autoencoder = autoencoder_for(model, method, grid.size, device)
+    r = constrain_mesh(user.V, user.F, autoencoder, C, method=method, weight=weight, smooth=smooth,
+                       project_exactly=not no_project, keep_detail=not no_detail, motion=motion,
+                       allow_scale=allow_scale, max_stretch=max_stretch, grid=grid)
+    if not np.isfinite(r.V).all():
+        raise ShapemeshError("the constrained mesh came out with non-finite coordinates: the targets are too far "
+                             "from the mesh for the model; move them closer")
+    if model is not None or r.report["method"] == "latent":
+        r.report["model"] = str(model) if model is not None else "model store"
+    write_obj(out, r.V, user.F, header=f"shapemesh constrain {src.name} ({r.status})")
+    if report:
+        write_json(report, r.report)
+    if png:
+        from shapemesh.render import render_constrained  # matplotlib: only to draw
+
+        index, targets = C.points
+        stages = {"input": user.V}
+        if r.V_latent is not None:
+            stages["latent search"] = r.V_latent
+        if r.V_latent is None or not no_project:
+            stages[f"result ({r.status})"] = r.V
+        render_constrained(stages, user.F, png, index=C.index, targets=targets if len(targets) else None,
+                           points_index=index, planes=[_drawn_plane(n, d) for n, d in C.planes] or None,
+                           title=f"{src.name}: constrained")
+    return Constrained(out=out, r=r, constraints=C, report=report, png=png)
+
+
+def _drawn_plane(normal: np.ndarray, offset: float):
+    """A plane as the renderer takes it: ('x', value) for an axis plane, else (normal, offset)."""
+    k = np.flatnonzero(np.abs(normal) == 1.0)
+    return ("xyz"[k[0]], offset * normal[k[0]]) if len(k) else (tuple(normal), offset)
+
+
+@dataclass
+class Reconstructed:
+    """What :func:`reconstruct_file` measured (``summary``, as in its JSON) and wrote (``out``, ``json_path``)."""
+
+    summary: dict
+    error: np.ndarray
+    out: Path | None = None
+    json_path: Path | None = None
+    mesh: object = field(default=None)  # the MeshReconstruction of an OBJ input
+
+
+def reconstruct_file(src, *, model=None, out=None, split: str = "val", limit: int | None = None,
+                     method: str = "net+gn", json_path=None, workers: int = 1, device: str = "auto",
+                     weld: float | None = None, progress: Progress = no_progress) -> Reconstructed:
+    """Send meshes through the learned shape space (encode, decode, integrate) and measure how far they come back.
+
+    Parameters
+    ----------
+    src : path
+        A featurized dataset (.h5) or a grid mesh (.obj, any numbering and frame).
+    model : path, optional
+        Autoencoder [default: the model store's for the grid size].
+    out : path, optional
+        Write the reconstructions: .obj for a mesh, .h5 for a dataset (with ``error`` per mesh).
+    split, limit
+        A dataset's meshes.
+    method : {'net+gn', 'net'}
+    json_path : path, optional
+        Write the summary (errors per mesh) as JSON.
+
+    Returns
+    -------
+    Reconstructed
+        ``error``: (meshes,) RMS vertex distance after the best rigid alignment over the bounding-box diagonal.
+    """
+    src = Path(src)
+    if method not in ("net+gn", "net"):
+        raise ParameterError("method", f"must be net+gn or net (got {method!r})")
+    if limit is not None and limit < 1:
+        raise ParameterError("limit", f"must be at least 1 (got {limit})")
+    if workers < 1:
+        raise ParameterError("workers", f"must be at least 1 (got {workers})")
+    is_obj = src.suffix.lower() == ".obj"
+    weld = weld_for(src, weld)
+    if out is not None:
+        check_output(out, src, *([model] if model else []), force_suffix=(".obj",) if is_obj else (".h5", ".hdf5"))
+    if json_path is not None:
+        check_output(json_path, src, force_suffix=(".json",))
+    mesh = None
+    if is_obj:
+        user = UserMesh.read(src, weld)
+        net = checked_autoencoder(model, user.require_grid(hint=False).size, device, "reconstruct")
+        mesh = reconstruct_mesh(user.V, user.F, net, method=method, grid=user.grid)
+        summary = {"source": str(src), "model": str(model or "model store"), "method": method, "meshes": 1,
+                   "error": [mesh.error], "mean_error": mesh.error, "rms": mesh.rms, "max_distance": mesh.max_distance}
+        if out is not None:
+            write_obj(out, mesh.V, user.F, header=f"shapemesh reconstruct {src.name}: error {100 * mesh.error:.3f}% "
+                      "of the diagonal")
+        err = np.array([mesh.error])
+    else:
+        if split not in ("val", "train", "all"):
+            raise ParameterError("split", f"must be val, train or all (got {split!r})")
+        with open_dataset(src) as ds:
+            idx = ds.split(split)[:limit]
+            if len(idx) == 0:
+                raise ShapemeshError(f"split {split!r} of {src} holds no meshes")
+            V, X, F, size = ds.vertices(idx), ds.features(idx), ds.faces, ds.size
+            layout = ds.layout()
+        net = checked_autoencoder(model, size, device, "reconstruct")
+        check_layout(net, layout, size, source=str(src))
+        with progress(len(idx), f"reconstruct ({method})") as advance:
+            W, err = reconstruct_dataset(V, X, net, method=method, workers=workers, progress=advance)
+        if out is not None:
+            write_meshes(out, W, F, size=size, settings={"reconstructed_from": str(src), "split": split,
+                                                        "method": method, "model": str(model or "model store")},
+                         extra={"source_index": idx, "error": err})
+        summary = {"source": str(src), "model": str(model or "model store"), "method": method, "split": split,
+                   "meshes": len(idx), "source_index": idx.tolist(), "error": err.tolist(),
+                   "mean_error": float(err.mean()), "median_error": float(np.median(err)),
+                   "max_error": float(err.max()), "over_0.5%": int((err > 0.005).sum()),
+                   "over_1%": int((err > 0.01).sum())}
+    if json_path is not None:
+        write_json(json_path, summary)
+    return Reconstructed(summary=summary, error=err, out=None if out is None else Path(out),
+                         json_path=None if json_path is None else Path(json_path), mesh=mesh)
+
+
+@dataclass
+class Explored:
+    """What :func:`explore_file` wrote into ``out``: ``names[k][j]``, direction k's step j; the walk ``r``."""
+
+    out: Path
+    r: object
+    names: list[list[str]]
+    summary: dict
+    png: Path | None
+
+
+def explore_file(src, out, *, model=None, directions: int = 4, steps: int = 3, extent: float = 2.0,
+                 basis: str = "data", png: bool = False, device: str = "auto",
+                 weld: float | None = None) -> Explored:
+    """Walk the main directions of the learned shape space around a design; write OUT/dK_+S.obj, explore.json
+    (and, with ``png``, explore.png).
+
+    Parameters
+    ----------
+    src : path
+        The design (.obj grid, any numbering and frame).
+    out : path
+        The output folder.
+    model : path, optional
+        Autoencoder [default: the model store's for the grid size].
+    directions, steps, extent, basis
+        As :func:`shapemesh.shape_space.explore`'s (``directions`` below the model's latent size).
+
+    Returns
+    -------
+    Explored
+    """
+    src, out = Path(src), Path(out)
+    if basis not in BASES:
+        raise ParameterError("basis", f"must be one of {', '.join(BASES)} (got {basis!r})")
+    if directions < 1:
+        raise ParameterError("directions", f"must be at least 1 (got {directions})")
+    if steps < 1:
+        raise ParameterError("steps", f"must be at least 1 (got {steps})")
+    if not (np.isfinite(extent) and extent > 0):
+        raise ParameterError("extent", f"must be a positive number (got {extent})")
+    _output_folder(out)
+    user = UserMesh.read(src, weld_for(src, weld))
+    net = checked_autoencoder(model, user.require_grid(hint=False).size, device, "explore")
+    if directions >= net.config.latent:
+        raise ParameterError("directions", f"must be below the model's latent size {net.config.latent} (got "
+                             f"{directions})")
+    names = [[f"d{k + 1}_{s:+d}.obj" for s in range(-steps, steps + 1)] for k in range(directions)]
+    refuse_overwriting_inputs(out, [n for row in names for n in row] + (["explore.png"] if png else [])
+                              + ["explore.json"], "explore", src, model)
+    r = walk(user.V, user.F, net, directions=directions, steps=steps, extent=extent, basis=basis, grid=user.grid)
+    out.mkdir(parents=True, exist_ok=True)
+    for k, row in enumerate(names):
+        for j, name in enumerate(row):
+            write_obj(out / name, r.V[k, j], user.F, header=f"shapemesh explore {src.name}: direction {k + 1}, "
+                      f"step {int(r.t[j]):+d}")
+    summary = {"source": str(src), "model": str(model or "model store"), "basis": basis, "directions": directions,
+               "steps": r.t.tolist(), "extent": extent, "latent_directions": r.directions.tolist(),
+               "latent_step": r.scale.tolist(), "displacement": r.displacement.tolist(),
+               "reconstruction_error": r.reconstruction_error, "seconds": r.seconds, "files": names}
+    write_json(out / "explore.json", summary)
+    if png:
+        from shapemesh.render import render_strip  # matplotlib: only to draw
+
+        render_strip(None, user.F, out / "explore.png", rows=list(r.V),
+                     row_labels=[f"direction {k + 1}" for k in range(directions)],
+                     titles=[f"step {int(s):+d}" for s in r.t], title=f"{src.name}: the shape space around it")
+    return Explored(out=out, r=r, names=names, summary=summary, png=out / "explore.png" if png else None)

@@ -1,0 +1,185 @@
+"""The application layer called from Python, without the CLI: each command's function at tiny sizes."""
+
+import contextlib
+import json
+
+import numpy as np
+import pytest
+
+from shapemesh.app.dataset import featurize_file, generate_file, render_file
+from shapemesh.app.info import info
+from shapemesh.app.integrate import evaluate_file, integrate_file
+from shapemesh.app.shape import constrain_file, explore_file, interpolate_files, reconstruct_file
+from shapemesh.app.train import Interrupted, check_checkpoint, train_integrator_file
+from shapemesh.app.user_mesh import UserMesh
+from shapemesh.data.store import open_dataset
+from shapemesh.errors import ParameterError, ShapemeshError
+from shapemesh.mesh.grid import grid_faces
+from shapemesh.mesh.obj import read_obj, write_obj
+from tests.conftest import random_rotation, smooth_grid
+
+
+def user_obj(path, n=4, seed=0, scale=3.0):
+    """A smooth n x n grid, renumbered, rotated, scaled and moved, as a user's file would be."""
+    rng = np.random.default_rng(seed)
+    V, F = smooth_grid(n, seed), grid_faces(n)
+    perm = rng.permutation(len(V))
+    U = np.empty_like(V)
+    U[perm] = scale * V @ random_rotation(rng).T + [10.0, -2.0, 1.0]
+    write_obj(path, U, perm[F])
+    return path
+
+
+class Counting:
+    """A Progress callback that records what it was told."""
+
+    def __init__(self):
+        self.opened, self.advanced = [], 0
+
+    @contextlib.contextmanager
+    def __call__(self, total, description):
+        self.opened.append((total, description))
+
+        def advance(k=1):
+            self.advanced += k
+
+        yield advance
+
+
+def test_generate_and_featurize_a_dataset(tmp_path):
+    p = Counting()
+    g = generate_file(tmp_path / "d.h5", size=3, count=12, val=2, seed=1, progress=p)
+    assert g.label == "3x3" and g.settings.val == 2 and p.opened == [(12, "gen 3x3")] and p.advanced == 12
+    f = featurize_file(tmp_path / "d.h5", progress=p)
+    assert f.out == tmp_path / "d.h5" and f.count == 12 and f.mesh is None
+    with open_dataset(f.out) as ds:
+        assert ds.has_features and ds.features().shape == (12, f.layout.dim)
+    with pytest.raises(ParameterError) as e:  # GenSettings' own checks, before any work
+        generate_file(tmp_path / "e.h5", size=3, count=5, val=9)
+    assert "val" in str(e.value) and not (tmp_path / "e.h5").exists()
+
+
+def test_featurize_an_obj_keeps_its_numbering(tmp_path):
+    src = user_obj(tmp_path / "m.obj")
+    f = featurize_file(src)
+    assert f.out == tmp_path / "m.h5" and f.count == 1 and f.mesh.grid.size == 4
+    with open_dataset(f.out) as ds:
+        assert np.array_equal(ds.h5["grid/perm"][()], f.mesh.grid.perm)
+        assert np.allclose(ds.vertices()[0], read_obj(src).V)
+
+
+def test_info_rows(tiny_dataset, tmp_path):
+    rows = dict(info(tiny_dataset))
+    assert rows["meshes"] == "60" and rows["grid"].startswith("4x4")
+    rows = dict(info(user_obj(tmp_path / "m.obj")))
+    assert rows["vertices"] == "25" and rows["grid"] == "4x4 quads (rows x columns)"
+    with pytest.raises(ParameterError, match="^weld merges the vertices"):
+        info(tiny_dataset, weld=1e-6)
+
+
+def test_integrate_file_streams_blocks_like_one_block(tiny_dataset, tmp_path):
+    """A dataset integrated 5 meshes at a time gives the one-block result, written in order."""
+    whole = integrate_file(tiny_dataset, tmp_path / "whole.h5", limit=13)
+    p = Counting()
+    parts = integrate_file(tiny_dataset, tmp_path / "blocks.h5", limit=13, block=5, progress=p)
+    assert whole.count == parts.count == 13 and p.opened == [(13, "integrate (gn)")] and p.advanced == 13
+    with open_dataset(whole.out) as a, open_dataset(parts.out) as b:
+        assert np.abs(a.vertices() - b.vertices()).max() < 1e-12
+        assert np.array_equal(b.h5["source_index"][()], np.arange(13))
+        assert np.allclose(b.h5["residual"][()], parts.residual)
+
+
+def test_integrate_file_of_a_users_obj_comes_back_in_its_numbering(tmp_path):
+    src = user_obj(tmp_path / "m.obj")
+    r = integrate_file(src, tmp_path / "back.obj")
+    U, W = read_obj(src).V, read_obj(tmp_path / "back.obj").V
+    d = lambda X: np.linalg.norm(X[:, None] - X[None], axis=2)  # noqa: E731 - rigid motions aside
+    assert r.count == 1 and np.abs(d(U) - d(W)).max() < 1e-5 * np.abs(d(U)).max()
+
+
+def test_integrate_file_speaks_parameter_names(tiny_dataset, tmp_path):
+    with pytest.raises(ParameterError, match="^limit must be at least 1"):
+        integrate_file(tiny_dataset, tmp_path / "x.h5", limit=0)
+    with pytest.raises(ParameterError, match="^workers must be 0"):
+        integrate_file(tiny_dataset, tmp_path / "x.h5", workers=-1)
+    said = []
+    integrate_file(tiny_dataset, tmp_path / "x.h5", limit=1, workers=64, say=said.append)
+    assert said == ["--workers 64: using 1 (there is 1 mesh)"]
+
+
+def test_evaluate_file(tiny_dataset, tmp_path):
+    e = evaluate_file(tiny_dataset, ["gn"], limit=3, json_out=tmp_path / "e.json")
+    assert [s.method for s in e.scores] == ["gn"] and e.scores[0].meshes == 3
+    assert json.loads((tmp_path / "e.json").read_text()) == e.rows
+    with pytest.raises(ShapemeshError, match="need --model"):
+        evaluate_file(tiny_dataset, ["net"])
+
+
+def test_render_file(tiny_dataset, tmp_path):
+    assert render_file(tiny_dataset, tmp_path / "r.png", count=2).stat().st_size > 0
+    with pytest.raises(ParameterError, match="^count must be at least 1"):
+        render_file(tiny_dataset, tmp_path / "s.png", count=0)
+
+
+def test_user_mesh_recognises_once_and_fits_a_frame(tmp_path):
+    u = UserMesh.read(user_obj(tmp_path / "m.obj"))
+    assert u.size == 4 and u.require_grid() is u.grid
+    from shapemesh.geometry.features import feature_layout
+
+    fit = u.fit(size=4, layout=feature_layout(grid_faces(4)), mean_length=0.5)
+    assert np.allclose(fit.to_user_mesh(fit.model_vertices), u.V)
+    strip = UserMesh.from_arrays(np.random.default_rng(0).normal(size=(10, 3)), np.array([[0, 1, 2, 3],
+                                 [1, 4, 5, 2], [4, 6, 7, 5], [6, 8, 9, 7]]))
+    assert strip.grid is not None and strip.size == (1, 4)
+    ring = UserMesh.from_arrays(smooth_grid(4), np.delete(grid_faces(4), 5, axis=0))  # a hole
+    assert ring.grid is None and ring.size == 0
+    with pytest.raises(ShapemeshError, match="not an M x N quad grid"):
+        ring.require_grid()
+
+
+def test_interpolate_files_writes_the_steps(tmp_path):
+    a, b = user_obj(tmp_path / "a.obj", seed=1), user_obj(tmp_path / "b.obj", seed=2)
+    i = interpolate_files(a, b, tmp_path / "out", steps=3)
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["interp.json", "step_000.obj", "step_001.obj",
+                                                                   "step_002.obj"]
+    assert np.array_equal(read_obj(tmp_path / "out" / "step_000.obj").V, read_obj(a).V)
+    assert json.loads((tmp_path / "out" / "interp.json").read_text()) == i.summary
+    with pytest.raises(ParameterError, match="^steps must be at least 2"):
+        interpolate_files(a, b, tmp_path / "out2", steps=1)
+
+
+def test_constrain_file_meets_a_point(tmp_path):
+    src = user_obj(tmp_path / "m.obj")
+    V = read_obj(src).V
+    target = V[0] + [0.0, 0.0, 0.05]
+    c = constrain_file(src, fix_point=[f"0={target[0]},{target[1]},{target[2]}"], report=tmp_path / "r.json")
+    assert c.out == tmp_path / "m.constrained.obj" and c.r.status in ("met", "distorted")
+    assert np.linalg.norm(read_obj(c.out).V[0] - target) < 1e-6
+    assert json.loads((tmp_path / "r.json").read_text())["method"] == "project"  # auto, no model: the projection
+    with pytest.raises(ParameterError, match="^max_stretch must be a number >= 1"):
+        constrain_file(src, max_stretch=0.5)
+
+
+def test_reconstruct_and_explore_files(tiny_models, tiny_dataset, tmp_path):
+    _, ae = tiny_models
+    rc = reconstruct_file(tiny_dataset, model=ae, limit=4, out=tmp_path / "rec.h5", json_path=tmp_path / "rec.json")
+    assert rc.error.shape == (4,) and rc.summary["meshes"] == 4
+    with open_dataset(tmp_path / "rec.h5") as ds:
+        assert np.allclose(ds.h5["error"][()], rc.error)
+    src = user_obj(tmp_path / "m.obj")
+    rm = reconstruct_file(src, model=ae)
+    assert rm.mesh is not None and rm.summary["error"] == [rm.mesh.error]
+    e = explore_file(src, tmp_path / "walk", model=ae, directions=2, steps=1)
+    assert e.names == [["d1_-1.obj", "d1_+0.obj", "d1_+1.obj"], ["d2_-1.obj", "d2_+0.obj", "d2_+1.obj"]]
+    assert all((tmp_path / "walk" / n).is_file() for row in e.names for n in row)
+    with pytest.raises(ParameterError, match="^directions must be below the model's latent size"):
+        explore_file(src, tmp_path / "walk2", model=ae, directions=99)
+
+
+def test_train_integrator_file_refuses_an_earlier_runs_checkpoint(tiny_dataset, tmp_path):
+    out = tmp_path / "int.pt"
+    s = train_integrator_file(tiny_dataset, out, epochs=1, batch_size=20, recipe="thesis", device="cpu")
+    assert out.is_file() and s["epochs"] == 1
+    with pytest.raises(ShapemeshError, match="--resume"):
+        check_checkpoint(out, resume=False, restart=False)
+    assert Interrupted.exit_code == 130
