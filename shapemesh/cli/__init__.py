@@ -1,6 +1,6 @@
-"""The ``shapemesh`` command: thin typer functions over the library.
+"""The ``shapemesh`` command: thin typer functions over the application layer (:mod:`shapemesh.app`).
 
-Each subcommand parses its options and calls one library function; errors a
+Each subcommand parses its options, calls one function of :mod:`shapemesh.app` and prints; errors a
 user can cause are :class:`~shapemesh.errors.ShapemeshError` and come out as
 one line on stderr with exit code 2 (see :func:`shapemesh.cli.common.command`).
 """
