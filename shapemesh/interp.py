@@ -38,7 +38,7 @@ from shapemesh.integrate.api import integrate
 from shapemesh.integrate.residuals import default_angle_weight
 from shapemesh.mesh.grid import grid_faces, grid_vertex_count, size_label, symmetry_perms
 from shapemesh.mesh.topology import GridMap, recognise_grid
-from shapemesh.app.user_mesh import fit_user_grid
+from shapemesh.user_mesh import fit_user_grid
 
 SPACES = ("features", "latent")
 MATCHES = ("auto", "none")
@@ -120,8 +120,8 @@ def match_grids(VA: np.ndarray, gA: GridMap, VB: np.ndarray, gB: GridMap, layout
 
 def _mean_length(model, layout, fallback_mesh) -> float:
     """The training data's mean length feature, or A's own without a model."""
-    if model is not None and "mean_length" in model.extra:
-        return float(model.extra["mean_length"])
+    if model is not None:  # every model file holds it (checked on loading)
+        return model.mean_length
     return float(edge_lengths(fallback_mesh, layout.pairs).mean())
 
 

@@ -32,7 +32,7 @@ from shapemesh.geometry.features import compute_features
 from shapemesh.integrate.api import integrate
 from shapemesh.mesh.grid import size_label, symmetry_perms
 from shapemesh.mesh.topology import GridMap, recognise_grid
-from shapemesh.app.user_mesh import UserGrid, fit_user_grid
+from shapemesh.user_mesh import UserGrid, fit_user_grid
 from shapemesh.nn.autoencoder import decode_features, encode_features, integrator_of
 from shapemesh.nn.checkpoint import LoadedModel
 
@@ -119,7 +119,7 @@ def best_numbering(model: LoadedModel, V: np.ndarray, F: np.ndarray, grid: GridM
     if g is None:
         raise ShapemeshError(f"the mesh is a {grid.label} grid but the model was trained on "
                              f"{size_label(model.size)} grids")
-    fits = [fit_user_grid(V, F, size=model.size, layout=model.layout, mean_length=float(model.extra["mean_length"]),
+    fits = [fit_user_grid(V, F, size=model.size, layout=model.layout, mean_length=model.mean_length,
                           align=model.align, grid=g.renumbered(p)) for p in symmetry_perms(model.size)]
     X = np.stack([compute_features(g.model_vertices, model.layout) for g in fits])
     with torch.inference_mode():

@@ -202,6 +202,7 @@ def build(size, *, family: str = FAMILY, recipe: BuildRecipe | None = None, seed
     from shapemesh.data.generate import FAMILIES, GenSettings, write_dataset
     from shapemesh.nn.autoencoder import train_autoencoder
     from shapemesh.nn.integrator import train_integrator
+    from shapemesh.render import plot_losses
 
     if family not in FAMILIES:
         raise ShapemeshError(f"unknown family {family!r}; the store builds {', '.join(FAMILIES)}")
@@ -241,11 +242,11 @@ def build(size, *, family: str = FAMILY, recipe: BuildRecipe | None = None, seed
             featurize_dataset(data)
             say(f"[2/3] integration network, improved recipe, {recipe.int_epochs} epochs")
             si = train_integrator(data, tmp / "integrator.pt", epochs=recipe.int_epochs, recipe="improved",
-                                  seed=seed, device=device, progress=progress)
+                                  seed=seed, device=device, progress=progress, plot=plot_losses)
             say(f"[3/3] autoencoder, improved recipe, latent {recipe.latent}, {recipe.ae_epochs} epochs")
             sa = train_autoencoder(data, tmp / "integrator.pt", tmp / "autoencoder.pt", recipe="improved",
                                    epochs=recipe.ae_epochs, latent=recipe.latent, seed=seed, device=device,
-                                   progress=progress)
+                                   progress=progress, plot=plot_losses)
             for f in tmp.iterdir():  # keep the models and their curves; the data and checkpoints go
                 if f.suffix in (".h5", ".ckpt", ".csv") or f.name.startswith("."):
                     f.unlink()

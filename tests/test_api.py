@@ -96,7 +96,7 @@ def test_unknown_method_and_missing_needs_are_refused(meshes, tiny_models):
     for method in ("net", "net+gn"):
         with pytest.raises(ShapemeshError, match=rf"--method {re.escape(method)} needs an integration network: pass --model INT.pt"):
             integrate(X, layout, 25, method=method, size=N)
-    with pytest.raises(ShapemeshError, match="lm-thesis starts from the flat grid, so it needs an n x n grid mesh"):
+    with pytest.raises(ShapemeshError, match="lm-thesis starts from the flat grid, so it needs a grid mesh"):
         integrate(X, layout, 25, method="lm-thesis")  # no size: not known to be a grid
     layout3 = feature_layout(grid_faces(3))
     X3 = compute_features(smooth_grid(3)[None], layout3)

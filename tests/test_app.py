@@ -11,7 +11,7 @@ from shapemesh.app.info import info
 from shapemesh.app.integrate import evaluate_file, integrate_file
 from shapemesh.app.shape import constrain_file, explore_file, interpolate_files, reconstruct_file
 from shapemesh.app.train import Interrupted, check_checkpoint, train_integrator_file
-from shapemesh.app.user_mesh import UserMesh
+from shapemesh.user_mesh import UserMesh
 from shapemesh.data.store import open_dataset
 from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.mesh.grid import grid_faces

@@ -88,7 +88,7 @@ def edges(f) -> frozenset:
 def check_grid_map(g, F: np.ndarray, nv: int) -> None:
     """A recognised grid must be one: every input face is a canonical grid face, sides included."""
     assert sorted(g.perm.tolist()) == list(range(nv))
-    canon = {edges(f) for f in grid_faces(g.n).tolist()}
+    canon = {edges(f) for f in grid_faces(g.size).tolist()}
     inv = g.inverse
     for f in F:
         assert edges(inv[f]) in canon, f"face {f.tolist()} is not a grid face under the map"

@@ -7,7 +7,7 @@ from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.features import compute_features, feature_layout
 from shapemesh.mesh.grid import grid_faces
 from shapemesh.mesh.obj import read_obj
-from shapemesh.app.user_mesh import fit_user_grid
+from shapemesh.user_mesh import fit_user_grid
 from tests.conftest import DATA, random_rotation, smooth_grid
 
 

@@ -16,8 +16,11 @@ module                  functions
 :mod:`.integrate`       integrate_file, evaluate_file
 :mod:`.shape`           interpolate_files, constrain_file, reconstruct_file, explore_file
 :mod:`.train`           train_integrator_file, train_autoencoder_file
-:mod:`.user_mesh`       UserMesh: a user's mesh at the boundary (numbering, frame, scale)
 ======================  ==========================================
+
+The boundary type every command reads a user's mesh into, :class:`~shapemesh.user_mesh.UserMesh`
+(numbering, frame, scale), lives one layer down, in :mod:`shapemesh.user_mesh`, because the
+library's functions over a user's mesh (interp, shape_space, constrain) take it too.
 
 The submodules are not imported here: each pulls in only what its command
 needs (h5py, torch, matplotlib cost start-up time).

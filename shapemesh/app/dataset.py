@@ -141,12 +141,11 @@ def _refuse_replacing_another_file(dst: Path, src: Path) -> None:
 
 def write_obj_features(dst, m: MeshFeatures, src, float64: bool = False) -> None:
     """One featurized OBJ as a dataset of one mesh, in the file's numbering (``grid/perm``: its grid numbering)."""
-    extra = {"grid/perm": m.grid.perm} if m.grid else {}
     with atomic_path(dst) as tmp:
         tmp_h5 = tmp.with_name(tmp.name + ".h5")
         try:
             write_meshes(tmp_h5, m.V[None], m.F, size=m.grid.size if m.grid else 0,
-                         settings={"source": str(src)}, extra=extra)
+                         settings={"source": str(src)}, grid_perm=m.grid.perm if m.grid else None)
             dtype = np.float64 if float64 else np.float32
             write_features(tmp_h5, tmp, m.layout, [(0, m.features[None].astype(dtype))], dtype=dtype)
         except WriteError as e:  # the user knows the output, not the temporary file made on the way

@@ -9,7 +9,7 @@ from typing import Callable
 import numpy as np
 
 from shapemesh.app.common import Progress, cap_workers, check_output, no_progress, silent, weld_for, write_json
-from shapemesh.app.user_mesh import UserMesh
+from shapemesh.user_mesh import UserMesh
 from shapemesh.data.featurize import mesh_features
 from shapemesh.data.store import DatasetWriter, open_dataset, write_meshes
 from shapemesh.errors import ParameterError, ShapemeshError
@@ -155,7 +155,7 @@ def _integrate_obj(src: Path, out: Path, *, method, net, workers, device, weld, 
     if net is not None:
         # A user's mesh is in its own units (metres, say): the network needs the
         # training data's scale, and the result goes back to the user's.
-        scale = float(net.extra["mean_length"]) / float(X[0, :layout.n_lengths].mean())
+        scale = net.mean_length / float(X[0, :layout.n_lengths].mean())
         X[:, :layout.n_lengths] *= scale
     workers = cap_workers(workers, 1, say) or 1
     with progress(1, f"integrate ({method})") as advance:
@@ -167,9 +167,8 @@ def _integrate_obj(src: Path, out: Path, *, method, net, workers, device, weld, 
     if out.suffix.lower() == ".obj":
         write_obj(out, V[0], F, header=f"shapemesh integrate --method {method} {src.name}")
     else:
-        extra = {"source_index": np.arange(1)} | ({} if r.residual is None else {"residual": r.residual})
         write_meshes(out, V, F, size=size if perm is None else 0, settings={"integrated_from": str(src),
-                     "method": method, "align": align}, extra=extra)
+                     "method": method, "align": align}, source_index=np.arange(1), residual=r.residual)
     return Integrated(out=out, count=1, seconds=r.seconds, residual=r.residual)
 
 
@@ -189,8 +188,8 @@ def _integrate_dataset(src: Path, out: Path, *, method, net, split, index, limit
             raise ShapemeshError(f"an .obj output holds one mesh but {len(idx)} were selected: pass --index I "
                                  "or write .h5")
         layout, F, nv = ds.layout(), ds.faces, ds.n_vertices
-        size, align = ds.size, ds.settings.get("align", "grid")
-        if "grid/perm" in ds.h5:  # a featurized OBJ: features in the file's own numbering
+        size, align = ds.size, ds.align
+        if ds.grid_perm is not None:  # a featurized OBJ: features in the file's own numbering
             size, align = 0, "pca"
         net = store_integrator(method, net, size, device)
         workers = cap_workers(workers, len(idx), say) or auto_workers(len(idx))
@@ -215,9 +214,7 @@ def _integrate_dataset(src: Path, out: Path, *, method, net, split, index, limit
                     parts.append(r.residual)
                 residual = None if parts[0] is None else np.concatenate(parts)
                 w.set_split(np.arange(len(idx)), np.arange(0))
-                w.h5["source_index"] = idx
-                if residual is not None:
-                    w.h5["residual"] = residual
+                w.set_per_mesh(source_index=idx, residual=residual)
     return Integrated(out=out, count=len(idx), seconds=seconds, residual=residual)
 
 

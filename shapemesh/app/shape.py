@@ -1,6 +1,6 @@
 """interp, constrain, reconstruct and explore: new shapes from a user's meshes and the learned shape space.
 
-Each function reads the user's mesh once (:class:`~shapemesh.app.user_mesh.UserMesh`: its grid recognised
+Each function reads the user's mesh once (:class:`~shapemesh.user_mesh.UserMesh`: its grid recognised
 once), finds the model (``model`` or the model store's for the grid size), calls the library and writes
 the outputs in the user's frame and numbering.
 """
@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from shapemesh.app.common import Progress, check_output, no_progress, weld_for, write_json
-from shapemesh.app.user_mesh import UserMesh
+from shapemesh.user_mesh import UserMesh
 from shapemesh.constrain import METHODS as CONSTRAIN_METHODS
 from shapemesh.constrain import MOTIONS, Constraints, build_constraints, constrain_mesh
 from shapemesh.data.store import open_dataset, write_meshes
@@ -339,7 +339,7 @@ def reconstruct_file(src, *, model=None, out=None, split: str = "val", limit: in
         if out is not None:
             write_meshes(out, W, F, size=size, settings={"reconstructed_from": str(src), "split": split,
                                                         "method": method, "model": str(model or "model store")},
-                         extra={"source_index": idx, "error": err})
+                         source_index=idx, error=err)
         summary = {"source": str(src), "model": str(model or "model store"), "method": method, "split": split,
                    "meshes": len(idx), "source_index": idx.tolist(), "error": err.tolist(),
                    "mean_error": float(err.mean()), "median_error": float(np.median(err)),

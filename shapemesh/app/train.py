@@ -9,7 +9,8 @@ from shapemesh.errors import ShapemeshError
 from shapemesh.fileio import check_writable
 from shapemesh.nn.autoencoder import train_autoencoder
 from shapemesh.nn.checkpoint import read_checkpoint
-from shapemesh.nn.train import side_files, train_integrator
+from shapemesh.nn.integrator import train_integrator
+from shapemesh.nn.train import side_files
 
 
 class Interrupted(ShapemeshError):
@@ -82,7 +83,7 @@ def train_integrator_file(data, out, *, resume: bool = False, restart: bool = Fa
     check_output(out, data, force_suffix=(".pt",), makes="integrator")
     check_checkpoint(out, resume, restart)
     try:
-        return train_integrator(data, out, resume=resume, progress=progress, **fit)
+        return train_integrator(data, out, resume=resume, progress=progress, plot=_plot_losses, **fit)
     except KeyboardInterrupt:
         raise Interrupted.of(out) from None
 
@@ -114,6 +115,14 @@ def train_autoencoder_file(data, integrator, out, *, resume: bool = False, resta
     check_output(out, data, integrator, force_suffix=(".pt",), makes="autoencoder")
     check_checkpoint(out, resume, restart)
     try:
-        return train_autoencoder(data, integrator, out, resume=resume, **fit)
+        return train_autoencoder(data, integrator, out, resume=resume, plot=_plot_losses, **fit)
     except KeyboardInterrupt:
         raise Interrupted.of(out) from None
+
+
+def _plot_losses(curves: dict, path, title: str = "") -> None:
+    """OUT.losses.png, drawn by the app, not by training: nn/ imports no matplotlib."""
+    from shapemesh.render import plot_losses  # matplotlib: only to draw (0.3 s of start-up otherwise)
+
+    plot_losses(curves, path, title=title)
+

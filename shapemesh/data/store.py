@@ -34,6 +34,11 @@ from shapemesh.mesh.grid import grid_face_count, grid_shape, grid_vertex_count, 
 from shapemesh.mesh.topology import check_quad_mesh
 
 SCHEMA_VERSION = 1
+# Per-mesh arrays that commands store beside ``vertices`` (their one spelling; read
+# them through the Dataset properties of the same names):
+PER_MESH = ("source_index", "residual", "error")  # integrate, reconstruct: the source mesh of each output
+# mesh, its integration residual, its reconstruction error
+GRID_PERM = "grid/perm"  # a featurized OBJ grid: the input index of each canonical vertex
 CHUNK_MESHES = 1024  # meshes per HDF5 chunk and per streamed block, at most
 BLOCK_BYTES = 64 * 2 ** 20  # and at most about this many bytes of them (big grids)
 
@@ -134,6 +139,35 @@ class Dataset:
     @property
     def settings(self) -> dict:
         return json.loads(self.h5.attrs.get("settings", "{}"))
+
+    @property
+    def align(self) -> str:
+        """The canonical frame of the meshes ('grid' or 'pca'; 'grid' when the settings do not say)."""
+        return str(self.settings.get("align", "grid"))
+
+    @property
+    def grid_perm(self) -> np.ndarray | None:
+        """A featurized OBJ grid's canonical numbering (``perm[c]``: the input index of canonical vertex
+        ``c``), or None: the features are then in the file's own numbering, not the canonical grid's."""
+        return self.h5[GRID_PERM][()].astype(np.int64) if GRID_PERM in self.h5 else None
+
+    @property
+    def source_index(self) -> np.ndarray | None:
+        """For the output of integrate or reconstruct: the source dataset's index of each mesh."""
+        return self._per_mesh("source_index")
+
+    @property
+    def residual(self) -> np.ndarray | None:
+        """For the output of integrate by gn: each mesh's integration residual."""
+        return self._per_mesh("residual")
+
+    @property
+    def error(self) -> np.ndarray | None:
+        """For the output of reconstruct: each mesh's reconstruction error (over its diagonal)."""
+        return self._per_mesh("error")
+
+    def _per_mesh(self, name: str) -> np.ndarray | None:
+        return self.h5[name][()] if name in self.h5 else None
 
     @property
     def has_features(self) -> bool:
@@ -376,6 +410,18 @@ class DatasetWriter:
         self.h5["split/train"] = np.asarray(train, dtype=np.int64)
         self.h5["split/val"] = np.asarray(val, dtype=np.int64)
 
+    def set_per_mesh(self, *, source_index=None, residual=None, error=None, grid_perm=None) -> None:
+        """Store the arrays of :data:`PER_MESH` that are given (each ``(count,)``), and a featurized OBJ's
+        ``grid_perm`` (``(V,)``)."""
+        for name, arr in (("source_index", source_index), ("residual", residual), ("error", error)):
+            if arr is not None:
+                arr = np.asarray(arr)
+                if len(arr) != self.count:
+                    raise ValueError(f"{name} has {len(arr)} entries for {self.count} meshes")
+                self.h5[name] = arr
+        if grid_perm is not None:
+            self.h5[GRID_PERM] = np.asarray(grid_perm, dtype=np.int64)
+
     def __exit__(self, *exc):
         try:
             if exc[0] is not None and issubclass(exc[0], OSError):
@@ -424,20 +470,20 @@ def write_features(src, dst, layout: FeatureLayout, blocks, dtype=np.float32) ->
 
 
 def write_meshes(path, V: np.ndarray, faces: np.ndarray, *, size=0, settings: dict | None = None,
-                 extra: dict | None = None) -> None:
+                 **per_mesh) -> None:
     """Write a small batch of meshes (e.g. integration results) as a dataset file.
 
     Parameters
     ----------
     V : (N, nv, 3) array
     faces : (F, 4) int array
-    extra : dict of name -> array, optional
-        Further per-mesh arrays (e.g. ``residual``), stored beside ``vertices``.
+    **per_mesh
+        ``source_index``, ``residual``, ``error`` ((N,) arrays) and ``grid_perm``
+        (:meth:`DatasetWriter.set_per_mesh`), stored beside ``vertices``.
     """
     V = np.asarray(V, dtype=np.float64)
     with DatasetWriter(path, len(V), faces, size=size, settings=settings or {}) as w:
         w.write(0, V)
         w.set_split(np.arange(len(V)), np.arange(0))
-        for name, arr in (extra or {}).items():
-            w.h5[name] = np.asarray(arr)
+        w.set_per_mesh(**per_mesh)
 

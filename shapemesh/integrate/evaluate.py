@@ -84,7 +84,7 @@ def evaluate(data_path, methods=("gn", "lm-thesis"), *, model=None, split: str =
         if len(idx) == 0:
             raise ShapemeshError(f"{data_path}: split {split!r} is empty")
         X, T, layout = ds.features(idx), ds.vertices(idx), ds.layout()
-        size, align = ds.size, ds.settings.get("align", "grid")
+        size, align = ds.size, ds.align
     bad = np.flatnonzero(~np.isfinite(T).all(axis=(1, 2)))
     if bad.size:  # the truth itself: no score could mean anything
         raise ShapemeshError(f"{data_path}: mesh {idx[bad[0]]} has NaN or infinite vertices")

@@ -125,7 +125,7 @@ def train_autoencoder(data_path, integrator_path, out_path, *, recipe: str | Aut
                       epochs: int | None = None, batch_size: int | None = None, lr: float | None = None,
                       latent: int | None = None, hidden: int | None = None, layers: int | None = None,
                       schedule: str | None = None, seed: int = 0, device="auto", resume: bool = False,
-                      progress: bool = True, on_epoch=None) -> dict:
+                      progress: bool = True, on_epoch=None, plot=None) -> dict:
     """Train a feature autoencoder on a featurized dataset and write ``out_path``.
 
     Parameters
@@ -147,6 +147,10 @@ def train_autoencoder(data_path, integrator_path, out_path, *, recipe: str | Aut
         Continue from ``OUT.ckpt``.
     progress : bool
     on_epoch : callable(epoch, history), optional
+        Called after each epoch's checkpoint is written.
+    plot : callable(curves, path, title=...), optional
+        Draws the loss curves to ``OUT.losses.png`` (e.g. :func:`shapemesh.render.plot_losses`); without
+        it no picture is drawn (training imports no matplotlib).
         Called after each epoch's checkpoint is written.
 
     Returns
@@ -196,7 +200,7 @@ def train_autoencoder(data_path, integrator_path, out_path, *, recipe: str | Aut
     batch = SymmetryAugment(sym, *train) if sym is not None else None
     history = fit(model, reconstruction_loss, train, tensors(X[val_idx]), cfg, out=out_path, device=dev,
                   run=run, resume=resume, progress=progress, title=f"autoencoder {size_label(data.size)} {name}",
-                  batch=batch, on_epoch=on_epoch)
+                  batch=batch, on_epoch=on_epoch, plot=plot)
     model.eval()
     summary = {"val_feature_mse": (history.best_val if cfg.keep_best else history.val_loss[-1])
                if history.val_loss and history.val_loss[-1] is not None else math.nan,

@@ -92,6 +92,12 @@ class LoadedModel:
     def device(self) -> torch.device:
         return next(self.module.parameters()).device
 
+    @property
+    def mean_length(self) -> float:
+        """The training data's mean length feature: the scale a user's mesh is brought to (checked positive
+        on loading)."""
+        return float(self.extra["mean_length"])
+
     def describe(self) -> str:
         """e.g. '8x8 grids (974 features)'."""
         return f"{size_label(self.size)} grids ({self.layout.dim} features)"

@@ -160,7 +160,8 @@ def vertex_loss(model: IntegrationNet, features: torch.Tensor, vertices: torch.T
 
 def train_integrator(data_path, out_path, *, epochs: int | None = None, batch_size: int | None = None,
                      lr: float | None = None, recipe: str | Recipe = "improved", seed: int = 0, device="auto",
-                     resume: bool = False, progress: bool = True, on_epoch: Callable | None = None) -> dict:
+                     resume: bool = False, progress: bool = True, on_epoch: Callable | None = None,
+                     plot: Callable | None = None) -> dict:
     """Train an integration network on a featurized dataset and write ``out_path``.
 
     Parameters
@@ -180,6 +181,10 @@ def train_integrator(data_path, out_path, *, epochs: int | None = None, batch_si
         Continue from ``OUT.ckpt``.
     progress : bool
     on_epoch : callable(epoch, history), optional
+        Called after each epoch's checkpoint is written.
+    plot : callable(curves, path, title=...), optional
+        Draws the loss curves to ``OUT.losses.png`` (e.g. :func:`shapemesh.render.plot_losses`); without
+        it no picture is drawn (training imports no matplotlib).
 
     Returns
     -------
@@ -222,7 +227,7 @@ def train_integrator(data_path, out_path, *, epochs: int | None = None, batch_si
     batch = SymmetryAugment(sym, *train) if sym is not None else None
     history = fit(model, vertex_loss, train, tensors(X[val_idx], V[val_idx]), cfg, out=out_path, device=dev,
                   run=run, resume=resume, progress=progress, title=f"integrator {size_label(data.size)} {name}",
-                  batch=batch, on_epoch=on_epoch)
+                  batch=batch, on_epoch=on_epoch, plot=plot)
     del Xt, Vt, train, batch
 
     model.eval()

@@ -172,11 +172,12 @@ def _write_text(path: Path, text: str):
         tmp.write_text(text)
 
 
-def _plot(history: History, path: Path, title: str):
-    from shapemesh.render import plot_losses
-
+def _plot(history: History, path: Path, title: str, plot: Callable | None):
+    """The loss curves' picture, by ``plot`` (training itself draws nothing: it imports no matplotlib)."""
+    if plot is None:
+        return
     val = [math.nan if v is None else v for v in history.val_loss]
-    plot_losses({"epoch": history.epoch, "train_loss": history.train_loss, "val_loss": val}, path, title=title)
+    plot({"epoch": history.epoch, "train_loss": history.train_loss, "val_loss": val}, path, title=title)
 
 
 def _restore(ckpt_path: Path, run: dict, cfg: FitConfig, model, optimiser,
@@ -213,7 +214,8 @@ def _restore(ckpt_path: Path, run: dict, cfg: FitConfig, model, optimiser,
 
 def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitConfig, *, out,
         device: torch.device, run: dict | None = None, resume: bool = False, progress: bool = True,
-        title: str = "", batch: Callable | None = None, on_epoch: Callable | None = None) -> History:
+        title: str = "", batch: Callable | None = None, on_epoch: Callable | None = None,
+        plot: Callable | None = None) -> History:
     """Train ``model`` with Adam on ``loss_fn``: the one training loop.
 
     Parameters
@@ -247,6 +249,10 @@ def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitC
     on_epoch : callable(epoch, history), optional
         Called after each epoch's checkpoint is written (under torchrun on
         every rank; the history is the same on all).
+    plot : callable(curves, path, title=...), optional
+        Draws the loss curves (``{'epoch', 'train_loss', 'val_loss'}``) to
+        ``OUT.losses.png`` now and then and at the end, e.g.
+        :func:`shapemesh.render.plot_losses`; without it none is drawn.
 
     Returns
     -------
@@ -341,7 +347,7 @@ def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitC
                     "history": asdict(history)} | ({"best": best} if best else {}))
                 _write_text(files["csv"], history.csv())
                 if time.perf_counter() - last_plot > PLOT_EVERY_S:
-                    _plot(history, files["png"], title)
+                    _plot(history, files["png"], title, plot)
                     last_plot = time.perf_counter()
             bar.update(epoch + 1, history)
             if on_epoch:
@@ -350,7 +356,7 @@ def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitC
         raise ShapemeshError("no epoch was trained")
     if main:
         _write_text(files["csv"], history.csv())
-        _plot(history, files["png"], title)
+        _plot(history, files["png"], title, plot)
     if cfg.keep_best and best:
         model.load_state_dict(best["model"])
     return history
@@ -400,20 +406,6 @@ class _Bar:
             if exc[0] is not None:  # the error message is the one line the user should see
                 self.progress.live.transient = True
             self.progress.__exit__(*exc)
-
-
-# The integrator's trainer moved to shapemesh.nn.integrator (which imports this module, so it cannot be imported
-# back at the top); `from shapemesh.nn.train import train_integrator` keeps working for the CLI and
-# shapemesh.integrate, which import it from here.
-_MOVED_TO_INTEGRATOR = ("RECIPES", "Recipe", "predict_vertices", "train_integrator")
-
-
-def __getattr__(name):
-    if name in _MOVED_TO_INTEGRATOR:
-        from shapemesh.nn import integrator
-
-        return getattr(integrator, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 __all__ = ["FitConfig", "History", "fit", "learning_rate", "side_files"]

@@ -83,7 +83,7 @@ def load_training_data(data_path, *, augment: bool, integrator: LoadedModel | No
         take.
     """
     with open_dataset(data_path) as ds:
-        layout, faces, size, align = ds.layout(), ds.faces, ds.size, ds.settings.get("align", "grid")
+        layout, faces, size, align = ds.layout(), ds.faces, ds.size, ds.align
         if integrator is not None:
             check_layout(integrator, layout, size, source=str(data_path))
         check_stored_features(ds)

@@ -7,9 +7,10 @@ as a grid once; :meth:`UserMesh.fit` (or :func:`fit_user_grid`) gives a
 :class:`UserGrid`, the similarity that takes it into a model's frame, and its
 inverse, so results go back to the user's coordinates and vertex order.
 
-This module imports only the layers below the library's (errors, mesh, geometry, data), so that the library's
+It sits above errors, mesh, geometry and data and below the library's
 functions over a user's mesh (:mod:`shapemesh.interp`,
-:mod:`shapemesh.shape_space`) map meshes with the same type the commands use.
+:mod:`shapemesh.shape_space`, :mod:`shapemesh.constrain`) and the
+application layer (:mod:`shapemesh.app`), which all map meshes with it.
 """
 
 from __future__ import annotations
