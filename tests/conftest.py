@@ -20,8 +20,8 @@ from shapemesh.geometry.align import random_rotation  # noqa: F401 (the tests im
 DATA = Path(__file__).parent / "data"
 
 
-def smooth_grid(n: int, seed: int = 0, amp: float = 0.3) -> np.ndarray:
-    """A flat n x n grid bent by a few low-frequency waves: ((n+1)^2, 3)."""
+def smooth_grid(n, seed: int = 0, amp: float = 0.3) -> np.ndarray:
+    """A flat grid of size ``n`` (n x n, or (M, N)) bent by a few low-frequency waves: ((M+1)(N+1), 3)."""
     from shapemesh.mesh.grid import flat_grid
 
     rng = np.random.default_rng(seed)

@@ -28,24 +28,13 @@ from shapemesh.mesh.obj import read_obj, write_obj
 from shapemesh.mesh.topology import recognise_grid
 from shapemesh.nn.augment import grid_symmetries
 from tests.conftest import DATA, random_rotation
+from tests.conftest import smooth_grid as bent  # any grid size: n or (M, N)
 
 runner = CliRunner()
 
 
 def run(*args):
     return runner.invoke(app, [str(a) for a in args])
-
-
-def bent(size, seed=0, amp=0.3):
-    """A flat M x N grid bent by a few smooth waves: ((M+1)(N+1), 3)."""
-    rng = np.random.default_rng(seed)
-    V = flat_grid(size)
-    x, y = V[:, 0], V[:, 1]
-    for _ in range(3):
-        a, b, p = rng.normal(size=3)
-        V[:, 2] += amp * rng.normal() * np.sin(a * x + b * y + p)
-        V[:, 0] += 0.1 * amp * rng.normal() * np.cos(b * x - a * y)
-    return V
 
 
 def transposed_file(V, size):
