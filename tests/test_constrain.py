@@ -543,3 +543,11 @@ def test_verdict_of_an_approximate_result_is_one_line(tiny_models, tiny_dataset)
     r = constrain_mesh(V, grid_faces(4), ae, C, method="latent", project_exactly=False, motion="none",
                        max_stretch=100)
     assert r.status == "approximate" and r.verdict().startswith("constraints met only approximately: residual up to")
+
+
+def test_project_needs_no_model_store(tmp_path):
+    """--method project uses no model: it runs with an empty model store (every test's store is empty)."""
+    r = run("constrain", DATA / "hypar.obj", "--method", "project", "--fix-plane", "x=0.3", "--row", "0",
+            "-o", tmp_path / "o.obj")
+    assert r.exit_code == 0, r.output
+    assert "met (project)" in r.output

@@ -215,8 +215,8 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
                 tried["latent"] = None  # no model for this grid: the learned space was not tried
         best.report.update(method_asked="auto", stretch_tried=tried, seconds=time.perf_counter() - t_all)
         return best
-    if callable(model):
-        model = model()
+    if callable(model):  # a loader, called only where the model is used: the projection needs none
+        model = model() if method == "latent" else None
     V = np.asarray(V, dtype=np.float64)
     diag = float(np.linalg.norm(V.max(0) - V.min(0)))
     if len(constraints):
