@@ -75,7 +75,9 @@ def _same_weights(a, b):
 @pytest.mark.slow
 @pytest.mark.parametrize("recipe", ["thesis", "improved"])
 def test_loss_falls(data4, tmp_path, recipe):
-    s = train_integrator(data4, tmp_path / "m.pt", recipe=recipe, **(FAST | {"epochs": 6}))
+    from shapemesh.render import plot_losses
+
+    s = train_integrator(data4, tmp_path / "m.pt", recipe=recipe, plot=plot_losses, **(FAST | {"epochs": 6}))
     rows = np.genfromtxt(tmp_path / "m.losses.csv", delimiter=",", names=True)
     assert rows["epoch"].tolist() == [1, 2, 3, 4, 5, 6]
     assert rows["train_loss"][-1] < 0.5 * rows["train_loss"][0]
@@ -83,7 +85,7 @@ def test_loss_falls(data4, tmp_path, recipe):
     # The summary's figure is the validation loss (same MSE over the same meshes).
     assert s["val_mse"] == pytest.approx(rows["val_loss"][-1], rel=1e-4)
     assert s["ratio"] == pytest.approx(s["val_mse"] / s["mean_shape_mse"])
-    picture(tmp_path / "m.losses.png")
+    picture(tmp_path / "m.losses.png")  # drawn by the plot given (the commands give render.plot_losses)
     assert (tmp_path / "m.ckpt").exists()
 
 
