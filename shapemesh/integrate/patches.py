@@ -9,6 +9,15 @@ round of small vectorised numpy calls, also grows with the mesh's diameter.
 
 So a large mesh is laid out in patches:
 
+0. *Tiles* (a grid's layout, :func:`grid_tiles`): tiles of about ``piece``
+   vertices, all translates of one small grid, neighbours overlapping by
+   ``2 overlap`` quads or more. One schedule, the small grid's (cached),
+   lays them all out as one batch of small meshes, so planning is that of a
+   16 x 16 grid (about 0.05 s) and the waves those of one tile (64x64: 48
+   waves where the bisected patches below took 240). Merged as in 2.
+
+Other layouts, and grids numbered otherwise:
+
 1. *Plan* (per layout, cached): the vertex graph is cut into pieces of about
    ``piece`` vertices by recursive bisection at the median breadth-first level
    from a pseudo-peripheral vertex (mesh-generic: only the layout's pairs are
@@ -36,8 +45,9 @@ from functools import lru_cache
 import numpy as np
 
 from shapemesh.errors import ShapemeshError
-from shapemesh.geometry.features import FeatureLayout
-from shapemesh.integrate.construct import Schedule, _build_schedule, _run_schedule
+from shapemesh.geometry.features import FeatureLayout, feature_layout
+from shapemesh.integrate.construct import Schedule, _build_schedule, _run_schedule, schedule
+from shapemesh.mesh.grid import grid_faces
 from shapemesh.integrate.incidence import Incidence, expand_rows
 from shapemesh.integrate.residuals import angle_weights, check_features
 
@@ -66,6 +76,13 @@ class PatchPlan:
     patch_ptr : (k + 1,) int array
         Patch ``p``'s vertices are ``patch_ptr[p]:patch_ptr[p + 1]`` of the
         disjoint layout (in merge order).
+    n_lengths : int
+        Lengths among ``features`` (they come first).
+    tiles : int
+        0, or the number ``k`` of tiles of a grid (:func:`grid_tiles`), all
+        alike: then ``schedule`` is one tile's, ``features`` is ``(k, D_t)``
+        (tile ``p``'s features in the tile's own layout order) and the tiles
+        are laid out as a batch of ``N k`` small meshes.
     """
 
     nv: int
@@ -74,6 +91,7 @@ class PatchPlan:
     vertex: np.ndarray
     patch_ptr: np.ndarray
     n_lengths: int
+    tiles: int = 0
 
 
 def _levels(topo: Incidence, inside: np.ndarray, start: int, level: np.ndarray) -> np.ndarray:
@@ -126,8 +144,12 @@ def pieces(topo: Incidence, size: int) -> list[np.ndarray]:
     return out
 
 
-def plan(layout: FeatureLayout, nv: int, piece: int = PIECE, overlap: int = OVERLAP) -> PatchPlan:
+def plan(layout: FeatureLayout, nv: int, piece: int = PIECE, overlap: int = OVERLAP,
+         tiles: bool = True) -> PatchPlan:
     """The patch plan of a layout (cached per layout).
+
+    ``tiles``: on a grid's layout, cut it into alike tiles (:func:`grid_tiles`);
+    otherwise, and on other meshes, into pieces by bisection.
 
     Raises
     ------
@@ -137,15 +159,20 @@ def plan(layout: FeatureLayout, nv: int, piece: int = PIECE, overlap: int = OVER
     """
     pairs = np.ascontiguousarray(layout.pairs, dtype=np.int32)
     hinges = np.ascontiguousarray(layout.hinges, dtype=np.int32)
-    return _plan_cached(pairs.tobytes(), hinges.tobytes(), nv, int(piece), int(overlap))
+    return _plan_cached(pairs.tobytes(), hinges.tobytes(), nv, int(piece), int(overlap), bool(tiles))
 
 
 @lru_cache(maxsize=8)
-def _plan_cached(pairs_b: bytes, hinges_b: bytes, nv: int, piece: int, overlap: int) -> PatchPlan:
+def _plan_cached(pairs_b: bytes, hinges_b: bytes, nv: int, piece: int, overlap: int,
+                 tiles: bool = True) -> PatchPlan:
     pairs = np.frombuffer(pairs_b, dtype=np.int32).reshape(-1, 2).astype(np.int64)
     hinges = np.frombuffer(hinges_b, dtype=np.int32).reshape(-1, 4).astype(np.int64)
     layout = FeatureLayout(pairs.astype(np.int32), hinges.astype(np.int32))
     topo = Incidence(layout, nv)
+    if tiles:
+        pp = grid_tiles(topo, piece, overlap)
+        if pp is not None:
+            return pp
     cells = pieces(topo, piece)
     # Merge order: breadth-first over the cells' adjacency, from the cell of vertex 0,
     # so that every patch after the first overlaps patches placed before it.
@@ -219,6 +246,79 @@ def _plan_cached(pairs_b: bytes, hinges_b: bytes, nv: int, piece: int, overlap: 
                      vertex=v_of, patch_ptr=patch_ptr, n_lengths=len(pf))
 
 
+def _tile_starts(m: int, t: int, overlap: int) -> np.ndarray:
+    """Starts of tiles ``t`` quads long covering ``0..m``, neighbours sharing at
+    least ``2 overlap`` quads, spread evenly."""
+    if t >= m:
+        return np.zeros(1, dtype=np.int64)
+    k = -(-(m - t) // max(t - 2 * overlap, 1)) + 1
+    return np.round(np.arange(k) * (m - t) / (k - 1)).astype(np.int64)
+
+
+def grid_tiles(topo: Incidence, piece: int = PIECE, overlap: int = OVERLAP) -> PatchPlan | None:
+    """The tile plan of a grid's layout, or None where the layout is not one.
+
+    An ``M x N`` grid (:mod:`shapemesh.mesh.grid`'s numbering) is covered by
+    tiles of ``t x t`` quads, ``t + 1 = round(sqrt(piece))`` (fewer where the
+    grid is narrower), neighbours overlapping by at least ``2 overlap`` quads.
+    Every tile is a translate of one small grid, so one schedule (that grid's,
+    cached) lays them all out, as a batch; the plan only maps each tile's
+    features and vertices to the mesh's. Sound on any layout: a tile counts
+    only if every feature of the small grid is one of the layout's, with its
+    vertices in the same order (a hinge's order fixes its angle's sign).
+    """
+    nv, H = topo.nv, len(topo.hinges)
+    if nv ** 4 >= 2 ** 62:  # hinge keys below would overflow
+        return None
+    t = max(int(round(np.sqrt(piece))) - 1, 2)
+    key_h = None
+    for r in range(2, int(np.sqrt(nv)) + 2):
+        if nv % r:
+            continue
+        for M, N in {(r - 1, nv // r - 1), (nv // r - 1, r - 1)}:
+            if min(M, N) < 1 or 2 * (M * N + M * (N - 1) + (M - 1) * N) != H:
+                continue
+            ta, tb = min(t, M), min(t, N)
+            if ta < 2 or tb < 2:
+                continue
+            tlay = _tile_layout(ta, tb)
+            nv_t = (ta + 1) * (tb + 1)
+            li, lj = np.divmod(np.arange(nv_t), tb + 1)
+            r0, c0 = np.meshgrid(_tile_starts(M, ta, overlap), _tile_starts(N, tb, overlap), indexing="ij")
+            vert = (r0.reshape(-1, 1) + li) * (N + 1) + c0.reshape(-1, 1) + lj        # (k, nv_t)
+            pv = vert[:, tlay.pairs]                                                  # (k, P_t, 2)
+            try:
+                pf = topo.pair_index(pv[..., 0], pv[..., 1])
+            except ShapemeshError:
+                continue
+            if key_h is None:
+                hk = topo.hinges
+                key_h = ((hk[:, 0] * nv + hk[:, 1]) * nv + hk[:, 2]) * nv + hk[:, 3]
+                order_h = np.argsort(key_h)
+                key_h = key_h[order_h]
+            hv = vert[:, tlay.hinges]                                                 # (k, H_t, 4)
+            hk = ((hv[..., 0] * nv + hv[..., 1]) * nv + hv[..., 2]) * nv + hv[..., 3]
+            pos = np.minimum(np.searchsorted(key_h, hk), len(key_h) - 1)
+            if not np.array_equal(key_h[pos], hk):
+                continue
+            tsched = _tile_schedule(ta, tb)
+            k = len(vert)
+            return PatchPlan(nv=nv, schedule=tsched, features=np.concatenate([pf, len(topo.pairs) + order_h[pos]], 1),
+                             vertex=vert.ravel(), patch_ptr=np.arange(k + 1) * nv_t,
+                             n_lengths=len(tlay.pairs), tiles=k)
+    return None
+
+
+@lru_cache(maxsize=8)
+def _tile_layout(ta: int, tb: int) -> FeatureLayout:
+    return feature_layout(grid_faces((ta, tb)))
+
+
+def _tile_schedule(ta: int, tb: int) -> Schedule:
+    tlay = _tile_layout(ta, tb)
+    return schedule(tlay, (ta + 1) * (tb + 1))
+
+
 def patch_layout(features, layout: FeatureLayout, nv: int, *, angle_weight=None, iters: int = 1,
                  piece: int = PIECE, overlap: int = OVERLAP) -> np.ndarray:
     """Vertex positions built from the features alone, in patches (see the module).
@@ -249,8 +349,14 @@ def patch_layout(features, layout: FeatureLayout, nv: int, *, angle_weight=None,
     F = check_features(features, layout, nv)
     w = angle_weights(F, layout, angle_weight)
     pp = plan(layout, nv, piece, overlap)
+    N = F.shape[0]
     with np.errstate(invalid="ignore", divide="ignore"):  # degenerate candidates lose on cost
-        Xu = _run_schedule(pp.schedule, F[:, pp.features], pp.n_lengths, w, iters)   # (N, nv_u, 3)
+        if pp.tiles:  # the tiles of N meshes: a batch of N k small grids
+            Ft = F[:, pp.features].reshape(N * pp.tiles, -1)
+            Xu = _run_schedule(pp.schedule, Ft, pp.n_lengths, np.repeat(w, pp.tiles), iters)
+            Xu = Xu.reshape(N, -1, 3)
+        else:
+            Xu = _run_schedule(pp.schedule, F[:, pp.features], pp.n_lengths, w, iters)   # (N, nv_u, 3)
     return merge(Xu, pp)
 
 
