@@ -49,7 +49,7 @@ from shapemesh.geometry.features import FeatureLayout, feature_layout
 from shapemesh.integrate.construct import Schedule, _build_schedule, _run_schedule, schedule
 from shapemesh.mesh.grid import grid_faces
 from shapemesh.integrate.incidence import Incidence, expand_rows
-from shapemesh.integrate.residuals import angle_weights, check_features
+from shapemesh.integrate.residuals import angle_weights, check_features, residuals
 
 # Pieces of about this many vertices (a 16 x 16 block of a grid: its one-root
 # layout is exact to 1e-13), each grown by OVERLAP rings of neighbours.
@@ -83,6 +83,8 @@ class PatchPlan:
         alike: then ``schedule`` is one tile's, ``features`` is ``(k, D_t)``
         (tile ``p``'s features in the tile's own layout order) and the tiles
         are laid out as a batch of ``N k`` small meshes.
+    tile_shape : (int, int)
+        Rows and columns of quads of a tile, where ``tiles``.
     """
 
     nv: int
@@ -92,6 +94,7 @@ class PatchPlan:
     patch_ptr: np.ndarray
     n_lengths: int
     tiles: int = 0
+    tile_shape: tuple = ()
 
 
 def _levels(topo: Incidence, inside: np.ndarray, start: int, level: np.ndarray) -> np.ndarray:
@@ -305,7 +308,7 @@ def grid_tiles(topo: Incidence, piece: int = PIECE, overlap: int = OVERLAP) -> P
             k = len(vert)
             return PatchPlan(nv=nv, schedule=tsched, features=np.concatenate([pf, len(topo.pairs) + order_h[pos]], 1),
                              vertex=vert.ravel(), patch_ptr=np.arange(k + 1) * nv_t,
-                             n_lengths=len(tlay.pairs), tiles=k)
+                             n_lengths=len(tlay.pairs), tiles=k, tile_shape=(ta, tb))
     return None
 
 
@@ -352,12 +355,41 @@ def patch_layout(features, layout: FeatureLayout, nv: int, *, angle_weight=None,
     N = F.shape[0]
     with np.errstate(invalid="ignore", divide="ignore"):  # degenerate candidates lose on cost
         if pp.tiles:  # the tiles of N meshes: a batch of N k small grids
-            Ft = F[:, pp.features].reshape(N * pp.tiles, -1)
-            Xu = _run_schedule(pp.schedule, Ft, pp.n_lengths, np.repeat(w, pp.tiles), iters)
-            Xu = Xu.reshape(N, -1, 3)
+            Xu = _layout_tiles(F[:, pp.features].reshape(N * pp.tiles, -1), np.repeat(w, pp.tiles),
+                               pp, iters).reshape(N, -1, 3)
         else:
             Xu = _run_schedule(pp.schedule, F[:, pp.features], pp.n_lengths, w, iters)   # (N, nv_u, 3)
     return merge(Xu, pp)
+
+
+# A tile whose RMS residual exceeds this many times its median length is laid out
+# again from its other corners (consistent features leave 1e-14 or so).
+TILE_TOL = 1e-12
+
+
+def _layout_tiles(Ft: np.ndarray, wt: np.ndarray, pp: PatchPlan, iters: int) -> np.ndarray:
+    """Tiles ``Ft (T, D_t)`` laid out from their first corner; the few whose
+    residual shows a poorly conditioned spot (off by 1e-10 to 1e-5 here and
+    there, where the waves cross a nearly flat stretch: more of them the
+    finer the grid) again from the other three corners, keeping the best.
+    (Gauss-Newton on such a tile alone lowers its residual but not its
+    error: the tile's features barely fix the shape there; the whole mesh's do.)
+    Returns ``(T, nv_t, 3)``."""
+    ta, tb = pp.tile_shape
+    tlay = _tile_layout(ta, tb)
+    nv_t = (ta + 1) * (tb + 1)
+    X = _run_schedule(pp.schedule, Ft, pp.n_lengths, wt, iters)
+    scale = np.median(Ft[:, :pp.n_lengths], axis=1)
+    rms = np.sqrt(np.mean(residuals(X, Ft, tlay, wt) ** 2, 1))
+    for root in (tb, nv_t - 1 - tb, nv_t - 1):  # the other corners
+        bad = np.flatnonzero(~(rms <= TILE_TOL * scale))
+        if bad.size == 0:
+            break
+        Xb = _run_schedule(schedule(tlay, nv_t, root), Ft[bad], pp.n_lengths, wt[bad], iters)
+        rb = np.sqrt(np.mean(residuals(Xb, Ft[bad], tlay, wt[bad]) ** 2, 1))
+        better = rb < rms[bad]
+        X[bad[better]], rms[bad[better]] = Xb[better], rb[better]
+    return X
 
 
 def merge(Xu: np.ndarray, pp: PatchPlan) -> np.ndarray:
