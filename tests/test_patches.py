@@ -102,3 +102,15 @@ def test_gn_on_a_large_grid_starts_from_patches_and_is_exact():
     r = integrate_gn(compute_features(V, lay), lay, nv)
     assert r.start_names[0] == "patches" and (r.start == 0).all()
     assert rigid_error(r.V, V).max() < 1e-9
+
+
+def test_tiles_laid_out_again_from_other_corners_stay_exact(monkeypatch):
+    from shapemesh.integrate import patches
+
+    monkeypatch.setattr(patches, "TILE_TOL", 0.0)        # every tile retried from every corner
+    size = (14, 17)
+    lay = feature_layout(grid_faces(size))
+    nv = int(lay.pairs.max()) + 1
+    V = _rect_grid(size, seed=2)
+    X = patch_layout(compute_features(V, lay), lay, nv, piece=49, overlap=1)
+    assert rigid_error(X, V).max() < 1e-9
