@@ -271,7 +271,7 @@ def schedule(layout: FeatureLayout, nv: int, root: int | None = None) -> Schedul
 def _schedule_cached(pairs_b: bytes, hinges_b: bytes, nv: int, root: int) -> Schedule:
     pairs = np.frombuffer(pairs_b, dtype=np.int32).reshape(-1, 2)
     hinges = np.frombuffer(hinges_b, dtype=np.int32).reshape(-1, 4)
-    return _build_schedule(Incidence(FeatureLayout(pairs, hinges), nv), root)
+    return build_schedule(Incidence(FeatureLayout(pairs, hinges), nv), root)
 
 
 def _root_triangle(topo: Incidence, root: int) -> np.ndarray:
@@ -283,8 +283,8 @@ def _root_triangle(topo: Incidence, root: int) -> np.ndarray:
     return topo.hinges[h0, :3].copy()
 
 
-def _build_schedule(topo: Incidence, root, part: np.ndarray | None = None) -> Schedule:
-    """The schedule from ``root`` (a vertex), or from several roots at once (a
+def build_schedule(topo: Incidence, root, part: np.ndarray | None = None) -> Schedule:
+    """The schedule (uncached; :func:`schedule` caches) from ``root`` (a vertex), or from several roots at once (a
     sequence: one per disjoint part of the layout, ``part (nv,)`` naming each
     vertex's). With parts, a part whose front has no complete hinge takes its
     ``B`` pairs in the same round as the others take their ``A`` wave, so
@@ -662,10 +662,12 @@ def constructive_layout(features, layout: FeatureLayout, nv: int, *, root: int |
     w = angle_weights(F, layout, angle_weight)
     sched = schedule(layout, nv, root)
     with np.errstate(invalid="ignore", divide="ignore"):  # degenerate candidates lose on cost
-        return _run_schedule(sched, F, layout.n_lengths, w, iters)
+        return run_schedule(sched, F, layout.n_lengths, w, iters)
 
 
-def _run_schedule(sched: Schedule, F: np.ndarray, P_len: int, w: np.ndarray, iters: int) -> np.ndarray:
+def run_schedule(sched: Schedule, F: np.ndarray, P_len: int, w: np.ndarray, iters: int) -> np.ndarray:
+    """Lay out ``N`` meshes by ``sched``: ``F (N, D)`` their features, ``P_len`` the number of lengths,
+    ``w (N,)`` the angle weights, ``iters`` local refinement steps per wave. Returns the vertices, ``(N, nv, 3)``."""
     N = F.shape[0]
     X = np.zeros((3, 1, N, sched.nv))
     a, b, c = sched.roots.T

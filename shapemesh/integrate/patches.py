@@ -46,7 +46,7 @@ import numpy as np
 
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.features import FeatureLayout, feature_layout
-from shapemesh.integrate.construct import Schedule, _build_schedule, _run_schedule, schedule
+from shapemesh.integrate.construct import Schedule, build_schedule, run_schedule, schedule
 from shapemesh.mesh.grid import grid_faces
 from shapemesh.integrate.incidence import Incidence, expand_rows
 from shapemesh.integrate.residuals import angle_weights, check_features, residuals
@@ -244,7 +244,7 @@ def _plan_cached(pairs_b: bytes, hinges_b: bytes, nv: int, piece: int, overlap: 
     deg = np.where(deg > 0, deg, deg.max() + 1)
     roots = [int(patch_ptr[p] + np.argmin(deg[patch_ptr[p]:patch_ptr[p + 1]])) for p in range(k)]
     part = np.repeat(np.arange(k), np.diff(patch_ptr))
-    sched = _build_schedule(sub_topo, roots, part)
+    sched = build_schedule(sub_topo, roots, part)
     return PatchPlan(nv=nv, schedule=sched, features=np.concatenate([pf, len(pairs) + hf]),
                      vertex=v_of, patch_ptr=patch_ptr, n_lengths=len(pf))
 
@@ -358,7 +358,7 @@ def patch_layout(features, layout: FeatureLayout, nv: int, *, angle_weight=None,
             Xu = _layout_tiles(F[:, pp.features].reshape(N * pp.tiles, -1), np.repeat(w, pp.tiles),
                                pp, iters).reshape(N, -1, 3)
         else:
-            Xu = _run_schedule(pp.schedule, F[:, pp.features], pp.n_lengths, w, iters)   # (N, nv_u, 3)
+            Xu = run_schedule(pp.schedule, F[:, pp.features], pp.n_lengths, w, iters)   # (N, nv_u, 3)
     return merge(Xu, pp)
 
 
@@ -378,14 +378,14 @@ def _layout_tiles(Ft: np.ndarray, wt: np.ndarray, pp: PatchPlan, iters: int) -> 
     ta, tb = pp.tile_shape
     tlay = _tile_layout(ta, tb)
     nv_t = (ta + 1) * (tb + 1)
-    X = _run_schedule(pp.schedule, Ft, pp.n_lengths, wt, iters)
+    X = run_schedule(pp.schedule, Ft, pp.n_lengths, wt, iters)
     scale = np.median(Ft[:, :pp.n_lengths], axis=1)
     rms = np.sqrt(np.mean(residuals(X, Ft, tlay, wt) ** 2, 1))
     for root in (tb, nv_t - 1 - tb, nv_t - 1):  # the other corners
         bad = np.flatnonzero(~(rms <= TILE_TOL * scale))
         if bad.size == 0:
             break
-        Xb = _run_schedule(schedule(tlay, nv_t, root), Ft[bad], pp.n_lengths, wt[bad], iters)
+        Xb = run_schedule(schedule(tlay, nv_t, root), Ft[bad], pp.n_lengths, wt[bad], iters)
         rb = np.sqrt(np.mean(residuals(Xb, Ft[bad], tlay, wt[bad]) ** 2, 1))
         better = rb < rms[bad]
         X[bad[better]], rms[bad[better]] = Xb[better], rb[better]
