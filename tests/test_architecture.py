@@ -12,6 +12,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1] / "shapemesh"
 
 # docs/architecture.md's layers, lowest first: a package may import only from the layers below its own.
@@ -73,6 +75,7 @@ def test_no_private_names_across_modules():
     assert not private, f"private names imported across modules: {private}"
 
 
+@pytest.mark.slow  # a training in a fresh process (about 6 s)
 def test_training_imports_no_matplotlib(tiny_dataset, tmp_path):
     code = ("import sys; from shapemesh.nn.integrator import train_integrator; "
             f"train_integrator({str(tiny_dataset)!r}, {str(tmp_path / 'm.pt')!r}, epochs=1, batch_size=20, "

@@ -132,7 +132,7 @@ def test_float32_features_count_as_exact():
     assert rigid_error(res.V, V).max() < 1e-5
 
 
-@pytest.mark.parametrize("n", [8, 16])
+@pytest.mark.parametrize("n", [8, pytest.param(16, marks=pytest.mark.slow)])
 def test_float32_stop_keeps_the_accuracy_float32_allows(n):
     """Stopping at the rounding floor costs fewer iterations and no accuracy the
     float32 features hold: the result fits them as well as the true mesh does,
@@ -164,7 +164,7 @@ def test_float32_stop_keeps_the_accuracy_float32_allows(n):
 # inconsistent features: least-squares best fit
 
 
-@pytest.mark.parametrize("n,count", [(4, 20), (8, 10)])
+@pytest.mark.parametrize("n,count", [(4, 20), pytest.param(8, 10, marks=pytest.mark.slow)])
 def test_noisy_features_reach_the_best_fit(n, count):
     V = smooth_grid(n, count, seed=20 + n)
     lay = feature_layout(grid_faces(n))
