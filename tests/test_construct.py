@@ -113,3 +113,23 @@ def test_incidence_rows():
     assert np.array_equal(inc.pair_index(lay.pairs[:, 1], lay.pairs[:, 0]), np.arange(lay.n_lengths))
     with pytest.raises(ShapemeshError):
         inc.pair_index(np.array([0]), np.array([0]))
+
+
+def test_rings_are_graph_distances_over_the_lengths():
+    """Incidence.rings: breadth-first rings equal scipy's unweighted shortest paths, also within a subset."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import shortest_path
+
+    size = (3, 5)
+    L = feature_layout(grid_faces(size))
+    nv = 24
+    topo = Incidence(L, nv)
+    A = sp.coo_matrix((np.ones(len(L.pairs)), L.pairs.T), shape=(nv, nv))
+    D = shortest_path(A, directed=False, unweighted=True)
+    assert np.array_equal(topo.rings([0]), D[0])
+    assert np.array_equal(topo.rings([0, 23]), np.minimum(D[0], D[23]))
+    inside = np.zeros(nv, bool)
+    inside[:12] = True  # the first two vertex rows and two vertices of the third
+    sub = shortest_path(A.tocsr()[:12][:, :12], directed=False, unweighted=True)[5]
+    got = topo.rings(5, inside)
+    assert np.array_equal(got[:12], np.where(np.isinf(sub), -1, sub)) and (got[12:] == -1).all()

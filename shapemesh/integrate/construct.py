@@ -220,28 +220,12 @@ def corner_roots(layout: FeatureLayout, nv: int, count: int = 4) -> list[int]:
     roots = [default_root(layout, nv)]
     topo = Incidence(layout, nv)
     while len(roots) < min(count, len(cand)):
-        dist = _hop_distance(topo, roots)
+        dist = np.maximum(topo.rings(roots), 0)  # graph distance over lengths from the nearest root
         nxt = int(cand[np.argmax(dist[cand])])
         if dist[nxt] == 0:
             break
         roots.append(nxt)
     return roots
-
-
-def _hop_distance(topo: Incidence, sources) -> np.ndarray:
-    """Graph distance (over lengths) from the nearest of ``sources``."""
-    dist = np.full(topo.nv, -1, dtype=np.int64)
-    front = np.asarray(sources, dtype=np.int64)
-    dist[front] = 0
-    d = 0
-    while front.size:  # one vectorised step per ring
-        d += 1
-        _, pos = expand_rows(topo.nbr_ptr, front)
-        nb = np.unique(topo.nbr[pos])
-        nb = nb[dist[nb] < 0]
-        dist[nb] = d
-        front = nb
-    return np.maximum(dist, 0)
 
 
 def schedule(layout: FeatureLayout, nv: int, root: int | None = None) -> Schedule:

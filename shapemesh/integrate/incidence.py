@@ -95,6 +95,36 @@ class Incidence:
         _, inv, cnt = np.unique(pk.ravel(), return_inverse=True, return_counts=True)
         return cnt[inv].reshape(len(c), 6).sum(1)
 
+    def rings(self, sources, inside: np.ndarray | None = None, level: np.ndarray | None = None) -> np.ndarray:
+        """Breadth-first ring number of every vertex from the nearest of ``sources``, over the lengths.
+
+        Parameters
+        ----------
+        sources : int or int array
+        inside : (nv,) bool array, optional
+            Walk only these vertices (the sources among them); default: all.
+        level : (nv,) int64 array, optional
+            Scratch to write into, -1 wherever ``inside`` (so a recursive
+            bisection reuses one array instead of allocating per piece).
+
+        Returns
+        -------
+        (nv,) int64 array
+            ``level`` itself (or a new array): the ring of each vertex reached, -1 elsewhere.
+        """
+        level = np.full(self.nv, -1, dtype=np.int64) if level is None else level
+        front = np.atleast_1d(np.asarray(sources, dtype=np.int64))
+        level[front] = 0
+        d = 0
+        while front.size:  # one vectorised step per ring
+            d += 1
+            _, pos = expand_rows(self.nbr_ptr, front)
+            nb = self.nbr[pos]
+            nb = np.unique(nb[(level[nb] < 0) if inside is None else (inside[nb] & (level[nb] < 0))])
+            level[nb] = d
+            front = nb
+        return level
+
     def pair_index(self, a, b) -> np.ndarray:
         """Length indices of the pairs ``(a, b)`` (either order).
 

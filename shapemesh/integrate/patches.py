@@ -97,21 +97,6 @@ class PatchPlan:
     tile_shape: tuple = ()
 
 
-def _levels(topo: Incidence, inside: np.ndarray, start: int, level: np.ndarray) -> np.ndarray:
-    """Breadth-first levels from ``start`` within the vertices marked ``inside``
-    (the others keep -1); ``level`` is scratch, reset on the vertices reached."""
-    level[start] = 0
-    front, d = np.array([start]), 0
-    while front.size:  # one vectorised step per level
-        d += 1
-        _, pos = expand_rows(topo.nbr_ptr, front)
-        nb = topo.nbr[pos]
-        nb = np.unique(nb[inside[nb] & (level[nb] < 0)])
-        level[nb] = d
-        front = nb
-    return level
-
-
 def pieces(topo: Incidence, size: int) -> list[np.ndarray]:
     """Cut the vertex graph into connected pieces of at most about ``size`` vertices.
 
@@ -129,13 +114,13 @@ def pieces(topo: Incidence, size: int) -> list[np.ndarray]:
             out.append(S)
             continue
         inside[S] = True
-        lv = _levels(topo, inside, int(S[0]), level)[S]
+        lv = topo.rings(int(S[0]), inside, level)[S]
         level[S] = -1
         if (lv < 0).any():  # disconnected: each component on its own
             inside[S] = False
             todo += [S[lv >= 0], S[lv < 0]]
             continue
-        lv = _levels(topo, inside, int(S[np.argmax(lv)]), level)[S]
+        lv = topo.rings(int(S[np.argmax(lv)]), inside, level)[S]
         level[S] = -1
         inside[S] = False
         cum = np.cumsum(np.bincount(lv))

@@ -74,16 +74,7 @@ def nested_dissection(topo: Incidence, leaf: int):
 
     def levels(S, start):
         level[S] = -1
-        level[start] = 0
-        front, d = np.array([start]), 0
-        while front.size:  # one vectorised step per level
-            d += 1
-            _, pos = expand_rows(topo.nbr_ptr, front)
-            nb = topo.nbr[pos]
-            nb = np.unique(nb[mask[nb] & (level[nb] < 0)])
-            level[nb] = d
-            front = nb
-        return level[S]
+        return topo.rings(start, mask, level)[S]
 
     def node(I, children):
         I_list.append(np.asarray(I, dtype=np.int64))
