@@ -201,9 +201,7 @@ def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", meth
     known_A, known_B = grids or (None, None)
     found_A = known_A if known_A is not None else recognise_grid(FA, len(VA), VA)
     n = model.size if model is not None else found_A.size
-    gA = found_A.oriented(n)
-    if gA is None:
-        raise ShapemeshError(f"A is a {found_A.label} grid but the model was trained on {size_label(n)} grids")
+    gA = found_A.oriented_for(n, "A")
     found_B = known_B if known_B is not None else recognise_grid(FB, len(VB), VB)
     gB = found_B.oriented(n)  # an N x M B is read with its rows as A's columns
     if gB is None:

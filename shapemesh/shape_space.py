@@ -30,7 +30,7 @@ from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import kabsch, relative_rms
 from shapemesh.geometry.features import compute_features
 from shapemesh.integrate.api import integrate
-from shapemesh.mesh.grid import size_label, symmetry_perms
+from shapemesh.mesh.grid import symmetry_perms
 from shapemesh.mesh.topology import GridMap, recognise_grid
 from shapemesh.user_mesh import UserGrid, fit_user_grid
 from shapemesh.nn.autoencoder import decode_features, encode_features, integrator_of
@@ -115,10 +115,7 @@ def best_numbering(model: LoadedModel, V: np.ndarray, F: np.ndarray, grid: GridM
     UserGrid
         The mesh in the model's frame, in that numbering.
     """
-    g = grid.oriented(model.size)
-    if g is None:
-        raise ShapemeshError(f"the mesh is a {grid.label} grid but the model was trained on "
-                             f"{size_label(model.size)} grids")
+    g = grid.oriented_for(model.size)
     fits = [fit_user_grid(V, F, size=model.size, layout=model.layout, mean_length=model.mean_length,
                           align=model.align, grid=g.renumbered(p)) for p in symmetry_perms(model.size)]
     X = np.stack([compute_features(g.model_vertices, model.layout) for g in fits])

@@ -24,7 +24,7 @@ from shapemesh.data.featurize import load_quad_mesh
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import canonical_frame, similarity
 from shapemesh.geometry.features import FeatureLayout, edge_lengths
-from shapemesh.mesh.grid import flat_grid, size_label
+from shapemesh.mesh.grid import flat_grid
 from shapemesh.mesh.topology import GridMap, recognise_grid
 
 
@@ -173,9 +173,7 @@ def fit_user_grid(V: np.ndarray, F: np.ndarray, *, size, layout: FeatureLayout,
         by a symmetry); default: :func:`recognise_grid`'s.
     """
     found = grid if grid is not None else recognise_grid(F, len(V), V)
-    g = found.oriented(size)
-    if g is None:
-        raise ShapemeshError(f"the mesh is a {found.label} grid but the model was trained on {size_label(size)} grids")
+    g = found.oriented_for(size)
     Xc = g.to_canonical(np.asarray(V, dtype=np.float64))
     ml = float(edge_lengths(Xc, layout.pairs).mean())
     if not ml > 0:

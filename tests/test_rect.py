@@ -22,7 +22,7 @@ from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import kabsch
 from shapemesh.geometry.features import compute_features, feature_layout
 from shapemesh.integrate.gn import integrate_gn
-from shapemesh.mesh.grid import (flat_grid, grid_faces, grid_shape, grid_size, grid_vertex_count, line_triples,
+from shapemesh.mesh.grid import (flat_grid, grid_faces, grid_shape, grid_size, line_triples,
                                  parse_size, read_size, size_label, symmetry_perms, transpose_perm)
 from shapemesh.mesh.obj import read_obj, write_obj
 from shapemesh.mesh.topology import recognise_grid
@@ -140,6 +140,8 @@ def test_recognition_in_any_numbering_winding_and_frame(size):
     assert sorted(g.shape) == sorted(grid_shape(size)) and g.label in (size_label(size), size_label(size[::-1]))
     o = g.oriented(size)
     assert o.shape == grid_shape(size) and g.oriented((99, 2)) is None
+    with pytest.raises(ShapemeshError, match=rf"^A is a {g.label} grid but the model was trained on 99x2 grids$"):
+        g.oriented_for((99, 2), "A")
     # the recognised numbering is the original up to one of the rectangle's 4 symmetries
     mapped = perm[np.arange(len(V))]  # input index of original vertex v
     assert any(np.array_equal(o.perm, mapped[s]) for s in symmetry_perms(size))

@@ -36,7 +36,7 @@ from shapemesh.constrain.rigid import MOTIONS, Motion, fit_motion
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import proper_rotation
 from shapemesh.geometry.features import compute_features
-from shapemesh.mesh.grid import grid_faces, line_triples, size_label, symmetry_perms
+from shapemesh.mesh.grid import grid_faces, line_triples
 from shapemesh.mesh.topology import GridMap, recognise_grid
 from shapemesh.shape_space import best_numbering
 
@@ -233,9 +233,7 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     if method == "latent":
         if model is None or model.kind != "autoencoder":
             raise ShapemeshError("method 'latent' needs an autoencoder model")
-        if grid.oriented(model.size) is None:
-            raise ShapemeshError(f"the mesh is a {grid.label} grid but the model was trained on "
-                                 f"{size_label(model.size)} grids")
+        grid.oriented_for(model.size)  # refused here, before the search, with both sizes named
         V_latent, report["latent"] = _latent(V1, F, model, grid, constraints, weight=weight,
                                              keep_detail=keep_detail, rigid=motion == "rigid", max_iter=max_iter)
         report["latent"].update(_stage(constraints, V, V_latent, diag, grid))

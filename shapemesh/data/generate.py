@@ -36,7 +36,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from shapemesh.errors import ParameterError, ShapemeshError
+from shapemesh.errors import ParameterError
 from shapemesh.geometry.align import ALIGN_CHOICES, canonical_frame
 from shapemesh.geometry.laplacian import smooth_modes
 from shapemesh.mesh.grid import flat_grid, grid_faces, grid_shape, grid_size, size_label

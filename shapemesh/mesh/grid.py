@@ -153,12 +153,6 @@ def column_vertices(size, c: int) -> np.ndarray:
     return vertex_index(size, np.arange(m + 1), c).astype(np.int64)
 
 
-def size_from_vertex_count(nv: int) -> int | None:
-    """Square grid size n with (n+1)**2 == nv, or None."""
-    r = int(round(np.sqrt(nv)))
-    return r - 1 if r * r == nv and r >= 2 else None
-
-
 def line_triples(size) -> np.ndarray:
     """Every three consecutive vertices along a row or a column: (M'(N-1) + N'(M-1), 3) with M' = M+1, N' = N+1.
 

@@ -217,6 +217,15 @@ class GridMap:
             return self.transposed()
         return None
 
+    def oriented_for(self, size, what: str = "the mesh") -> "GridMap":
+        """:meth:`oriented`, or the one-line error that names both sizes ("the mesh is a 4x4 grid but the
+        model was trained on 3x5 grids")."""
+        g = self.oriented(size)
+        if g is None:
+            raise ShapemeshError(f"{what} is a {self.label} grid but the model was trained on {size_label(size)} "
+                                 "grids")
+        return g
+
 
 def recognise_grid(F: np.ndarray, nv: int, V: np.ndarray | None = None) -> GridMap:
     """Recognise a quad mesh as an M x N grid, in any numbering and winding.
