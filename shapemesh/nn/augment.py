@@ -40,7 +40,7 @@ class GridSymmetries:
         ``X_new = X[:, feature_index[t]] * feature_sign[t]``.
     """
 
-    size: object
+    size: int | tuple[int, int]
     perms: np.ndarray
     M: np.ndarray
     feature_index: np.ndarray
