@@ -84,7 +84,7 @@ def _empty_model_store(tmp_path_factory, monkeypatch):
 
 runner = CliRunner()
 PREVIOUS = b"a previous output: a failed command must not touch it\n"
-OUTPUT_FLAGS = ("-o", "--out", "--json", "--report", "--png")
+OUTPUT_FLAGS = ("-o", "--out", "--json", "--report")
 
 
 def grid_text(n: int, z=lambda i, j: 0.1 * i * j) -> str:
@@ -353,8 +353,8 @@ def check_bad_input(bad, tiny_dataset, tiny_models, tmp_path, record_property, a
     The exit code is the one expected (2 for bad input; 1 for out of memory);
     stdout is empty and stderr is exactly one line, ``error: ...``, holding the
     expected text, with no traceback; no file was created anywhere, and an
-    output that already existed (every ``-o``, ``--json``, ``--report`` and
-    ``--png`` target is created beforehand) and every input still hold their
+    output that already existed (every ``-o``, ``--json`` and ``--report``
+    target is created beforehand) and every input still hold their
     bytes. docs/bad-input.md lists every case with the message it gives.
     """
     paths = dict(b=bad, d=tiny_dataset, i=tiny_models[0], a=tiny_models[1], o=tmp_path)

@@ -92,8 +92,6 @@ CASES = [
       "must end in .obj"),
     C("constrain", "--report not .json", "constrain {b}/g4.obj --model {a} --fix-point 0=0,0,0 -o {o}/c.obj "
       "--report {o}/r.txt", "must end in .json"),
-    C("constrain", "--png not .png", "constrain {b}/g4.obj --model {a} --fix-point 0=0,0,0 -o {o}/c.obj "
-      "--png {o}/p.jpg", "must end in .png"),
     C("constrain", "output is the input", "constrain {b}/g4.obj --model {a} --fix-point 0=0,0,0 -o {b}/g4.obj",
       "is also an input"),
 

@@ -402,10 +402,10 @@ def test_constrain_in_a_user_frame_with_a_model(tiny_dataset, tiny_models, tmp_p
     g = recognise_grid(FU, len(U))
     row0 = g.row(0)
     c = float(U[row0, 0].mean() + 0.3)
-    out, rep, png = tmp_path / "out.obj", tmp_path / "r.json", tmp_path / "p.png"
+    out, rep = tmp_path / "out.obj", tmp_path / "r.json"
     r = run("constrain", tmp_path / "in.obj", "--method", "latent", "--model", tiny_models[1], "--fix-plane", f"x={c}",
             "--row", 0, "--fix-point", f"{row0[0]}={c},{U[row0[0], 1]},{U[row0[0], 2] + 0.2}",
-            "-o", out, "--report", rep, "--png", png)
+            "-o", out, "--report", rep, "--png")
     assert r.exit_code in (0, 3), r.output
     W = read_obj(out).V
     assert np.abs(W[row0, 0] - c).max() == 0                     # the plane, in the user's frame
@@ -416,6 +416,7 @@ def test_constrain_in_a_user_frame_with_a_model(tiny_dataset, tiny_models, tmp_p
     assert len(report["projection"]["constraints"]) == len(row0) + 1
     from PIL import Image
 
+    png = out.with_suffix(".png")  # --png draws beside the output
     assert Image.open(png).size[0] > 2 * Image.open(png).size[1]  # three panels side by side
     picture(png)
 
@@ -481,9 +482,9 @@ def test_move_point_and_column_in_the_users_numbering(tmp_path):
     grid = recognise_grid(FU, len(U))
     col, corner = grid.column(2), int(grid.row(4)[4])
     c = float(U[col, 1].mean() - 0.05)
-    out, png = tmp_path / "out.obj", tmp_path / "p.png"
+    out, png = tmp_path / "out.obj", tmp_path / "out.png"
     r = run("constrain", tmp_path / "in.obj", "--move-point", f"{corner}=0.02,-0.01,0.03",
-            "--fix-plane", f"y={c}", "--column", 2, "-o", out, "--png", png)
+            "--fix-plane", f"y={c}", "--column", 2, "-o", out, "--png")
     assert r.exit_code in (0, 3), r.output
     W = read_obj(out).V
     assert np.abs(W[col, 1] - c).max() == 0

@@ -66,7 +66,7 @@ def test_two_processes_train_like_one(data, tmp_path):
     r = _shapemesh("train", "integrator", data, "-o", two / "m.pt", "--epochs", 3, *OPTS, nproc=2)
     assert r.returncode == 0, r.stderr
     assert sorted(p.name for p in two.iterdir()) == ["m.ckpt", "m.losses.csv", "m.losses.png", "m.pt"]
-    assert r.stderr.count("wrote ") == 1  # rank 1 is silent
+    assert r.stdout.count("wrote ") == 1  # rank 1 is silent
     model = load_model(two / "m.pt", kind="integrator")
     assert model.training["fit"]["epochs"] == 3
     ckpt = read_checkpoint(two / "m.ckpt")

@@ -134,7 +134,7 @@ def test_integrate_streams_a_dataset_in_blocks(tiny_dataset, tmp_path, monkeypat
     assert runner.invoke(app, ["integrate", str(tiny_dataset), "--limit", "23", "-o", str(whole)]).exit_code == 0
     monkeypatch.setattr(app_integrate, "BLOCK", 5)
     r = runner.invoke(app, ["integrate", str(tiny_dataset), "--limit", "23", "-o", str(blocks)])
-    assert r.exit_code == 0 and "wrote" in r.stderr and "23 mesh(es)" in r.stderr, r.stderr
+    assert r.exit_code == 0 and "wrote" in r.stdout and "23 mesh(es)" in r.stdout, r.output
     with open_dataset(whole) as a, open_dataset(blocks) as b:
         assert np.abs(a.vertices() - b.vertices()).max() < 1e-12
         assert np.array_equal(a.h5["source_index"][()], b.h5["source_index"][()])

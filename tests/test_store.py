@@ -47,7 +47,7 @@ def test_build_list_and_use(tmp_path, monkeypatch):
     w1 = torch.load(folder / "autoencoder.pt", weights_only=True)
     assert all(torch.equal(w0["state_dict"][k], w1["state_dict"][k]) for k in w0["state_dict"])
     assert len(before) > 0
-    r = runner.invoke(app, ["models", "list", "--json"])
+    r = runner.invoke(app, ["models", "list", "--json", "-"])
     assert r.exit_code == 0 and json.loads(r.stdout)[0]["name"] == "3x3-mix"
     r = runner.invoke(app, ["models", "path", "--size", "3"])
     assert r.exit_code == 0 and r.stdout.strip() == str(folder / "autoencoder.pt")

@@ -182,7 +182,7 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
                    column: int | None = None, vertices: str | None = None, method: str = "auto", model=None,
                    motion: str = "rigid", allow_scale: bool = False, max_stretch: float = 1.25,
                    weight: float = 1e4, smooth: float = 1.0, no_detail: bool = False, no_project: bool = False,
-                   out=None, report=None, png=None, device: str = "cpu",
+                   out=None, report=None, png=None, device: str = "auto",
                    weld: float | None = None) -> Constrained:
     """Fix vertices to points and rows to planes, keeping the shape; write the OBJ (and a JSON report, a PNG).
 
@@ -200,6 +200,10 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
         Autoencoder for 'latent' and 'auto' [default: the model store's for the grid size].
     out : path, optional
         The output OBJ [default: SRC.constrained.obj].
+    report : path, optional
+        Where to write the JSON report.
+    png : path or True, optional
+        Where to draw the stages; True: beside ``out``, with .png.
 
     Returns
     -------
@@ -223,6 +227,8 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
         raise ShapemeshError("--model goes with --method latent or auto; --method project uses no model")
     out = Path(out) if out is not None else src.with_name(src.stem + ".constrained.obj")
     check_output(out, src, force_suffix=(".obj",))
+    if png is True:
+        png = out.with_suffix(".png")
     if report:
         check_output(report, src, force_suffix=(".json",))
     if png:

@@ -10,10 +10,14 @@ from __future__ import annotations
 import typer
 
 from shapemesh import __version__
+from shapemesh.cli.common import Group, exit_codes_help
 
 app = typer.Typer(
     name="shapemesh",
-    help="Learned, constrained shape spaces for architectural quad meshes.",
+    cls=Group,
+    help="Learned, constrained shape spaces for architectural quad meshes.\n\nResults go to stdout, progress and "
+         "warnings to stderr. " + exit_codes_help({3: "constrain: met only by distorting past --max-stretch (the "
+                                                  "output is written)"}),
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
@@ -30,7 +34,8 @@ def _version(value: bool):
 @app.callback()
 def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
                                        help="Print the version and exit.")):
-    """Learned, constrained shape spaces for architectural quad meshes."""
+    # no docstring: it would replace the app's help, which carries the exit codes
+    pass
 
 
 # Each module adds its commands to ``app``; the import order is the --help order.
@@ -49,10 +54,10 @@ def main():
     """The console script: typer's own usage errors come out as one line too."""
     import sys
 
-    try:  # typer before 0.20 runs on click; later ones carry their own copy
-        from click import exceptions as cx
-    except ImportError:
+    try:  # typer 0.22 and later carry their own copy of click (a click installed beside it is not theirs)
         from typer._click import exceptions as cx
+    except ImportError:  # earlier ones run on click
+        from click import exceptions as cx
 
     try:
         code = app(standalone_mode=False)

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import os
 import signal
 import sys
 import threading
 
 import typer
 from rich.console import Console
+from typer.core import TyperCommand, TyperGroup
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from shapemesh.app import common as app_common
@@ -26,20 +28,111 @@ def fail(message: str, code: int = 2):
     raise typer.Exit(code)
 
 
-def command(app: typer.Typer, name: str | None = None, flags: dict[str, str] | None = None, **kwargs):
+# The exit codes every command shares (shapemesh.errors' exit_code values, and the signals'
+# 128 + N); a command adds its own (constrain: 3) through command(..., exit_codes=...).
+EXIT_CODES = {0: "done", 1: "the system failed (a full disk, out of memory)",
+              2: "bad input (one line on stderr, nothing written)", 130: "interrupted (Ctrl-C; nothing half-written)"}
+
+
+def exit_codes_help(extra: dict[int, str] | None = None) -> str:
+    """The help's exit-code paragraph: the shared codes, with a command's own in their place."""
+    codes = {**EXIT_CODES, **(extra or {})}
+    return "Exit codes: " + "; ".join(f"{k} {codes[k]}" for k in sorted(codes)) + "."
+
+
+def help_text(doc: str | None, extra_codes: dict[int, str] | None = None) -> str:
+    """A docstring as help: each paragraph on one line (rich wraps it to the terminal), then the exit codes.
+
+    typer's rich help keeps a docstring's own line breaks after its first
+    paragraph, and then wraps again, which broke lines mid-sentence.
+    """
+    import inspect
+
+    paragraphs = [" ".join(p.split()) for p in inspect.cleandoc(doc or "").split("\n\n") if p.strip()]
+    return "\n\n".join(paragraphs + [exit_codes_help(extra_codes)])
+
+
+def _flags_without_metavar(params):
+    """typer >= 0.22 shows every option's type, ``--png <bool>`` too, as if a flag took a value: not for flags."""
+    for p in params:
+        if getattr(p, "is_flag", False) and getattr(p, "metavar", None) is None:
+            p.metavar = ""
+    return params
+
+
+class Command(TyperCommand):
+    """A typer command whose help shows flags as flags (no ``<bool>``)."""
+
+    def get_params(self, ctx):
+        return _flags_without_metavar(super().get_params(ctx))
+
+
+class Group(TyperGroup):
+    """A typer group whose help shows flags as flags (``--help``, ``--version``)."""
+
+    def get_params(self, ctx):
+        return _flags_without_metavar(super().get_params(ctx))
+
+
+# The variables by which a user (or torchrun, which sets OMP_NUM_THREADS=1) says how many threads to use.
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def choose_threads() -> int | None:
+    """Threads for torch (training, the networks): the cores that other processes leave free, at least one.
+
+    torch takes a thread per core whatever else runs; on a busy machine its
+    threads then wait for each other, and ten 8x8 integrator epochs took 76 s
+    instead of 11 s with one thread (docs/benchmarks.md, "Threads"). So a
+    command takes the cores of its affinity mask less the one-minute load
+    average, rounded: all of them on a quiet machine, one when the others are
+    busy. Run once per command, at the CLI's entry, never at import (a
+    library user's process is theirs). The user's OMP_NUM_THREADS or
+    MKL_NUM_THREADS wins, as torchrun's does.
+
+    Returns
+    -------
+    int or None
+        The threads chosen; None when the environment set them.
+    """
+    if any(v in os.environ for v in THREAD_VARIABLES) and not _chose_threads:
+        return None
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):  # no load average (Windows): assume a quiet machine
+        load = 0.0
+    n = max(1, min(cores, round(cores - load)))
+    torch = sys.modules.get("torch")
+    if torch is not None:  # already loaded (a test, a notebook): tell it
+        torch.set_num_threads(n)
+    # and the variable, before torch loads (the commands load it lazily), and for worker processes
+    os.environ["OMP_NUM_THREADS"] = str(n)
+    _chose_threads.append(n)
+    return n
+
+
+_chose_threads: list[int] = []  # non-empty once choose_threads set OMP_NUM_THREADS itself (not the user)
+
+
+def command(app: typer.Typer, name: str | None = None, flags: dict[str, str] | None = None,
+            exit_codes: dict[int, str] | None = None, **kwargs):
     """Register a command whose user-caused errors become one line and exit 2.
 
     Every command goes through here, so no user ever sees a traceback for bad
     input, and Ctrl-C says that nothing was written (writers are atomic).
     ``flags`` maps library parameter names to this command's flags where they
     differ from ``--name-with-dashes`` (e.g. ``{"count": "-n"}``), for
-    :class:`~shapemesh.errors.ParameterError`'s messages.
+    :class:`~shapemesh.errors.ParameterError`'s messages. The help is the
+    docstring, a line per paragraph, and the exit codes (:data:`EXIT_CODES`,
+    with the command's own ``exit_codes``).
     """
 
     def decorate(fn):
         @functools.wraps(fn)
         def wrapper(*args, **kw):
             try:
+                choose_threads()
                 with _signals_as_exceptions():
                     return fn(*args, **kw)
             except ParameterError as e:
@@ -56,6 +149,8 @@ def command(app: typer.Typer, name: str | None = None, flags: dict[str, str] | N
                 where = f" ({e.filename})" if getattr(e, "filename", None) else ""
                 fail(f"{e.strerror or e}{where}", 1)
 
+        kwargs.setdefault("help", help_text(fn.__doc__, exit_codes))
+        kwargs.setdefault("cls", Command)
         return app.command(name, **kwargs)(wrapper)
 
     return decorate
@@ -120,7 +215,17 @@ def _hdf5_write_failed(info) -> bool:
 
 @contextlib.contextmanager
 def progress_bar(total: int, description: str):
-    """A rich progress bar on stderr; yields ``advance(k)``."""
+    """Progress on stderr; yields ``advance(k)``.
+
+    On a terminal a rich bar; otherwise (a log file, a pipe, CI) a line when
+    the stage starts, a line at every tenth of it and one when it ends, so a
+    long run in a log says where it is and a finished one how long each stage
+    took.
+    """
+    if not err_console.is_terminal:
+        with _progress_log(total, description) as advance:
+            yield advance
+        return
     columns = [TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                TimeElapsedColumn(), TextColumn("left"), TimeRemainingColumn()]
     with Progress(*columns, console=err_console, transient=False) as p:
@@ -133,9 +238,35 @@ def progress_bar(total: int, description: str):
             raise
 
 
+@contextlib.contextmanager
+def _progress_log(total: int, description: str, every: float = 5.0):
+    """:func:`progress_bar` for a stderr that is no terminal: a line at each tenth (at most one per ``every``
+    seconds) and one when the stage ends. None before the first tenth, so an input refused at the start
+    still gives its one line alone."""
+    import time
+
+    start = time.perf_counter()
+    done, shown = [0], [0, start]
+
+    def advance(k: int = 1):
+        done[0] += k
+        tenth, now = 10 * done[0] // max(total, 1), time.perf_counter()
+        if tenth > shown[0] and done[0] < total and now - shown[1] >= every:
+            shown[:] = [tenth, now]
+            say(f"{description}: {done[0]}/{total} after {now - start:.0f} s")
+
+    yield advance
+    say(f"{description}: {done[0]}/{total} done in {time.perf_counter() - start:.1f} s")
+
+
 def say(message: str) -> None:
-    """A status line on stderr, so stdout stays clean for data (e.g. --json -)."""
+    """A diagnostic on stderr (progress, a warning, what a step is doing), so stdout stays clean for results."""
     print(message, file=sys.stderr)
+
+
+def result(message: str) -> None:
+    """A command's result line on stdout (what was written, the figures), so it can be piped or captured."""
+    print(message, flush=True)
 
 
 def cap_workers(workers: int, work: int) -> int:

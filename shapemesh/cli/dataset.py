@@ -10,12 +10,13 @@ from pathlib import Path
 import typer
 
 from shapemesh.cli import app
-from shapemesh.cli.common import WELD_HELP, command, grid_size_option, out_console, progress_bar, say
+from shapemesh.cli.common import WELD_HELP, command, grid_size_option, out_console, progress_bar, result
 
 
 @command(app, flags={"count": "-n"})
 def gen(
-    size: str = typer.Option(..., "--size", metavar="N|MxN", callback=grid_size_option, help="Grid size: N for N x N quads, (N+1)^2 vertices; "
+    size: str = typer.Option(..., "--size", metavar="N|MxN", callback=grid_size_option, help="Grid size: N for N x N quads, (N+1)^2 "
+                             "vertices; "
                              "MxN (e.g. 12x7) for a rectangle, generated with its longer side along x (7 rows of "
                              "12 quads, both 12x7 and 7x12)."),
     count: int = typer.Option(..., "-n", "--count", help="Number of meshes."),
@@ -42,7 +43,8 @@ def gen(
     g = generate_file(out, size=size, count=count, val=val, seed=seed, modes=modes, amplitude=amplitude,
                       inplane=inplane, decay=decay, lam=lam, align=align, family=family, detail=detail,
                       progress=progress_bar)
-    say(f"wrote {out}: {count} meshes of {g.label} quads ({count - g.settings.val} train, {g.settings.val} val)")
+    result(f"wrote {out}: {count} meshes of {g.label} quads (rows x columns), {count - g.settings.val} train, "
+           f"{g.settings.val} val")
 
 
 @command(app)
@@ -61,12 +63,12 @@ def featurize(
     f = featurize_file(src, out, weld=weld, float64=float64, progress=progress_bar)
     L = f.layout
     if f.mesh is None:
-        say(f"wrote {f.out}: {f.count} x {L.dim} {'float64' if float64 else 'float32'} features "
+        result(f"wrote {f.out}: {f.count} x {L.dim} {'float64' if float64 else 'float32'} features "
             f"({L.n_lengths} lengths, {L.n_angles} angles)")
     else:
         m = f.mesh
-        grid = f"a {m.grid.label} grid" if m.grid else "not a grid"
-        say(f"wrote {f.out}: {L.dim} features ({L.n_lengths} lengths, {L.n_angles} angles) "
+        grid = f"a {m.grid.label} grid (rows x columns)" if m.grid else "not a grid"
+        result(f"wrote {f.out}: {L.dim} features ({L.n_lengths} lengths, {L.n_angles} angles) "
             f"of {src.name} ({len(m.V)} vertices, {len(m.F)} quads, {grid})")
 
 
@@ -98,4 +100,4 @@ def render(
     from shapemesh.app.dataset import render_file
 
     render_file(file, out, index=index, count=count, title=title, weld=weld)
-    say(f"wrote {out}")
+    result(f"wrote {out}")

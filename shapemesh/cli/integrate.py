@@ -12,7 +12,7 @@ import numpy as np
 import typer
 
 from shapemesh.cli import app
-from shapemesh.cli.common import WELD_HELP, command, out_console, progress_bar, say
+from shapemesh.cli.common import WELD_HELP, command, out_console, progress_bar, result, say
 from shapemesh.integrate.api import METHODS
 
 
@@ -27,8 +27,9 @@ def integrate(
     index: int = typer.Option(None, "--index", help="One mesh: an index into --split (into the file with the "
                               "default --split all)."),
     limit: int = typer.Option(None, "--limit", help="Only the first LIMIT meshes of --split."),
-    workers: int = typer.Option(0, "--workers", help="Processes for gn [default 0: auto, 2 (both cores) for "
-                                "batches of 400 meshes or more, else 1: a worker pool costs ~0.3 s to start]."),
+    workers: int = typer.Option(0, "--workers", help="Processes for gn: 0 (the default) picks them, all the "
+                                "cores for batches of 400 meshes or more and 1 below (a pool of processes costs "
+                                "about 0.3 s to start); N uses N (capped at the cores)."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda (for the network)."),
     weld: float = typer.Option(None, "--weld", metavar="TOL", help=WELD_HELP),
 ):
@@ -38,7 +39,7 @@ def integrate(
     r = integrate_file(src, out, method=method, model=model, split=split, index=index, limit=limit, workers=workers,
                        device=device, weld=weld, progress=progress_bar, say=say)
     res = "" if r.residual is None else f", max residual {np.max(r.residual):.3g}"
-    say(f"wrote {out}: {r.count} mesh(es) by {method} in {r.seconds:.2f} s "
+    result(f"wrote {out}: {r.count} mesh(es) by {method} in {r.seconds:.2f} s "
         f"({1e3 * r.seconds / r.count:.2f} ms per mesh{res})")
 
 
@@ -49,7 +50,8 @@ def eval_(
     model: Path = typer.Option(None, "--model", help="Integration network (.pt), for net and net+gn."),
     split: str = typer.Option("val", "--split", help="Meshes to evaluate: val, train or all."),
     limit: int = typer.Option(None, "--limit", help="Only the first LIMIT meshes of the split."),
-    workers: int = typer.Option(0, "--workers", help="Processes for gn and net+gn [default 0: auto, see integrate]."),
+    workers: int = typer.Option(0, "--workers", help="Processes for gn and net+gn: 0 (the default) picks them "
+                                "by the batch, as integrate does; N uses N (capped at the cores)."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda (for the network)."),
     json_out: Path = typer.Option(None, "--json", help="Also write the table as JSON ('-': stdout only)."),
 ):
@@ -72,4 +74,4 @@ def eval_(
                   f"{s.outliers}", f"{s.ms_per_mesh:.2f}")
     out_console.print(t)
     if json_out is not None:
-        say(f"wrote {json_out}")
+        result(f"wrote {json_out}")

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import typer
 
-from shapemesh.cli.common import command, say
+from shapemesh.cli.common import Group, command, exit_codes_help, result, say
 from shapemesh.errors import ShapemeshError
 
-models_app = typer.Typer(help="The model store: default models built here, used when a command gets no --model.",
-                         no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False)
+models_app = typer.Typer(help="The model store: default models built here, used when a command gets no --model.\n\n" + exit_codes_help(),
+                         cls=Group, no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False)
 
 
 def parse_size(text: str):
@@ -23,9 +24,24 @@ def parse_size(text: str):
         raise ShapemeshError(f"--size {text!r}: expected N or MxN, e.g. --size 8 or --size 12x7") from None
 
 
+# One pair of accuracy figures, the same in `models list` and `models build` (their helps say which).
+def accuracy(e: dict) -> tuple[str, str]:
+    """A store entry's two accuracy figures, as both commands print them."""
+    shape = e["autoencoder"].get("val_shape_error")
+    return (f"{e['integrator']['val_mse']:.3g}",
+            "n/a" if shape is None else f"{100 * shape:.2f}%")
+
+
 @command(models_app, "list")
-def list_models(as_json: bool = typer.Option(False, "--json", help="Print the entries as JSON on stdout.")):
-    """What the store holds: grid, recipe, data, size on disk, validation figures."""
+def list_models(as_json: str = typer.Option(None, "--json", metavar="PATH", help="Write the entries as JSON to "
+                                             "PATH ('-': stdout), as eval --json does.")):
+    """What the store holds: grid (rows x columns), recipe, data, size on disk, validation figures.
+
+    Accuracy, on the entry's validation meshes: the integration network's vertex MSE in the canonical frame (grids
+    scaled to a longer side of 2), and the autoencoder's reconstruction error, the RMS vertex distance after the
+    best rigid alignment over the bounding-box diagonal, as 'shapemesh reconstruct' measures it (under 0.5% is
+    close).
+    """
     from rich.table import Table
 
     from shapemesh.cli.common import out_console
@@ -33,21 +49,28 @@ def list_models(as_json: bool = typer.Option(False, "--json", help="Print the en
     from shapemesh.store import entries, home
 
     es = entries()
-    if as_json:
+    if as_json == "-":
         typer.echo(json.dumps(es, indent=2))
         return
-    if not es:
-        say(f"the model store ({home()}) is empty; build a model with 'shapemesh models build --size 8'")
+    if as_json is not None:
+        from shapemesh.app.common import check_output, write_json
+
+        check_output(Path(as_json), force_suffix=(".json",))
+        write_json(Path(as_json), es)
+        result(f"wrote {as_json}: {len(es)} entries")
         return
-    t = Table(title=f"model store: {home()}")
-    for c in ("model", "grid", "data", "integrator val MSE", "autoencoder val vertex MSE", "on disk", "built in",
-              "built"):
+    if not es:
+        result(f"the model store ({home()}) is empty; build a model with 'shapemesh models build --size 8'")
+        return
+    t = Table(title=f"model store: {home()}", caption="integrator: validation vertex MSE (canonical frame); "
+              "autoencoder: reconstruction error, % of the diagonal (see --help)")
+    for c in ("model", "grid (rows x columns)", "data", "integrator val MSE", "autoencoder reconstruction",
+              "on disk", "built in", "built"):
         t.add_column(c)
     for e in es:
         r = e["recipe"]
         t.add_row(e["name"], size_label(read_size(e["size"])), f"{r['count']} {e['family']}, seed {e['seed']}",
-                  f"{e['integrator']['val_mse']:.3g}", f"{e['autoencoder']['val_vertex_mse']:.3g}",
-                  f"{e['bytes'] / 2 ** 20:.1f} MiB", f"{e['seconds']:.0f} s", e["built"])
+                  *accuracy(e), f"{e['bytes'] / 2 ** 20:.1f} MiB", f"{e['seconds']:.0f} s", e["built"])
     out_console.print(t)
 
 
@@ -63,7 +86,11 @@ def build_model(
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda."),
     force: bool = typer.Option(False, "--force", help="Rebuild an entry that exists."),
 ):
-    """Build the default model for a grid size: data, integration network, autoencoder (minutes)."""
+    """Build the default model for a grid size: data, integration network, autoencoder (minutes).
+
+    It prints the figures 'shapemesh models list' shows: the integration network's validation vertex MSE in the
+    canonical frame and the autoencoder's reconstruction error in % of the diagonal (see 'models list --help').
+    """
     from shapemesh.store import BuildRecipe, build
 
     n = parse_size(size)
@@ -77,10 +104,9 @@ def build_model(
         e = build(n, family=family, recipe=recipe, seed=seed, device=device, force=force, say=say)
     except KeyboardInterrupt:
         raise ShapemeshError("interrupted; the store's entry was left as it was") from None
-    say(f"{e['name']}: integrator validation MSE {e['integrator']['val_mse']:.3g} (mean shape "
-        f"{e['integrator']['mean_shape_mse']:.3g}), autoencoder reconstruction error "
-        f"{100 * (e['autoencoder'].get('val_shape_error') or float('nan')):.2f}% of the diagonal; "
-        f"built in {e['seconds']:.0f} s; {e['path']}")
+    mse, shape = accuracy(e)
+    result(f"{e['name']}: integrator validation MSE {mse} (the mean shape's {e['integrator']['mean_shape_mse']:.3g}), "
+           f"autoencoder reconstruction error {shape} of the diagonal; built in {e['seconds']:.0f} s; {e['path']}")
 
 
 @command(models_app, "path")

@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from shapemesh.cli import app
-from shapemesh.cli.common import command, say
+from shapemesh.cli.common import command, result, say
 from shapemesh.errors import ShapemeshError
 
 
@@ -42,4 +42,4 @@ def report(
     check_output(out, run, force_suffix=(".md",))
     figures = figures or out.with_suffix("")
     write_report(run, ns, out, figures, progress=lambda s: say(f"report: {s}"), rects=rects)
-    say(f"wrote {out} (figures in {figures}/)")
+    result(f"wrote {out} (figures in {figures}/)")

@@ -11,12 +11,12 @@ import numpy as np
 import typer
 
 from shapemesh.cli import app
-from shapemesh.cli.common import WELD_HELP, command, progress_bar, say
+from shapemesh.cli.common import WELD_HELP, command, progress_bar, result
 
 
 @command(app)
 def interp(
-    a: Path = typer.Argument(..., help="First mesh (.obj, an n x n grid in any numbering and frame)."),
+    a: Path = typer.Argument(..., help="First mesh (.obj, an M x N quad grid in any numbering and frame)."),
     b: Path = typer.Argument(..., help="Last mesh (.obj, the same grid size)."),
     out: Path = typer.Option(..., "-o", "--out", help="Output folder for step_000.obj, step_001.obj, ... and "
                              "interp.json."),
@@ -45,15 +45,16 @@ def interp(
     i = interpolate_files(a, b, out, model=model, steps=steps, space=space, method=method, match=match, png=png,
                           device=device, weld=weld)
     r, jumps = i.r, i.jumps
-    say(f"wrote {steps} steps to {out}/ in {r.seconds:.2f} s ({1e3 * r.seconds / steps:.1f} ms per step); "
+    result(f"wrote {steps} steps to {out}/ in {r.seconds:.2f} s ({1e3 * r.seconds / steps:.1f} ms per step); "
         f"max length deviation from the straight line {i.deviation.max():.2e} of the mean length; worst step "
         f"{jumps['ours']:.2f} x the median (vertex blend {jumps['vertex_blend']:.2f})"
         + (f"; {out / 'strip.png'}" if png else ""))
 
 
-@command(app)
+@command(app, exit_codes={0: "met within --max-stretch", 3: "met only by distorting beyond --max-stretch (the "
+                                                             "output and report are written)"})
 def constrain(
-    src: Path = typer.Argument(..., help="The mesh to constrain (.obj, an n x n grid in any numbering and frame)."),
+    src: Path = typer.Argument(..., help="The mesh to constrain (.obj, an M x N quad grid in any numbering and frame)."),
     fix_point: list[str] = typer.Option(None, "--fix-point", help="I=x,y,z: vertex I (0-based, the OBJ's) to "
                                         "the point (x, y, z) in the OBJ's coordinates. Repeatable."),
     move_point: list[str] = typer.Option(None, "--move-point", help="I=dx,dy,dz: vertex I to where it is now "
@@ -95,16 +96,12 @@ def constrain(
     out: Path = typer.Option(None, "-o", "--out", help="Output OBJ \\[default: IN.constrained.obj]."),
     report: Path = typer.Option(None, "--report", help="Write a JSON report: residuals, distortion, the rigid "
                                 "motion taken, times."),
-    png: Path = typer.Option(None, "--png", help="Write a picture of the stages: targets green, achieved "
-                             "positions red."),
-    device: str = typer.Option("cpu", "--device", help="auto, cpu or cuda (--method latent)."),
+    png: bool = typer.Option(False, "--png", help="Also draw the stages beside the output, OUT with .png (name it "
+                             "with -o): targets green, the constrained vertices red."),
+    device: str = typer.Option("auto", "--device", help="auto, cpu or cuda (--method latent)."),
     weld: float = typer.Option(None, "--weld", metavar="TOL", help=WELD_HELP),
 ):
-    """Fix vertices to points and rows to planes, keeping the shape; constraints met exactly.
-
-    Exit codes: 0 met within --max-stretch; 3 met only by distorting beyond it (the output and report are
-    written); 2 bad input.
-    """
+    """Fix vertices to points and rows to planes, keeping the shape; constraints met exactly."""
     from shapemesh.app.shape import constrain_file
     from shapemesh.constrain import Distorted
 
@@ -113,9 +110,9 @@ def constrain(
                        max_stretch=max_stretch, weight=weight, smooth=smooth, no_detail=no_detail,
                        no_project=no_project, out=out, report=report, png=png, device=device, weld=weld)
     r = c.r
-    say(summary_line(c.out, r) + (f"; {report}" if report else "") + (f"; {png}" if png else "")
-        + ("" if len(c.constraints) else " (no constraints given: the output is the input)"))
-    verdict = r.verdict()
+    result(summary_line(c.out, r) + (f"; {report}" if report else "") + (f"; {c.png}" if png else "")
+           + ("" if len(c.constraints) else " (no constraints given: the output is the input)"))
+    verdict = r.verdict(str(report) if report else None)
     if r.status == "distorted":
         raise Distorted(verdict)
 
@@ -167,12 +164,12 @@ def reconstruct(
         line = (f"{summary['meshes']} meshes of {src.name} ({split}): reconstruction error mean "
                 f"{100 * err.mean():.2f}%, median {100 * np.median(err):.2f}%, max {100 * err.max():.2f}% of the "
                 f"diagonal; {summary['over_0.5%']} over 0.5%")
-    say(line + (f"; wrote {out}" if out else "") + (f"; {json_path}" if json_path else ""))
+    result(line + (f"; wrote {out}" if out else "") + (f"; {json_path}" if json_path else ""))
 
 
 @command(app)
 def explore(
-    src: Path = typer.Argument(..., help="The design (.obj, an n x n grid in any numbering and frame)."),
+    src: Path = typer.Argument(..., help="The design (.obj, an M x N quad grid in any numbering and frame)."),
     out: Path = typer.Option(..., "-o", "--out", help="Output folder: dK_+S.obj for direction K (1 first) and "
                              "step S, and explore.json."),
     model: Path = typer.Option(None, "--model", help="Autoencoder (.pt) \\[default: the model store's for the "
@@ -196,7 +193,7 @@ def explore(
     e = explore_file(src, out, model=model, directions=directions, steps=steps, extent=extent, basis=basis, png=png,
                      device=device, weld=weld)
     r = e.r
-    say(f"wrote {directions} x {len(r.t)} meshes to {out}/ in {r.seconds:.2f} s; the last steps move the design by "
+    result(f"wrote {directions} x {len(r.t)} meshes to {out}/ in {r.seconds:.2f} s; the last steps move the design by "
         + ", ".join(f"{100 * r.displacement[k, -1]:.1f}%" for k in range(directions))
         + f" of its diagonal (the design's own reconstruction error: {100 * r.reconstruction_error:.2f}%)"
         + (f"; {out / 'explore.png'}" if png else ""))

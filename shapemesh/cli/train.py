@@ -10,11 +10,11 @@ from typing import Literal
 
 import typer
 
-from shapemesh.cli.common import command, say
+from shapemesh.cli.common import Group, command, exit_codes_help, result
 
 train_app = typer.Typer(help="Train the networks: the integration network (features -> vertices) and the "
-                        "autoencoder (features -> latent -> features).",
-                        no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False)
+                        "autoencoder (features -> latent -> features).\n\n" + exit_codes_help(),
+                        cls=Group, no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False)
 
 
 # Ranges (--epochs >= 1, ...) are checked by the library, not by typer's min=: its
@@ -48,7 +48,7 @@ def integrator(
                               device=device, resume=resume, restart=restart, progress=True)
     files = side_files(out)
     if is_main():  # under torchrun, rank 0 speaks for all
-        say(f"wrote {out}: validation MSE {s['val_mse']:.3g} in the canonical frame "
+        result(f"wrote {out}: validation MSE {s['val_mse']:.3g} in the canonical frame "
             f"({100 * s['ratio']:.2f}% of the mean shape's {s['mean_shape_mse']:.3g}), "
             f"{s['epochs']} epochs in {s['seconds']:.0f} s; losses in {files['csv']} and {files['png']}")
 
@@ -86,7 +86,7 @@ def autoencoder(
                                restart=restart)
     files = side_files(out)
     if is_main():
-        say(f"wrote {out}: validation feature MSE {s['val_feature_mse']:.3g} (standardised, epoch "
+        result(f"wrote {out}: validation feature MSE {s['val_feature_mse']:.3g} (standardised, epoch "
             f"{s['best_epoch']}{' kept' if recipe == 'improved' else ''}), shape error of a reconstruction through "
             f"the network {100 * s.get('val_shape_error', float('nan')):.2f}% of the diagonal, {s['epochs']} epochs "
             f"in {s['seconds']:.0f} s; losses in {files['csv']} and {files['png']}")

@@ -85,8 +85,11 @@ class ConstrainResult:
     def status(self) -> str:
         return self.report["status"]
 
-    def verdict(self) -> str | None:
-        """One line on what is wrong with the result, or None when it is met within tolerance."""
+    def verdict(self, report: str | None = None) -> str | None:
+        """One line on what is wrong with the result, or None when it is met within tolerance.
+
+        ``report`` is the JSON report's path, when one was written: the line points to it.
+        """
         d = self.report["distortion"]
         if self.status == "distorted":
             i, j = d["worst_edge"]
@@ -97,8 +100,10 @@ class ConstrainResult:
                 hint = (f"; the learned space was not tried: no {n} model (shapemesh models build --size {n}, "
                         "or --model AE.pt)")
             return (f"constraints met only by distorting the mesh: edge {i}-{j} {grow} by a factor of "
-                    f"{d['stretch']:.3g} (limit {self.report['max_stretch']:g}); the output is written, see the "
-                    f"report's 'distortion', or relax the constraints{hint}")
+                    f"{d['stretch']:.3g} (limit {self.report['max_stretch']:g}); the output is written; "
+                    + (f"{report}'s 'distortion' has every measure" if report else
+                       "--report FILE writes every measure")
+                    + f"; or relax the constraints{hint}")
         if self.status == "approximate":
             return (f"constraints met only approximately: residual up to "
                     f"{self.report['residual_max_over_diagonal']:.2e} of the diagonal")
