@@ -27,6 +27,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -378,28 +379,44 @@ def _shard_loss(group: Group, net, loss_fn, idx: torch.Tensor, train: tuple, bat
 
 
 class _Bar:
-    """Rich progress over epochs whose description carries the losses; silent when off."""
+    """Progress over epochs whose description carries the losses; silent when off.
+
+    On a terminal a rich bar; otherwise (a log file, a pipe, CI) a line at each
+    tenth of the epochs and at the last, so a long training in a log says where
+    it is.
+    """
 
     def __init__(self, enabled: bool, epochs: int, start: int, title: str):
         self.enabled, self.epochs, self.start, self.title = enabled, epochs, start, title
         self.progress = None
+        self.console = Console(stderr=True) if enabled else None
+        self.tenth = 10 * start // max(epochs, 1)
+        self.t0 = time.perf_counter()
 
     def __enter__(self):
-        if self.enabled:
+        if self.enabled and self.console.is_terminal:
             self.progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                                      TimeElapsedColumn(), TextColumn("left"), TimeRemainingColumn(),
-                                     console=Console(stderr=True))
+                                     console=self.console)
             self.progress.__enter__()
             self.task = self.progress.add_task(f"{self.title} epoch {self.start}/{self.epochs}".strip(),
                                                total=self.epochs, completed=self.start)
         return self
 
+    def _text(self, epoch: int, history: History) -> str:
+        val = history.val_loss[-1]
+        return (f"{self.title} epoch {epoch}/{self.epochs} train {history.train_loss[-1]:.3e}"
+                + (f" val {val:.3e}" if val is not None else "")).strip()
+
     def update(self, epoch: int, history: History):
         if self.progress:
-            val = history.val_loss[-1]
-            self.progress.update(self.task, completed=epoch, description=(
-                f"{self.title} epoch {epoch}/{self.epochs} train {history.train_loss[-1]:.3e}"
-                + (f" val {val:.3e}" if val is not None else "")).strip())
+            self.progress.update(self.task, completed=epoch, description=self._text(epoch, history))
+        elif self.enabled:
+            tenth = 10 * epoch // max(self.epochs, 1)
+            if tenth > self.tenth or epoch == self.epochs:
+                self.tenth = tenth
+                print(f"{self._text(epoch, history)} ({time.perf_counter() - self.t0:.0f} s)", file=sys.stderr,
+                      flush=True)
 
     def __exit__(self, *exc):
         if self.progress:
