@@ -154,3 +154,19 @@ def test_featurize_float64_stores_exact_features_that_gn_integrates_exactly(tmp_
     from shapemesh.geometry.align import kabsch
 
     assert np.abs(kabsch(out.V, V) - V).max() < 1e-9               # exact, as on consistent float64 features
+
+
+def test_gen_stores_what_each_mesh_is_and_the_draws_stay_the_same(tmp_path):
+    """The dataset says each mesh's kind (render titles with it); recording it draws nothing more."""
+    from shapemesh.data.generate import SHELLS, GenSettings, generate, write_dataset
+    from shapemesh.data.store import open_dataset
+
+    s = GenSettings(size=4, count=40, val=8, seed=5, family="mix")
+    write_dataset(tmp_path / "m.h5", s)
+    with open_dataset(tmp_path / "m.h5", check_features=False) as ds:
+        kinds, V = ds.kinds(range(40)), ds.vertices(list(range(40)))
+    assert set(kinds) <= {"eigen", *SHELLS} and "eigen" in kinds and len(set(kinds)) > 2
+    assert np.array_equal(V, generate(s)[0])  # the same meshes as before kinds were kept
+    write_dataset(tmp_path / "e.h5", GenSettings(size=4, count=10, val=2, seed=5))
+    with open_dataset(tmp_path / "e.h5", check_features=False) as ds:
+        assert ds.kinds([0, 9]) == ["eigen", "eigen"]

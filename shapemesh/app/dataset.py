@@ -173,6 +173,7 @@ def render_file(file, out, *, index=None, count: int = 8, title: str | None = No
             idx = list(index) if index else list(range(min(count, ds.count)))
             V = ds.vertices(idx)
             F = ds.faces
+            kinds = ds.kinds(idx)
         with np.errstate(invalid="ignore"):
             far = ~(np.abs(V) <= MAX_COORDINATE).all(axis=(1, 2))
         if far.any():
@@ -180,7 +181,10 @@ def render_file(file, out, *, index=None, count: int = 8, title: str | None = No
             what = ("NaN or infinite coordinates" if not np.isfinite(V[k]).all()
                     else f"coordinates out of range (above {MAX_COORDINATE:g} in size)")
             raise ShapemeshError(f"{file}: mesh {idx[k]} has {what}")
-        R.render_grid(V, F, out, titles=[f"mesh {i}" for i in idx], ncols=min(4, len(idx)))
+        names = {"eigen": "eigenmodes", "barrel": "barrel vault"}  # gen's family names, in a reader's words
+        titles = [f"mesh {i}" if kinds is None else f"{i}: {names.get(k, k)}" for i, k in
+                  zip(idx, kinds or [None] * len(idx))]
+        R.render_grid(V, F, out, titles=titles, ncols=min(4, len(idx)), title=title)
     else:
         raise ShapemeshError(f"{file}: render draws .obj meshes and .h5 datasets")
     return out

@@ -157,13 +157,17 @@ class Generator:
         coef = self._rng.standard_normal((k, 3, len(self.sigma))) * self.sigma
         coef[:, :2] *= s.inplane
         if s.family == "eigen":  # the thesis's stream, draw for draw
+            self.kinds = np.full(k, -1, np.int8)
             offsets = np.einsum("nck,vk->nvc", coef, self.modes)
             return canonical_frame(self.start + offsets, s.align, reference=self.start)
         shell = np.ones(k, bool) if s.family == "shells" else self._rng.random(k) < 0.5
         coef[shell] *= s.detail
         V = np.broadcast_to(self.start, (k, *self.start.shape)).copy()
+        self.kinds = np.full(k, -1, np.int8)  # what each mesh of this draw is: -1 eigen, else SHELLS' index
         if shell.any():
-            V[shell] = shell_surfaces(self.start, self._rng, int(shell.sum()))
+            drawn: list = []
+            V[shell] = shell_surfaces(self.start, self._rng, int(shell.sum()), kinds=drawn)
+            self.kinds[shell] = drawn[0]
         V += np.einsum("nck,vk->nvc", coef, self.modes)
         return canonical_frame(V, s.align, reference=self.start)
 
@@ -174,7 +178,7 @@ class Generator:
         return np.sort(perm[s.val:]), np.sort(perm[:s.val])
 
 
-def shell_surfaces(start: np.ndarray, rng: np.random.Generator, k: int) -> np.ndarray:
+def shell_surfaces(start: np.ndarray, rng: np.random.Generator, k: int, kinds: list | None = None) -> np.ndarray:
     """``k`` architectural base surfaces over the flat grid ``start``, at random.
 
     Parameters
@@ -183,6 +187,9 @@ def shell_surfaces(start: np.ndarray, rng: np.random.Generator, k: int) -> np.nd
         The flat start grid, longer side 2, centred (z = 0).
     rng : numpy Generator
     k : int
+    kinds : list, optional
+        Receives the (k,) array of the surfaces drawn, indices into :data:`SHELLS` (the draws are the same
+        with or without it).
 
     Returns
     -------
@@ -192,6 +199,8 @@ def shell_surfaces(start: np.ndarray, rng: np.random.Generator, k: int) -> np.nd
     """
     x0, y0 = start[:, 0], start[:, 1]
     kind = rng.integers(len(SHELLS), size=k)
+    if kinds is not None:
+        kinds.append(kind)
     # proportions: stretch to an aspect ratio up to 1.6, the area kept; then a turn in plane
     aspect = np.exp(rng.uniform(-0.5, 0.5, k) * np.log(1.6))
     x, y = x0 * np.sqrt(aspect)[:, None], y0 / np.sqrt(aspect)[:, None]
@@ -261,10 +270,13 @@ def write_dataset(path, settings: GenSettings, *, block: int | None = None, prog
     g = Generator(settings)
     block = block or block_meshes(len(g.start) * 24)  # float64 vertices
     meta = asdict(settings) | {"n_modes_used": int(len(g.sigma))}
+    kinds = np.empty(settings.count, np.int8)
     with DatasetWriter(path, settings.count, g.faces, size=settings.size, settings=meta) as w:
         for start in range(0, settings.count, block):
             k = min(block, settings.count - start)
             w.write(start, g.draw(k))
+            kinds[start:start + k] = g.kinds
             if progress:
                 progress(k)
         w.set_split(*g.split())
+        w.set_kinds(kinds, ("eigen",) + SHELLS)

@@ -166,6 +166,15 @@ class Dataset:
         """For the output of reconstruct: each mesh's reconstruction error (over its diagonal)."""
         return self._per_mesh("error")
 
+    def kinds(self, idx) -> list[str] | None:
+        """What meshes ``idx`` are ('eigen', 'hypar', 'barrel', ...: gen's family), or None for a file that does
+        not say (made before gen stored it, or not by gen)."""
+        if "kind" not in self.h5:
+            return None
+        names = json.loads(self.h5["kind"].attrs["names"])
+        k = self.h5["kind"][()][np.asarray(idx, dtype=np.int64)]
+        return [names[int(i) + 1] for i in k]
+
     def _per_mesh(self, name: str) -> np.ndarray | None:
         return self.h5[name][()] if name in self.h5 else None
 
@@ -409,6 +418,14 @@ class DatasetWriter:
     def set_split(self, train: np.ndarray, val: np.ndarray) -> None:
         self.h5["split/train"] = np.asarray(train, dtype=np.int64)
         self.h5["split/val"] = np.asarray(val, dtype=np.int64)
+
+    def set_kinds(self, kinds: np.ndarray, names) -> None:
+        """What each mesh is, ``(count,)`` int8: ``names[k + 1]`` for ``k`` (-1: ``names[0]``, e.g. 'eigen')."""
+        kinds = np.asarray(kinds, dtype=np.int8)
+        if len(kinds) != self.count:
+            raise ValueError(f"kinds has {len(kinds)} entries for {self.count} meshes")
+        self.h5["kind"] = kinds
+        self.h5["kind"].attrs["names"] = json.dumps(list(names))
 
     def set_per_mesh(self, *, source_index=None, residual=None, error=None, grid_perm=None) -> None:
         """Store the arrays of :data:`PER_MESH` that are given (each ``(count,)``), and a featurized OBJ's
