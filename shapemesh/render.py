@@ -51,7 +51,7 @@ DEFAULT_VIEW = (30.0, -60.0)
 BASE_COLOR = "#86a9cf"       # soft steel blue: reads as a material, prints well in grey
 EDGE_COLOR = "#1e2a38"
 TARGET_COLOR = "#2ca02c"     # thesis convention: targets green ...
-POINT_COLOR = "#d62728"      # ... achieved positions red
+POINT_COLOR = "#d62728"      # ... the constrained vertices red, where each stage puts them
 PLANE_COLOR = "#2ca02c"
 _FORMATS = {".png": "png", ".pdf": "pdf", ".svg": "svg"}
 # Fraction of the widest side below which an axis is padded out, so a flat
@@ -225,7 +225,7 @@ def _light_direction(elev: float, azim: float) -> np.ndarray:
 
 
 def draw_mesh(ax, V, F, *, color=None, alpha: float = 1.0, edgecolor=EDGE_COLOR,
-              shade: bool = True, linewidth: float | None = None) -> Poly3DCollection:
+              shade: bool = True, linewidth: float | None = None, face_colors=None) -> Poly3DCollection:
     """Draw a quad mesh into an existing 3D axes.
 
     Set the axes' view (``ax.view_init``) first: the light follows the camera.
@@ -250,6 +250,9 @@ def draw_mesh(ax, V, F, *, color=None, alpha: float = 1.0, edgecolor=EDGE_COLOR,
     linewidth : float, optional
         Edge width in points; by default thinner for denser meshes so a 16x16
         grid does not turn into a black net.
+    face_colors : (nf, 3 or 4) float array, optional
+        A colour per face (a measured value through a colour map), shaded
+        lightly so the form still reads; replaces ``color``.
 
     Returns
     -------
@@ -258,7 +261,14 @@ def draw_mesh(ax, V, F, *, color=None, alpha: float = 1.0, edgecolor=EDGE_COLOR,
     """
     V, F = _check_mesh(V, F)
     base = BASE_COLOR if color is None else color
-    if shade:
+    if face_colors is not None:
+        fc = np.asarray(face_colors, float)[:, :3]
+        if shade:
+            N = face_normals(V, F)
+            L = _light_direction(getattr(ax, "elev", DEFAULT_VIEW[0]), getattr(ax, "azim", DEFAULT_VIEW[1]))
+            fc = fc * (0.7 + 0.3 * np.abs(N @ L))[:, None]
+        facecolors = np.column_stack([fc, np.full(len(F), alpha)])
+    elif shade:
         N = face_normals(V, F)
         L = _light_direction(getattr(ax, "elev", DEFAULT_VIEW[0]),
                              getattr(ax, "azim", DEFAULT_VIEW[1]))
@@ -541,7 +551,7 @@ def render_mesh(V, F, path, *, title: str | None = None, points=None, targets=No
     panel = _Panel(fig, [0.0, 0.0, 1.0, 1.0], view, title=title, title_size=11, axes=axes)
     draw_mesh(panel.ax, V, F, color=color)
     quads = _plane_quads(planes, V, points, targets)
-    handles = _draw_markers(panel.ax, points, targets, quads)
+    handles = _draw_markers(panel.ax, points, targets, quads, planes=planes)
     if handles:
         fig.legend(handles=handles, loc="lower right", fontsize=8, frameon=False,
                    borderaxespad=0.8, handletextpad=0.3)
@@ -559,10 +569,27 @@ def _plane_quads(planes, *arrays) -> list[np.ndarray]:
     return [_plane_quad(axis, value, lo - margin, hi + margin) for axis, value in planes]
 
 
-def _draw_markers(ax, points, targets, quads, pointed=None) -> list:
-    """Planes (translucent green), targets (green), achieved points (red); the points
+def plane_label(axis, value: float) -> str:
+    """A plane as a user writes it: ``x = -1.2``, or ``x + y = 2.5`` for ``((1, 1, 0), 2.5)``."""
+    if isinstance(axis, str):
+        return f"{axis} = {value:g}"
+    terms = []
+    for c, name in zip(axis, "xyz"):
+        if c == 0:
+            continue
+        sign = "-" if c < 0 else "+"
+        mag = "" if abs(c) == 1 else f"{abs(c):g} "
+        terms.append(f"{sign} {mag}{name}")
+    text = " ".join(terms)
+    text = text[2:] if text.startswith("+ ") else "-" + text[2:]
+    return f"{text} = {value:g}"
+
+
+def _draw_markers(ax, points, targets, quads, pointed=None, planes=None,
+                  points_label: str = "constrained vertices") -> list:
+    """Planes (translucent green), targets (green), the constrained vertices (red); the points
     ``pointed`` (default ``points``, when as many as the targets) joined to their
-    targets by dashed lines; returns the legend handles."""
+    targets by dashed lines; returns the legend handles (a plane's names its equation)."""
     handles = []
     if quads:
         ax.add_collection3d(Poly3DCollection(
@@ -581,11 +608,34 @@ def _draw_markers(ax, points, targets, quads, pointed=None) -> list:
     if points is not None:
         ax.scatter(*points.T, c=POINT_COLOR, marker="o", **marker)
         handles.append(Line2D([], [], ls="", marker="o", color=POINT_COLOR,
-                              markeredgecolor="white", label="achieved"))
+                              markeredgecolor="white", label=points_label))
     if quads:
-        handles.append(Line2D([], [], ls="", marker="s", markersize=8,
-                              color=(*to_rgb(PLANE_COLOR), 0.3), label="plane"))
+        names = [plane_label(*p) for p in planes] if planes else []
+        handles.append(Line2D([], [], ls="", marker="s", markersize=8, color=(*to_rgb(PLANE_COLOR), 0.3),
+                              label=("plane " + ", ".join(names)) if names else "plane"))
     return handles
+
+
+def _nice(x: float) -> float:
+    """The round number (1, 2 or 5 times a power of ten) nearest below ``x``."""
+    p = 10 ** math.floor(math.log10(x))
+    return max(m * p for m in (1, 2, 5) if m * p <= x)
+
+
+def _draw_axes_key(ax, lo, hi) -> np.ndarray:
+    """Three arrows x, y, z of one round length, just outside the box's low corner (clear of a plane drawn
+    at the box's side), and their length: the axes' directions and the scale in one key. Returns its points
+    (corner, tips, label), to keep in view."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    L = _nice(0.25 * float((hi - lo).max()))
+    o = lo - 0.4 * L * np.array([1.0, 1.0, 0.0])
+    tips = o + L * np.eye(3)
+    for tip, name in zip(tips, "xyz"):
+        ax.plot(*np.stack([o, tip]).T, color="#333333", lw=1.0, zorder=5)
+        ax.text(*(o + 1.2 * (tip - o)), name, fontsize=7, color="#333333", ha="center", va="center", zorder=5)
+    below = o - 0.8 * L * np.array([0.0, 0.0, 1.0])
+    ax.text(*below, f"arrows: {L:g} long", fontsize=6, color="#333333", ha="left", va="center", zorder=5)
+    return np.vstack([o, o + 1.25 * L * np.eye(3), below, below + [L, 0, 0]])
 
 
 def render_constrained(stages: Mapping[str, object], F, path, *, index, targets=None, planes=None,
@@ -595,7 +645,9 @@ def render_constrained(stages: Mapping[str, object], F, path, *, index, targets=
 
     Every panel shares one box and shows the targets green and where the
     constrained vertices are in that stage red, as the thesis's Figures
-    6.10-6.18 do.
+    6.10-6.18 do; planes are named by their equations in the legend, and the
+    first panel carries an axes key (x, y, z arrows of one round length,
+    labelled with it) for the directions and the scale.
 
     Parameters
     ----------
@@ -631,7 +683,7 @@ def render_constrained(stages: Mapping[str, object], F, path, *, index, targets=
     targets = _check_points(targets, "targets")
     planes = _check_planes(planes)
     view = _check_view(view)
-    head = 0.4 if title else 0.0
+    head = 0.25 + 0.2 * (str(title).count("\n") + 1) if title else 0.0
     pw, ph = _panel_px(panel, dpi)
     size, dpi = _check_size((pw * len(names), ph + head), dpi)
     fmt = _check_format(path)
@@ -639,17 +691,20 @@ def render_constrained(stages: Mapping[str, object], F, path, *, index, targets=
     fig = _figure(size, dpi)
     rects = _panel_grid(1, len(names), top_pad=head / size[1])[0]
     quads = _plane_quads(planes, Vs, targets)
-    panels, handles = [], []
-    for rect, name, V in zip(rects, names, Vs):
+    lo, hi = _bounds(Vs, targets, *quads)
+    panels, handles, keys = [], [], []
+    for k, (rect, name, V) in enumerate(zip(rects, names, Vs)):
         panels.append(_Panel(fig, rect, view, title=name))
         draw_mesh(panels[-1].ax, V, F)
         pointed = None if points_index is None else V[np.asarray(points_index, dtype=np.int64)]
-        handles = _draw_markers(panels[-1].ax, V[index], targets, quads, pointed)
+        handles = _draw_markers(panels[-1].ax, V[index], targets, quads, pointed, planes)
+        # the axes and the scale once, in the first panel (all panels share one box and zoom)
+        keys.append(_draw_axes_key(panels[-1].ax, lo, hi) if k == 0 else None)
     if handles:
         fig.legend(handles=handles, loc="lower right", fontsize=8, frameon=False,
                    borderaxespad=0.5, handletextpad=0.3, ncol=len(handles))
-    lo, hi = _bounds(Vs, targets, *quads)
-    _fit_panels(panels, [(lo, hi)] * len(panels), [_stack(V, targets, *quads) for V in Vs], shared=True)
+    _fit_panels(panels, [(lo, hi)] * len(panels), [_stack(V, targets, key, *quads) for V, key in zip(Vs, keys)],
+                shared=True)
     _suptitle(fig, title, head)
     return _save(fig, path, fmt, dpi)
 
@@ -744,7 +799,8 @@ def render_grid(meshes, F, path, *, titles=None, ncols: int = 4, view=DEFAULT_VI
 
 def render_strip(meshes, F, path, *, titles=None, rows=None, row_labels=None,
                  view=DEFAULT_VIEW, size=None, panel=(2.0, 1.5), dpi: float = 150,
-                 title: str | None = None, color=None) -> Path:
+                 title: str | None = None, color=None, differences=None,
+                 difference_label: str = "difference") -> Path:
     """Render a film strip: sequences of meshes side by side, one view, one box.
 
     Parameters
@@ -775,6 +831,11 @@ def render_strip(meshes, F, path, *, titles=None, rows=None, row_labels=None,
         Figure title.
     color : matplotlib colour, optional
         Base face colour.
+    differences : list of R entries, None or (K, nv) float arrays, optional
+        Per row, a value per vertex of each frame (how far it is from the row
+        above, say): that row's faces are coloured by it (the mean of their
+        corners), on one scale from 0 to the largest value, with a colour bar
+        labelled ``difference_label``.
 
     Returns
     -------
@@ -797,16 +858,30 @@ def render_strip(meshes, F, path, *, titles=None, rows=None, row_labels=None,
     titles = _check_titles(titles, K)
     labels = _check_titles(row_labels, R, "row_labels")
     view = _check_view(view)
+    diffs = list(differences) if differences is not None else [None] * R
+    if len(diffs) != R:
+        raise RenderInputError(f"differences: expected {R} entries, got {len(diffs)}")
+    diffs = [None if d is None else np.asarray(d, float) for d in diffs]
+    for r, d in enumerate(diffs):
+        if d is not None and (d.shape != seqs[r].shape[:2] or not np.isfinite(d).all()):
+            raise RenderInputError(f"differences[{r}]: expected finite values of shape {seqs[r].shape[:2]}")
+    vmax = max([float(d.max()) for d in diffs if d is not None] + [0.0]) or 1.0
+    bar_w = 0.9 if any(d is not None for d in diffs) else 0.0
     head = 0.35 if title else 0.0
     label_w = 0.35 if any(labels) else 0.0
     if size is None:
         pw, ph = _panel_px(panel, dpi)
-        size = (pw * K + label_w, ph * R + head)
+        size = (pw * K + label_w + bar_w, ph * R + head)
     size, dpi = _check_size(size, dpi)
     fmt = _check_format(path)
 
     fig = _figure(size, dpi)
     rects = _panel_grid(R, K, left=label_w / size[0], top_pad=head / size[1])
+    if bar_w:  # the panels keep their inches; the colour bar takes a band at the right
+        scale = (size[0] - bar_w - label_w) / (size[0] - label_w)
+        rects = [[[label_w / size[0] + (x - label_w / size[0]) * scale, y, w * scale, h] for x, y, w, h in row]
+                 for row in rects]
+    cmap = matplotlib.colormaps["YlOrRd"]
     panels, contents = [], []
     for r, seq in enumerate(seqs):
         for k, V in enumerate(seq):
@@ -814,9 +889,22 @@ def render_strip(meshes, F, path, *, titles=None, rows=None, row_labels=None,
             # frames have the same height and one zoom fits them all.
             text = titles[k] if r == 0 else (" " if titles[k] else None)
             panels.append(_Panel(fig, rects[r][k], view, title=text, title_size=8))
-            draw_mesh(panels[-1].ax, V, F, color=color)
+            fc = None
+            if diffs[r] is not None and k < len(diffs[r]):
+                fc = cmap(0.1 + 0.9 * diffs[r][k][F].mean(axis=1) / vmax)
+            draw_mesh(panels[-1].ax, V, F, color=color, face_colors=fc)
             contents.append(V)
         _row_label(fig, rects[r][0], labels[r], label_w)
+    if bar_w:
+        from matplotlib.cm import ScalarMappable
+        from matplotlib.colors import Normalize, LinearSegmentedColormap as _L
+
+        bar_cmap = _L.from_list("bar", cmap(np.linspace(0.1, 1.0, 64)))
+        W = size[0]
+        cax = fig.add_axes([1 - 0.72 * bar_w / W, 0.15, 0.12 * bar_w / W, 0.7 * (1 - head / size[1])])
+        cb = fig.colorbar(ScalarMappable(Normalize(0, vmax), bar_cmap), cax=cax)
+        cb.ax.tick_params(labelsize=6)
+        cb.set_label(difference_label, fontsize=7)
     # One box, zoom and offset for the whole strip: shapes, sizes and drift compare.
     shared = _bounds(*seqs)
     _fit_panels(panels, [shared] * len(panels), contents, shared=True)

@@ -160,9 +160,14 @@ def interpolate_files(a, b, out, *, model=None, steps: int = 8, space: str = "fe
     if png:
         from shapemesh.render import render_strip  # matplotlib: only to draw
 
+        # Where the two paths differ is what the picture is for: the blend's faces coloured by how far they
+        # are from ours (both in A's frame and numbering), so a difference too small to see still shows.
+        diag = float(np.linalg.norm(np.ptp(A.V, axis=0)))
+        apart = 100 * np.linalg.norm(np.asarray(r.V_vertex) - np.asarray(r.V), axis=2) / diag
         render_strip(None, A.F, out / "strip.png", rows=[r.V, r.V_vertex],
                      row_labels=[f"{space} ({method})", "vertex blend (thesis)"],
-                     titles=[f"t = {x:.2f}" for x in r.t])
+                     titles=[f"t = {x:.2f}" for x in r.t], differences=[None, apart],
+                     difference_label="distance from the row above\n(% of the diagonal)")
     return Interpolated(out=out, r=r, summary=summary, deviation=dev, jumps=jumps,
                         png=out / "strip.png" if png else None)
 
@@ -260,8 +265,50 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
             stages[f"result ({r.status})"] = r.V
         render_constrained(stages, user.F, png, index=C.index, targets=targets if len(targets) else None,
                            points_index=index, planes=[_drawn_plane(n, d) for n, d in C.planes] or None,
-                           title=f"{src.name}: constrained")
+                           title=constraints_title(fix_point, move_point, fix_plane, row, column, vertices))
     return Constrained(out=out, r=r, constraints=C, report=report, png=png)
+
+
+def _step_title(s: float, steps: int, extent: float, basis: str) -> str:
+    """An explore column's title: step ``s`` of ``steps`` in the direction's units (``extent`` at the last)."""
+    if s == 0:
+        return "the design"
+    value = s / steps * extent
+    return f"{value:+.2g} sd" if basis == "data" else f"{5 * value:+.2g}% of the side"
+
+
+def constraints_title(fix_point=None, move_point=None, fix_plane=None, row=None, column=None,
+                      vertices=None, width: int = 70) -> str:
+    """The constraints as a reader says them, for a picture's title: ``column 0 onto the plane x = -1.2``,
+    ``vertex 40 moved by (0, 0, 0.5)``; wrapped at ``width`` characters."""
+    import textwrap
+
+    from shapemesh.render import plane_label
+
+    parts = []
+    for text in fix_plane or []:
+        plane, _, sel = text.partition(":")
+        if sel:
+            what, _, which = sel.partition("=")
+        else:
+            what, which = next(((w, str(v)) for w, v in (("row", row), ("column", column), ("vertices", vertices))
+                                if v is not None), ("vertices", "given"))
+        lhs, _, rhs = plane.partition("=")
+        try:
+            axis = lhs.strip().lower() if lhs.strip().lower() in ("x", "y", "z") else \
+                tuple(float(c) for c in lhs.split(","))
+            equation = plane_label(axis, float(rhs))
+        except ValueError:
+            equation = plane
+        parts.append(f"{what} {which} onto the plane {equation}")
+    held = [t.partition("=") for t in fix_point or []]
+    if len(held) > 2:
+        parts.append(f"vertices {', '.join(i for i, _, _ in held)} held at points")
+    else:
+        parts += [f"vertex {i} at ({p.replace(',', ', ')})" for i, _, p in held]
+    parts += [f"vertex {i} moved by ({d.replace(',', ', ')})" for i, _, d in (t.partition("=")
+                                                                             for t in move_point or [])]
+    return "\n".join(textwrap.wrap("; ".join(parts) or "no constraints", width))
 
 
 def _drawn_plane(normal: np.ndarray, offset: float):
@@ -423,5 +470,8 @@ def explore_file(src, out, *, model=None, directions: int = 4, steps: int = 3, e
 
         render_strip(None, user.F, out / "explore.png", rows=list(r.V),
                      row_labels=[f"direction {k + 1}" for k in range(directions)],
-                     titles=[f"step {int(s):+d}" for s in r.t], title=f"{src.name}: the shape space around it")
+                     titles=[_step_title(s, steps, extent, basis) for s in r.t],
+                     title=f"{src.name}: the shape space around it, steps in "
+                           + ("standard deviations of the training data along each direction" if basis == "data"
+                              else "% of the grid's side of vertex motion"))
     return Explored(out=out, r=r, names=names, summary=summary, png=out / "explore.png" if png else None)
