@@ -12,12 +12,12 @@ DEMO    := demo-out
 
 help:
 	@echo "make demo    set up .venv and run the whole pipeline on a small 4x4 case (outputs in $(DEMO)/)"
-	@echo "make test    set up .venv and run the whole test suite (about 5 minutes on 2 cores)"
-	@echo "make test-fast  the same without the tests marked slow (end-to-end runs, long trainings): about a minute"
+	@echo "make test    set up .venv and run the whole test suite (15:36 measured on 2 loaded cores)"
+	@echo "make test-fast  the same without the tests marked slow (end-to-end runs, long trainings): about a minute (55 s on 2 quiet cores)"
 	@echo "make install set up .venv only (puts the shapemesh command at .venv/bin/shapemesh)"
 	@echo "make bench   run the benchmarks in benchmarks/ (prints figures for docs/benchmarks.md)"
-	@echo "make reproduce        the thesis's experiments at 4x4, 8x8, 16x16 -> docs/results.md (about 1.5 hours with make -j2 on 2 cores)"
-	@echo "make reproduce-quick  the same workflow, tiny and fast (outputs in reproduce-quick/)"
+	@echo "make reproduce        the thesis's experiments at 4x4, 8x8, 16x16 -> docs/results.md (316 min measured with make -j2 on 2 cores)"
+	@echo "make reproduce-quick  the same workflow, tiny (3:28 measured on 2 quiet cores; outputs in reproduce-quick/)"
 
 .venv/bin/python:
 	python3 -m venv .venv
@@ -52,7 +52,7 @@ demo: $(STAMP)
 	$(SM) integrate $(DEMO)/grids4.h5 --split val --index 1 -o $(DEMO)/b.obj
 	$(SM) interp $(DEMO)/a.obj $(DEMO)/b.obj --model $(DEMO)/int4.pt --steps 6 -o $(DEMO)/interp --png
 	$(SM) constrain $(DEMO)/a.obj --model $(DEMO)/ae4.pt --fix-plane y=-1.1 --row 0 \
-	    -o $(DEMO)/constrained.obj --report $(DEMO)/constrained.json --png $(DEMO)/constrained.png
+	    -o $(DEMO)/constrained.obj --report $(DEMO)/constrained.json --png
 	$(SM) info tests/data/hypar.obj
 	$(SM) integrate tests/data/hypar.obj --method gn -o $(DEMO)/hypar_gn.obj
 	$(SM) render tests/data/hypar.obj -o $(DEMO)/hypar.png
@@ -191,17 +191,17 @@ define sweep
 for dx in $(POINT_DX); do \
     f=$(2)/point_dx$$dx; \
     $(SM) constrain $(R)/a$(1).obj $(3) --move-point $$corner=$$dx,0,0 \
-        -o $$f.obj --report $$f.json --png $$f.png || ok; \
+        -o $$f.obj --report $$f.json --png || ok; \
 done; \
 for s in $(SQUEEZE); do \
     f=$(2)/squeeze$$s; \
     $(SM) constrain $(R)/a$(1).obj $(3) --move-point 0=$$s,$$s,0 \
-        --move-point $$corner=-$$s,-$$s,0 -o $$f.obj --report $$f.json --png $$f.png || ok; \
+        --move-point $$corner=-$$s,-$$s,0 -o $$f.obj --report $$f.json --png || ok; \
 done; \
 for c in $(PLANE_X); do \
     f=$(2)/plane_x$$c; \
     $(SM) constrain $(R)/a$(1).obj $(3) --fix-plane x=$$c --column 0 \
-        -o $$f.obj --report $$f.json --png $$f.png || ok; \
+        -o $$f.obj --report $$f.json --png || ok; \
 done
 touch $(2)/done
 endef
