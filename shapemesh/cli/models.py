@@ -62,10 +62,9 @@ def list_models(as_json: str = typer.Option(None, "--json", metavar="PATH", help
     if not es:
         result(f"the model store ({home()}) is empty; build a model with 'shapemesh models build --size 8'")
         return
-    t = Table(title=f"model store: {home()}", caption="integrator: validation vertex MSE (canonical frame); "
-              "autoencoder: reconstruction error, % of the diagonal (see --help)")
-    for c in ("model", "grid (rows x columns)", "data", "integrator val MSE", "autoencoder reconstruction",
-              "on disk", "built in", "built"):
+    t = Table(title=f"model store: {home()}", caption="grid: rows x columns; integrator MSE: its validation vertex "
+              "MSE (canonical frame); reconstruction: the autoencoder's error, % of the diagonal (see --help)")
+    for c in ("model", "grid", "data", "integrator MSE", "reconstruction", "on disk", "built in", "built"):
         t.add_column(c)
     for e in es:
         r = e["recipe"]

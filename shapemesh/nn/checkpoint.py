@@ -403,7 +403,7 @@ def describe_model(path) -> dict[str, str]:
     """What a model file holds, as label -> text rows (for ``shapemesh info``)."""
     m = load_model(path, "cpu")
     c, t = m.config, m.training
-    rows = {"kind": m.kind, "grid": f"{size_label(m.size)} quads, {len(m.faces)} faces",
+    rows = {"kind": m.kind, "grid": f"{size_label(m.size)} quads (rows x columns), {len(m.faces)} faces",
             "features": f"{m.layout.dim} ({m.layout.n_lengths} lengths, {m.layout.n_angles} angles)",
             "canonical frame": m.align}
     if m.kind == "integrator":
