@@ -1,4 +1,4 @@
-"""Bad input to train integrator and train autoencoder.
+"""Bad input to train integrator and train autoencoder (and the model store's models list).
 
 Each case must give one line on stderr, a non-zero exit, no traceback and
 no file written. It runs one command line through typer's CliRunner on the folder of
@@ -118,6 +118,9 @@ CASES = [
       "shuffled.h5: the stored features are not those of the vertices (mesh 0, feature 0"),
     C("train autoencoder", "angles in degrees", "train autoencoder {b}/degrees.h5 --integrator {i} -o {o}/a.pt",
       "degrees.h5: the stored features are not those of the vertices (mesh 0, feature 150"),
+
+    # issue 30: --json takes a path in every command
+    C("models list", "--json not .json", "models list --json {o}/m.txt", "must end in .json"),
 ]
 
 

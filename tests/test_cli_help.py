@@ -98,3 +98,16 @@ def test_no_option_help_loses_text_to_rich_markup():
     """A help text's '[default 0: auto, ...]' was read as rich markup and vanished ('Processes for gn . ')."""
     text = _help(("integrate",))
     assert re.search(r"--workers\s+<int>\s+Processes for gn: 0", text), text
+
+
+def test_models_list_json_takes_a_path_like_eval(tmp_path):
+    """--json means a path in every command ('-': stdout); models list's was a flag."""
+    import json
+
+    r = runner.invoke(app, ["models", "list", "--json", str(tmp_path / "m.json")])
+    assert r.exit_code == 0 and json.loads((tmp_path / "m.json").read_text()) == [], r.output
+    assert "wrote" in r.stdout
+    r = runner.invoke(app, ["models", "list", "--json", "-"])
+    assert r.exit_code == 0 and json.loads(r.stdout) == []
+    r = runner.invoke(app, ["models", "list", "--json", str(tmp_path / "m.txt")])
+    assert r.exit_code == 2 and "must end in .json" in r.stderr
