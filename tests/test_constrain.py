@@ -10,6 +10,7 @@ from shapemesh.cli import app
 from shapemesh.constrain import (Constraints, build_constraints, constrain_mesh, distortion, fit_motion,
                                  parse_fix_plane, parse_fix_point, parse_vertices, project)
 from shapemesh.constrain.distortion import bending_energy, mesh_edges
+from shapemesh.constrain.rigid import rotation
 from shapemesh.data.featurize import load_quad_mesh
 from shapemesh.errors import ShapemeshError
 from shapemesh.mesh.grid import flat_grid, grid_faces, line_triples, row_vertices
@@ -120,7 +121,7 @@ def test_rigidly_reachable_constraints_give_a_rigid_motion():
         C.add_point(i, moved[i], f"p{i}")
     m = fit_motion(V, C)
     assert np.abs(m(V) - moved).max() < 1e-9
-    r = constrain_mesh(V, F, None, C)
+    r = constrain_mesh(V, F, None, C, motion="rigid")  # any rotation: not the upright default
     assert r.status == "met"
     assert np.abs(edge_ratios(V, r.V, F) - 1).max() < 1e-12
     assert np.abs(r.V - moved).max() < 1e-9
@@ -222,15 +223,20 @@ def test_hypar_invariant_to_numbering_and_frame():
         C.add_point(c, V[c], "corner")
     C.add_point(mid, V[mid] + [0, 0, 0.4], "crown")
     C.add_plane(g.row(0), [1, 0, 0], -0.2, "row 0")
-    a = constrain_mesh(V, F, None, C)
     rng = np.random.default_rng(3)
     perm = rng.permutation(len(V))
-    R, t = random_rotation(rng), np.array([100.0, -40.0, 7.0])
-    U = np.empty_like(V)
-    U[perm] = V @ R.T + t
-    b = constrain_mesh(U, perm[F], None, C.renumbered(perm).moved(1.0, R, t))
-    assert np.abs(b.V[perm] - (a.V @ R.T + t)).max() < 1e-6 * diagonal(V)
-    assert a.status == b.status and np.isclose(a.report["distortion"]["stretch"], b.report["distortion"]["stretch"])
+    t = np.array([100.0, -40.0, 7.0])
+    # The default keeps the vertical: invariant to renumbering and to moves that keep it (turns about z);
+    # with --motion rigid, to any rotation.
+    for motion, R in (("upright", rotation(np.array([0, 0, 2.2]))), ("rigid", random_rotation(rng))):
+        a = constrain_mesh(V, F, None, C, motion=motion)
+        U = np.empty_like(V)
+        U[perm] = V @ R.T + t
+        b = constrain_mesh(U, perm[F], None, C.renumbered(perm).moved(1.0, R, t), motion=motion)
+        assert np.abs(b.V[perm] - (a.V @ R.T + t)).max() < 1e-6 * diagonal(V)
+        assert a.status == b.status
+        assert np.isclose(a.report["distortion"]["stretch"], b.report["distortion"]["stretch"])
+        assert np.isclose(a.report["distortion"]["fold_max_degrees"], b.report["distortion"]["fold_max_degrees"])
 
 
 def test_latent_method_invariant_to_numbering_and_frame(tiny_models, tiny_dataset):
@@ -242,12 +248,13 @@ def test_latent_method_invariant_to_numbering_and_frame(tiny_models, tiny_datase
     F = grid_faces(4)
     C = Constraints().add_point(24, V[24] + [0.1, -0.1, 0.2], "corner").add_plane(row_vertices(4, 0), [0, 1, 0],
                                                                                   V[0, 1] - 0.1, "row")
-    a = constrain_mesh(V, F, ae, C, method="latent")
+    a = constrain_mesh(V, F, ae, C, method="latent", motion="rigid")
     U, FU, perm = user_copy(V, F, seed=7, scale=1.0)
     rng = np.random.default_rng(7)
     rng.permutation(len(V))
     R = random_rotation(rng)
-    b = constrain_mesh(U, FU, ae, C.renumbered(perm).moved(1.0, R, np.array([30, -10, 4])), method="latent")
+    b = constrain_mesh(U, FU, ae, C.renumbered(perm).moved(1.0, R, np.array([30, -10, 4])), method="latent",
+                       motion="rigid")
     # float32 networks and L-BFGS stopping points: invariant to 1e-4 (the projection alone: 1e-6, above)
     assert np.abs(b.V[perm] - (a.V @ R.T + [30, -10, 4])).max() < 1e-4 * diagonal(V)
 
@@ -356,8 +363,11 @@ def test_distorting_result_is_written_and_exits_3(tmp_path):
     assert report["residual_max_over_diagonal"] == 0 and out.exists()
     i, j = report["distortion"]["worst_edge"]
     assert f"edge {i}-{j}" in r.output
-    # A looser tolerance accepts it.
+    # Looser tolerances accept it (the fold limit too: the crown creases by 56 degrees).
     r = run("constrain", DATA / "hypar.obj", *pts, "--move-point", f"{mid}=0,0,3", "-o", out, "--max-stretch", 3)
+    assert r.exit_code == 3 and "changed by 56" in r.output and "(limit 20)" in r.output, r.output
+    r = run("constrain", DATA / "hypar.obj", *pts, "--move-point", f"{mid}=0,0,3", "-o", out, "--max-stretch", 3,
+            "--max-fold", 90)
     assert r.exit_code == 0, r.output
 
 
@@ -440,7 +450,7 @@ def test_constrain_in_a_user_frame_with_a_model(tiny_dataset, tiny_models, tmp_p
     (["--fix-point", "1=0,0,0", "--weight", "-1"], "--weight must be a positive number"),
     (["--fix-point", "1=0,0,0", "--smooth", "-1"], "--smooth must be a number >= 0"),
     (["--fix-point", "1=0,0,0", "--max-stretch", "0.5"], "--max-stretch must be a number >= 1"),
-    (["--fix-point", "1=0,0,0", "--motion", "twist"], "--motion must be one of rigid, translation, none"),
+    (["--fix-point", "1=0,0,0", "--motion", "twist"], "--motion must be one of upright, rigid, translation, none"),
     (["--fix-point", "1=0,0,0", "--method", "magic"], "--method must be one of auto, project, latent"),
     (["--fix-point", "1=0,0,0", "--no-project"], "go with --method latent"),
 ])
@@ -493,12 +503,17 @@ def test_move_point_and_column_in_the_users_numbering(tmp_path):
 def test_shell_edge_to_the_ground_tips_or_bends_but_never_crumples():
     """quadmesh.obj (a 5 m shell): its arched row 0 onto z = 0 crumpled it into a spike (edge ratios 0.12..1.28).
 
-    Alone, the constraint is met by tipping the shell (a rigid motion, nothing bent); with the opposite side's
+    Alone, the constraint is met upright by bending (the default; issue 24: it was met by tipping the shell
+    63 degrees onto its side), or with --motion rigid by tipping it (nothing bent); with the opposite side's
     corners held it must bend, and does so within the stretch tolerance.
     """
     mesh, F = load_quad_mesh(DATA / "quadmesh.obj")
     V, g = mesh.V, recognise_grid(F, len(mesh.V))
-    alone = constrain_mesh(V, F, None, build_constraints(V, g, fix_plane=["z=0"], row=0))
+    C = build_constraints(V, g, fix_plane=["z=0"], row=0)
+    upright = constrain_mesh(V, F, None, C)
+    assert upright.report["rigid_motion"]["tilt_degrees"] < 1 and upright.status == "met"
+    assert upright.report["distortion"]["stretch"] < 1.25 and np.abs(upright.V[g.row(0), 2]).max() == 0
+    alone = constrain_mesh(V, F, None, C, motion="rigid")
     assert alone.status == "met" and np.abs(edge_ratios(V, alone.V, F) - 1).max() < 1e-6
     assert alone.report["rigid_motion"]["rotation_degrees"] > 30
     far = g.row(g.n)
@@ -551,3 +566,130 @@ def test_project_needs_no_model_store(tmp_path):
             "-o", tmp_path / "o.obj")
     assert r.exit_code == 0, r.output
     assert "met (project)" in r.output
+
+
+# -- issue 24: up stays up; every fold measured --------------------------------------------------------------------
+
+TIPPING = [(DATA / "quadmesh.obj", ["z=0:row=0"]), (DATA / "canopy_12x7.obj", ["z=2.705:column=0"]),
+           (DATA / "vault_20x6.obj", ["z=1.089577:column=0"]), (DATA / "hypar.obj", ["z=0:row=0"])]
+
+
+@pytest.mark.parametrize("path,planes", TIPPING, ids=["shell", "canopy", "vault", "hypar"])
+def test_upright_default_never_tips_the_mesh(path, planes):
+    """Issue 24's tipping cases (63, 90, 90, 31 degrees before): upright, and either met within the limits or
+    'distorted' with the worst edge or fold named; --motion rigid still tips where that keeps the shape."""
+    mesh, F = load_quad_mesh(path)
+    V, g = mesh.V, recognise_grid(F, len(mesh.V))
+    C = build_constraints(V, g, fix_plane=planes)
+    r = constrain_mesh(V, F, None, C, method="project")
+    d = r.report["distortion"]
+    assert r.report["rigid_motion"]["tilt_degrees"] < 1 and r.report["motion"] == "upright"
+    assert C.residual(r.V).max() == 0
+    if r.status == "met":
+        assert d["stretch"] <= 1.25 and d["fold_max_degrees"] <= 20
+    else:
+        assert r.status == "distorted" and ("edge" in r.verdict() or "fold" in r.verdict())
+    tipped = constrain_mesh(V, F, None, C, method="project", motion="rigid")
+    assert tipped.report["rigid_motion"]["tilt_degrees"] > 25 and tipped.report["distortion"]["stretch"] < 1 + 1e-6
+
+
+def test_motion_none_moves_nothing_rigidly():
+    """--motion none on the hypar (row 0 to the ground): it turned 36 degrees; now neither the free motion nor
+    the projection's refit moves it, and the result has no turn of its own."""
+    V, F, g = _hypar()
+    C = build_constraints(V, g, fix_plane=["z=0.0:row=0"])
+    assert np.allclose(fit_motion(V, C, kind="none").R, np.eye(3))
+    P = project(V, F, C, motion="none", anchor=1e-2, smooth=1.0, lines=g.perm[line_triples(g.size)])
+    assert np.array_equal(P.motion.R, np.eye(3)) and np.array_equal(P.motion.t, np.zeros(3))
+    r = constrain_mesh(V, F, None, C, method="project", motion="none")
+    assert r.report["rigid_motion"]["rotation_degrees"] < 0.01 and r.status == "distorted"
+    # The vault's sagging footing levelled (5 cm): held where it is, the rest of the vault does not move.
+    mesh, F = load_quad_mesh(DATA / "vault_20x6.obj")
+    g = recognise_grid(F, len(mesh.V))
+    C = build_constraints(mesh.V, g, fix_plane=["z=1.089577:column=0"])
+    r = constrain_mesh(mesh.V, F, None, C, method="project", motion="none")
+    asked = np.abs(r.V[g.column(0)] - mesh.V[g.column(0)]).max()
+    assert r.report["rigid_motion"]["rotation_degrees"] < 0.01 and r.status == "met"
+    # no motion taken: the place is held by the pull towards the input, so the best-fit translation of the
+    # result stays below what the constraint itself moved (0.029 of 0.05 m)
+    assert np.linalg.norm(r.report["rigid_motion"]["translation"]) < 0.7 * asked
+
+
+def test_upright_procrustes_is_the_best_turn_about_up():
+    """The closed form against a fine search over the angle, for each up axis; it never tilts."""
+    from shapemesh.constrain.rigid import procrustes, tilt_degrees
+
+    rng = np.random.default_rng(4)
+    Y = rng.normal(size=(30, 3))
+    X = Y @ rotation(np.array([0.4, -0.3, 1.1])).T + [1.0, 2.0, -3.0] + 0.05 * rng.normal(size=(30, 3))
+    for k, up in enumerate("xyz"):
+        m = procrustes(X, Y, kind="upright", up=up)
+        assert tilt_degrees(m.R, up) < 1e-9
+        cost = lambda R: (((X - X.mean(0)) - (Y - Y.mean(0)) @ R.T) ** 2).sum()  # noqa: E731
+        best = min(cost(rotation(np.eye(3)[k] * a)) for a in np.linspace(-np.pi, np.pi, 20001))
+        assert cost(m.R) <= best + 1e-9 and np.allclose(m(Y).mean(0), X.mean(0))
+
+
+def test_upright_is_invariant_to_turns_about_up_and_to_numbering():
+    """A crown raised on the hypar turned about z, moved and renumbered: the same result, turned."""
+    V, F, g = _hypar()
+    n = g.n
+    corners = g.perm[[0, n, (n + 1) ** 2 - 1, (n + 1) ** 2 - 1 - n]]
+    C = Constraints()
+    for c in corners:
+        C.add_point(c, V[c], "corner")
+    C.add_point(g.perm[(n // 2) * (n + 2)], V[g.perm[(n // 2) * (n + 2)]] + [0, 0, 0.7], "crown")
+    a = constrain_mesh(V, F, None, C)
+    perm = np.random.default_rng(8).permutation(len(V))
+    R, t = rotation(np.array([0, 0, -0.9])), np.array([40.0, 3.0, -2.0])
+    U = np.empty_like(V)
+    U[perm] = V @ R.T + t
+    b = constrain_mesh(U, perm[F], None, C.renumbered(perm).moved(1.0, R, t))
+    assert np.abs(b.V[perm] - (a.V @ R.T + t)).max() < 1e-6 * diagonal(V)
+    assert np.isclose(a.report["distortion"]["fold_max_degrees"], b.report["distortion"]["fold_max_degrees"])
+    assert a.report["rigid_motion"]["tilt_degrees"] < 1e-6 and b.report["rigid_motion"]["tilt_degrees"] < 1e-6
+
+
+def test_fold_measure_sees_a_crease_along_a_grid_line():
+    """A flat grid creased by 30 degrees along grid line x = 0: the old measure (diagonals and two-face blocks)
+    read 0; every fold measured reads 30, at an edge between two quads, named by its vertices."""
+    from shapemesh.constrain.distortion import fold_change
+
+    n = 4
+    V = flat_grid(n)
+    F = grid_faces(n)
+    W = V.copy()
+    right = V[:, 0] > 1e-9
+    a = np.radians(30)
+    W[right, 0], W[right, 2] = V[right, 0] * np.cos(a), V[right, 0] * np.sin(a)
+    d = distortion(V, W, F)
+    assert d["dihedral_change_max_degrees"] < 1e-9                      # what the report used to say
+    assert np.isclose(d["fold_max_degrees"], 30) and d["worst_fold_at"] == "edge"
+    p, q = d["worst_fold"][:2]
+    assert abs(V[p, 0]) < 1e-12 and abs(V[q, 0]) < 1e-12                   # the hinge lies on the crease
+    assert d["stretch"] < 1 + 1e-12
+    # blind to rigid motions and numbering
+    R, perm = random_rotation(np.random.default_rng(2)), np.random.default_rng(3).permutation(len(V))
+    Vp, Wp = np.empty_like(V), np.empty_like(W)
+    Vp[perm], Wp[perm] = V, W @ R.T + 5.0
+    assert np.isclose(fold_change(Vp, Wp, perm[F])[0], 30)
+    # a quad folding across its diagonal is seen by the diagonal hinges
+    Wq = V.copy()
+    Wq[0, 2] = 0.3
+    assert distortion(V, Wq, F)["fold_max_degrees"] > 10
+
+
+def test_crown_case_reports_its_true_fold_and_creases_are_flagged(tmp_path):
+    """Issue 24: the hypar's crown raised 0.77 m read 'dihedral change up to 2.0 deg' where folds change by
+    7-14; with --smooth 0 it creases by 28-35 degrees and was 'met', exit 0."""
+    pts = ["0=0,0,3", "8=0,5,0", "72=5,0,0", "80=5,5,3"]
+    args = [a for p in pts for a in ("--fix-point", p)] + ["--move-point", "40=0,0,0.7681", "--method", "project"]
+    rep = tmp_path / "r.json"
+    r = run("constrain", DATA / "hypar.obj", *args, "-o", tmp_path / "o.obj", "--report", rep)
+    fold = json.loads(rep.read_text())["distortion"]["fold_max_degrees"]
+    assert r.exit_code == 0 and 7 < fold < 20 and f"fold change up to {fold:.1f} deg" in r.output, r.output
+    r = run("constrain", DATA / "hypar.obj", *args, "--smooth", 0, "-o", tmp_path / "o.obj", "--report", rep)
+    report = json.loads(rep.read_text())
+    assert r.exit_code == 3 and report["status"] == "distorted" and report["distortion"]["fold_max_degrees"] > 20
+    p, q, _, _ = report["distortion"]["worst_fold"]
+    assert f"the fold at {p}-{q}" in r.output and "(limit 20)" in r.output, r.output

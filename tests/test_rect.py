@@ -349,7 +349,7 @@ def test_projection_constrain_is_invariant_to_transposed_and_moved_files():
     R = random_rotation(rng)
     Cu = Constraints().add_plane(perm[inv_t[g.row(0)]], R @ [0, 0, 1],
                                  3.7 * (float(V[:, 2].max()) + 0.2) + (R @ [0, 0, 1]) @ [12.0, -3.0, 5.0], "row 0")
-    b = constrain_mesh(U, FU, None, Cu, method="project")
+    b = constrain_mesh(U, FU, None, Cu, method="project", up=R @ [0, 0, 1])  # the file's vertical, turned with it
     back = (b.V[perm[inv_t]] - [12.0, -3.0, 5.0]) @ R / 3.7
     assert np.abs(back - a.V).max() < 1e-6 * diagonal(V)
     assert a.status == b.status and b.report["mesh"]["grid"] in ("12x7", "7x12")

@@ -15,7 +15,7 @@ import numpy as np
 from shapemesh.app.common import Progress, check_output, no_progress, weld_for, write_json
 from shapemesh.user_mesh import UserMesh
 from shapemesh.constrain import METHODS as CONSTRAIN_METHODS
-from shapemesh.constrain import MOTIONS, Constraints, build_constraints, constrain_mesh
+from shapemesh.constrain import MAX_FOLD, MOTION, MOTIONS, UP, Constraints, build_constraints, constrain_mesh
 from shapemesh.data.store import open_dataset, write_meshes
 from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.fileio import check_writable
@@ -180,10 +180,10 @@ class Constrained:
 
 def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row: int | None = None,
                    column: int | None = None, vertices: str | None = None, method: str = "auto", model=None,
-                   motion: str = "rigid", allow_scale: bool = False, max_stretch: float = 1.25,
+                   motion: str = MOTION, allow_scale: bool = False, max_stretch: float = 1.25,
                    weight: float = 1e4, smooth: float = 1.0, no_detail: bool = False, no_project: bool = False,
                    out=None, report=None, png=None, device: str = "cpu",
-                   weld: float | None = None) -> Constrained:
+                   weld: float | None = None, up: str = UP, max_fold: float = MAX_FOLD) -> Constrained:
     """Fix vertices to points and rows to planes, keeping the shape; write the OBJ (and a JSON report, a PNG).
 
     Parameters
@@ -193,7 +193,7 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
     fix_point, move_point, fix_plane : list of str, optional
         The constraints as text (``I=x,y,z``, ``I=dx,dy,dz``, ``x=0:row=0``; see
         :func:`~shapemesh.constrain.build_constraints`), with ``row``, ``column``, ``vertices``.
-    method, motion, allow_scale, max_stretch, weight, smooth
+    method, motion, up, allow_scale, max_stretch, max_fold, weight, smooth
         As :func:`~shapemesh.constrain.constrain_mesh`'s; ``no_detail``, ``no_project`` negate its
         ``keep_detail`` and ``project_exactly``.
     model : path, optional
@@ -212,9 +212,12 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
         raise ParameterError("method", f"must be one of {', '.join(CONSTRAIN_METHODS)} (got {method!r})")
     if motion not in MOTIONS:
         raise ParameterError("motion", f"must be one of {', '.join(MOTIONS)} (got {motion!r})")
+    if up not in ("x", "y", "z"):
+        raise ParameterError("up", f"must be one of x, y, z (got {up!r})")
     for name, value, ok, what in (("weight", weight, weight > 0, "a positive number"),
                                   ("smooth", smooth, smooth >= 0, "a number >= 0"),
-                                  ("max_stretch", max_stretch, max_stretch >= 1, "a number >= 1")):
+                                  ("max_stretch", max_stretch, max_stretch >= 1, "a number >= 1"),
+                                  ("max_fold", max_fold, max_fold >= 0, "a number of degrees >= 0")):
         if not (ok and np.isfinite(value)):
             raise ParameterError(name, f"must be {what} (got {value})")
     if method != "latent" and (no_detail or no_project):
@@ -234,7 +237,7 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
     autoencoder = autoencoder_for(model, method, grid.size, device)
     r = constrain_mesh(user.V, user.F, autoencoder, C, method=method, weight=weight, smooth=smooth,
                        project_exactly=not no_project, keep_detail=not no_detail, motion=motion,
-                       allow_scale=allow_scale, max_stretch=max_stretch, grid=grid)
+                       allow_scale=allow_scale, max_stretch=max_stretch, max_fold=max_fold, grid=grid, up=up)
     if not np.isfinite(r.V).all():
         raise ShapemeshError("the constrained mesh came out with non-finite coordinates: the targets are too far "
                              "from the mesh for the model; move them closer")

@@ -75,14 +75,20 @@ def constrain(
                                "docs/results.md)."),
     model: Path = typer.Option(None, "--model", help="Autoencoder for --method latent and auto \\[default: the "
                                "model store's for the mesh's grid size, 'shapemesh models list']."),
-    motion: str = typer.Option("rigid", "--motion", help="What the mesh may do for free: 'rigid' (rotate and "
-                               "move: constraints a rigid motion can meet are met by one), 'translation' (move "
-                               "only) or 'none'."),
+    motion: str = typer.Option("upright", "--motion", help="What the mesh may do for free: 'upright' (move and "
+                               "turn about the up axis: constraints such a motion can meet are met by one; the "
+                               "mesh is never tipped), 'rigid' (any rotation too), 'translation' (move only) or "
+                               "'none' (held where it is)."),
+    up: str = typer.Option("z", "--up", help="The vertical of the file's frame: x, y or z (z: Rhino's; y for "
+                           "y-up files). 'upright' turns about it; the report gives the tilt."),
     allow_scale: bool = typer.Option(False, "--allow-scale", help="Also a free uniform scale; distortion is then "
                                      "measured against the scaled input."),
     max_stretch: float = typer.Option(1.25, "--max-stretch", help="An edge longer or shorter than the input's by "
                                       "more than this factor makes the result 'distorted': the output is still "
                                       "written, and the command exits with code 3."),
+    max_fold: float = typer.Option(20.0, "--max-fold", help="Degrees: a fold (across either diagonal of a quad "
+                                   "or an edge between two quads) that changes by more makes the result "
+                                   "'distorted' (exit 3)."),
     weight: float = typer.Option(1e4, "--weight", help="--method latent: the thesis's w, the constraints' "
                                  "weight in the latent search."),
     smooth: float = typer.Option(1.0, "--smooth", help="Projection: weight of a smooth change (second "
@@ -102,15 +108,15 @@ def constrain(
 ):
     """Fix vertices to points and rows to planes, keeping the shape; constraints met exactly.
 
-    Exit codes: 0 met within --max-stretch; 3 met only by distorting beyond it (the output and report are
-    written); 2 bad input.
+    Exit codes: 0 met within --max-stretch and --max-fold; 3 met only by distorting beyond them (the output
+    and report are written); 2 bad input.
     """
     from shapemesh.app.shape import constrain_file
     from shapemesh.constrain import Distorted
 
     c = constrain_file(src, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row, column=column,
                        vertices=vertices, method=method, model=model, motion=motion, allow_scale=allow_scale,
-                       max_stretch=max_stretch, weight=weight, smooth=smooth, no_detail=no_detail,
+                       max_stretch=max_stretch, max_fold=max_fold, up=up, weight=weight, smooth=smooth, no_detail=no_detail,
                        no_project=no_project, out=out, report=report, png=png, device=device, weld=weld)
     r = c.r
     say(summary_line(c.out, r) + (f"; {report}" if report else "") + (f"; {png}" if png else "")
@@ -123,11 +129,12 @@ def constrain(
 def summary_line(out: Path, r) -> str:
     """The one line ``constrain`` prints: what was met, how the shape fared, the rigid motion taken."""
     d, m = r.report["distortion"], r.report["rigid_motion"]
-    moved = f"translation {np.linalg.norm(m['translation']):.3g}, rotation {m['rotation_degrees']:.1f} deg"
+    moved = (f"translation {np.linalg.norm(m['translation']):.3g}, rotation {m['rotation_degrees']:.1f} deg, "
+             f"tilt {m['tilt_degrees']:.1f} deg")
     return (f"wrote {out}: {r.status} ({r.report['method']}); residual "
             f"{r.report['residual_max_over_diagonal']:.1e} of the diagonal; edge ratios "
-            f"{d['edge_ratio_min']:.3f}..{d['edge_ratio_max']:.3f}, dihedral change up to "
-            f"{d['dihedral_change_max_degrees']:.1f} deg, bending energy {d['bending_energy_before']:.3g} -> "
+            f"{d['edge_ratio_min']:.3f}..{d['edge_ratio_max']:.3f}, fold change up to "
+            f"{d['fold_max_degrees']:.1f} deg, bending energy {d['bending_energy_before']:.3g} -> "
             f"{d['bending_energy_after']:.3g}; rigid motion: {moved}; {r.report['seconds']:.2f} s")
 
 

@@ -13,14 +13,16 @@ The pipeline reads in the order of its modules:
 
 from shapemesh.constrain.constraints import (AXES, Constraints, PlaneSpec, build_constraints, parse_fix_plane,
                                              parse_fix_point, parse_vertices)
-from shapemesh.constrain.distortion import MAX_STRETCH, bending_energy, distortion, mesh_edges
+from shapemesh.constrain.distortion import (MAX_FOLD, MAX_STRETCH, bending_energy, distortion, fold_change,
+                                           fold_hinges, mesh_edges)
 from shapemesh.constrain.latent import WEIGHT, LatentSearch, latent_search
 from shapemesh.constrain.pipeline import (METHOD, METHODS, ConstrainResult, Distorted, best_numbering,
                                           constrain_mesh, roughness)
-from shapemesh.constrain.project import ANCHOR, ANCHOR_HELD, SMOOTH, BandedSPD, Projection, project
-from shapemesh.constrain.rigid import MOTIONS, Motion, fit_motion
+from shapemesh.constrain.project import ANCHOR, ANCHOR_HELD, HOLD, SMOOTH, BandedSPD, Projection, project
+from shapemesh.constrain.rigid import MOTION, MOTIONS, UP, Motion, fit_motion, tilt_degrees
 
-__all__ = ["AXES", "ANCHOR", "ANCHOR_HELD", "BandedSPD", "ConstrainResult", "Constraints", "Distorted", "LatentSearch",
+__all__ = ["AXES", "ANCHOR", "ANCHOR_HELD", "HOLD", "MAX_FOLD", "MOTION", "UP", "fold_change", "fold_hinges",
+           "tilt_degrees", "BandedSPD", "ConstrainResult", "Constraints", "Distorted", "LatentSearch",
            "MAX_STRETCH", "METHOD", "METHODS", "MOTIONS", "Motion", "PlaneSpec", "Projection", "SMOOTH", "WEIGHT",
            "bending_energy", "best_numbering", "build_constraints", "constrain_mesh", "distortion", "fit_motion",
            "latent_search", "mesh_edges", "parse_fix_plane", "parse_fix_point", "parse_vertices", "project",

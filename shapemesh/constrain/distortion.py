@@ -18,6 +18,70 @@ from shapemesh.mesh.topology import interior_edge_faces
 # (1.25: a quarter longer, or a fifth shorter) makes a result "met by
 # distorting" rather than "met".
 MAX_STRETCH = 1.25
+# ``--max-fold``: a fold (any hinge of :func:`fold_hinges`) that opens or
+# closes by more than this many degrees makes a result "distorted". Chosen by
+# measurement (docs/benchmarks.md, "Fold limit"): issue 24's edits that keep
+# their shape change folds by up to 15 degrees (the hypar's crown raised
+# 0.77 m: 14.6; the shell's arch on the ground: 11.8), its creases by 28-65.
+MAX_FOLD = 20.0
+# A limit within this of 1 (an edge ratio of 1 +- 1e-9) cannot separate a
+# change from round-off: a mesh that was only moved has ratios 1 +- 1e-15.
+STRETCH_TOLERANCE = 1e-9
+
+
+def fold_hinges(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every fold of a quad mesh, as triangle pairs: both diagonal splits of every quad, and every quad edge.
+
+    A quad ``(a, b, c, d)`` is two triangles either way it is split (across
+    ``a-c`` or ``b-d``): one hinge each. At an edge between two quads, each
+    quad's triangle on that edge is one of two (one per split), so the edge
+    carries four hinges. A crease along a grid line shows in the latter; a
+    quad folding across a diagonal in the former.
+
+    Parameters
+    ----------
+    F : (m, 4) int array (consistently oriented)
+
+    Returns
+    -------
+    hinges : (h, 4) int array
+        ``(p, q, r, s)``: the triangles ``(p, q, r)`` and ``(q, p, s)`` on the edge ``p-q``.
+    kind : (h,) int array
+        0 a quad's diagonal, 1 an edge between two quads.
+    """
+    F = np.asarray(F, dtype=np.int64)
+    diag = np.concatenate([F[:, [0, 2, 1, 3]], F[:, [1, 3, 2, 0]]])
+    f1, k1, f2, k2 = interior_edge_faces(F)
+    p, q = F[f1, k1], F[f1, (k1 + 1) % 4]
+    wings1 = np.stack([F[f1, (k1 + 2) % 4], F[f1, (k1 + 3) % 4]], 1)
+    wings2 = np.stack([F[f2, (k2 + 2) % 4], F[f2, (k2 + 3) % 4]], 1)
+    edge = np.concatenate([np.stack([p, q, wings1[:, i], wings2[:, j]], 1) for i in (0, 1) for j in (0, 1)])
+    return np.concatenate([diag, edge]), np.r_[np.zeros(len(diag), np.int64), np.ones(len(edge), np.int64)]
+
+
+def fold_angles(V: np.ndarray, hinges: np.ndarray) -> np.ndarray:
+    """(h,) signed angle (radians) between the two triangles of each hinge, about its edge; 0 when flat."""
+    V = np.asarray(V, float)
+    p, q, r, s = (V[hinges[:, k]] for k in range(4))
+    e = q - p
+    n1, n2 = np.cross(e, r - p), np.cross(s - q, -e)
+    e = e / np.maximum(np.linalg.norm(e, axis=1, keepdims=True), 1e-300)
+    return np.arctan2(np.einsum("hc,hc->h", np.cross(n1, n2), e), np.einsum("hc,hc->h", n1, n2))
+
+
+def fold_change(V_in: np.ndarray, V_out: np.ndarray, F: np.ndarray) -> tuple[float, np.ndarray, str]:
+    """The largest change of any fold (degrees), its hinge ``(p, q, r, s)`` and where it is.
+
+    Blind to rigid motions and to scale. Returns ``(degrees, hinge (4,),
+    'diagonal' | 'edge')``; ``(0, [], '')`` for a mesh without folds.
+    """
+    hinges, kind = fold_hinges(F)
+    if len(hinges) == 0:
+        return 0.0, np.zeros(0, np.int64), ""
+    d = fold_angles(V_out, hinges) - fold_angles(V_in, hinges)
+    d = np.abs(np.arctan2(np.sin(d), np.cos(d)))
+    k = int(np.argmax(d))
+    return float(np.degrees(d[k])), hinges[k], ("diagonal", "edge")[kind[k]]
 
 
 def mesh_edges(F: np.ndarray) -> np.ndarray:
@@ -73,9 +137,12 @@ def distortion(V_in: np.ndarray, V_out: np.ndarray, F: np.ndarray, *, layout: Fe
         each face side), ``stretch`` (the largest ``max(ratio, 1/ratio)``)
         and ``worst_edge`` (its two vertices, in ``F``'s numbering),
         ``dihedral_change_max_degrees`` (over the feature layout's hinges),
-        ``bending_energy_before`` and ``_after``, ``feature_rms`` (length and
-        angle residuals against the input's, as in the projection, over the
-        input's median length).
+        ``fold_max_degrees`` (the largest change over every fold,
+        :func:`fold_hinges`), ``worst_fold`` (its hinge ``p, q, r, s``: the
+        edge ``p-q`` and the triangles' far corners) and ``worst_fold_at``
+        ('diagonal' or 'edge'), ``bending_energy_before`` and ``_after``,
+        ``feature_rms`` (length and angle residuals against the input's, as in
+        the projection, over the input's median length).
     """
     layout = layout or feature_layout(F)
     E = mesh_edges(F)
@@ -88,7 +155,9 @@ def distortion(V_in: np.ndarray, V_out: np.ndarray, F: np.ndarray, *, layout: Fe
     X_in = compute_features(V_in * scale, layout)
     w = default_angle_weight(X_in[None], layout)
     r = residuals(np.asarray(V_out, float)[None], X_in[None], layout, w)[0]
-    return {"edge_ratio_min": float(ratio.min()), "edge_ratio_max": float(ratio.max()),
+    fold, hinge, at = fold_change(V_in, V_out, F)
+    return {"fold_max_degrees": fold, "worst_fold": [int(k) for k in hinge], "worst_fold_at": at,
+            "edge_ratio_min": float(ratio.min()), "edge_ratio_max": float(ratio.max()),
             "stretch": float(stretch[worst]), "worst_edge": [int(E[worst, 0]), int(E[worst, 1])],
             "worst_edge_ratio": float(ratio[worst]),
             "dihedral_change_max_degrees": float(np.degrees(dtheta.max(initial=0.0))),

@@ -49,7 +49,7 @@ class LatentSearch:
 
 def latent_search(decode, z0: np.ndarray, V_in: np.ndarray, index: np.ndarray, normal: np.ndarray,
                   offset: np.ndarray, *, weight: float = WEIGHT, keep_detail: bool = True, rigid: bool = True,
-                  rounds: int = 3, max_iter: int = 200) -> LatentSearch:
+                  rounds: int = 3, max_iter: int = 200, motion: str = "rigid", up=None) -> LatentSearch:
     """L-BFGS over the latent vector, alternating with the best rigid motion.
 
     The rigid motion is not a variable of the L-BFGS itself: the decoded
@@ -79,6 +79,10 @@ def latent_search(decode, z0: np.ndarray, V_in: np.ndarray, index: np.ndarray, n
         Let the mesh's rotation and translation vary freely.
     rounds : int
         Motion fits and searches, alternated (``rigid`` only).
+    motion : {'rigid', 'upright'}
+        With ``rigid``: any rotation, or turns about ``up`` only.
+    up : (3,) array, optional
+        The vertical in the model's frame, for 'upright'.
     """
     import torch
     from scipy.optimize import minimize
@@ -136,7 +140,7 @@ def latent_search(decode, z0: np.ndarray, V_in: np.ndarray, index: np.ndarray, n
             if rigid:
                 with torch.no_grad():
                     W = shape(torch.as_tensor(z)).numpy()
-                m = fit_motion(W, rows, pivot=V_in.mean(0))
+                m = fit_motion(W, rows, pivot=V_in.mean(0), kind=motion, up=up if up is not None else "z")
             res, final, V = search(z, m)
             z, iterations, evaluations = res.x, iterations + int(res.nit), evaluations + int(res.nfev)
             if res.nit == 0:

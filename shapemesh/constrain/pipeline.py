@@ -2,8 +2,11 @@
 
 1. *Rigid motion.* Lengths and angles don't see rigid motions, so the
    motion of the input that best meets the constraints comes first, for
-   free (:func:`~shapemesh.constrain.rigid.fit_motion`). Constraints that a
-   rigid motion can meet are met by one, exactly.
+   free (:func:`~shapemesh.constrain.rigid.fit_motion`), of the kind the
+   user allows: by default 'upright' (translations and turns about the up
+   axis, z unless ``up`` says otherwise: a designer's frame has gravity, and
+   a shell is not tipped onto its side to put an arch on the ground).
+   Constraints that such a motion can meet are met by one, exactly.
 2. *Shape change*, by one of two methods:
 
    - ``project``: the exact projection from the (moved) input itself: keep
@@ -13,7 +16,9 @@
 
 3. *Verdict.* The result is measured against the input, rigid motions aside
    (:func:`~shapemesh.constrain.distortion.distortion`): beyond
-   ``max_stretch`` on any edge it is "distorted", never "met".
+   ``max_stretch`` on any edge, or ``max_fold`` on any fold (both diagonal
+   splits of every quad, every edge between two quads), it is "distorted",
+   never "met". The report gives the tilt of the up axis.
 
 Everything runs in the user's frame and numbering; the latent search alone
 works in the model's frame, in a grid numbering chosen from the shape (the
@@ -29,10 +34,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from shapemesh.constrain.constraints import Constraints
-from shapemesh.constrain.distortion import MAX_STRETCH, distortion
+from shapemesh.constrain.distortion import MAX_FOLD, MAX_STRETCH, STRETCH_TOLERANCE, distortion
 from shapemesh.constrain.latent import WEIGHT, latent_search
 from shapemesh.constrain.project import ANCHOR, ANCHOR_HELD, SMOOTH, project
-from shapemesh.constrain.rigid import MOTIONS, Motion, fit_motion
+from shapemesh.constrain.rigid import MOTION, MOTIONS, UP, Motion, fit_motion, tilt_degrees, up_vector
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import proper_rotation
 from shapemesh.geometry.features import compute_features
@@ -55,7 +60,7 @@ MET = 1e-9
 
 
 class Distorted(ShapemeshError):
-    """The constraints were met, but only by stretching the mesh beyond ``max_stretch``."""
+    """The constraints were met, but only by stretching beyond ``max_stretch`` or folding beyond ``max_fold``."""
 
     exit_code = 3
 
@@ -91,14 +96,22 @@ class ConstrainResult:
         if self.status == "distorted":
             i, j = d["worst_edge"]
             grow = "stretched" if d["worst_edge_ratio"] > 1 else "shrunk"
+            what = []
+            if d["stretch"] > self.report["max_stretch"] * (1 + STRETCH_TOLERANCE):
+                what.append(f"edge {i}-{j} {grow} by a factor of {d['stretch']:.3g} (limit "
+                            f"{self.report['max_stretch']:g})")
+            if d["fold_max_degrees"] > self.report["max_fold"]:
+                p, q, a, b = d["worst_fold"]
+                where = "across the quad's diagonal" if d["worst_fold_at"] == "diagonal" else "across the quads' edge"
+                what.append(f"the fold at {p}-{q} {where} (triangles {p}-{q}-{a}, {q}-{p}-{b}) changed by "
+                            f"{d['fold_max_degrees']:.1f} deg (limit {self.report['max_fold']:g})")
             hint = ""
             if self.report.get("stretch_tried", {}).get("latent", 0) is None:
                 n = self.report["mesh"]["grid"]
                 hint = (f"; the learned space was not tried: no {n} model (shapemesh models build --size {n}, "
                         "or --model AE.pt)")
-            return (f"constraints met only by distorting the mesh: edge {i}-{j} {grow} by a factor of "
-                    f"{d['stretch']:.3g} (limit {self.report['max_stretch']:g}); the output is written, see the "
-                    f"report's 'distortion', or relax the constraints{hint}")
+            return (f"constraints met only by distorting the mesh: {' and '.join(what)}; the output is written, "
+                    f"see the report's 'distortion', or relax the constraints{hint}")
         if self.status == "approximate":
             return (f"constraints met only approximately: residual up to "
                     f"{self.report['residual_max_over_diagonal']:.2e} of the diagonal")
@@ -140,9 +153,9 @@ def roughness(V: np.ndarray, size) -> float:
 
 def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints, *, method: str = METHOD,
                    weight: float = WEIGHT, project_exactly: bool = True, anchor: float | None = None,
-                   smooth: float = SMOOTH, keep_detail: bool = True, motion: str = "rigid",
-                   allow_scale: bool = False, max_stretch: float = MAX_STRETCH,
-                   max_iter: int = 200, grid: GridMap | None = None) -> ConstrainResult:
+                   smooth: float = SMOOTH, keep_detail: bool = True, motion: str = MOTION,
+                   allow_scale: bool = False, max_stretch: float = MAX_STRETCH, max_fold: float = MAX_FOLD,
+                   max_iter: int = 200, grid: GridMap | None = None, up=UP) -> ConstrainResult:
     """Constrain a user's grid mesh: free rigid motion, then the shape change, then exactness.
 
     Parameters
@@ -166,21 +179,28 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
         Run the projection after the latent search (method 'latent').
     anchor, smooth : float
         The projection's weights (:func:`~shapemesh.constrain.project.project`);
-        ``anchor`` by default ``ANCHOR`` with the rigid motion free, else
-        ``ANCHOR_HELD``.
+        ``anchor`` by default ``ANCHOR`` where a motion is free, else
+        (``motion='none'``) ``ANCHOR_HELD``.
     keep_detail : bool
         Latent search over the input moved by the learned change (True) or
         over the decoded shapes themselves (the thesis).
-    motion : {'rigid', 'translation', 'none'}
-        What the mesh may do for free.
+    motion : {'upright', 'rigid', 'translation', 'none'}
+        What the mesh may do for free: 'upright' (the default) translations
+        and turns about ``up``; 'rigid' any rotation too; 'translation';
+        'none' holds it where it is (no rigid motion, the projection's
+        included).
     allow_scale : bool
         Also a free uniform scale (the distortion is then measured against
         the scaled input).
     max_stretch : float
         The edge-length ratio (or its inverse) beyond which the result is
-        'distorted'.
+        'distorted' (beyond round-off: ``max_stretch (1 + 1e-9)``).
+    max_fold : float
+        The change of any fold, in degrees, beyond which it is 'distorted'.
     grid : GridMap, optional
         The mesh's recognised numbering, if already known (:attr:`UserMesh.grid`).
+    up : {'x', 'y', 'z'} or (3,) array
+        The vertical of the mesh's frame.
     """
     if method not in METHODS:
         raise ShapemeshError(f"method must be one of {', '.join(METHODS)} (got {method!r})")
@@ -192,10 +212,14 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
         raise ShapemeshError(f"smooth must be a number >= 0 (got {smooth})")
     if not (max_stretch >= 1 and np.isfinite(max_stretch)):
         raise ShapemeshError(f"max_stretch must be a number >= 1 (got {max_stretch})")
+    if not (max_fold >= 0 and np.isfinite(max_fold)):
+        raise ShapemeshError(f"max_fold must be a number of degrees >= 0 (got {max_fold})")
+    up_vec = up_vector(up)
     if anchor is None:
-        anchor = ANCHOR if motion == "rigid" else ANCHOR_HELD
+        anchor = ANCHOR_HELD if motion == "none" else ANCHOR
     kw = dict(weight=weight, project_exactly=project_exactly, anchor=anchor, smooth=smooth, keep_detail=keep_detail,
-              motion=motion, allow_scale=allow_scale, max_stretch=max_stretch, max_iter=max_iter, grid=grid)
+              motion=motion, allow_scale=allow_scale, max_stretch=max_stretch, max_fold=max_fold, max_iter=max_iter,
+              grid=grid, up=up)
     if method == "auto":
         t_all = time.perf_counter()
         first = constrain_mesh(V, F, None, constraints, method="project", **kw)
@@ -224,10 +248,11 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     t_all = time.perf_counter()
     if grid is None:
         grid = recognise_grid(F, len(V), V)
-    first = fit_motion(V, constraints, kind=motion, allow_scale=allow_scale)
+    first = fit_motion(V, constraints, kind=motion, allow_scale=allow_scale, up=up_vec)
     V1 = first(V)
     report = {"mesh": {"vertices": len(V), "grid": grid.label, "bbox_diagonal": diag},
-              "method": method, "motion": motion, "allow_scale": allow_scale, "max_stretch": max_stretch}
+              "method": method, "motion": motion, "up": up if isinstance(up, str) else up_vec.tolist(),
+              "allow_scale": allow_scale, "max_stretch": max_stretch, "max_fold": max_fold}
     V_latent = None
     Y = V1
     if method == "latent":
@@ -235,7 +260,8 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
             raise ShapemeshError("method 'latent' needs an autoencoder model")
         grid.oriented_for(model.size)  # refused here, before the search, with both sizes named
         V_latent, report["latent"] = _latent(V1, F, model, grid, constraints, weight=weight,
-                                             keep_detail=keep_detail, rigid=motion == "rigid", max_iter=max_iter)
+                                             keep_detail=keep_detail, motion=motion, up=up_vec,
+                                             max_iter=max_iter)
         report["latent"].update(_stage(constraints, V, V_latent, diag, grid))
         report["weight"], report["keep_detail"] = weight, keep_detail
         Y = V_latent
@@ -243,7 +269,7 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     if method == "project" or project_exactly:
         t = time.perf_counter()
         P = project(Y, F, constraints, anchor=anchor, smooth=smooth, lines=grid.perm[line_triples(grid.size)],
-                    motion=motion)
+                    motion=motion, up=up_vec)
         V_out = P.V
         report["projection"] = {"iterations": P.iterations, "seconds": time.perf_counter() - t, "smooth": smooth,
                                 "anchor": anchor, "feature_rms": P.feature_rms,
@@ -252,19 +278,22 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     Vc, Wc = grid.to_canonical(V), grid.to_canonical(V_out)
     dist = distortion(Vc, Wc, Fc, scale=first.scale)
     dist["worst_edge"] = [int(grid.perm[k]) for k in dist["worst_edge"]]  # the user's vertex indices
+    dist["worst_fold"] = [int(grid.perm[k]) for k in dist["worst_fold"]]
     report["distortion"] = dist
-    report["rigid_motion"] = rigid_part(V, V_out).report() | {"scale": first.scale}
+    moved = rigid_part(V, V_out)
+    report["rigid_motion"] = moved.report() | {"scale": first.scale, "tilt_degrees": tilt_degrees(moved.R, up_vec)}
     report["input_roughness"], report["roughness"] = roughness(Vc, n), roughness(Wc, n)
     residual = float(constraints.residual(V_out).max(initial=0.0))
     report["residual_max_over_diagonal"] = residual / diag
-    report["status"] = ("distorted" if dist["stretch"] > max_stretch else
+    too_far = dist["stretch"] > max_stretch * (1 + STRETCH_TOLERANCE) or dist["fold_max_degrees"] > max_fold
+    report["status"] = ("distorted" if too_far else
                         "approximate" if residual > MET * diag + 8 * np.finfo(float).eps * np.abs(V_out).max()
                         else "met")
     report["seconds"] = time.perf_counter() - t_all
     return ConstrainResult(V=V_out, V_latent=V_latent, report=report)
 
 
-def _latent(V1, F, model, grid, constraints, *, weight, keep_detail, rigid, max_iter):
+def _latent(V1, F, model, grid, constraints, *, weight, keep_detail, motion, up, max_iter):
     """The latent search from ``V1`` (user frame), back in the user's frame: (V, report)."""
     from shapemesh.nn.autoencoder import decoder_to_vertices, encode_features, integrator_of
 
@@ -274,6 +303,7 @@ def _latent(V1, F, model, grid, constraints, *, weight, keep_detail, rigid, max_
     rows = constraints.renumbered(ug.grid.inverse).moved(ug.scale, ug.R, ug.t)
     decode = decoder_to_vertices(model, integrator_of(model))
     ls = latent_search(lambda z: decode(z)[1], z0, ug.model_vertices, rows.vertex, rows.normal, rows.offset,
-                       weight=weight, keep_detail=keep_detail, rigid=rigid, max_iter=max_iter)
+                       weight=weight, keep_detail=keep_detail, rigid=motion in ("rigid", "upright"),
+                       motion="upright" if motion == "upright" else "rigid", up=ug.R @ up, max_iter=max_iter)
     return ug.to_user_mesh(ls.V), {"iterations": ls.iterations, "evaluations": ls.evaluations, "cost": ls.cost,
                                    "seconds": time.perf_counter() - t}

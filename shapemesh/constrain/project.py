@@ -9,10 +9,26 @@ where ``r`` are the length and angle residuals against target features and
 ``D2`` the second differences along grid lines. The constraints are linear,
 so each constrained vertex moves only in the directions they leave free
 (:meth:`Constraints.free_basis`): they hold to round-off at every step. The
-motion ``m`` makes both pulls blind to rigid motions, so a mesh that a rigid
-motion fits to its constraints is moved, not bent; it is refitted (closed
-form, :func:`~shapemesh.constrain.rigid.procrustes`) after every step, which
-lowers the same cost.
+motion ``m`` (of the kind the user allowed: by default translations and
+turns about the up axis) makes both pulls blind to those motions, so a mesh
+that such a motion fits to its constraints is moved, not bent; it is refitted
+(closed form, :func:`~shapemesh.constrain.rigid.procrustes`) after every step,
+which lowers the same cost.
+
+The lengths and angles are blind to every rigid motion, allowed or not, and
+a Gauss-Newton step sees a turn only to first order (a linearised turn is a
+turn and a stretch), so the change itself is given no turn of its own ::
+
+    + hold |P (x - m(Y))|^2
+
+with ``P`` the infinitesimal turns of ``m(Y)`` about its centroid: turns are
+``m``'s, and ``m`` takes only the allowed ones (for 'upright' about the up
+axis). Without it a feature-keeping solve tips the mesh rather than bend it
+(quadmesh.obj with its arched edge on the ground turned 63 degrees, the
+hypar 36 with ``motion='none'``), and an upright fit drifted 6 degrees off
+the vertical through linearised turns. Translations are the anchor's, so a
+local edit stays local (holding the translation too moved the rest of a
+raised crown down).
 """
 
 from __future__ import annotations
@@ -23,22 +39,60 @@ import numpy as np
 import scipy.sparse as sp
 
 from shapemesh.constrain.constraints import Constraints
-from shapemesh.constrain.rigid import Motion, procrustes
+from shapemesh.constrain.rigid import UP, Motion, procrustes, turn_axes, up_vector
 from shapemesh.geometry.features import FeatureLayout, compute_features, feature_layout
 from shapemesh.integrate.residuals import BatchJacobian, angle_weights, residuals
 from shapemesh.integrate.sparse import BandedSPD
 
 # Small: with the rigid motion free it only settles what the features leave free.
 ANCHOR = 1e-4
-# Where rigid motions are not free (--motion translation or none), the pull
-# towards the input is what holds the mesh in place: quadmesh.obj with its
-# arched edge pushed to the ground tipped 40 degrees at 1e-4, 6 at 1e-2.
+# With --motion none the pull towards the input is what holds the mesh's
+# place (its turns are held by HOLD): a local edit stays local.
 ANCHOR_HELD = 1e-2
 # Weight of a smooth change against the features' weight 1. Without it a
 # large squeeze is absorbed by the corner quads (4x4: roughness 0.54 where
 # the latent mesh had 0.15); at 1 the change spreads along the grid lines
 # (0.19) for a feature RMS 2-3 times larger (docs/benchmarks.md).
 SMOOTH = 1.0
+# Weight of the change's turn (its least-squares rigid turn, in length units,
+# against the features' weight 1): large, so that what the motion does not
+# allow does not happen (tilt under 0.01 degree on every tipping case of
+# issue 24; 1e2 to 1e8 gave the same results there), but finite, so that
+# constraints which themselves demand a tilt are met by bending, with the
+# verdict saying so.
+HOLD = 1e4
+# The same for the turns the motion allows: they are the motion's to take
+# (its closed-form refit), so a step takes them only slowly. At 0 a
+# linearised turn about z of 36-81 degrees in a step dragged the held turns
+# along (canopy_12x7 with its sagging edge levelled: tilt 13 degrees); 1e-2
+# and 1 both kept every tipping case of issue 24 under 0.01 degree.
+TURN_DAMP = 1e-2
+
+
+def turn_modes(Z: np.ndarray, motion: str = "rigid", up=UP, hold: float = HOLD,
+               damp: float = TURN_DAMP) -> tuple[np.ndarray, np.ndarray]:
+    """Orthonormal infinitesimal turns of ``Z`` (nv, 3) about its centroid, and the weight of each.
+
+    Returns
+    -------
+    P : (3 nv, k) array
+        The turns ``motion`` allows first (weight ``damp``), then the rest
+        of the turns (weight ``hold``); k = 3, fewer for a mesh on a line.
+    weight : (k,) array
+    """
+    u = up_vector(up)
+    free = turn_axes(motion, u)
+    if free.shape[1] == 1:
+        e1 = np.cross(u, np.eye(3)[np.argmin(np.abs(u))])
+        e1 /= np.linalg.norm(e1)
+        axes = np.stack([u, e1, np.cross(u, e1)])
+    else:
+        axes = np.eye(3)
+    w = np.where(np.arange(3) < free.shape[1], damp, hold)
+    r = Z - Z.mean(0)
+    Q, Rq = np.linalg.qr(np.stack([np.cross(ax, r).reshape(-1) for ax in axes], 1))
+    keep = np.abs(np.diag(Rq)) > 1e-12 * max(np.abs(Rq).max(), 1e-300)  # a mesh on a line turns about two axes
+    return Q[:, keep], w[keep]
 
 
 def second_differences(lines: np.ndarray, nv: int) -> sp.csr_matrix:
@@ -74,7 +128,7 @@ class Projection:
 def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=None,
             layout: FeatureLayout | None = None, anchor: float = ANCHOR, smooth: float = 0.0, lines=None,
             start: np.ndarray | None = None, motion: str = "rigid", max_iter: int = 100,
-            tol: float = 1e-7) -> Projection:
+            tol: float = 1e-7, up=UP, hold: float | None = None) -> Projection:
     """Meet ``constraints`` exactly, as close as possible to ``V0``'s shape (up to a rigid motion).
 
     Parameters
@@ -100,8 +154,12 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
         ``V0``'s numbering; needed for ``smooth``.
     start : (nv, 3) array, optional
         Where to start (default ``V0``); moved onto the constraints first.
-    motion : {'rigid', 'translation', 'none'}
-        What ``m`` may be.
+    motion : {'upright', 'rigid', 'translation', 'none'}
+        What ``m`` may be (the change's own turn is held by ``hold``).
+    up : {'x', 'y', 'z'} or (3,) array
+        The vertical, for 'upright'.
+    hold : float, optional
+        Weight of the change's turn (see the module notes); default ``HOLD``.
 
     Returns
     -------
@@ -119,31 +177,40 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
 
     def fit(x):
         DX = None if D2 is None else (D2 @ x.reshape(-1)).reshape(-1, 3)
-        return procrustes(x, Y, weight=a, DX=DX, DY=DY, dweight=s if D2 is not None else 0.0, kind=motion)
+        return procrustes(x, Y, weight=a, DX=DX, DY=DY, dweight=s if D2 is not None else 0.0, kind=motion, up=up)
 
-    def cost_of(x, r, m):
+    b = float(HOLD if hold is None else hold)
+
+    def turns(m):
+        return turn_modes(m(Y), motion, up, hold=b)
+
+    def cost_of(x, r, m, P):
         e = (x - m(Y)).reshape(-1)
         c = r @ r + a * (e @ e)
         if D2 is not None:
             De = D2 @ e
             c += s * (De @ De)
+        Pe = P[0].T @ e
+        c += P[1] @ (Pe * Pe)
         return c
 
     rows, cols, vals = constraints.free_basis(nv)
     nfree = int(cols.max(initial=-1)) + 1
     m = fit(x)
+    P = turns(m)
     r = residuals(x[None], X[None], layout, w)[0]
     if nfree == 0:  # every coordinate fixed: the constraints are the answer
         return Projection(V=x, motion=m, iterations=0, feature_rms=float(np.sqrt(r @ r / len(r))))
     T = sp.csr_matrix((vals, (rows, cols)), shape=(3 * nv, nfree))
     Q = None if D2 is None else (T.T @ (D2.T @ D2) @ T).tocsr()
     jac = BatchJacobian(layout, nv)
-    cost = cost_of(x, r, m)
+    cost = cost_of(x, r, m, P)
     mu, it, solver = 1e-6, 0, None
     for it in range(1, max_iter + 1):
         J = jac(x[None], w) @ T
         e = (x - m(Y)).reshape(-1)
-        g = J.T @ r + T.T @ (a * e + (0 if D2 is None else s * (D2.T @ (D2 @ e))))
+        g = J.T @ r + T.T @ (a * e + (0 if D2 is None else s * (D2.T @ (D2 @ e))) + P[0] @ (P[1] * (P[0].T @ e)))
+        U = T.T @ P[0]                   # the turns' low-rank part of the Hessian: b U U^T
         H = J.T @ J
         if Q is not None:
             H = H + s * Q
@@ -152,11 +219,11 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
         diag = H.diagonal() + a
         scale = diag.mean()
         while True:
-            dy = solver.solve(H, diag + mu * scale, -g)
+            dy = _solve(solver, H, diag + mu * scale, -g, U, P[1])
             if dy is not None:
                 xn = constraints.meet(x + (T @ dy).reshape(nv, 3))
                 rn = residuals(xn[None], X[None], layout, w)[0]
-                cn = cost_of(xn, rn, m)
+                cn = cost_of(xn, rn, m, P)
                 if cn <= cost:
                     break
             mu *= 10
@@ -164,11 +231,34 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
                 break
         if dy is None or cn > cost:
             break
-        m = fit(xn)                      # the closed-form best motion: lowers the cost further
-        cn = cost_of(xn, rn, m)
+        # The closed-form best motion lowers the pulls further; it does not
+        # see the turns' term, which depends on it, so it is kept only where
+        # the whole cost falls.
+        m2 = fit(xn)
+        P2 = turns(m2)
+        c2 = cost_of(xn, rn, m2, P2)
+        if c2 <= cn:
+            m, P, cn = m2, P2, c2
         done = cost - cn <= tol * max(cost, 1e-300) or np.abs(dy).max() <= 1e-15 * (1 + np.abs(x).max())
         x, r, cost = xn, rn, cn
         mu = max(mu / 10, 1e-12)
         if done:
             break
     return Projection(V=x, motion=m, iterations=it, feature_rms=float(np.sqrt((r @ r) / len(r))))
+
+
+def _solve(solver: BandedSPD, H, diagonal: np.ndarray, rhs: np.ndarray, U: np.ndarray, weight: np.ndarray):
+    """``(H + U diag(weight) U^T) x = rhs`` (``H``'s diagonal replaced), by Woodbury over the banded solve.
+
+    None where the matrix is not positive definite.
+    """
+    use = weight > 0
+    U, weight = U[:, use], weight[use]
+    if U.shape[1] == 0:
+        return solver.solve(H, diagonal, rhs)
+    Z = solver.solve(H, diagonal, np.column_stack([rhs, U]))
+    if Z is None:
+        return None
+    z, ZU = Z[:, 0], Z[:, 1:]
+    S = np.diag(1 / weight) + U.T @ ZU
+    return z - ZU @ np.linalg.solve(S, U.T @ z)

@@ -14,9 +14,44 @@ from dataclasses import dataclass
 import numpy as np
 
 from shapemesh.constrain.constraints import Constraints
+from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import proper_rotation
 
-MOTIONS = ("rigid", "translation", "none")
+# The free motions, as a designer's frame has them: 'upright' (the default)
+# keeps the vertical (translations and turns about the up axis: gravity stays
+# down, the ground stays the ground); 'rigid' any rotation; 'translation';
+# 'none' holds the mesh where it is.
+MOTIONS = ("upright", "rigid", "translation", "none")
+MOTION = "upright"
+UP = "z"
+
+
+def up_vector(up) -> np.ndarray:
+    """The unit up direction (3,) of ``'x'``, ``'y'``, ``'z'`` or a vector."""
+    if isinstance(up, str):
+        if up not in ("x", "y", "z"):
+            raise ShapemeshError(f"up must be one of x, y, z (got {up!r})")
+        return np.eye(3)[{"x": 0, "y": 1, "z": 2}[up]]
+    u = np.asarray(up, float).reshape(3)
+    size = float(np.linalg.norm(u))
+    if not (np.isfinite(size) and size > 0):
+        raise ShapemeshError(f"up must be a non-zero direction (got {u.tolist()})")
+    return u / size
+
+
+def turn_axes(kind: str, up=UP) -> np.ndarray:
+    """(3, k) the axes a motion of ``kind`` may turn about: all three, the up axis, or none."""
+    if kind == "rigid":
+        return np.eye(3)
+    if kind == "upright":
+        return up_vector(up)[:, None]
+    return np.zeros((3, 0))
+
+
+def tilt_degrees(R: np.ndarray, up=UP) -> float:
+    """The angle between the up direction and where the rotation ``R`` takes it."""
+    u = up_vector(up)
+    return float(np.degrees(np.arctan2(np.linalg.norm(np.cross(u, R @ u)), u @ R @ u)))
 
 
 def rotation(w: np.ndarray) -> np.ndarray:
@@ -68,7 +103,7 @@ class Motion:
 
 
 def fit_motion(V: np.ndarray, constraints: Constraints, *, kind: str = "rigid", allow_scale: bool = False,
-               pivot: np.ndarray | None = None, iterations: int = 100) -> Motion:
+               pivot: np.ndarray | None = None, iterations: int = 100, up=UP) -> Motion:
     """The motion of ``V`` that best meets ``constraints`` (least squares over their rows).
 
     Damped Gauss-Newton over a rotation increment ``w``, the translation
@@ -79,11 +114,14 @@ def fit_motion(V: np.ndarray, constraints: Constraints, *, kind: str = "rigid", 
     ----------
     V : (nv, 3) array
     constraints : Constraints
-    kind : {'rigid', 'translation', 'none'}
+    kind : {'upright', 'rigid', 'translation', 'none'}
+        'upright': translations and turns about ``up`` only.
     allow_scale : bool
         Fit a uniform scale about the pivot too.
     pivot : (3,) array, optional
         Default: the centroid of ``V``.
+    up : {'x', 'y', 'z'} or (3,) array
+        The vertical, for 'upright'.
 
     Returns
     -------
@@ -94,14 +132,18 @@ def fit_motion(V: np.ndarray, constraints: Constraints, *, kind: str = "rigid", 
     m = Motion.identity(c)
     if kind == "none" and not allow_scale or len(constraints.vertex) == 0:
         return m
-    if kind == "rigid":
+    if kind not in MOTIONS:
+        raise ShapemeshError(f"motion must be one of {', '.join(MOTIONS)} (got {kind!r})")
+    if kind in ("rigid", "upright"):
         # A translation first, then the rotation for what it leaves: a
         # minimum-norm step would otherwise spread a pure shift over both.
         m = fit_motion(V, constraints, kind="translation", allow_scale=allow_scale, pivot=c, iterations=iterations)
     n, d = constraints.normal, constraints.offset
     q0 = V[constraints.vertex] - c                          # (r, 3)
     size = float(np.linalg.norm(V - c, axis=1).max()) or 1.0  # rotation-invariant: the same path in any frame
-    cols = {"rigid": slice(0, 6), "translation": slice(3, 6), "none": slice(6, 6)}[kind]
+    B = turn_axes(kind, up)                                  # (3, k): the rotation vector is B theta
+    k = B.shape[1]
+    moves = kind != "none"
 
     def residual(m):
         return np.einsum("rc,rc->r", n, m(V[constraints.vertex])) - d
@@ -110,21 +152,22 @@ def fit_motion(V: np.ndarray, constraints: Constraints, *, kind: str = "rigid", 
     cost = r @ r
     for _ in range(iterations if cost > 1e-28 * size ** 2 else 0):
         q = m.scale * q0 @ m.R.T                              # (r, 3), rotated about the pivot
-        J = np.concatenate([np.cross(q, n) / size, n, np.einsum("rc,rc->r", n, q)[:, None]], 1)  # w, t, log s
-        use = np.zeros(7, bool)
-        use[cols] = True
-        use[6] = allow_scale
+        J = np.concatenate([np.cross(q, n) @ B / size, n, np.einsum("rc,rc->r", n, q)[:, None]], 1)  # theta, t, log s
+        use = np.zeros(k + 4, bool)
+        use[:k] = True
+        use[k:k + 3] = moves
+        use[k + 3] = allow_scale
         # Damped (Levenberg): a direction the constraints barely see (a
         # rotation about the only point held) gets no step, where a plain
         # least-squares step would take a large one that round-off decides.
         Ju = J[:, use]
         H = Ju.T @ Ju
         H[np.diag_indices_from(H)] += 1e-8 * np.trace(H) + 1e-300
-        step = np.zeros(7)
+        step = np.zeros(k + 4)
         step[use] = -np.linalg.solve(H, Ju.T @ r)
         for _ in range(30):                                   # backtrack: the rotation is not linear
-            R = rotation(step[:3] / size) @ m.R
-            trial = Motion(R, m.t + step[3:6], m.scale * float(np.exp(step[6])), c)
+            R = rotation(B @ step[:k] / size) @ m.R
+            trial = Motion(R, m.t + step[k:k + 3], m.scale * float(np.exp(step[k + 3])), c)
             rt = residual(trial)
             if rt @ rt <= cost:
                 break
@@ -141,7 +184,7 @@ def fit_motion(V: np.ndarray, constraints: Constraints, *, kind: str = "rigid", 
 
 
 def procrustes(X: np.ndarray, Y: np.ndarray, *, weight: float = 1.0, DX=None, DY=None, dweight: float = 0.0,
-               kind: str = "rigid", pivot: np.ndarray | None = None) -> Motion:
+               kind: str = "rigid", pivot: np.ndarray | None = None, up=UP) -> Motion:
     """The motion ``m`` minimising ``weight |X - m(Y)|^2 + dweight |DX - R DY|^2``.
 
     ``DX``, ``DY`` are translation-free quantities of the two meshes (second
@@ -151,19 +194,31 @@ def procrustes(X: np.ndarray, Y: np.ndarray, *, weight: float = 1.0, DX=None, DY
     ----------
     X, Y : (nv, 3) arrays
     DX, DY : (k, 3) arrays, optional
-    kind : {'rigid', 'translation', 'none'}
+    kind : {'upright', 'rigid', 'translation', 'none'}
+        'upright': the rotation turns about ``up`` only (a closed form too:
+        the best 2-D rotation in the plane normal to ``up``).
     pivot : (3,) array, optional
         Default: the centroid of ``Y``.
+    up : {'x', 'y', 'z'} or (3,) array
     """
     c = Y.mean(0) if pivot is None else pivot
     if kind == "none":
         return Motion.identity(c)
     mx, my = X.mean(0), Y.mean(0)
     R = np.eye(3)
-    if kind == "rigid":
+    if kind in ("rigid", "upright"):
         H = weight * (Y - my).T @ (X - mx)
         if DX is not None and dweight:
             H = H + dweight * DY.T @ DX
-        R = proper_rotation(H)
+        if kind == "rigid":
+            R = proper_rotation(H)
+        else:
+            # R = u u^T + cos f (I - u u^T) + sin f [u]x, so trace(R H) =
+            # u.H.u + cos f (tr H - u.H.u) + sin f tr([u]x H): largest at
+            # f = atan2 of the last two coefficients.
+            u = up_vector(up)
+            K = np.array([[0, -u[2], u[1]], [u[2], 0, -u[0]], [-u[1], u[0], 0]])
+            f = np.arctan2(np.trace(K @ H), np.trace(H) - u @ H @ u)
+            R = np.outer(u, u) + np.cos(f) * (np.eye(3) - np.outer(u, u)) + np.sin(f) * K
     # weight |X - R (Y - c) - c - t|^2 is least at the means: t = mx - R (my - c) - c
     return Motion(R, mx - (my - c) @ R.T - c, 1.0, c)
