@@ -136,9 +136,10 @@ def test_projection_is_exact_and_a_no_op_when_already_met():
     r0 = row_vertices(n, 0)
     C = Constraints().add_plane(r0, [0, 1, 0], V[r0, 1].mean() - 0.05, "y")
     C.add_point(n * (n + 1) + n, V[-1] + [0.05, 0.02, 0.1], "p")
-    P = project(V, F, C.check(len(V)), smooth=1.0, lines=line_triples(n))
-    assert C.residual(P.V).max() == 0.0  # axis constraints: exact, not approximately
-    assert P.feature_rms < 1e-2
+    for kw in (dict(edges=0, folds=0), {}):  # the features alone; with the edge and fold terms (the default)
+        P = project(V, F, C.check(len(V)), smooth=1.0, lines=line_triples(n), **kw)
+        assert C.residual(P.V).max() == 0.0  # axis constraints: exact, not approximately
+        assert P.feature_rms < (1e-2 if kw else 4e-2)
     Q = project(V, F, Constraints().add_point(5, V[5], "q"))
     assert np.abs(Q.V - V).max() < 1e-12
 
@@ -151,7 +152,7 @@ def test_smooth_projection_spreads_a_squeeze():
     V = smooth_grid(n, seed=3, amp=0.3)
     last = (n + 1) ** 2 - 1
     C = Constraints().add_point(0, V[0] + [0.3, 0.3, 0], "a").add_point(last, V[last] - [0.3, 0.3, 0], "b")
-    P = {s: project(V, grid_faces(n), C, smooth=s, lines=line_triples(n)) for s in (0.0, 1.0)}
+    P = {s: project(V, grid_faces(n), C, smooth=s, lines=line_triples(n), edges=0, folds=0) for s in (0.0, 1.0)}
     assert all(C.residual(p.V).max() == 0 for p in P.values())
     assert roughness(P[1.0].V, n) < 0.8 * roughness(P[0.0].V, n)
     assert P[1.0].feature_rms > P[0.0].feature_rms       # the price: lengths and angles kept less closely
@@ -357,15 +358,15 @@ def test_distorting_result_is_written_and_exits_3(tmp_path):
     out, rep = tmp_path / "o.obj", tmp_path / "r.json"
     r = run("constrain", DATA / "hypar.obj", *pts, "--move-point", f"{mid}=0,0,3", "-o", out, "--report", rep)
     assert r.exit_code == 3, r.output
-    assert "constraints met only by distorting the mesh: edge" in r.output and "(limit 1.25)" in r.output
     report = json.loads(rep.read_text())
+    assert "constraints met only by distorting the mesh: edge" in r.output and "(limit 1.25)" in r.output
     assert report["status"] == "distorted" and report["distortion"]["stretch"] > 1.25
     assert report["residual_max_over_diagonal"] == 0 and out.exists()
     i, j = report["distortion"]["worst_edge"]
     assert f"edge {i}-{j}" in r.output
-    # Looser tolerances accept it (the fold limit too: the crown creases by 56 degrees).
+    # Looser tolerances accept it (the fold limit too: the crown creases by 76 degrees).
     r = run("constrain", DATA / "hypar.obj", *pts, "--move-point", f"{mid}=0,0,3", "-o", out, "--max-stretch", 3)
-    assert r.exit_code == 3 and "changed by 56" in r.output and "(limit 20)" in r.output, r.output
+    assert r.exit_code == 3 and "changed by 7" in r.output and "(limit 20)" in r.output, r.output
     r = run("constrain", DATA / "hypar.obj", *pts, "--move-point", f"{mid}=0,0,3", "-o", out, "--max-stretch", 3,
             "--max-fold", 90)
     assert r.exit_code == 0, r.output
@@ -602,7 +603,7 @@ def test_motion_none_moves_nothing_rigidly():
     P = project(V, F, C, motion="none", anchor=1e-2, smooth=1.0, lines=g.perm[line_triples(g.size)])
     assert np.array_equal(P.motion.R, np.eye(3)) and np.array_equal(P.motion.t, np.zeros(3))
     r = constrain_mesh(V, F, None, C, method="project", motion="none")
-    assert r.report["rigid_motion"]["rotation_degrees"] < 0.01 and r.status == "distorted"
+    assert r.report["rigid_motion"]["rotation_degrees"] < 0.01
     # The vault's sagging footing levelled (5 cm): held where it is, the rest of the vault does not move.
     mesh, F = load_quad_mesh(DATA / "vault_20x6.obj")
     g = recognise_grid(F, len(mesh.V))
@@ -680,15 +681,25 @@ def test_fold_measure_sees_a_crease_along_a_grid_line():
 
 
 def test_crown_case_reports_its_true_fold_and_creases_are_flagged(tmp_path):
-    """Issue 24: the hypar's crown raised 0.77 m read 'dihedral change up to 2.0 deg' where folds change by
-    7-14; with --smooth 0 it creases by 28-35 degrees and was 'met', exit 0."""
+    """Issue 24: the hypar's crown raised 0.77 m read 'dihedral change up to 2.0 deg' where folds changed by
+    7-14; with the old energy and --smooth 0 it creased by 28-35 degrees, reported as 1.0 and 'met'. Now the fold
+    over both splits and every edge is reported and weighed, and the default keeps it under 10 degrees."""
     pts = ["0=0,0,3", "8=0,5,0", "72=5,0,0", "80=5,5,3"]
     args = [a for p in pts for a in ("--fix-point", p)] + ["--move-point", "40=0,0,0.7681", "--method", "project"]
     rep = tmp_path / "r.json"
     r = run("constrain", DATA / "hypar.obj", *args, "-o", tmp_path / "o.obj", "--report", rep)
-    fold = json.loads(rep.read_text())["distortion"]["fold_max_degrees"]
-    assert r.exit_code == 0 and 7 < fold < 20 and f"fold change up to {fold:.1f} deg" in r.output, r.output
-    r = run("constrain", DATA / "hypar.obj", *args, "--smooth", 0, "-o", tmp_path / "o.obj", "--report", rep)
+    d = json.loads(rep.read_text())["distortion"]
+    assert r.exit_code == 0 and f"fold change up to {d['fold_max_degrees']:.1f} deg" in r.output, r.output
+    assert 5 < d["fold_max_degrees"] < 10 and d["stretch"] < 1.05
+    # the old energy (features only, no smoothing): the crease the old measure missed
+    V, F, g = _hypar()
+    C = build_constraints(V, g, fix_point=pts, move_point=["40=0,0,0.7681"])
+    old = project(V, F, C, smooth=0.0, edges=0, folds=0, motion="rigid")
+    d = distortion(V, old.V, F)
+    assert d["fold_max_degrees"] > 20 and d["dihedral_change_max_degrees"] < 0.2 * d["fold_max_degrees"]
+    # and the verdict weighs folds: the crown pulled up 3 m creases by ~76 degrees, flagged with its hinge
+    r = run("constrain", DATA / "hypar.obj", *[a for p in pts for a in ("--fix-point", p)],
+            "--move-point", "40=0,0,3", "--max-stretch", 3, "-o", tmp_path / "o.obj", "--report", rep)
     report = json.loads(rep.read_text())
     assert r.exit_code == 3 and report["status"] == "distorted" and report["distortion"]["fold_max_degrees"] > 20
     p, q, _, _ = report["distortion"]["worst_fold"]

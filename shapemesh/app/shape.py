@@ -15,7 +15,7 @@ import numpy as np
 from shapemesh.app.common import Progress, check_output, no_progress, weld_for, write_json
 from shapemesh.user_mesh import UserMesh
 from shapemesh.constrain import METHODS as CONSTRAIN_METHODS
-from shapemesh.constrain import MAX_FOLD, MOTION, MOTIONS, UP, Constraints, build_constraints, constrain_mesh
+from shapemesh.constrain import MAX_FOLD, MOTION, MOTIONS, SMOOTH, UP, Constraints, build_constraints, constrain_mesh
 from shapemesh.data.store import open_dataset, write_meshes
 from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.fileio import check_writable
@@ -181,7 +181,7 @@ class Constrained:
 def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row: int | None = None,
                    column: int | None = None, vertices: str | None = None, method: str = "auto", model=None,
                    motion: str = MOTION, allow_scale: bool = False, max_stretch: float = 1.25,
-                   weight: float = 1e4, smooth: float = 1.0, no_detail: bool = False, no_project: bool = False,
+                   weight: float = 1e4, smooth: float = SMOOTH, no_detail: bool = False, no_project: bool = False,
                    out=None, report=None, png=None, device: str = "cpu",
                    weld: float | None = None, up: str = UP, max_fold: float = MAX_FOLD) -> Constrained:
     """Fix vertices to points and rows to planes, keeping the shape; write the OBJ (and a JSON report, a PNG).

@@ -91,8 +91,9 @@ def constrain(
                                    "'distorted' (exit 3)."),
     weight: float = typer.Option(1e4, "--weight", help="--method latent: the thesis's w, the constraints' "
                                  "weight in the latent search."),
-    smooth: float = typer.Option(1.0, "--smooth", help="Projection: weight of a smooth change (second "
-                                 "differences along grid lines) against the lengths and angles; 0: those only."),
+    smooth: float = typer.Option(10.0, "--smooth", help="Projection: weight of a smooth change (second "
+                                 "differences along grid lines) against the lengths and angles; 0: those only "
+                                 "(docs/benchmarks.md: 10 measured best beside the edge and fold terms)."),
     no_detail: bool = typer.Option(False, "--no-detail", help="--method latent: search the decoded shapes "
                                    "themselves, as the thesis does (the result is the autoencoder's version of "
                                    "the mesh)."),

@@ -51,7 +51,16 @@ def fold_hinges(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """
     F = np.asarray(F, dtype=np.int64)
     diag = np.concatenate([F[:, [0, 2, 1, 3]], F[:, [1, 3, 2, 0]]])
-    f1, k1, f2, k2 = interior_edge_faces(F)
+    # Quad sides matched as unordered pairs, so that faces of either
+    # orientation (a file's own, mixed) give the same hinges.
+    p, q = F.reshape(-1), np.roll(F, -1, axis=1).reshape(-1)
+    key = np.minimum(p, q) * (int(F.max(initial=0)) + 1) + np.maximum(p, q)
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    twin = np.flatnonzero(ks[1:] == ks[:-1])
+    twin = twin[(np.r_[twin[1:], -10] != twin + 1) & (np.r_[-10, twin[:-1]] != twin - 1)]  # exactly two sides
+    s1, s2 = order[twin], order[twin + 1]
+    f1, k1, f2, k2 = s1 // 4, s1 % 4, s2 // 4, s2 % 4
     p, q = F[f1, k1], F[f1, (k1 + 1) % 4]
     wings1 = np.stack([F[f1, (k1 + 2) % 4], F[f1, (k1 + 3) % 4]], 1)
     wings2 = np.stack([F[f2, (k2 + 2) % 4], F[f2, (k2 + 3) % 4]], 1)

@@ -39,9 +39,11 @@ import numpy as np
 import scipy.sparse as sp
 
 from shapemesh.constrain.constraints import Constraints
-from shapemesh.constrain.rigid import UP, Motion, procrustes, turn_axes, up_vector
-from shapemesh.geometry.features import FeatureLayout, compute_features, feature_layout
-from shapemesh.integrate.residuals import BatchJacobian, angle_weights, residuals
+from shapemesh.constrain.rigid import UP, Motion, procrustes, rotation, turn_axes, up_vector
+from shapemesh.geometry.align import proper_rotation
+from shapemesh.geometry.features import FeatureLayout, compute_features, feature_layout, wrap_angle
+from shapemesh.constrain.distortion import fold_hinges
+from shapemesh.integrate.residuals import BatchJacobian, angle_weights, hinge_terms, residuals
 from shapemesh.integrate.sparse import BandedSPD
 
 # Small: with the rigid motion free it only settles what the features leave free.
@@ -52,20 +54,38 @@ ANCHOR_HELD = 1e-2
 # Weight of a smooth change against the features' weight 1. Without it a
 # large squeeze is absorbed by the corner quads (4x4: roughness 0.54 where
 # the latent mesh had 0.15); at 1 the change spreads along the grid lines
-# (0.19) for a feature RMS 2-3 times larger (docs/benchmarks.md).
-SMOOTH = 1.0
+# (0.19) for a feature RMS 2-3 times larger (docs/benchmarks.md). 10 with
+# EDGES and FOLDS below: chosen together on benchmarks/bench_peers.py's 45
+# cases (docs/benchmarks.md, "Against the peers"): from the old (1, 0, 0),
+# whose raised crowns stretched to a median 1.08/1.18/1.42 (ShapeOp
+# 1.02/1.03/1.10), the grid smooth 0.1-100, edges 0-10000, folds 0-300 gave
+# 1.018/1.033/1.095 with folds 3.7/8.3/24.4 degrees (ShapeOp 7.6/15.3/21.4).
+# Heavier folds (100) fold less (22.0) but stretch more (1.120); none met both.
+SMOOTH = 10.0
+# Weight of a term that keeps the mesh's own edges (face sides) at their
+# lengths, beside the features (whose lengths include face diagonals and
+# lengths across two faces, which resist bending as much as stretching).
+EDGES = 3000.0
+# Weight of a term that keeps every fold (both diagonal splits of every quad,
+# and every edge between two quads: what the verdict measures) at its angle,
+# in length units as the features' angles are.
+FOLDS = 60.0
 # Weight of the change's turn (its least-squares rigid turn, in length units,
-# against the features' weight 1): large, so that what the motion does not
-# allow does not happen (tilt under 0.01 degree on every tipping case of
-# issue 24; 1e2 to 1e8 gave the same results there), but finite, so that
+# against the features' weight 1 and the edges' EDGES): large, so that what
+# the motion does not allow does not happen (issue 24's tipping cases: tilt
+# up to 0.03 degree at 1e4, under 0.005 at 1e5 and 1e7), but finite, so that
 # constraints which themselves demand a tilt are met by bending, with the
-# verdict saying so.
-HOLD = 1e4
+# verdict saying so. Turns that fixed points demand (a side lifted, the
+# other held) are the constraints', not a free motion: the turn is held
+# relative to theirs (:func:`pinned_turn`).
+HOLD = 1e7
 # The same for the turns the motion allows: they are the motion's to take
 # (its closed-form refit), so a step takes them only slowly. At 0 a
 # linearised turn about z of 36-81 degrees in a step dragged the held turns
-# along (canopy_12x7 with its sagging edge levelled: tilt 13 degrees); 1e-2
-# and 1 both kept every tipping case of issue 24 under 0.01 degree.
+# along (canopy_12x7 with its sagging edge levelled: tilt 13 degrees); with
+# the shape terms of weight ~1 both 1e-2 and 1 held, with EDGES at 3000 1e-2
+# no longer did (tilt 10.6 with row 0 on the ground) and 30 and 3000 did; so
+# it scales with the heaviest shape term: TURN_DAMP max(1, edges).
 TURN_DAMP = 1e-2
 
 
@@ -79,6 +99,8 @@ def turn_modes(Z: np.ndarray, motion: str = "rigid", up=UP, hold: float = HOLD,
         The turns ``motion`` allows first (weight ``damp``), then the rest
         of the turns (weight ``hold``); k = 3, fewer for a mesh on a line.
     weight : (k,) array
+    held : (k,) bool array
+        The turns ``motion`` does not allow.
     """
     u = up_vector(up)
     free = turn_axes(motion, u)
@@ -88,11 +110,34 @@ def turn_modes(Z: np.ndarray, motion: str = "rigid", up=UP, hold: float = HOLD,
         axes = np.stack([u, e1, np.cross(u, e1)])
     else:
         axes = np.eye(3)
-    w = np.where(np.arange(3) < free.shape[1], damp, hold)
+    held = np.arange(3) >= free.shape[1]
+    w = np.where(held, hold, damp)
     r = Z - Z.mean(0)
     Q, Rq = np.linalg.qr(np.stack([np.cross(ax, r).reshape(-1) for ax in axes], 1))
     keep = np.abs(np.diag(Rq)) > 1e-12 * max(np.abs(Rq).max(), 1e-300)  # a mesh on a line turns about two axes
-    return Q[:, keep], w[keep]
+    return Q[:, keep], w[keep], held[keep]
+
+
+def pinned_turn(source: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The turn (3, 3) that fixed points demand: ``source`` (p, 3) onto ``target`` (p, 3), least squares.
+
+    Three points or more not on a line: the best rotation (Kabsch); two (or
+    all on a line): the least turn taking their direction to the targets';
+    fewer: none.
+    """
+    if len(source) < 2:
+        return np.eye(3)
+    a, b = source - source.mean(0), target - target.mean(0)
+    sa = np.linalg.svd(a, compute_uv=False)
+    sb = np.linalg.svd(b, compute_uv=False)
+    if sa[1] > 1e-9 * sa[0] and sb[1] > 1e-9 * sb[0]:
+        return proper_rotation(a.T @ b)
+    k = int(np.argmax(np.linalg.norm(a, axis=1)))
+    u, v = a[k] / np.linalg.norm(a[k]), b[k] / max(np.linalg.norm(b[k]), 1e-300)
+    axis, c = np.cross(u, v), float(u @ v)
+    if np.linalg.norm(axis) < 1e-15:
+        return np.eye(3)  # the same direction (or exactly reversed: no least turn; none taken)
+    return rotation(axis / np.linalg.norm(axis) * np.arctan2(np.linalg.norm(axis), c))
 
 
 def second_differences(lines: np.ndarray, nv: int) -> sp.csr_matrix:
@@ -128,7 +173,8 @@ class Projection:
 def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=None,
             layout: FeatureLayout | None = None, anchor: float = ANCHOR, smooth: float = 0.0, lines=None,
             start: np.ndarray | None = None, motion: str = "rigid", max_iter: int = 100,
-            tol: float = 1e-7, up=UP, hold: float | None = None) -> Projection:
+            tol: float = 1e-7, up=UP, hold: float | None = None, edges: float | None = None,
+            folds: float | None = None) -> Projection:
     """Meet ``constraints`` exactly, as close as possible to ``V0``'s shape (up to a rigid motion).
 
     Parameters
@@ -160,6 +206,12 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
         The vertical, for 'upright'.
     hold : float, optional
         Weight of the change's turn (see the module notes); default ``HOLD``.
+    edges : float, optional
+        Weight of ``sum_e (|e| - |e|_Y)^2`` over the mesh's edges (default ``EDGES``).
+    folds : float, optional
+        Weight of ``sum_h (w (theta_h - theta_h(Y)))^2`` over every fold
+        (:func:`~shapemesh.constrain.distortion.fold_hinges`; ``w`` the
+        features' angle weight), default ``FOLDS``.
 
     Returns
     -------
@@ -170,6 +222,44 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
     nv = len(Y)
     X = compute_features(Y, layout) if target is None else np.asarray(target, float)
     w = angle_weights(X[None], layout)
+    ew = float(EDGES if edges is None else edges)
+    E = _edges(F) if ew else np.zeros((0, 2), np.int64)
+    E0 = np.linalg.norm(Y[E[:, 1]] - Y[E[:, 0]], axis=1)
+    nfeat = len(X)
+    fw = float(FOLDS if folds is None else folds)
+    Hf = fold_hinges(F)[0] if fw else np.zeros((0, 4), np.int64)
+    fscale = np.sqrt(fw) * float(w[0])
+
+    def fold_terms(x, grad):
+        theta, G = hinge_terms(*(x[Hf[:, k]].T for k in range(4)), grad=grad)
+        return theta, G
+
+    theta0 = fold_terms(Y, False)[0]
+
+    def resid(x):
+        r = [residuals(x[None], X[None], layout, w)[0]]
+        if ew:
+            r.append(np.sqrt(ew) * (np.linalg.norm(x[E[:, 1]] - x[E[:, 0]], axis=1) - E0))
+        if fw:
+            r.append(fscale * wrap_angle(fold_terms(x, False)[0] - theta0))
+        return np.concatenate(r)
+
+    def jacobian(x):
+        blocks = [jac(x[None], w)]
+        if ew:
+            d = x[E[:, 1]] - x[E[:, 0]]
+            u = np.sqrt(ew) * d / np.linalg.norm(d, axis=1, keepdims=True)
+            cols = np.c_[3 * E[:, [0]] + np.arange(3), 3 * E[:, [1]] + np.arange(3)]
+            blocks.append(sp.csr_matrix((np.c_[-u, u].ravel(), (np.repeat(np.arange(len(E)), 6), cols.ravel())),
+                                        shape=(len(E), 3 * nv)))
+        if fw:
+            G = fold_terms(x, True)[1]                       # (4 corners, 3, h)
+            cols = 3 * Hf.T[:, None, :] + np.arange(3)[None, :, None]
+            rows = np.broadcast_to(np.arange(len(Hf)), G.shape)
+            blocks.append(sp.csr_matrix(((fscale * G).ravel(), (rows.ravel(), cols.ravel())),
+                                        shape=(len(Hf), 3 * nv)))
+        return blocks[0] if len(blocks) == 1 else sp.vstack(blocks).tocsr()
+
     x = constraints.meet(Y if start is None else start)
     a, s = float(anchor), float(smooth)
     D2 = second_differences(lines, nv) if s and lines is not None and len(lines) else None
@@ -181,8 +271,21 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
 
     b = float(HOLD if hold is None else hold)
 
+    # The fixed points: vertices whose rows fix all three coordinates (from the
+    # rows, not the items, so that any renumbering of the rows is followed).
+    pv, A, bA, _ = constraints.by_vertex()
+    full = np.linalg.svd(A, compute_uv=False)[:, -1] > 1e-9 if len(pv) and A.shape[1] >= 3 else np.zeros(len(pv), bool)
+    pins = pv[full]
+    pin_at = np.einsum("mck,mk->mc", np.linalg.pinv(A[full]), bA[full]) if full.any() else np.zeros((0, 3))
+
     def turns(m):
-        return turn_modes(m(Y), motion, up, hold=b)
+        """(P, weight, aim): the turns, their weights, and the held turns the fixed points demand."""
+        Z = m(Y)
+        P, wt, held = turn_modes(Z, motion, up, hold=b, damp=TURN_DAMP * max(1.0, ew))
+        R = pinned_turn(Z[pins], pin_at)
+        c = Z[pins].mean(0) if len(pins) else Z.mean(0)
+        aim = np.where(held, P.T @ ((Z - c) @ R.T + c - Z).reshape(-1), 0.0)
+        return P, wt, aim
 
     def cost_of(x, r, m, P):
         e = (x - m(Y)).reshape(-1)
@@ -190,7 +293,7 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
         if D2 is not None:
             De = D2 @ e
             c += s * (De @ De)
-        Pe = P[0].T @ e
+        Pe = P[0].T @ e - P[2]
         c += P[1] @ (Pe * Pe)
         return c
 
@@ -198,18 +301,19 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
     nfree = int(cols.max(initial=-1)) + 1
     m = fit(x)
     P = turns(m)
-    r = residuals(x[None], X[None], layout, w)[0]
+    r = resid(x)
     if nfree == 0:  # every coordinate fixed: the constraints are the answer
-        return Projection(V=x, motion=m, iterations=0, feature_rms=float(np.sqrt(r @ r / len(r))))
+        return Projection(V=x, motion=m, iterations=0, feature_rms=float(np.sqrt(r[:nfeat] @ r[:nfeat] / nfeat)))
     T = sp.csr_matrix((vals, (rows, cols)), shape=(3 * nv, nfree))
     Q = None if D2 is None else (T.T @ (D2.T @ D2) @ T).tocsr()
     jac = BatchJacobian(layout, nv)
     cost = cost_of(x, r, m, P)
     mu, it, solver = 1e-6, 0, None
     for it in range(1, max_iter + 1):
-        J = jac(x[None], w) @ T
+        J = jacobian(x) @ T
         e = (x - m(Y)).reshape(-1)
-        g = J.T @ r + T.T @ (a * e + (0 if D2 is None else s * (D2.T @ (D2 @ e))) + P[0] @ (P[1] * (P[0].T @ e)))
+        pull = a * e + (0 if D2 is None else s * (D2.T @ (D2 @ e))) + P[0] @ (P[1] * (P[0].T @ e - P[2]))
+        g = J.T @ r + T.T @ pull
         U = T.T @ P[0]                   # the turns' low-rank part of the Hessian: b U U^T
         H = J.T @ J
         if Q is not None:
@@ -222,7 +326,7 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
             dy = _solve(solver, H, diag + mu * scale, -g, U, P[1])
             if dy is not None:
                 xn = constraints.meet(x + (T @ dy).reshape(nv, 3))
-                rn = residuals(xn[None], X[None], layout, w)[0]
+                rn = resid(xn)
                 cn = cost_of(xn, rn, m, P)
                 if cn <= cost:
                     break
@@ -244,7 +348,14 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
         mu = max(mu / 10, 1e-12)
         if done:
             break
-    return Projection(V=x, motion=m, iterations=it, feature_rms=float(np.sqrt((r @ r) / len(r))))
+    return Projection(V=x, motion=m, iterations=it, feature_rms=float(np.sqrt((r[:nfeat] @ r[:nfeat]) / nfeat)))
+
+
+def _edges(F: np.ndarray) -> np.ndarray:
+    """(E, 2) the unique sides of the faces."""
+    F = np.asarray(F, dtype=np.int64)
+    E = np.stack([F, np.roll(F, -1, axis=1)], -1).reshape(-1, 2)
+    return np.unique(np.sort(E, axis=1), axis=0)
 
 
 def _solve(solver: BandedSPD, H, diagonal: np.ndarray, rhs: np.ndarray, U: np.ndarray, weight: np.ndarray):
