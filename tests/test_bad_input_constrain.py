@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import pytest
 
-from tests.conftest import C, check_bad_input
+from tests.conftest import DATA, C, check_bad_input
 
 # {b}: the folder of broken files; {d}: the tiny 4x4 dataset; {i}, {a}: its integrator and autoencoder;
 # {o}: an empty output folder.
@@ -103,6 +103,31 @@ CASES = [
       "for 3x3 grids (124 features), but the autoencoder is for 4x4 grids (230 features))"),
     C("constrain", "NaN autoencoder", "constrain {b}/g4.obj --model {b}/nan_ae.pt --fix-point 0=0,0,0 -o {o}/c.obj",
       "nan_ae.pt is a damaged model file (its weights hold NaN or infinite values"),
+
+    # issue 28: the constraint solver's degenerate cases, refused in one line (they ended in
+    # "LinAlgError: SVD did not converge", or numpy warnings and "shrunk by a factor of inf")
+    C("constrain", "flat grid's row onto a plane across it, held (--motion none)", "constrain {b}/g4.obj "
+      "--method project --fix-plane x=0.3:row=0 --motion none -o {o}/c.obj",
+      "the constraints put both ends of edge 0-1 at one point ('--fix-plane x=0.3:row=0'): 4 edges of the mesh "
+      "collapse where the constraints meet it; constrain fewer vertices onto one plane, or planes that cross the "
+      "rows; with motion 'none' the mesh cannot turn to meet them, let it (--motion upright or rigid)"),
+    C("constrain", "flat grid's row onto a plane across it (--motion translation)", "constrain {b}/g4.obj "
+      "--method project --fix-plane x=0.3:row=0 --motion translation -o {o}/c.obj",
+      "with motion 'translation' the mesh cannot turn to meet them"),
+    C("constrain", "three rows onto one plane", f"constrain {DATA}/hypar.obj --method project "
+      "--fix-plane x=0.3:row=0 --fix-plane x=0.3:row=1 --fix-plane x=0.3:row=2 -o {o}/c.obj",
+      "the constraints put both ends of edge 4-13 at one point ('--fix-plane x=0.3:row=0', "
+      "'--fix-plane x=0.3:row=1')"),
+    C("constrain", "near-zero normal (a plane 1e20 away)", "constrain {b}/g4.obj --method project "
+      "--fix-plane 1e-20,0,0=1:row=0 -o {o}/c.obj", "'--fix-plane 1e-20,0,0=1:row=0': its target lies 1e+20 from "
+      "the origin, where coordinates are resolved only to 2.2e+04, coarser than the tolerance"),
+    C("constrain", "two vertices fixed to one point", "constrain {b}/g4.obj --method project --fix-point 0=1,1,1 "
+      "--fix-point 3=1,1,1 -o {o}/c.obj", "contradictory constraints: vertices 0 and 3 are both fixed to (1, 1, 1) "
+      "('--fix-point 0=1,1,1', '--fix-point 3=1,1,1'): two vertices of a mesh cannot be at one point"),
+    C("constrain", "--max-fold negative", "constrain {b}/g4.obj --method project --fix-point 0=0,0,0 --max-fold -1 "
+      "-o {o}/c.obj", "--max-fold must be a number of degrees >= 0"),
+    C("constrain", "--up w", "constrain {b}/g4.obj --method project --fix-point 0=0,0,0 --up w -o {o}/c.obj",
+      "--up must be one of x, y, z"),
 
     # issue 15: unwelded exports
     C("constrain", "unwelded export", "constrain {b}/unwelded.obj --fix-point 0=0,0,0 -o {o}/c.obj",

@@ -704,3 +704,21 @@ def test_crown_case_reports_its_true_fold_and_creases_are_flagged(tmp_path):
     assert r.exit_code == 3 and report["status"] == "distorted" and report["distortion"]["fold_max_degrees"] > 20
     p, q, _, _ = report["distortion"]["worst_fold"]
     assert f"the fold at {p}-{q}" in r.output and "(limit 20)" in r.output, r.output
+
+
+def test_flat_grid_row_onto_a_plane_across_it_is_met_upright_and_max_stretch_1_accepts_a_move(tmp_path):
+    """Issue 28: the flat grid with its row 0 onto x = 0.3 ended in 'SVD did not converge'; upright, the grid turns
+    about z to meet it. --max-stretch 1 flagged a pure translation (ratios 1 +- 1e-16): met now, exit 0."""
+    from shapemesh.mesh.grid import flat_grid
+
+    src = tmp_path / "flat.obj"
+    write_obj(src, flat_grid(4), grid_faces(4))
+    rep = tmp_path / "r.json"
+    r = run("constrain", src, "--method", "project", "--fix-plane", "x=0.3:row=0", "-o", tmp_path / "o.obj",
+            "--report", rep)
+    report = json.loads(rep.read_text())
+    assert r.exit_code == 0 and report["status"] == "met" and report["distortion"]["stretch"] < 1 + 1e-9, r.output
+    assert report["rigid_motion"]["tilt_degrees"] < 1e-6
+    r = run("constrain", DATA / "hypar.obj", "--method", "project", "--fix-point", "0=10,0,3", "--max-stretch", 1,
+            "-o", tmp_path / "o.obj")
+    assert r.exit_code == 0 and ": met (project)" in r.output, r.output

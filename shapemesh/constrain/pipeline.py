@@ -132,6 +132,41 @@ def _stage(constraints: Constraints, V_in: np.ndarray, W: np.ndarray, diag: floa
             "moved_rms": float(np.sqrt((d ** 2).mean())), "roughness": roughness(grid.to_canonical(W), grid.size)}
 
 
+def refuse_degenerate(constraints: Constraints, diag: float, reach: float = 0.0) -> None:
+    """Refuse constraints no mesh can meet to tolerance: targets beyond double precision's reach, two vertices
+    fixed to one point.
+
+    A target ``d`` from the origin is resolved to ``d * 2^-52``; beyond the tolerance of the verdict (``MET *
+    diag`` plus the round-off of the mesh's own coordinates, up to ``reach`` in magnitude) no result can meet it
+    (a plane ``1e-20 x = 1`` is the plane ``x = 1e20``, where steps are 16 km).
+    """
+    far = np.abs(constraints.offset)
+    k = int(np.argmax(far))
+    eps = np.finfo(float).eps
+    if far[k] * eps > MET * diag + 8 * eps * reach:
+        label = constraints.items[constraints.item[k]].get("label", f"constraint {constraints.item[k]}")
+        raise ShapemeshError(f"'{label}': its target lies {far[k]:.3g} from the origin, where coordinates are "
+                             f"resolved only to {far[k] * eps:.2g}, coarser than the tolerance "
+                             f"({MET:g} of the mesh's diagonal {diag:.3g}); bring the target nearer the mesh")
+    verts, A, b, rows = constraints.by_vertex()
+    if len(verts) < 2:
+        return
+    full = np.linalg.svd(A, compute_uv=False)[:, -1] > 1e-9 if A.shape[1] >= 3 else np.zeros(len(verts), bool)
+    if full.sum() < 2:
+        return
+    at = np.einsum("mck,mk->mc", np.linalg.pinv(A[full]), b[full])
+    from scipy.spatial import cKDTree
+
+    pairs = cKDTree(at).query_pairs(MET * diag, output_type="ndarray")
+    if len(pairs):
+        i, j = (int(verts[full][k]) for k in pairs[0])
+        p = at[pairs[0][0]]
+        labels = [constraints.items[constraints.item[rows[full][k][0]]].get("label", "") for k in pairs[0]]
+        raise ShapemeshError(f"contradictory constraints: vertices {i} and {j} are both fixed to "
+                             f"({p[0]:g}, {p[1]:g}, {p[2]:g}) ('{labels[0]}', '{labels[1]}'): two vertices of a mesh "
+                             "cannot be at one point")
+
+
 def rigid_part(V_in: np.ndarray, V_out: np.ndarray) -> Motion:
     """The rigid motion that best maps ``V_in`` onto ``V_out`` (least squares), about ``V_in``'s centroid."""
     c, m = V_in.mean(0), V_out.mean(0)
@@ -245,6 +280,7 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     diag = float(np.linalg.norm(V.max(0) - V.min(0)))
     if len(constraints):
         constraints.check(len(V), diag)
+        refuse_degenerate(constraints, diag, float(np.abs(V).max()))
     t_all = time.perf_counter()
     if grid is None:
         grid = recognise_grid(F, len(V), V)
@@ -274,6 +310,9 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
         report["projection"] = {"iterations": P.iterations, "seconds": time.perf_counter() - t, "smooth": smooth,
                                 "anchor": anchor, "feature_rms": P.feature_rms,
                                 **_stage(constraints, V, V_out, diag, grid)}
+    if not np.isfinite(V_out).all():
+        raise ShapemeshError("the constrained mesh came out with non-finite coordinates: the constraints are too "
+                             "far from the mesh or degenerate for it; move them closer")
     n, Fc = grid.size, grid_faces(grid.size)
     Vc, Wc = grid.to_canonical(V), grid.to_canonical(V_out)
     dist = distortion(Vc, Wc, Fc, scale=first.scale)

@@ -43,6 +43,7 @@ from shapemesh.constrain.rigid import UP, Motion, procrustes, rotation, turn_axe
 from shapemesh.geometry.align import proper_rotation
 from shapemesh.geometry.features import FeatureLayout, compute_features, feature_layout, wrap_angle
 from shapemesh.constrain.distortion import fold_hinges
+from shapemesh.errors import ShapemeshError
 from shapemesh.integrate.residuals import BatchJacobian, angle_weights, hinge_terms, residuals
 from shapemesh.integrate.sparse import BandedSPD
 
@@ -261,6 +262,7 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
         return blocks[0] if len(blocks) == 1 else sp.vstack(blocks).tocsr()
 
     x = constraints.meet(Y if start is None else start)
+    _refuse_collapsed(x, F, Y, constraints, motion)
     a, s = float(anchor), float(smooth)
     D2 = second_differences(lines, nv) if s and lines is not None and len(lines) else None
     DY = None if D2 is None else (D2 @ Y.reshape(-1)).reshape(-1, 3)
@@ -349,6 +351,31 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
         if done:
             break
     return Projection(V=x, motion=m, iterations=it, feature_rms=float(np.sqrt((r[:nfeat] @ r[:nfeat]) / nfeat)))
+
+
+def _refuse_collapsed(x: np.ndarray, F: np.ndarray, Y: np.ndarray, constraints: Constraints, motion: str) -> None:
+    """Refuse a start where meeting the constraints put both ends of an edge at one point.
+
+    Lengths, angles and folds have no direction there (an edge's direction,
+    a triangle's normal), so the solve cannot leave it: three rows of the
+    hypar put onto one plane meet at its middle column, the row of a flat
+    grid onto a plane across it (the grid held, ``motion='none'``) at a point.
+    """
+    E = _edges(F)
+    L = np.linalg.norm(x[E[:, 1]] - x[E[:, 0]], axis=1)
+    L0 = np.linalg.norm(Y[E[:, 1]] - Y[E[:, 0]], axis=1)
+    bad = np.flatnonzero(L <= 1e-9 * L0)
+    if not len(bad):
+        return
+    i, j = (int(v) for v in E[bad[0]])
+    labels = sorted({constraints.items[k]["label"] for k in constraints.item[np.isin(constraints.vertex, [i, j])]
+                     if "label" in constraints.items[k]})
+    held = (f"; with motion '{motion}' the mesh cannot turn to meet them, let it (--motion upright or rigid)"
+            if motion in ("none", "translation") else "")
+    raise ShapemeshError(f"the constraints put both ends of edge {i}-{j} at one point"
+                         + (f" ({', '.join(repr(t) for t in labels)})" if labels else "")
+                         + f": {len(bad)} edge{'s' * (len(bad) > 1)} of the mesh collapse where the constraints meet "
+                         f"it; constrain fewer vertices onto one plane, or planes that cross the rows{held}")
 
 
 def _edges(F: np.ndarray) -> np.ndarray:

@@ -148,9 +148,16 @@ def fit_motion(V: np.ndarray, constraints: Constraints, *, kind: str = "rigid", 
     def residual(m):
         return np.einsum("rc,rc->r", n, m(V[constraints.vertex])) - d
 
-    r = residual(m)
-    cost = r @ r
-    for _ in range(iterations if cost > 1e-28 * size ** 2 else 0):
+    def descend(m):
+        r = residual(m)
+        cost = r @ r
+        for _ in range(iterations if cost > 1e-28 * size ** 2 else 0):
+            m, r, cost, done = _step(m, r, cost)
+            if done:
+                break
+        return m, cost
+
+    def _step(m, r, cost):
         q = m.scale * q0 @ m.R.T                              # (r, 3), rotated about the pivot
         J = np.concatenate([np.cross(q, n) @ B / size, n, np.einsum("rc,rc->r", n, q)[:, None]], 1)  # theta, t, log s
         use = np.zeros(k + 4, bool)
@@ -173,14 +180,27 @@ def fit_motion(V: np.ndarray, constraints: Constraints, *, kind: str = "rigid", 
                 break
             step /= 2
         else:
-            break
+            return m, r, cost, True
         # Converged to round-off, so that the same problem in another frame
         # ends at the same motion (constrain's invariance depends on it).
         done = np.abs(step).max() <= 1e-13 * size or rt @ rt <= 1e-28 * size ** 2
-        m, r, cost = trial, rt, rt @ rt
-        if done:
-            break
-    return m
+        return trial, rt, rt @ rt, done
+
+    best, best_cost = descend(m)
+    if kind in ("rigid", "upright") and best_cost > 1e-28 * size ** 2:
+        # A turn can start at a stationary point (a flat grid's row onto a
+        # plane across it: turning either way first helps neither), so it
+        # is tried from quarter turns about the up axis too, and the best
+        # kept; ties keep the smaller turn (these starts turn with the frame
+        # about up, so the choice does not depend on it).
+        u = up_vector(up)
+        for k4 in (1, 2, 3):
+            turn = Motion(rotation(u * (np.pi / 2 * k4)), np.zeros(3), 1.0, c)
+            start = turn.then(m)
+            mk, ck = descend(Motion(start.R, start.t, start.scale, c))
+            if ck < best_cost * (1 - 1e-9) - 1e-28 * size ** 2:
+                best, best_cost = mk, ck
+    return best
 
 
 def procrustes(X: np.ndarray, Y: np.ndarray, *, weight: float = 1.0, DX=None, DY=None, dweight: float = 0.0,
