@@ -20,9 +20,12 @@ from shapemesh.mesh.topology import interior_edge_faces
 MAX_STRETCH = 1.25
 # ``--max-fold``: a fold (any hinge of :func:`fold_hinges`) that opens or
 # closes by more than this many degrees makes a result "distorted". Chosen by
-# measurement (docs/benchmarks.md, "Fold limit"): issue 24's edits that keep
-# their shape change folds by up to 15 degrees (the hypar's crown raised
-# 0.77 m: 14.6; the shell's arch on the ground: 11.8), its creases by 28-65.
+# measurement (docs/benchmarks.md, "Against the peers"): on the 45 cases of
+# benchmarks/bench_peers.py shapemesh's folds change by a median 6.3 degrees
+# and 36 stay under 20; the 9 above are crowns raised 10-20% of the diagonal
+# and 30% squeezes (up to 65 degrees on the COMPAS shells), visible creases,
+# as are issue 24's (28-65 degrees); issue 24's upright edits that keep the
+# shape stay under 17.
 MAX_FOLD = 20.0
 # A limit within this of 1 (an edge ratio of 1 +- 1e-9) cannot separate a
 # change from round-off: a mesh that was only moved has ratios 1 +- 1e-15.
