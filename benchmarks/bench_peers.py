@@ -50,8 +50,11 @@ from shapemesh.data.featurize import load_quad_mesh
 from shapemesh.mesh.topology import recognise_grid
 
 ROOT = Path(__file__).resolve().parent.parent
+# ../shared/examples beside the checkout (the COMPAS shells); a worktree sits one level deeper
+SHARED = next((p for p in (ROOT.parent / "shared/examples", ROOT.parent.parent / "shared/examples") if p.is_dir()),
+              ROOT.parent / "shared/examples")
 MESHES = [ROOT / "tests/data/hypar.obj", ROOT / "tests/data/canopy_12x7.obj", ROOT / "tests/data/vault_20x6.obj",
-          ROOT.parent.parent / "shared/examples/quadmesh.obj", ROOT.parent.parent / "shared/examples/quadmesh_planar.obj"]
+          SHARED / "quadmesh.obj", SHARED / "quadmesh_planar.obj"]
 
 
 # -- scenarios -----------------------------------------------------------------------------------------------------

@@ -691,12 +691,15 @@ def test_crown_case_reports_its_true_fold_and_creases_are_flagged(tmp_path):
     d = json.loads(rep.read_text())["distortion"]
     assert r.exit_code == 0 and f"fold change up to {d['fold_max_degrees']:.1f} deg" in r.output, r.output
     assert 5 < d["fold_max_degrees"] < 10 and d["stretch"] < 1.05
-    # the old energy (features only, no smoothing): the crease the old measure missed
+    # the old energy (features and smoothing only, no held turn): the figures, the folds the old measure
+    # missed: 14.6 where it read 2.0 (smooth 1), 35.5 where it read 1.0 (smooth 0)
     V, F, g = _hypar()
     C = build_constraints(V, g, fix_point=pts, move_point=["40=0,0,0.7681"])
-    old = project(V, F, C, smooth=0.0, edges=0, folds=0, motion="rigid")
-    d = distortion(V, old.V, F)
-    assert d["fold_max_degrees"] > 20 and d["dihedral_change_max_degrees"] < 0.2 * d["fold_max_degrees"]
+    for smooth, lo, hi in ((1.0, 7, 16), (0.0, 28, 40)):
+        old = project(V, F, C, smooth=smooth, edges=0, folds=0, motion="rigid", hold=0,
+                      lines=g.perm[line_triples(g.size)])
+        d = distortion(V, old.V, F)
+        assert lo < d["fold_max_degrees"] < hi and d["dihedral_change_max_degrees"] < 0.2 * d["fold_max_degrees"]
     # and the verdict weighs folds: the crown pulled up 3 m creases by ~76 degrees, flagged with its hinge
     r = run("constrain", DATA / "hypar.obj", *[a for p in pts for a in ("--fix-point", p)],
             "--move-point", "40=0,0,3", "--max-stretch", 3, "-o", tmp_path / "o.obj", "--report", rep)

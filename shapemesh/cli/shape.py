@@ -117,8 +117,8 @@ def constrain(
 
     c = constrain_file(src, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row, column=column,
                        vertices=vertices, method=method, model=model, motion=motion, allow_scale=allow_scale,
-                       max_stretch=max_stretch, max_fold=max_fold, up=up, weight=weight, smooth=smooth, no_detail=no_detail,
-                       no_project=no_project, out=out, report=report, png=png, device=device, weld=weld)
+                       max_stretch=max_stretch, max_fold=max_fold, up=up, weight=weight, smooth=smooth,
+                       no_detail=no_detail, no_project=no_project, out=out, report=report, png=png, device=device, weld=weld)
     r = c.r
     say(summary_line(c.out, r) + (f"; {report}" if report else "") + (f"; {png}" if png else "")
         + ("" if len(c.constraints) else " (no constraints given: the output is the input)"))
