@@ -93,11 +93,13 @@ DEPARTURES = [
     "recipe's model.",
     "**Constraints that hold, shapes that keep.** Constraints are linear rows (points, axis planes, general "
     "planes, several in one call); a projection moves each constrained vertex only where its constraints "
-    "leave it free and fits lengths, angles and a smooth change, so constraints hold to round-off. Rigid "
-    "motions are free in every stage (first the motion that best meets the constraints, then the shape "
-    "change), so constraints a motion can meet are met by one. Every result is measured against the input "
-    "(edge-length ratios, dihedral change, bending energy); beyond `--max-stretch` (1.25) it is reported "
-    "as distorted and `constrain` exits with code 3. `--no-project` gives the thesis's result alone.",
+    "leave it free and fits lengths, angles and a smooth change, so constraints hold to round-off. Motions "
+    "that keep the vertical (translations, turns about the up axis; `--motion rigid` for any) are free in "
+    "every stage (first the motion that best meets the constraints, then the shape change), so constraints "
+    "such a motion can meet are met by one. Every result is measured against the input (edge-length ratios, "
+    "the fold change over both diagonal splits of every quad and every edge between two quads, bending "
+    "energy); beyond `--max-stretch` (1.25) or `--max-fold` (20 degrees) it is reported as distorted and "
+    "`constrain` exits with code 3. `--no-project` gives the thesis's result alone.",
     "**The default is what measured best.** Every pipeline is measured against the projection alone on the "
     "design scenarios below; `constrain`'s default, `--method auto`, is the projection, with the latent "
     "pipeline tried where the projection distorts (the better kept): each learned space rescued some of the "
