@@ -8,9 +8,12 @@ straight line between A's and B's.
 
 What makes it right for any pair of files:
 
-1. *Correspondence.* Each file numbers its grid its own way; B is matched to
-   A by the symmetry of the grid (8 for a square) whose features are closest
-   to A's, so the same geometry renumbered interpolates to itself.
+1. *Correspondence.* The files' correspondence is the user's: where A and B
+   number their vertices alike (the same faces), vertex i of B is vertex i
+   of A. Only where they differ is B matched to A, by the symmetry of the grid
+   (8 for a square) whose features are closest to A's, ties between symmetric
+   matches broken by the vertex distance after rigid alignment, so the same
+   geometry renumbered interpolates to itself.
 2. *Continuous paths.* In-between features are no mesh's exactly, and a
    least-squares fit can land in either of two fold basins, jumping midway.
    Each step is fitted starting from the previous step's mesh (continuation),
@@ -82,7 +85,31 @@ def _weighted(X: np.ndarray, n_lengths: int, w: float) -> np.ndarray:
     return np.concatenate([X[..., :n_lengths], w * X[..., n_lengths:]], -1)
 
 
-def match_grids(VA: np.ndarray, gA: GridMap, VB: np.ndarray, gB: GridMap, layout, mode: str = "auto"):
+def same_numbering(FA: np.ndarray, FB: np.ndarray, nvA: int, nvB: int) -> bool:
+    """Whether two meshes number their vertices alike: the same vertex count and the same faces.
+
+    A face is the set of its four vertices (its first corner and its
+    direction aside), and the faces may come in any order.
+
+    Parameters
+    ----------
+    FA, FB : (m, 4) int arrays
+    nvA, nvB : int
+        Vertex counts.
+    """
+    FA, FB = np.asarray(FA), np.asarray(FB)
+    if nvA != nvB or FA.shape != FB.shape:
+        return False
+    a, b = np.sort(FA, axis=1), np.sort(FB, axis=1)
+    return bool(np.array_equal(a[np.lexsort(a.T[::-1])], b[np.lexsort(b.T[::-1])]))
+
+
+# Candidates within this of the best (relative to A's mean length) are ties: a symmetric shape's.
+TIE = 1e-6
+
+
+def match_grids(VA: np.ndarray, gA: GridMap, VB: np.ndarray, gB: GridMap, layout, mode: str = "auto",
+                same: bool = False):
     """B's grid numbering that corresponds to A's.
 
     Parameters
@@ -92,30 +119,47 @@ def match_grids(VA: np.ndarray, gA: GridMap, VB: np.ndarray, gB: GridMap, layout
     layout : FeatureLayout
         Of the canonical grid.
     mode : {'auto', 'none'}
-        'auto': the grid symmetry whose features are closest to A's; 'none':
-        B's vertex ``i`` is A's vertex ``i`` (the files share a numbering).
+        'auto': the files' own correspondence where they number their
+        vertices alike (``same``); otherwise the grid symmetry whose features
+        are closest to A's, ties (a symmetric shape) broken by the vertex
+        distance after the best rigid alignment, then by the distance after
+        moving the centroids together, then by the first (the identity of the
+        recognised numberings), so a mesh against a renumbered copy of itself
+        gives the identity. 'none': B's vertex ``i`` is A's vertex ``i``.
+    same : bool
+        The files number their vertices alike (:func:`same_numbering`).
 
     Returns
     -------
     GridMap, dict
         B's canonical numbering matched to A's, and what was chosen.
     """
-    XA = compute_features(gA.to_canonical(VA), layout)
+    UA = gA.to_canonical(VA)
+    XA = compute_features(UA, layout)
     w = float(default_angle_weight(XA[None], layout)[0])
-    if mode == "none":
+    if mode == "none" or same:
         g = GridMap(gA.size, gA.perm.copy())
         XB = compute_features(g.to_canonical(VB), layout)
         d = float(np.sqrt(np.mean((_weighted(XB - XA, layout.n_lengths, w)) ** 2)) / w)
-        return g, {"mode": "none", "symmetry": None, "feature_distance": d}
+        return g, {"mode": mode, "symmetry": None, "feature_distance": d,
+                   "numbering": "the files' own" + (" (the same faces)" if same and mode == "auto" else "")}
     perms = symmetry_perms(gA.size)
     cands = np.stack([gB.to_canonical(VB)[p] for p in perms])
     XB = compute_features(cands, layout)
     diff = XB - XA
     diff[:, layout.n_lengths:] = np.arctan2(np.sin(diff[:, layout.n_lengths:]), np.cos(diff[:, layout.n_lengths:]))
     d = np.sqrt(np.mean(_weighted(diff, layout.n_lengths, w) ** 2, axis=1)) / w
-    k = int(np.argmin(d))
+    tol = TIE * float(edge_lengths(UA, layout.pairs).mean())
+    rigid = np.sqrt(((kabsch(cands, UA) - UA) ** 2).sum(-1).mean(-1))
+    moved = cands - cands.mean(-2, keepdims=True) + UA.mean(0)
+    placed = np.sqrt(((moved - UA) ** 2).sum(-1).mean(-1))
+    keep = np.arange(len(perms))
+    for key in (d, rigid, placed):  # each a tie-break of the one before
+        keep = keep[key[keep] <= key[keep].min() + tol]
+    k = int(keep[0])
     return GridMap(gA.size, gB.perm[perms[k]]), {"mode": "auto", "symmetry": k, "feature_distance": float(d[k]),
-                                              "distances": d.tolist()}
+                                              "distances": d.tolist(), "rigid_distance": float(rigid[k]),
+                                              "numbering": "found from the geometry"}
 
 
 def _mean_length(model, layout, fallback_mesh) -> float:
@@ -171,7 +215,8 @@ def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", meth
     model : LoadedModel, optional
         An integrator (or, for 'latent', an autoencoder).
     match : {'auto', 'none'}
-        How B's vertices correspond to A's (:func:`match_grids`).
+        How B's vertices correspond to A's (:func:`match_grids`): with 'auto', files that number their
+        vertices alike (the same faces) keep their correspondence; others are matched from the geometry.
     grids : (GridMap or None, GridMap or None), optional
         A's and B's recognised numberings, where already known (:attr:`UserMesh.grid`).
 
@@ -208,7 +253,8 @@ def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", meth
         raise ShapemeshError(f"B is a {found_B.label} grid but A (and the model) are {size_label(n)}")
     layout = model.layout if model is not None else feature_layout(grid_faces(n))
     align = model.align if model is not None else "grid"
-    gB, matched = match_grids(VA, gA, VB, gB, layout, match)
+    same = same_numbering(FA, FB, len(VA), len(VB))
+    gB, matched = match_grids(VA, gA, VB, gB, layout, match, same=same)
     target = _mean_length(model, layout, gA.to_canonical(VA))
     A = fit_user_grid(VA, FA, size=n, layout=layout, mean_length=target, align=align, grid=gA)
     lenB = float(edge_lengths(gB.to_canonical(VB), layout.pairs).mean())
@@ -250,16 +296,25 @@ def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", meth
 
 
 def step_moves(V: np.ndarray) -> np.ndarray:
-    """(K - 1,) the largest vertex move from each step to the next, rigid motions aside."""
-    moves = [np.linalg.norm(kabsch(V[k + 1], V[k]) - V[k], axis=1).max() for k in range(len(V) - 1)]
-    return np.asarray(moves)
+    """(K - 1,) the largest vertex move from each step to the next, in place, each vertex to itself.
+
+    Measured on the vertices' own motion (no alignment): a step that
+    renumbers the mesh, or turns it over, moves its vertices and shows here.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    return np.linalg.norm(V[1:] - V[:-1], axis=-1).max(-1)
 
 
 def jump_ratio(V: np.ndarray) -> float:
-    """The largest step-to-step move over the median one (1 for an even path; a jump shows as > 2)."""
+    """The largest step-to-step vertex move over the mean one (1 for an even path; a jump shows as > 2).
+
+    The mean, not the median: a path that stands still but for one jump
+    (steps 0-1 A, the rest A renumbered) has a median move of 0, and its jump
+    would not show. A path that does not move at all is even (1).
+    """
     m = step_moves(V)
-    med = float(np.median(m))
-    return float(m.max() / med) if med > 0 else 1.0
+    mean = float(m.mean()) if len(m) else 0.0
+    return float(m.max() / mean) if mean > 0 else 1.0
 
 
 def length_deviation(V: np.ndarray, F: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -377,11 +377,11 @@ def _interp_section(run: Path, sizes: list[int], figs: _Figures) -> list[str]:
                 name = f"interp{n}{suffix}.png"
                 out += [f"![{n}x{n} interpolation, {label}]({figs.copy(folder / 'strip.png', name)})", ""]
     out += [_table(["grid", "interpolation", "ends vs A and B (max error / diagonal)", "max length deviation",
-                    "vertex blend's", "worst step / median step: ours / vertex blend", "ms per step"], rows), "",
+                    "vertex blend's", "worst step / mean step: ours / vertex blend", "ms per step"], rows), "",
             "Every method and space returns A and B themselves as the first and last steps: each end's "
             "difference from its integrated image (the network's error, the autoencoder's reconstruction "
-            "error) is blended out along the path. Worst step over median step: the largest step-to-step "
-            "vertex move (rigid motions aside) over the median one; a jump between fold basins shows as a "
+            "error) is blended out along the path. Worst step over mean step: the largest step-to-step "
+            "vertex move (each vertex to itself, in place) over the mean one; a jump between fold basins shows as a "
             "ratio well above 2, and Gauss-Newton from the previous step (continuation) keeps to one branch. "
             "B is matched to A by the grid symmetry whose features are closest to A's (`--match auto`). Time: "
             "the integrations (and encoding and decoding) of all steps, on this machine, over the number of "

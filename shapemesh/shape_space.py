@@ -122,8 +122,10 @@ def best_numbering(model: LoadedModel, V: np.ndarray, F: np.ndarray, grid: GridM
     with torch.inference_mode():
         Xt = torch.as_tensor(X, dtype=torch.float32, device=model.device)
         err = ((model.module(Xt) - model.module.normalise(Xt)) ** 2).mean(1).double().cpu().numpy()
-    # Ties (a symmetric shape) give the same features, hence the same result.
-    return fits[int(np.argmin(err))]
+    # Ties (a symmetric shape: the same features, to rounding) keep the file's own numbering, the first (the
+    # identity), so the choice does not hang on the last bits of float32.
+    ties = np.flatnonzero(err <= err.min() * (1 + 1e-4) + 1e-12)
+    return fits[int(ties[0])]
 
 
 @dataclass

@@ -160,3 +160,107 @@ def test_bad_match():
     V = smooth_grid(3)
     with pytest.raises(ShapemeshError, match="^match must be one of auto, none"):
         interpolate(V, F, V, F, steps=3, method="gn", match="nearest")
+
+
+# --- issue 28: the files' numbering is the user's ---------------------------------------------------------------
+
+
+def _val_pairs(dataset, count):
+    """Pairs of one gen dataset's validation meshes, as `integrate --index` writes them: one numbering."""
+    from shapemesh.data.store import open_dataset
+
+    with open_dataset(dataset) as ds:
+        V, F = ds.vertices(ds.split("val")[:2 * count]), ds.faces
+    return [(V[2 * k], V[2 * k + 1]) for k in range(count)], F
+
+
+@pytest.mark.parametrize("space, method, which", [("features", "gn", None), ("features", "net", 0),
+                                                   ("latent", "gn", 1), ("latent", "net", 1)])
+def test_same_numbered_pairs_keep_their_numbering(tiny_models, tiny_dataset, space, method, which):
+    """Two meshes of one dataset, B moved 5 m: the last step is B vertex for vertex (the feature match picked
+    another grid symmetry in 4 pairs of 4), every step in A's numbering, in every space and method."""
+    from shapemesh.nn.checkpoint import load_model
+
+    model = None if which is None else load_model(tiny_models[which])
+    pairs, F = _val_pairs(tiny_dataset, 4)
+    for VA, VB in pairs:
+        VB = VB + np.array([5.0, 0.0, 0.0])
+        r = interpolate(VA, F, VB, F, steps=5, space=space, method=method, model=model)
+        assert np.array_equal(r.V[0], VA) and np.array_equal(r.V[-1], VB)
+        assert np.array_equal(r.b_index, np.arange(len(VA))) and r.match["symmetry"] is None
+        # In A's numbering all along: each vertex moves on from step to step by less than A's diagonal.
+        from shapemesh.interp import step_moves
+
+        assert step_moves(r.V).max() < 0.5 * (5 + np.linalg.norm(VA.max(0) - VA.min(0)))
+
+
+def test_same_faces_in_another_order_and_winding_are_the_same_numbering():
+    from shapemesh.interp import same_numbering
+
+    F = grid_faces(3)
+    G = np.roll(F[::-1], 1, axis=1)[:, ::-1]
+    assert same_numbering(F, G, 16, 16)
+    assert not same_numbering(F, G, 16, 17)
+    H = F.copy()
+    H[0] = [0, 1, 2, 3]
+    assert not same_numbering(F, H, 16, 16)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_symmetric_mesh_against_a_renumbered_copy_is_the_identity(seed):
+    """The hypar (symmetric: several grid symmetries give its features, one a rigid half turn) against a
+    renumbered copy of itself: the correspondence is the true one, every step is A vertex for vertex (steps 2-4
+    came out as A renumbered, and interp.json said the worst step was 1.00x the median)."""
+    from shapemesh.data.featurize import load_quad_mesh
+    from shapemesh.interp import jump_ratio
+    from tests.conftest import DATA
+
+    m, F = load_quad_mesh(DATA / "hypar.obj")
+    U, FU, perm = _renumbered(m.V, F, seed=seed)
+    r = interpolate(m.V, F, U, FU, steps=5, method="gn")
+    diag = np.linalg.norm(m.V.max(0) - m.V.min(0))
+    assert np.array_equal(r.b_index, perm)
+    assert np.abs(r.V - m.V[None]).max() < 1e-9 * diag
+    assert jump_ratio(r.V) == 1.0
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_renumbered_and_moved_pair_is_matched_and_ends_on_b(seed):
+    """B another mesh, renumbered and moved 5 m: B is found by its geometry and the last step is B (matched)."""
+    from tests.conftest import DATA
+    from shapemesh.data.featurize import load_quad_mesh
+
+    m, F = load_quad_mesh(DATA / "hypar.obj")
+    W = m.V.copy()
+    W[:, 2] *= 1.3  # another rise: a different shape
+    W += np.array([5.0, -2.0, 0.0])
+    U, FU, perm = _renumbered(W, F, seed=seed + 10)
+    r = interpolate(m.V, F, U, FU, steps=4, method="gn")
+    assert np.array_equal(r.b_index, perm)  # the true correspondence, of the symmetric ones
+    assert np.array_equal(r.V[-1], W) and np.array_equal(r.V[0], m.V)
+
+
+def test_jump_ratio_sees_a_renumbering_step():
+    """Measured on the vertices' own motion: a path that stands still but for a renumbering shows its jump."""
+    from shapemesh.interp import jump_ratio
+    from shapemesh.mesh.grid import flat_grid, symmetry_perms
+
+    G = flat_grid(4)
+    R = G[symmetry_perms(4)[3]]
+    assert jump_ratio(np.stack([G, G, R, R, R])) == 4.0
+    assert jump_ratio(np.stack([G, G, G])) == 1.0
+    assert jump_ratio(np.stack([G + k for k in range(4)])) == pytest.approx(1.0)
+
+
+def test_interp_cli_keeps_the_numbering_of_same_numbered_files(tmp_path, tiny_dataset):
+    pairs, F = _val_pairs(tiny_dataset, 1)
+    VA, VB = pairs[0]
+    write_obj(tmp_path / "a.obj", VA, F)
+    write_obj(tmp_path / "b.obj", VB + np.array([5.0, 0, 0]), F)
+    res = CliRunner().invoke(app, ["interp", str(tmp_path / "a.obj"), str(tmp_path / "b.obj"), "--steps", "5",
+                                   "-o", str(tmp_path / "out")])
+    assert res.exit_code == 0, res.output
+    last, b = read_obj(tmp_path / "out" / "step_004.obj").V, read_obj(tmp_path / "b.obj").V
+    assert np.array_equal(last, b)
+    info = json.loads((tmp_path / "out" / "interp.json").read_text())
+    assert info["match"]["numbering"].startswith("the files' own") and info["b_index"] == list(range(len(VA)))

@@ -27,9 +27,9 @@ def interp(
     method: str = typer.Option("gn", "--method", help="Integration of each step: gn (Gauss-Newton, each step "
                                "from the previous one, so the path cannot jump; needs no model), net (the "
                                "integration network alone) or net+gn (here the same as gn)."),
-    match: str = typer.Option("auto", "--match", help="How B's vertices correspond to A's: auto (the grid "
-                              "symmetry whose lengths and angles are closest to A's: files may number their "
-                              "vertices differently) or none (vertex i of B is vertex i of A)."),
+    match: str = typer.Option("auto", "--match", help="How B's vertices correspond to A's: auto (the files' "
+                              "own where they share their faces; otherwise the grid symmetry whose lengths and "
+                              "angles are closest to A's, ties broken by vertex distance) or none (vertex i of B is vertex i of A)."),
     png: bool = typer.Option(False, "--png", help="Also write OUT/strip.png: ours above a vertex-space blend."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda."),
     weld: float = typer.Option(None, "--weld", metavar="TOL", help=WELD_HELP),
@@ -38,7 +38,7 @@ def interp(
 
     Writes OUT/step_000.obj ... and OUT/interp.json (parameters, the match of B to A, time per step, each
     step's length deviation from the straight line between A's and B's lengths, the path's worst step over its
-    median step, and the same for a vertex blend).
+    mean step, and the same for a vertex blend).
     """
     from shapemesh.app.shape import interpolate_files
 
@@ -47,7 +47,7 @@ def interp(
     r, jumps = i.r, i.jumps
     say(f"wrote {steps} steps to {out}/ in {r.seconds:.2f} s ({1e3 * r.seconds / steps:.1f} ms per step); "
         f"max length deviation from the straight line {i.deviation.max():.2e} of the mean length; worst step "
-        f"{jumps['ours']:.2f} x the median (vertex blend {jumps['vertex_blend']:.2f})"
+        f"{jumps['ours']:.2f} x the mean (vertex blend {jumps['vertex_blend']:.2f})"
         + (f"; {out / 'strip.png'}" if png else ""))
 
 
