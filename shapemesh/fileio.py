@@ -145,6 +145,23 @@ def existing_file(path: str | os.PathLike, what: str = "file") -> Path:
         raise ShapemeshError(f"{what} not found: {p}")
     if p.is_dir():
         raise ShapemeshError(f"{what} is a folder, not a file: {p}")
+    if not p.is_file():  # a FIFO would block the read forever, /dev/zero would fill the memory
+        raise ShapemeshError(f"{what} is not a regular file ({_special_kind(p)}): {p}")
     if not os.access(p, os.R_OK):
         raise ShapemeshError(f"{what} is not readable: {p}")
     return p
+
+
+def _special_kind(p: Path) -> str:
+    """What a path that is no regular file is, in words."""
+    import stat
+
+    try:
+        mode = p.stat().st_mode
+    except OSError:
+        return "not a file"
+    for test, name in ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return name
+    return "not a file"

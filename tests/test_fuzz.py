@@ -15,7 +15,6 @@ anything else is a crash. Seeded: a run repeats.
 from __future__ import annotations
 
 import random
-import time
 import traceback
 from collections import Counter
 
@@ -154,15 +153,12 @@ def fuzz(count: int, seed: int = 0, real_share: float = 0.1):
 
 @pytest.mark.slow
 def test_fuzzed_obj_files_are_read_or_refused():
-    t0 = time.perf_counter()
     outcomes, crashes = fuzz(3000, seed=1)
-    seconds = time.perf_counter() - t0
     assert not crashes, "\n\n".join(f"{e}\n{tb}\ninput: {data[:400]!r}" for e, tb, data in crashes[:3])
     assert sum(outcomes.values()) == 3000
     # The mutations must reach every stage, or the test proves little.
     assert all(outcomes[k] > 30 for k in ("refused by the reader", "read, refused as a quad mesh",
                                           "quad mesh, not a grid", "grid")), outcomes
-    assert seconds < 60, seconds
 
 
 def test_read_obj_agrees_with_parse_obj(tmp_path):

@@ -315,17 +315,62 @@ def test_backslash_continues_a_line(tmp_path):
 
 @pytest.mark.slow  # writes 25 MB, and times the answer
 def test_big_obj_without_faces_fails_fast(tmp_path, record_property):
-    """200 MB of vertices took 17 s and 1.5 GB before 'no faces'; one scan of the bytes finds none at once."""
-    import time
+    """200 MB of vertices took 17 s and 1.5 GB before 'no faces'; one scan of the bytes finds none at once.
+
+    Measured by the memory it takes, not the time (which is the machine's load): parsing the lines would
+    hold 1.5 million lists of floats, several times the file's 25 MB.
+    """
+    import tracemalloc
 
     p = tmp_path / "points.obj"
     p.write_bytes(b"v 0.125 0.25 0.5\n" * 1_500_000)  # 25 MB
-    t = time.perf_counter()
-    r = runner.invoke(app, ["info", str(p)])
-    seconds = time.perf_counter() - t
+    tracemalloc.start()
+    try:
+        r = runner.invoke(app, ["info", str(p)])
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
     text = _record(record_property, "info", "25 MB OBJ without faces", r, r.exit_code)
     assert r.exit_code == 2 and text == f"error: {p}: no faces (an OBJ mesh needs 'f' lines)"
-    assert seconds < 2, seconds  # parsing it line by line takes over 5 s
+    assert peak < 3 * p.stat().st_size, peak  # the bytes and their text, no parsed lines
+
+
+def test_obj_with_a_huge_line_is_refused_in_bounded_memory(tmp_path):
+    """A 256 MB line cost 1.1 GB (read whole, decoded, split); it is refused reading 1 MB pieces."""
+    import tracemalloc
+
+    p = tmp_path / "long.obj"
+    with open(p, "wb") as f:
+        f.write(b"v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\n# ")
+        for _ in range(8):
+            f.write(b"x" * (1 << 20))
+        f.write(b"\nf 1 2 3 4\n")
+    tracemalloc.start()
+    try:
+        r = runner.invoke(app, ["info", str(p)])
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert r.exit_code == 2
+    assert r.output.strip() == (f"error: {p}:5: a line longer than 1 MB: not an OBJ mesh's (a vertex or face line "
+                                "is a few dozen bytes)")
+    assert peak < 4 << 20, peak  # a piece or two of 1 MB, never the 8 MB line
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device"])
+def test_only_regular_files_are_read(tmp_path, kind):
+    """A FIFO blocked info forever; /dev/zero filled the memory (22 GB): both are refused before reading."""
+    if kind == "fifo":
+        p = tmp_path / "pipe.obj"
+        os.mkfifo(p)
+        what = "a FIFO"
+    else:
+        p = Path("/dev/zero")
+        what = "a character device"
+    for args in (["info", str(p)], ["render", str(p), "-o", str(tmp_path / "x.png")]):
+        r = runner.invoke(app, args)
+        assert r.exit_code == 2, (args, r.output)
+        assert r.output.strip().endswith(f"is not a regular file ({what}): {p}"), r.output
 
 
 def test_stored_features_checked_on_a_sample(bad, tiny_dataset, tmp_path):

@@ -92,6 +92,7 @@ def read_obj(path: str | os.PathLike, weld: float | None = None) -> ObjMesh:
     """
     path = existing_file(path, "OBJ file")
     try:
+        check_line_lengths(path)  # in 1 MB pieces: a 256 MB line is refused before it is read whole
         data = path.read_bytes()
     except OSError as e:
         raise ShapemeshError(f"cannot read {path}: {e.strerror}") from None
@@ -103,6 +104,44 @@ def read_obj(path: str | os.PathLike, weld: float | None = None) -> ObjMesh:
         raise ShapemeshError(f"{path}: no faces (an OBJ mesh needs 'f' lines)")
     mesh = parse_obj(data, str(path))
     return mesh if weld is None else weld_vertices(mesh, weld)
+
+
+# No OBJ statement of a quad mesh comes near this; a longer line would cost several times its size to parse.
+MAX_LINE_BYTES = 1 << 20
+
+
+def check_line_lengths(path, limit: int = MAX_LINE_BYTES, piece: int = 1 << 20) -> None:
+    """Refuse a file with a line over ``limit`` bytes, reading it in ``piece``-byte pieces (bounded memory).
+
+    Raises
+    ------
+    ShapemeshError
+        Naming the line (counted by newlines) and the limit.
+    OSError
+        From reading.
+    """
+    run, lineno = 0, 1  # bytes of the line now open, and its number
+    with open(path, "rb") as f:
+        while chunk := f.read(piece):
+            a = np.frombuffer(chunk, dtype=np.uint8)
+            breaks = np.flatnonzero((a == 10) | (a == 13))
+            if len(breaks) == 0:
+                run += len(chunk)
+                if run > limit:
+                    break
+                continue
+            lengths = np.diff(breaks, prepend=-1) - 1
+            lengths[0] += run
+            over = np.flatnonzero(lengths > limit)
+            if len(over):
+                lineno += int(np.count_nonzero(a[:breaks[over[0]]] == 10))
+                run = int(lengths[over[0]])
+                break
+            lineno += int(np.count_nonzero(a == 10))
+            run = len(chunk) - int(breaks[-1]) - 1
+    if run > limit:
+        raise ShapemeshError(f"{path}:{lineno}: a line longer than {limit // (1 << 20)} MB: not an OBJ mesh's "
+                             "(a vertex or face line is a few dozen bytes)")
 
 
 def parse_obj(data: bytes | str, source: str = "<obj>") -> ObjMesh:
