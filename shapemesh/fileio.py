@@ -41,6 +41,37 @@ def check_writable(path: str | os.PathLike) -> Path:
     return path
 
 
+class OutputChanged(WriteError):
+    """The output was replaced or changed by another program while a command worked: not overwritten, exit 1."""
+
+
+# The final name of each temporary file :func:`atomic_path` made, for messages that name the output.
+_TARGETS: dict[str, Path] = {}
+# Characters a writer may add to a temporary name (write_obj_features' '.h5').
+_TMP_EXTRA = len(".h5")
+
+
+def _identity(path: Path):
+    """What tells whether ``path`` was replaced or written: device, inode, size and time; None if absent."""
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return None
+    return st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns
+
+
+def _tmp_prefix(path: Path, folder: Path) -> str:
+    """``.NAME.``, NAME cut short so that the temporary name (``.NAME.XXXXXXXX.tmp`` and a writer's ``.h5``)
+    fits the file system's limit wherever the output's own name does (a legal 244-byte name failed)."""
+    try:
+        limit = os.pathconf(folder, "PC_NAME_MAX")
+    except (OSError, ValueError, AttributeError):
+        limit = 255
+    room = max(1, limit - len(".") - len(".") - 8 - len(".tmp") - _TMP_EXTRA)
+    name = os.fsencode(path.name)
+    return "." + os.fsdecode(name[:room]) + "."
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike):
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
@@ -49,18 +80,26 @@ def atomic_path(path: str | os.PathLike):
     existing ``path`` is left as it was, so no command leaves a half-written
     output or destroys a previous one. A write that fails (out of space, say)
     becomes a :class:`WriteError` that names ``path``, not the hidden
-    temporary file.
+    temporary file. If ``path`` was replaced or changed while the work ran
+    (another command writing the same name, e.g. ``gen -o x.h5`` during
+    ``featurize x.h5``), it is left as it is and :class:`OutputChanged` says so:
+    the later rename would otherwise silently lose the other's output.
     """
     path = check_writable(path)
     folder = path.parent if str(path.parent) else Path(".")
+    before = _identity(path)
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+        fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(path, folder), suffix=".tmp", dir=folder)
     except OSError as e:
         raise WriteError(f"cannot write {path}: {e.strerror or e}") from None
     os.close(fd)
     os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual mode
+    _TARGETS[tmp] = path
     try:
         yield Path(tmp)
+        if _identity(path) != before:
+            raise OutputChanged(f"{path} was replaced or changed by another program while this command ran: "
+                                "left it as it is and wrote nothing (run the command again when the other is done)")
         os.replace(tmp, path)
     except BaseException as e:
         with contextlib.suppress(FileNotFoundError):
@@ -69,6 +108,8 @@ def atomic_path(path: str | os.PathLike):
         if why is not None:
             raise WriteError(f"cannot write {path}: {why}") from None
         raise
+    finally:
+        _TARGETS.pop(tmp, None)
 
 
 def write_failure(e: BaseException, tmp) -> str | None:
@@ -103,7 +144,9 @@ def reserve_space(tmp, total: int, first: int | None = None) -> None:
     WriteError
     """
     tmp = Path(tmp)
-    target = tmp.parent / re.sub(r"^\.(.*)\.[^.]+\.tmp(\.h5)?$", r"\1", tmp.name)
+    target = _TARGETS.get(str(tmp)) or _TARGETS.get(str(tmp).removesuffix(".h5"))
+    if target is None:
+        target = tmp.parent / re.sub(r"^\.(.*)\.[^.]+\.tmp(\.h5)?$", r"\1", tmp.name)
     free = shutil.disk_usage(tmp.parent).free
     if total > free:
         raise WriteError(f"cannot write {target}: it needs about {_size(total)} but only {_size(free)} are free "
@@ -165,3 +208,65 @@ def _special_kind(p: Path) -> str:
         if test(mode):
             return name
     return "not a file"
+
+
+# How each kind of file says which command wrote it (the first bytes of it):
+# OBJ: its first line, '# shapemesh COMMAND ...' (write_obj's header); JSON: a '"written_by": "shapemesh
+# COMMAND"' entry first (interp.json, explore.json); PNG: a 'Software' text chunk 'shapemesh'
+# (render's pictures); CSV: the header line its command writes (``csv_header``).
+_HEAD_BYTES = 4096
+
+
+def made_by(path: str | os.PathLike, command: str, csv_header: str | None = None) -> bool:
+    """Whether the existing file ``path`` was written by ``shapemesh COMMAND`` (by the mark its kind carries).
+
+    Parameters
+    ----------
+    path : path
+    command : str
+        E.g. 'interp', 'constrain', 'train'.
+    csv_header : str, optional
+        For a .csv: the header line the command writes.
+    """
+    p = Path(path)
+    try:
+        with open(p, "rb") as f:
+            head = f.read(_HEAD_BYTES)
+    except OSError:
+        return False
+    mark = f"shapemesh {command}".encode()
+    suffix = p.suffix.lower()
+    if suffix == ".obj":
+        return head.startswith(b"# " + mark + b" ") or head.startswith(b"# " + mark + b"\n")
+    if suffix == ".json":
+        return head.lstrip(b"{ \n").startswith(b'"written_by": "' + mark + b'"')
+    if suffix == ".png":
+        return head.startswith(b"\x89PNG") and b"Software\x00shapemesh" in head
+    if suffix == ".csv" and csv_header is not None:
+        return head.split(b"\n", 1)[0].rstrip(b"\r") == csv_header.encode()
+    return False
+
+
+def refuse_replacing_unmade(path: str | os.PathLike, command: str, how: str, csv_header: str | None = None) -> Path:
+    """One rule for every default-named and side file: it never replaces a file the command did not make.
+
+    The user named neither the default name nor the side file, so a file there (a hand-edited
+    ``d.constrained.obj``, the user's own ``m.losses.csv``) is the user's to keep.
+
+    Parameters
+    ----------
+    path : path
+    command : str
+        The command writing it (its mark: :func:`made_by`).
+    how : str
+        What to do instead, for the message (e.g. 'give -o OUT.obj').
+
+    Raises
+    ------
+    ShapemeshError
+    """
+    p = Path(path)
+    if (p.exists() or p.is_symlink()) and not (p.is_file() and made_by(p, command, csv_header)):
+        raise ShapemeshError(f"{p} exists and was not written by 'shapemesh {command}': refusing to replace a file "
+                             f"you did not name ({how}, or remove it)")
+    return p

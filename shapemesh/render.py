@@ -436,7 +436,9 @@ def _save(fig: Figure, path, fmt: str, dpi: float) -> Path:
     path = Path(path)
     # A user's matplotlibrc with savefig.bbox: tight would change the pixel size.
     with matplotlib.rc_context({"savefig.bbox": "standard"}), atomic_path(path) as tmp:
-        fig.savefig(tmp, format=fmt, dpi=dpi, facecolor="white")
+        # The mark of a shapemesh picture (fileio.made_by): a side file may replace only its own kind.
+        meta = {"Software": "shapemesh"} if fmt == "png" else None
+        fig.savefig(tmp, format=fmt, dpi=dpi, facecolor="white", metadata=meta)
     return path
 
 

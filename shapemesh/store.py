@@ -29,6 +29,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import json
+import math
 import os
 import shutil
 import sys
@@ -37,7 +38,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from shapemesh.errors import ParameterError, ShapemeshError
-from shapemesh.mesh.grid import grid_shape, grid_size, plain_size, size_label
+from shapemesh.mesh.grid import grid_shape, grid_size, plain_size, read_size, size_label
 
 
 
@@ -115,26 +116,70 @@ def build_command(size) -> str:
     return f"shapemesh models build --size {m if m == n else size_label((m, n))}"
 
 
-def entries(root: Path | None = None) -> list[dict]:
-    """What the store holds: one dict per built entry (its info.json, plus ``path`` and ``bytes``)."""
+def entries(root: Path | None = None, damaged: list | None = None) -> list[dict]:
+    """What the store holds: one dict per built entry (its info.json, plus ``path`` and ``bytes``).
+
+    An entry is built when it holds both networks and an info.json with every key, of the right kind
+    (:func:`entry_problem`); any other is not offered (``models build`` rebuilds it), and, with ``damaged``
+    (a list), ``(folder, why)`` is added to it.
+    """
     folder = (root or home()) / "models"
     out = []
     for d in sorted(folder.glob("*x*-*")) if folder.is_dir() else []:
-        if d.name.startswith("."):  # a build in progress, or one a killed process left
+        if d.name.startswith(".") or not d.is_dir():  # a build in progress, or one a killed process left
             continue
-        info = d / "info.json"
-        if d.is_dir() and info.is_file():
-            try:
-                meta = json.loads(info.read_text())
-            except (OSError, ValueError):
-                continue  # a damaged entry is not offered; `models build` replaces it
-            if not isinstance(meta, dict) or not {"name", "size", "integrator", "autoencoder"} <= set(meta) \
-                    or not (d / "autoencoder.pt").is_file():
-                continue
-            meta["path"] = str(d)
-            meta["bytes"] = sum(f.stat().st_size for f in d.iterdir() if f.is_file())
-            out.append(meta)
+        meta, why = read_entry(d)
+        if why is not None:
+            if damaged is not None:
+                damaged.append((d, why))
+            continue
+        meta["path"] = str(d)
+        meta["bytes"] = sum(f.stat().st_size for f in d.iterdir() if f.is_file())
+        out.append(meta)
     return out
+
+
+# What info.json must hold: key -> the kinds of its value (a nested dict: its own keys).
+_NUMBER = (int, float)
+INFO_KEYS = {"name": (str,), "size": (int, list), "family": (str,), "seed": (int,), "recipe": {"count": (int,)},
+             "integrator": {"val_mse": _NUMBER}, "autoencoder": {"val_vertex_mse": (*_NUMBER, type(None))},
+             "seconds": _NUMBER, "built": (str,)}
+
+
+def entry_problem(meta, keys=INFO_KEYS, where: str = "") -> str | None:
+    """Why ``meta`` (an info.json's content) is not a store entry's, in words; None if it is."""
+    if not isinstance(meta, dict):
+        return f"{where or 'info.json'} is not a JSON object"
+    for key, kinds in keys.items():
+        name = f"{where}.{key}" if where else key
+        if key not in meta:
+            return f"info.json has no '{name}'"
+        value = meta[key]
+        if isinstance(kinds, dict):
+            why = entry_problem(value, kinds, name)
+            if why is not None:
+                return why
+        elif not isinstance(value, kinds) or isinstance(value, bool) \
+                or (isinstance(value, float) and not math.isfinite(value)):
+            return f"info.json's '{name}' is {json.dumps(value)[:40]}"
+    try:
+        read_size(meta["size"])
+    except (TypeError, ValueError):
+        return f"info.json's 'size' is {json.dumps(meta['size'])[:40]}"
+    return None
+
+
+def read_entry(d: Path) -> tuple[dict | None, str | None]:
+    """An entry folder's info.json and None, or None and why it is no built entry."""
+    for name in ("integrator.pt", "autoencoder.pt", "info.json"):
+        if not (d / name).is_file():
+            return None, f"no {name}"
+    try:
+        meta = json.loads((d / "info.json").read_text())
+    except (OSError, ValueError, UnicodeDecodeError) as e:
+        return None, f"info.json cannot be read ({type(e).__name__})"
+    why = entry_problem(meta)
+    return (meta, None) if why is None else (None, why)
 
 
 def _default(size, family: str | None, root: Path | None, filename: str, flag: str) -> Path:

@@ -18,7 +18,7 @@ from shapemesh.constrain import METHODS as CONSTRAIN_METHODS
 from shapemesh.constrain import MOTIONS, Constraints, build_constraints, constrain_mesh
 from shapemesh.data.store import open_dataset, write_meshes
 from shapemesh.errors import ParameterError, ShapemeshError
-from shapemesh.fileio import check_writable
+from shapemesh.fileio import check_writable, made_by, refuse_replacing_unmade
 from shapemesh.interp import Interpolation, interpolate, jump_ratio, length_deviation
 from shapemesh.mesh.grid import grid_shape, size_label
 from shapemesh.mesh.obj import write_obj
@@ -45,8 +45,9 @@ def checked_autoencoder(model: Path | None, size, device: str, needed_by: str):
     """``model`` (or the store's for grids of ``size``), checked to be an autoencoder for that size
     (or its transpose: an M x N model reads an N x M mesh with rows and columns exchanged)."""
     net = load_any_model(model, device) if model is not None else default_model(size, device)
-    if net.kind != "autoencoder":
-        raise ShapemeshError(f"{model} is an {net.kind} model; {needed_by} needs an autoencoder "
+    if net.kind != "autoencoder":  # the store's file, where no --model was given (not "None")
+        raise ShapemeshError(f"{model if model is not None else net.path} is an {net.kind} model; {needed_by} needs "
+                             "an autoencoder "
                              "(shapemesh train autoencoder DATA.h5 --integrator INT.pt -o AE.pt)")
     if grid_shape(net.size) not in (grid_shape(size), grid_shape(size)[::-1]):
         raise ShapemeshError(f"the mesh is a {size_label(size)} grid but the model was trained on "
@@ -70,23 +71,21 @@ def autoencoder_for(model: Path | None, method: str, size, device: str):
 
 def refuse_overwriting_inputs(out: Path, names: list[str], command: str, *inputs) -> None:
     """interp and explore write many files into ``out``: none may be an input (``interp st/step_000.obj ... -o
-    st``), nor a mesh that an earlier run of the same command did not write (a user's own step_001.obj), and
-    ``out`` must be writable. Every OBJ they write starts with ``# shapemesh COMMAND ``."""
+    st``), nor a file that an earlier run of the same command did not write (a user's own step_001.obj or
+    interp.json), and ``out`` must be writable. Every file they write carries the command's mark
+    (:func:`~shapemesh.fileio.made_by`: an OBJ's first line ``# shapemesh COMMAND``, the JSON's ``written_by``,
+    the PNG's ``Software``)."""
     if not out.is_dir():
         return
     check_writable(out / names[-1])
-    header = f"# shapemesh {command} ".encode()
     given = {Path(i).resolve(): i for i in inputs if i is not None and Path(i).exists()}
     for name in names:
         target = (out / name).resolve()
         if target in given:
             raise ShapemeshError(f"output {out / name} is also an input ({given[target]}): choose another -o folder")
-        if name.endswith(".obj") and target.is_file():
-            with open(target, "rb") as f:
-                ours = f.read(len(header)) == header
-            if not ours:
-                raise ShapemeshError(f"output {out / name} exists and was not written by 'shapemesh {command}': "
-                                     "choose another -o folder")
+        if (target.exists() or (out / name).is_symlink()) and not made_by(target, command):
+            raise ShapemeshError(f"output {out / name} exists and was not written by 'shapemesh {command}': "
+                                 "choose another -o folder")
 
 
 def _output_folder(out: Path) -> None:
@@ -150,7 +149,8 @@ def interpolate_files(a, b, out, *, model=None, steps: int = 8, space: str = "fe
     dev = length_deviation(r.V, A.F, r.t)
     jumps = {"ours": jump_ratio(r.V) if steps > 2 else 1.0,
              "vertex_blend": jump_ratio(r.V_vertex) if steps > 2 else 1.0}
-    summary = {"a": str(a), "b": str(b), "space": space, "method": method, "steps": steps, "t": r.t.tolist(),
+    # "written_by" first: the mark that lets a later run replace this file, and no user's (fileio.made_by).
+    summary = {"written_by": "shapemesh interp", "a": str(a), "b": str(b), "space": space, "method": method, "steps": steps, "t": r.t.tolist(),
                "match": r.match, "b_index": r.b_index.tolist(), "jump_ratio": jumps,
                "seconds": r.seconds, "ms_per_step": 1e3 * r.seconds / steps,
                "length_deviation": dev.tolist(),
@@ -221,7 +221,9 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
         raise ShapemeshError("--no-detail and --no-project go with --method latent")
     if method == "project" and model is not None:
         raise ShapemeshError("--model goes with --method latent or auto; --method project uses no model")
-    out = Path(out) if out is not None else src.with_name(src.stem + ".constrained.obj")
+    if out is None:  # a default name: it may replace only an earlier constrain's output
+        out = refuse_replacing_unmade(src.with_name(src.stem + ".constrained.obj"), "constrain", "give -o OUT.obj")
+    out = Path(out)
     check_output(out, src, force_suffix=(".obj",))
     if report:
         check_output(report, src, force_suffix=(".json",))
@@ -407,7 +409,8 @@ def explore_file(src, out, *, model=None, directions: int = 4, steps: int = 3, e
         for j, name in enumerate(row):
             write_obj(out / name, r.V[k, j], user.F, header=f"shapemesh explore {src.name}: direction {k + 1}, "
                       f"step {int(r.t[j]):+d}")
-    summary = {"source": str(src), "model": str(model or "model store"), "basis": basis, "directions": directions,
+    summary = {"written_by": "shapemesh explore", "source": str(src), "model": str(model or "model store"),
+               "basis": basis, "directions": directions,
                "steps": r.t.tolist(), "extent": extent, "latent_directions": r.directions.tolist(),
                "latent_step": r.scale.tolist(), "displacement": r.displacement.tolist(),
                "reconstruction_error": r.reconstruction_error, "seconds": r.seconds, "files": names}

@@ -6,11 +6,11 @@ from pathlib import Path
 
 from shapemesh.app.common import check_output
 from shapemesh.errors import ShapemeshError
-from shapemesh.fileio import check_writable
+from shapemesh.fileio import check_writable, refuse_replacing_unmade
 from shapemesh.nn.autoencoder import train_autoencoder
 from shapemesh.nn.checkpoint import read_checkpoint
 from shapemesh.nn.integrator import train_integrator
-from shapemesh.nn.train import side_files
+from shapemesh.nn.train import LOSSES_HEADER, side_files
 
 
 class Interrupted(ShapemeshError):
@@ -19,9 +19,13 @@ class Interrupted(ShapemeshError):
     exit_code = 130
 
     @classmethod
-    def of(cls, out: Path) -> "Interrupted":
-        return cls(f"interrupted; {out} was not written. {side_files(out)['ckpt']} holds the last finished "
-                   "epoch: run the same command with --resume to continue")
+    def of(cls, out: Path, signal: BaseException | None = None) -> "Interrupted":
+        """Ctrl-C (exit 130), or SIGTERM/SIGHUP (the CLI's KeyboardInterrupt subclass: exit 143, as documented)."""
+        terminated = signal is not None and type(signal) is not KeyboardInterrupt
+        e = cls(f"{'terminated' if terminated else 'interrupted'}; {out} was not written. {side_files(out)['ckpt']} "
+                "holds the last finished epoch: run the same command with --resume to continue")
+        e.exit_code = 143 if terminated else 130
+        return e
 
 
 def check_checkpoint(out: Path, resume: bool, restart: bool) -> None:
@@ -36,6 +40,8 @@ def check_checkpoint(out: Path, resume: bool, restart: bool) -> None:
         raise ShapemeshError("--resume continues OUT.ckpt and --restart replaces it: give one of them")
     for side in side_files(out).values():  # written after the first epoch: checked now
         check_writable(side)
+    for key in ("csv", "png"):  # side files: never the user's own m.losses.csv or .png
+        refuse_replacing_unmade(side_files(out)[key], "train", "choose another -o", csv_header=LOSSES_HEADER)
     ckpt = side_files(out)["ckpt"]
     if restart or not (ckpt.exists() or ckpt.is_symlink()):
         return
@@ -84,8 +90,8 @@ def train_integrator_file(data, out, *, resume: bool = False, restart: bool = Fa
     check_checkpoint(out, resume, restart)
     try:
         return train_integrator(data, out, resume=resume, progress=progress, plot=_plot_losses, **fit)
-    except KeyboardInterrupt:
-        raise Interrupted.of(out) from None
+    except KeyboardInterrupt as e:
+        raise Interrupted.of(out, e) from None
 
 
 def train_autoencoder_file(data, integrator, out, *, resume: bool = False, restart: bool = False, **fit) -> dict:
@@ -116,8 +122,8 @@ def train_autoencoder_file(data, integrator, out, *, resume: bool = False, resta
     check_checkpoint(out, resume, restart)
     try:
         return train_autoencoder(data, integrator, out, resume=resume, plot=_plot_losses, **fit)
-    except KeyboardInterrupt:
-        raise Interrupted.of(out) from None
+    except KeyboardInterrupt as e:
+        raise Interrupted.of(out, e) from None
 
 
 def _plot_losses(curves: dict, path, title: str = "") -> None:

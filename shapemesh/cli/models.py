@@ -32,7 +32,10 @@ def list_models(as_json: bool = typer.Option(False, "--json", help="Print the en
     from shapemesh.mesh.grid import read_size, size_label
     from shapemesh.store import entries, home
 
-    es = entries()
+    damaged: list = []
+    es = entries(damaged=damaged)
+    for d, why in damaged:  # one line each; the listing goes on
+        say(f"note: {d} is no built entry ({why}): 'shapemesh models build --size ... --force' rebuilds it")
     if as_json:
         typer.echo(json.dumps(es, indent=2))
         return
@@ -46,9 +49,13 @@ def list_models(as_json: bool = typer.Option(False, "--json", help="Print the en
     for e in es:
         r = e["recipe"]
         t.add_row(e["name"], size_label(read_size(e["size"])), f"{r['count']} {e['family']}, seed {e['seed']}",
-                  f"{e['integrator']['val_mse']:.3g}", f"{e['autoencoder']['val_vertex_mse']:.3g}",
+                  f"{e['integrator']['val_mse']:.3g}", _figure(e['autoencoder']['val_vertex_mse']),
                   f"{e['bytes'] / 2 ** 20:.1f} MiB", f"{e['seconds']:.0f} s", e["built"])
     out_console.print(t)
+
+
+def _figure(x) -> str:
+    return "-" if x is None else f"{x:.3g}"
 
 
 @command(models_app, "build")
@@ -75,8 +82,12 @@ def build_model(
         raise ShapemeshError(f"--count must exceed {recipe.val + 10} and the epochs must be at least 1")
     try:
         e = build(n, family=family, recipe=recipe, seed=seed, device=device, force=force, say=say)
-    except KeyboardInterrupt:
-        raise ShapemeshError("interrupted; the store's entry was left as it was") from None
+    except KeyboardInterrupt as e:  # not bad input (2): the signal's own code, as every command
+        from shapemesh.cli.common import Terminated, fail
+
+        terminated = isinstance(e, Terminated)
+        fail(f"{'terminated' if terminated else 'interrupted'}; the store's entry was left as it was",
+             143 if terminated else 130)
     say(f"{e['name']}: integrator validation MSE {e['integrator']['val_mse']:.3g} (mean shape "
         f"{e['integrator']['mean_shape_mse']:.3g}), autoencoder reconstruction error "
         f"{100 * (e['autoencoder'].get('val_shape_error') or float('nan')):.2f}% of the diagonal; "

@@ -329,7 +329,9 @@ def write_obj(path: str | os.PathLike, V: np.ndarray, F, *, header: str | None =
     V = np.asarray(V, dtype=np.float64)
     if V.ndim != 2 or V.shape[1] != 3:
         raise ValueError(f"V must be (nv, 3), got {V.shape}")
-    lines = [f"# {h}" for h in (header or "written by shapemesh").splitlines()]
+    # A file name that is not UTF-8 (bad\xff.obj, its byte kept as a surrogate) is written as its escape.
+    header = (header or "written by shapemesh").encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
+    lines = [f"# {h}" for h in header.splitlines()]
     lines += [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in V.tolist()]
     lines += ["f " + " ".join(str(int(i) + 1) for i in f) for f in F]
     with atomic_path(path) as tmp:

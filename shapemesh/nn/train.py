@@ -132,11 +132,15 @@ class History:
     def csv(self) -> str:
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
-        w.writerow(["epoch", "train_loss", "val_loss", "lr", "seconds"])
+        w.writerow(LOSSES_HEADER.split(","))
         for row in zip(self.epoch, self.train_loss, self.val_loss, self.lr, self.seconds):
             w.writerow([row[0], f"{row[1]:.9g}", "" if row[2] is None else f"{row[2]:.9g}",
                         f"{row[3]:.6g}", f"{row[4]:.3f}"])
         return buf.getvalue()
+
+
+# The first line of OUT.losses.csv (also how a later run knows the file for its own: fileio.made_by).
+LOSSES_HEADER = "epoch,train_loss,val_loss,lr,seconds"
 
 
 def side_files(out) -> dict[str, Path]:
@@ -408,4 +412,4 @@ class _Bar:
             self.progress.__exit__(*exc)
 
 
-__all__ = ["FitConfig", "History", "fit", "learning_rate", "side_files"]
+__all__ = ["FitConfig", "History", "LOSSES_HEADER", "fit", "learning_rate", "side_files"]
