@@ -149,8 +149,8 @@ def reserve_space(tmp, total: int, first: int | None = None) -> None:
         target = tmp.parent / re.sub(r"^\.(.*)\.[^.]+\.tmp(\.h5)?$", r"\1", tmp.name)
     free = shutil.disk_usage(tmp.parent).free
     if total > free:
-        raise WriteError(f"cannot write {target}: it needs about {_size(total)} but only {_size(free)} are free "
-                         f"in {tmp.parent}")
+        raise WriteError(f"cannot write {target}: it needs about {human_size(total)} but only {human_size(free)} "
+                         f"are free in {tmp.parent}")
     first = total if first is None else min(first, total)
     if first <= 0 or not hasattr(os, "posix_fallocate"):
         return
@@ -161,13 +161,14 @@ def reserve_space(tmp, total: int, first: int | None = None) -> None:
     except OSError as e:
         if e.errno in NO_ROOM:
             raise WriteError(f"cannot write {target}: {os.strerror(e.errno).lower()} (it needs about "
-                             f"{_size(total)})") from None
+                             f"{human_size(total)})") from None
         # EOPNOTSUPP and the like: this file system cannot allocate ahead; the write itself will tell
     finally:
         os.close(fd)
 
 
-def _size(n: int) -> str:
+def human_size(n: int) -> str:
+    """A byte count in words: '316.0 KB', '2.4 GB'."""
     for unit in ("bytes", "KB", "MB", "GB", "TB"):
         if n < 1000 or unit == "TB":
             return f"{n:.0f} {unit}" if unit == "bytes" else f"{n:.1f} {unit}"

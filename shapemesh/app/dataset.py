@@ -14,7 +14,7 @@ from shapemesh.data.store import open_dataset, write_features, write_meshes
 from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.fileio import WriteError, atomic_path
 from shapemesh.geometry.features import FeatureLayout
-from shapemesh.mesh.grid import size_label
+from shapemesh.mesh.grid import grid_shape, size_label
 from shapemesh.mesh.obj import MAX_COORDINATE, read_obj
 
 
@@ -27,13 +27,35 @@ class Generated:
     label: str
 
 
-def generate_file(out, *, size, count: int, progress: Progress = no_progress, **settings) -> Generated:
+def default_dataset_name(size) -> Path:
+    """gen's output without -o: ``grids16.h5`` for 16 x 16 quads, ``grids7x12.h5`` for a rectangle (as labelled)."""
+    m, n = grid_shape(size)
+    return Path(f"grids{m}.h5" if m == n else f"grids{size_label(size)}.h5")
+
+
+def _refuse_replacing_another_dataset(dst: Path) -> None:
+    """gen's default name may replace only a dataset gen made (one with its settings), never another file."""
+    if not (dst.exists() or dst.is_symlink()):
+        return
+    try:
+        with open_dataset(dst, check_features=False) as ds:
+            ours = "n_modes_used" in ds.settings and "source" not in ds.settings
+            what = f"a dataset of {ds.count} mesh{'es' * (ds.count != 1)}"
+    except ShapemeshError:
+        ours, what = False, "not a shapemesh dataset"
+    if not ours:
+        raise ShapemeshError(f"{dst} exists and was not made by 'shapemesh gen' ({what}): refusing to replace a file "
+                             "you did not name (give -o OUT.h5, or remove it)")
+
+
+def generate_file(out=None, *, size, count: int, progress: Progress = no_progress, **settings) -> Generated:
     """Generate a dataset of grids deformed by smooth Laplacian eigenmodes (or shell surfaces) at ``out`` (.h5).
 
     Parameters
     ----------
-    out : path
-        The dataset (.h5).
+    out : path, optional
+        The dataset (.h5) [default: :func:`default_dataset_name`, in the working folder, which may replace
+        only a dataset gen made].
     size : int or (int, int)
         Grid size: ``n`` or ``(M, N)`` (generated with the longer side along x).
     count : int
@@ -47,9 +69,12 @@ def generate_file(out, *, size, count: int, progress: Progress = no_progress, **
     -------
     Generated
     """
+    s = GenSettings(size=size, count=count, **settings).check()
+    if out is None:
+        out = default_dataset_name(s.size)
+        _refuse_replacing_another_dataset(out)
     out = Path(out)
     check_output(out, force_suffix=(".h5", ".hdf5"), makes="dataset")
-    s = GenSettings(size=size, count=count, **settings).check()
     label = size_label(s.size)  # the longer side along x: 7x12 for size (12, 7)
     with progress(count, f"gen {label}") as advance:
         write_dataset(out, s, progress=advance)

@@ -19,7 +19,8 @@ def gen(
                              "MxN (e.g. 12x7) for a rectangle, generated with its longer side along x (7 rows of "
                              "12 quads, both 12x7 and 7x12)."),
     count: int = typer.Option(..., "-n", "--count", help="Number of meshes."),
-    out: Path = typer.Option(..., "-o", "--out", help="Output dataset (.h5)."),
+    out: Path = typer.Option(None, "-o", "--out", help="Output dataset (.h5) \\[default: gridsN.h5 or gridsMxN.h5 "
+                             "here, which replaces only a dataset gen made]."),
     val: int = typer.Option(None, "--val", help="Validation meshes \\[default: 200, or a fifth when -n < 1000]."),
     seed: int = typer.Option(0, "--seed", help="Seeds the coefficients and the split."),
     align: str = typer.Option("grid", "--align", help="Canonical frame: 'grid' (best rigid fit to the start "
@@ -42,7 +43,7 @@ def gen(
     g = generate_file(out, size=size, count=count, val=val, seed=seed, modes=modes, amplitude=amplitude,
                       inplane=inplane, decay=decay, lam=lam, align=align, family=family, detail=detail,
                       progress=progress_bar)
-    say(f"wrote {out}: {count} meshes of {g.label} quads ({count - g.settings.val} train, {g.settings.val} val)")
+    say(f"wrote {g.out}: {count} meshes of {g.label} quads ({count - g.settings.val} train, {g.settings.val} val)")
 
 
 @command(app)

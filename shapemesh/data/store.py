@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import shutil
 import sys
@@ -28,7 +29,7 @@ import h5py
 import numpy as np
 
 from shapemesh.errors import ShapemeshError
-from shapemesh.fileio import atomic_path, existing_file, reserve_space
+from shapemesh.fileio import atomic_path, existing_file, human_size, reserve_space
 from shapemesh.geometry.features import FeatureLayout
 from shapemesh.mesh.grid import grid_face_count, grid_shape, grid_vertex_count, plain_size, read_size, size_label
 from shapemesh.mesh.topology import check_quad_mesh
@@ -315,21 +316,59 @@ def _validate(path: Path, h5: h5py.File, check_features: bool = True) -> None:
     V[N - 1]
 
 
-def _refuse_outside_storage(path: Path, h5: h5py.File) -> None:
-    """Refuse datasets whose bytes live in other files (external storage, virtual datasets).
+# What a dataset file may declare: no more objects than this, nested no deeper, and no chunk larger (ours are
+# at most ~64 MB: block_meshes). Deflate compresses at most 1032:1, so a filtered dataset declaring more than
+# this times its stored bytes is no compressed data but a declaration: reading it would cost what it declares.
+MAX_OBJECTS = 10_000
+MAX_DEPTH = 16
+MAX_CHUNK_BYTES = 256 << 20
+MAX_RATIO = 1100
+SLACK_BYTES = 1 << 20
 
-    Such a file could make any readable file on the machine (/etc/passwd, say)
-    look like vertices, and featurize would copy it into a dataset.
+
+def _refuse_outside_storage(path: Path, h5: h5py.File) -> None:
+    """Refuse what a file declares but does not hold, before anything is read from it.
+
+    Datasets whose bytes live in other files (external storage, virtual datasets): such a file could make any
+    readable file on the machine (/etc/passwd, say) look like vertices, and featurize would copy it into a
+    dataset. And declared geometry the file's size cannot back (a 316 KB file declaring 3e8 rows of
+    split/train took 9 s and 2.35 GB to read): each dataset's declared bytes against the file's size (its
+    stored bytes times :data:`MAX_RATIO` where it is compressed), its chunks against :data:`MAX_CHUNK_BYTES`,
+    and the groups' count and nesting.
     """
     found = []
-    h5.visititems(lambda name, obj: found.append((name, obj)) if isinstance(obj, h5py.Dataset) else None)
+
+    def visit(name, obj):
+        if len(found) >= MAX_OBJECTS:
+            return True  # stops the visit
+        if name.count("/") >= MAX_DEPTH:
+            raise ShapemeshError(f"{path} is refused: its groups nest deeper than {MAX_DEPTH} levels ({name[:80]}...)")
+        found.append((name, obj if isinstance(obj, h5py.Dataset) else None))
+        return None
+
+    if h5.visititems(visit):
+        raise ShapemeshError(f"{path} is refused: it holds over {MAX_OBJECTS} groups and datasets (a dataset has a "
+                             "handful)")
+    file_bytes = os.path.getsize(path)
     for name, d in found:
+        if d is None:
+            continue
         if d.external:
             raise ShapemeshError(f"{path} is refused: its dataset '{name}' keeps its data in another file "
                                  f"({os.fsdecode(d.external[0][0])}, HDF5 external storage)")
         if d.is_virtual:
             raise ShapemeshError(f"{path} is refused: its dataset '{name}' is a virtual dataset, made of data in "
                                  "other files")
+        item = d.dtype.itemsize
+        declared = math.prod(d.shape or ()) * item if d.shape is not None else 0
+        filtered = d.id.get_create_plist().get_nfilters() > 0
+        room = (MAX_RATIO * d.id.get_storage_size() if filtered else file_bytes) + SLACK_BYTES
+        if declared > room:
+            raise ShapemeshError(f"{path} is refused: its dataset '{name}' declares {d.shape} ({human_size(declared)}) "
+                                 f"but the file holds {human_size(file_bytes)}")
+        if d.chunks is not None and math.prod(d.chunks) * item > MAX_CHUNK_BYTES:
+            raise ShapemeshError(f"{path} is refused: its dataset '{name}' has chunks of {d.chunks} "
+                                 f"({human_size(math.prod(d.chunks) * item)}; at most {human_size(MAX_CHUNK_BYTES)})")
 
 
 def dataset_kind(path) -> tuple[str | None, str]:
