@@ -198,10 +198,11 @@ def test_train_interrupted_then_resumed(tmp_path, feat8):
     assert load_model(out).training["fit"]["epochs"] == 12
 
 
-# SIGINT only: SIGTERM takes the same path (test_gen_killed_keeps_the_previous_dataset[TERM]), and each
-# run here spends seconds starting workers.
+# SIGINT and SIGKILL: SIGTERM takes SIGINT's path (test_gen_killed_keeps_the_previous_dataset[TERM]), and each
+# run here spends seconds starting workers. After SIGKILL nothing of the command runs: the workers end by
+# themselves (PR_SET_PDEATHSIG, and a watchdog of the parent's pid); they lived on for minutes under pid 1.
 @pytest.mark.slow
-@pytest.mark.parametrize("sig", [signal.SIGINT], ids=["INT"])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["INT", "KILL"])
 def test_batch_integrate_killed_stops_its_workers(tmp_path, feat8, sig):
     out = tmp_path / "o.h5"
     _previous(out, "integrated")

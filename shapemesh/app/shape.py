@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from shapemesh.app.common import Progress, check_output, no_progress, weld_for, write_json
+from shapemesh.app.common import Progress, cap_workers, check_output, no_progress, weld_for, write_json
 from shapemesh.user_mesh import UserMesh
 from shapemesh.constrain import METHODS as CONSTRAIN_METHODS
 from shapemesh.constrain import MOTIONS, Constraints, build_constraints, constrain_mesh
@@ -336,6 +336,7 @@ def reconstruct_file(src, *, model=None, out=None, split: str = "val", limit: in
             layout = ds.layout()
         net = checked_autoencoder(model, size, device, "reconstruct")
         check_layout(net, layout, size, source=str(src))
+        workers = cap_workers(workers, len(idx))  # at most the cores and the meshes, as integrate and eval
         with progress(len(idx), f"reconstruct ({method})") as advance:
             W, err = reconstruct_dataset(V, X, net, method=method, workers=workers, progress=advance)
         if out is not None:

@@ -445,7 +445,8 @@ def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=
             results.append(_integrate_chunk(F[c], layout, nv, [S[c] for S in starts], flat, part(c), report))
             done += len(c)
     else:
-        pool = worker_pool(min(workers, len(chunks)))  # no idle processes: each costs its start-up and memory
+        size = min(workers, len(chunks))  # no idle processes: each costs its start-up and memory
+        pool = worker_pool(size)
         try:
             futs = [pool.submit(_integrate_chunk, F[c], layout, nv, [S[c] for S in starts], flat, part(c))
                     for c in chunks]
@@ -458,7 +459,7 @@ def integrate_gn(features, layout: FeatureLayout, nv: int, *, starts=None, flat=
         except BaseException:
             # Ctrl-C or a kill: stop the workers now, rather than wait (at exit) for
             # each to finish a chunk that may take minutes, or leave them running.
-            drop_pool(workers)
+            drop_pool(size)  # the pool this call used (not the one of ``workers``, which may be another)
             raise
     X = np.concatenate([r[0] for r in results])
     X = X - X.mean(1, keepdims=True)

@@ -18,15 +18,29 @@ from contextlib import contextmanager
 _POOLS: dict[int, ProcessPoolExecutor] = {}
 
 
+def cores() -> int:
+    """The cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def pool_size(workers: int) -> int:
+    """``workers`` capped at the cores: more processes only share them, and each costs its start-up and
+    memory (``reconstruct --workers 100000`` started one per mesh)."""
+    return max(1, min(int(workers), cores()))
+
+
 def worker_pool(workers: int) -> ProcessPoolExecutor:
     """A pool of worker processes, started once and kept for later calls (starting
     one costs about 0.3 s: each worker imports numpy and scipy; it was seconds
     while the solver imported torch). Workers are spawned, not forked, with
-    single-threaded BLAS."""
+    single-threaded BLAS, at most one per core (:func:`pool_size`), and die with this process
+    (:func:`_tie_to_parent`): a ``kill -9`` of the command left them running for minutes."""
+    workers = pool_size(workers)
     pool = _POOLS.get(workers)
     if pool is None:
         with single_threaded_env():
-            pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+            pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                                       initializer=_tie_to_parent, initargs=(os.getpid(),))
             # start every process now, while the environment is set
             for f in [pool.submit(int, 0) for _ in range(workers)]:
                 f.result()
@@ -35,9 +49,40 @@ def worker_pool(workers: int) -> ProcessPoolExecutor:
     return pool
 
 
+def _tie_to_parent(parent: int) -> None:
+    """In a worker: end when the parent process ends, however it ends (SIGKILL included).
+
+    Linux sends the worker SIGKILL when its parent dies (``PR_SET_PDEATHSIG``); a
+    watchdog thread checks the parent's pid twice a second as well (other
+    systems, and a parent that died before the call).
+    """
+    import ctypes
+    import signal
+    import sys
+    import threading
+    import time
+
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1: PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass  # the watchdog below still ends it
+    if os.getppid() != parent:
+        os._exit(1)
+
+    def watch():
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="shapemesh-parent-watchdog", daemon=True).start()
+
+
 def drop_pool(workers: int) -> None:
     """Terminate the pool's worker processes and forget it (a later call starts a new one)."""
-    pool = _POOLS.pop(workers, None)
+    pool = _POOLS.pop(pool_size(workers), None)
     if pool is None:
         return
     for proc in list(getattr(pool, "_processes", {}).values()):  # ProcessPoolExecutor keeps them here
@@ -68,4 +113,4 @@ def single_threaded_env():
                 os.environ[k] = v
 
 
-__all__ = ["drop_pool", "single_threaded_env", "worker_pool"]
+__all__ = ["cores", "drop_pool", "pool_size", "single_threaded_env", "worker_pool"]
