@@ -72,6 +72,62 @@ def cap_workers(workers: int, work: int, say: Callable[[str], None] = silent) ->
     return workers
 
 
+# A command that writes one OBJ per mesh (interp, explore) writes at most this many into its folder.
+MAX_FILES = 10_000
+# What one mesh of nv vertices costs along a path or a walk, over every array that holds it (the steps, the
+# vertex blend, the integration's working copies, the features): about 36 float64s per vertex.
+BYTES_PER_VERTEX = 288
+
+
+def available_memory() -> int:
+    """Bytes of memory this machine can give now (MemAvailable; the free pages elsewhere)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return 1 << 62  # unknown: the work will say
+
+
+def check_count(param: str, value: int, meshes: int, nv: int, per: int = 1) -> None:
+    """Refuse up front a count whose meshes cannot fit: more OBJ files than :data:`MAX_FILES`, or more memory
+    than the machine has free (``interp --steps 100000000`` ran 20 s and 1.5 GB before running out).
+
+    Parameters
+    ----------
+    param : str
+        The parameter (the command's flag, in the CLI's message), e.g. 'steps'.
+    value : int
+        Its value.
+    meshes : int
+        The meshes (and OBJ files) it makes.
+    nv : int
+        Vertices per mesh.
+    per : int
+        Meshes per unit of ``value`` (explore: two per step and direction), for the largest value that fits.
+
+    Raises
+    ------
+    ParameterError
+    """
+    from shapemesh.fileio import human_size
+
+    need, free = meshes * nv * BYTES_PER_VERTEX, available_memory()
+    if meshes > MAX_FILES:
+        why = f"it makes {meshes} meshes, one OBJ file each (at most {MAX_FILES})"
+    elif need > free:
+        why = f"its {meshes} meshes need about {human_size(need)} of memory, and {human_size(free)} are free"
+    else:
+        return
+    most = max(1, value - (meshes - min(MAX_FILES, free // max(nv * BYTES_PER_VERTEX, 1))) // max(per, 1))
+    raise ParameterError(param, f"{value} is too many: {why}; give at most {most}")
+
+
 def weld_for(path, weld: float | None) -> float | None:
     """``weld``, which only an OBJ input takes."""
     if weld is not None and Path(path).suffix.lower() != ".obj":

@@ -222,7 +222,7 @@ def train_integrator(data_path, out_path, *, epochs: int | None = None, batch_si
                 torch.as_tensor(V, dtype=torch.float32, device=dev))
 
     run = {"kind": "integrator", "config": asdict(config), "recipe": recipe.settings(), "count": data.count,
-           "n_train": len(train_idx), "n_val": len(val_idx), "size": data.size}
+           "n_train": len(train_idx), "n_val": len(val_idx), "size": data.size, "data": data.fingerprint()}
     train = tensors(Xt, Vt)
     batch = SymmetryAugment(sym, *train) if sym is not None else None
     history = fit(model, vertex_loss, train, tensors(X[val_idx], V[val_idx]), cfg, out=out_path, device=dev,

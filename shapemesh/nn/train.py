@@ -192,7 +192,12 @@ def _restore(ckpt_path: Path, run: dict, cfg: FitConfig, model, optimiser,
     if cfg.schedule == "constant":  # only then may a finished run be extended
         saved_cfg.pop("epochs"), now_cfg.pop("epochs")
     differ = [k for k in sorted(set(saved_cfg) | set(now_cfg)) if saved_cfg.get(k) != now_cfg.get(k)]
-    differ += [k for k in sorted(set(ckpt["run"]) | set(run)) if ckpt["run"].get(k) != run.get(k)]
+    # "data" (the dataset's fingerprint) where the checkpoint has it: one from before it was recorded resumes.
+    differ += [k for k in sorted(set(ckpt["run"]) | set(run)) if ckpt["run"].get(k) != run.get(k)
+               and (k != "data" or k in ckpt["run"])]
+    if "data" in differ:
+        raise ShapemeshError(f"{ckpt_path} belongs to a run on another dataset (its meshes or features differ from "
+                             "these): train without --resume to start over on this one, or give the run's dataset")
     if differ:
         raise ShapemeshError(f"{ckpt_path} belongs to a run with other settings ({', '.join(differ)} differ); "
                              "train without --resume to start over, or give the same settings")

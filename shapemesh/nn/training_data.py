@@ -59,6 +59,16 @@ class TrainingData:
     count: int
     sym: GridSymmetries | None = None
 
+    def fingerprint(self) -> str:
+        """A digest of the meshes, their features and the split: what a resumed run must train on again
+        (another dataset of the same shape and size has another)."""
+        import hashlib
+
+        h = hashlib.blake2b(digest_size=16)
+        for a in (self.X, self.V, self.train_idx, self.val_idx):
+            h.update(np.ascontiguousarray(a).data)
+        return h.hexdigest()
+
 
 def load_training_data(data_path, *, augment: bool, integrator: LoadedModel | None = None) -> TrainingData:
     """Read a featurized dataset for training and refuse one a network cannot learn from.
