@@ -124,7 +124,8 @@ def check_count(param: str, value: int, meshes: int, nv: int, per: int = 1) -> N
         why = f"its {meshes} meshes need about {human_size(need)} of memory, and {human_size(free)} are free"
     else:
         return
-    most = max(1, value - (meshes - min(MAX_FILES, free // max(nv * BYTES_PER_VERTEX, 1))) // max(per, 1))
+    fits = min(MAX_FILES, free // max(nv * BYTES_PER_VERTEX, 1))  # meshes
+    most = max(1, value + (fits - meshes) // max(per, 1))  # floor division of a negative: rounds down, so it fits
     raise ParameterError(param, f"{value} is too many: {why}; give at most {most}")
 
 

@@ -47,12 +47,20 @@ app.add_typer(models_app, name="models")
 
 def main():
     """The console script: typer's own usage errors come out as one line too."""
+    import importlib
     import sys
+    from types import SimpleNamespace
 
-    try:  # typer before 0.20 runs on click; later ones carry their own copy
-        from click import exceptions as cx
-    except ImportError:
-        from typer._click import exceptions as cx
+    # typer before 0.20 runs on click; later ones carry their own copy, and click may be installed beside it
+    # (another package's dependency): catch the exceptions of both, or a usage error is a traceback.
+    found = []
+    for name in ("typer._click.exceptions", "click.exceptions"):
+        try:
+            found.append(importlib.import_module(name))
+        except ImportError:
+            pass
+    cx = SimpleNamespace(**{k: tuple(getattr(m, k) for m in found if hasattr(m, k))
+                            for k in ("UsageError", "ClickException", "Abort")})
 
     try:
         code = app(standalone_mode=False)
@@ -66,7 +74,7 @@ def main():
     except cx.ClickException as e:  # e.g. a path typer finds unreadable
         print(f"error: {e.format_message()}", file=sys.stderr)
         sys.exit(e.exit_code)
-    except (typer.Abort, getattr(cx, "Abort", typer.Abort)):
+    except (typer.Abort, *cx.Abort):
         print("interrupted", file=sys.stderr)
         sys.exit(130)
     _exit(code if isinstance(code, int) else 0)
