@@ -149,7 +149,7 @@ INFO_KEYS = {"name": (str,), "size": (int, list), "family": (str,), "seed": (int
 def entry_problem(meta, keys=INFO_KEYS, where: str = "") -> str | None:
     """Why ``meta`` (an info.json's content) is not a store entry's, in words; None if it is."""
     if not isinstance(meta, dict):
-        return f"{where or 'info.json'} is not a JSON object"
+        return f"info.json's '{where}' is not a JSON object" if where else "info.json is not a JSON object"
     for key, kinds in keys.items():
         name = f"{where}.{key}" if where else key
         if key not in meta:
@@ -162,6 +162,8 @@ def entry_problem(meta, keys=INFO_KEYS, where: str = "") -> str | None:
         elif not isinstance(value, kinds) or isinstance(value, bool) \
                 or (isinstance(value, float) and not math.isfinite(value)):
             return f"info.json's '{name}' is {json.dumps(value)[:40]}"
+    if where:
+        return None
     try:
         read_size(meta["size"])
     except (TypeError, ValueError):

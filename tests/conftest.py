@@ -188,7 +188,27 @@ def bad(tmp_path_factory, tiny_dataset, tiny_models) -> Path:
     torch.save(d | {"version": 2}, b / "future.pt")
     torch.save(d | {"state_dict": {k: v[..., :1] for k, v in d["state_dict"].items()}}, b / "damaged.pt")
     _second_round(b, tiny_dataset, tiny_models, h5, replace, g4)
+    _third_round(b, h5, replace, g4)
     return b
+
+
+def _third_round(b: Path, h5, replace, g4: str) -> None:
+    """The broken files of issue 28's cases."""
+    os.mkfifo(b / "pipe.obj")  # blocked info forever
+    (b / "long_line.obj").write_text("# " + "x" * (1 << 20) + "\n" + g4)  # one line over 1 MB
+    # HDF5 declarations the file cannot back: 3e8 rows (2.4 GB) in a small file; a 512 MB chunk; deep groups
+    h5("big_split.h5", lambda f: [f.__delitem__("split/train"), f.create_dataset(
+        "split/train", shape=(300_000_000,), dtype="i8", chunks=(1 << 20,), compression="gzip")])
+    h5("big_chunks.h5", lambda f: f.create_dataset("extra", shape=(1,), maxshape=(None,), dtype="f8",
+                                                   chunks=(1 << 26,)))
+    h5("deep.h5", lambda f: f.create_group("/".join(f"g{k}" for k in range(20))))
+    # files the user made, where a command's default or side name falls
+    (b / "hand.obj").write_text(g4)
+    (b / "hand.constrained.obj").write_text("# edited by hand\n" + g4)
+    (b / "user_out").mkdir()
+    (b / "user_out" / "interp.json").write_text('{"mine": true}\n')
+    (b / "side").mkdir()
+    (b / "side" / "m.losses.csv").write_text("my,own,table\n")
 
 
 def _second_round(b: Path, tiny_dataset: Path, tiny_models, h5, replace, g4: str) -> None:

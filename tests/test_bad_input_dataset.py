@@ -141,6 +141,18 @@ CASES = [
       "--weld must be a positive number (got -1.0)"),
     C("featurize", "--weld too large", "featurize {b}/unwelded.obj --weld 1.5 -o {o}/x.h5",
       "unwelded.obj:65: with --weld 1.5, face 1 loses a corner (two of its vertices merge): give a smaller"),
+
+    # issue 28: regular files only, read in bounded memory; HDF5 declarations checked against the file
+    C("info", "a FIFO", "info {b}/pipe.obj", "file is not a regular file (a FIFO): {b}/pipe.obj"),
+    C("featurize", "/dev/zero", "featurize /dev/zero -o {o}/x.h5", "file is not a regular file (a character "
+      "device): /dev/zero"),
+    C("info", "a line over 1 MB", "info {b}/long_line.obj", "long_line.obj:1: a line longer than 1 MB: not an OBJ "
+      "mesh's"),
+    C("info", "HDF5 declaring 3e8 rows", "info {b}/big_split.h5", "big_split.h5 is refused: its dataset "
+      "'split/train' declares (300000000,) (2.4 GB) but the file holds"),
+    C("info", "HDF5 chunks of 512 MB", "info {b}/big_chunks.h5", "big_chunks.h5 is refused: its dataset 'extra' "
+      "has chunks of (67108864,) (536.9 MB; at most 268.4 MB)"),
+    C("info", "HDF5 groups 20 deep", "info {b}/deep.h5", "deep.h5 is refused: its groups nest deeper than 16 levels"),
 ]
 
 

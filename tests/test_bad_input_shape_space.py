@@ -78,6 +78,18 @@ CASES = [
     C("interp", "unwelded export", "interp {b}/unwelded.obj {b}/g4.obj --model {i} -o {o}/s",
       "not an M x N quad grid: 64 vertices and 16 faces (an M x N grid has (M+1)(N+1) vertices and M N faces) "
       "(39 vertices coincide with another: the file looks unwelded"),
+
+    # issue 28: counts refused up front, naming the command's flag; no file the user did not name replaced
+    C("interp", "--steps 100000000", "interp {b}/g4.obj {b}/g4.obj --steps 100000000 -o {o}/s",
+      "--steps 100000000 is too many: it makes 100000000 meshes, one OBJ file each (at most 10000); give at most "
+      "10000"),
+    C("explore", "--steps 100000", "explore {b}/g4.obj --model {a} --steps 100000 -o {o}/e",
+      "--steps 100000 is too many: it makes 800004 meshes, one OBJ file each (at most 10000); give at most 1249"),
+    C("interp", "-o a folder with the user's interp.json", "interp {b}/g4.obj {b}/g4.obj --steps 2 -o {b}/user_out",
+      "output {b}/user_out/interp.json exists and was not written by 'shapemesh interp': choose another -o folder"),
+    C("constrain", "default name over a hand-edited file", "constrain {b}/hand.obj --fix-point 0=0,0,0",
+      "{b}/hand.constrained.obj exists and was not written by 'shapemesh constrain': refusing to replace a file you "
+      "did not name (give -o OUT.obj, or remove it)"),
 ]
 
 

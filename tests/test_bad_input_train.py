@@ -118,6 +118,11 @@ CASES = [
       "shuffled.h5: the stored features are not those of the vertices (mesh 0, feature 0"),
     C("train autoencoder", "angles in degrees", "train autoencoder {b}/degrees.h5 --integrator {i} -o {o}/a.pt",
       "degrees.h5: the stored features are not those of the vertices (mesh 0, feature 150"),
+
+    # issue 28: side files are never the user's own
+    C("train integrator", "the user's OUT.losses.csv beside -o", "train integrator {d} -o {b}/side/m.pt",
+      "{b}/side/m.losses.csv exists and was not written by 'shapemesh train': refusing to replace a file you did "
+      "not name (choose another -o, or remove it)"),
 ]
 
 
