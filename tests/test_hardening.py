@@ -313,7 +313,7 @@ def test_backslash_continues_a_line(tmp_path):
         read_obj(p)
 
 
-@pytest.mark.slow  # writes 25 MB, and times the answer
+@pytest.mark.slow  # writes 25 MB
 def test_big_obj_without_faces_fails_fast(tmp_path, record_property):
     """200 MB of vertices took 17 s and 1.5 GB before 'no faces'; one scan of the bytes finds none at once.
 
