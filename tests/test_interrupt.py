@@ -173,7 +173,9 @@ def test_featurize_in_place_killed_keeps_the_dataset(tmp_path, big16, sig):
 
 
 @pytest.mark.slow
-def test_train_interrupted_then_resumed(tmp_path, feat8):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["INT", "TERM"])
+def test_train_interrupted_then_resumed(tmp_path, feat8, sig):
+    """Ctrl-C exits 130, SIGTERM 143 as documented (it exited 130); both keep the checkpoint to resume."""
     out = tmp_path / "m.pt"
     _previous(out, "model")
     before = digest(out)
@@ -181,12 +183,16 @@ def test_train_interrupted_then_resumed(tmp_path, feat8):
     ckpt, csv = out.with_suffix(".ckpt"), out.with_suffix(".losses.csv")
     p = start(*args, cwd=tmp_path)
     wait_until(p, lambda: csv.exists() and len(csv.read_text().splitlines()) >= 3)  # two epochs done
-    p.send_signal(signal.SIGINT)
+    p.send_signal(sig)
     rc, err = finish(p)
-    assert rc == 130 and "--resume to continue" in err and "Traceback" not in err, err
+    word = "interrupted" if sig == signal.SIGINT else "terminated"
+    assert rc == EXIT[sig] and f"error: {word}; " in err and "--resume to continue" in err, err
+    assert "Traceback" not in err, err
     assert digest(out) == before and ckpt.exists() and tmp_files(tmp_path) == []
     done = csv.read_text().splitlines()
     assert 3 <= len(done) < 13
+    if sig == signal.SIGTERM:
+        return  # resuming is the same after either
 
     r = subprocess.run([SM, *map(str, args), "--resume"], cwd=tmp_path, capture_output=True, text=True, env=ENV)
     assert r.returncode == 0, r.stderr

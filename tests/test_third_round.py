@@ -331,3 +331,12 @@ def test_resume_on_another_dataset_of_the_same_shape_is_refused(tmp_path, tiny_d
                                 "or give the run's dataset")
     r = runner.invoke(app, ["train", "integrator", str(tiny_dataset), "-o", str(out), "--resume", *fit])
     assert r.exit_code == 0, r.output
+
+
+def test_a_picture_of_too_many_steps_is_refused_up_front(tmp_path):
+    a = tmp_path / "a.obj"
+    a.write_text(grid_text(3))
+    r = runner.invoke(app, ["interp", str(a), str(a), "--steps", "200", "--png", "-o", str(tmp_path / "s")])
+    assert r.exit_code == 2 and not (tmp_path / "s").exists()
+    assert r.stderr.strip() == ("error: --steps 200 is too many to draw: --png draws at most 256 meshes (it would be "
+                                "400); give fewer, or leave out --png")

@@ -79,6 +79,18 @@ MAX_FILES = 10_000
 BYTES_PER_VERTEX = 288
 
 
+# A picture (interp's strip.png, explore.png) draws at most this many meshes: each is a 2 x 1.5 inch panel.
+MAX_PANELS = 256
+
+
+def check_panels(param: str, value: int, panels: int) -> None:
+    """Refuse up front a picture of more panels than :data:`MAX_PANELS` (10000 steps drew a strip 3 million
+    pixels wide)."""
+    if panels > MAX_PANELS:
+        raise ParameterError(param, f"{value} is too many to draw: --png draws at most {MAX_PANELS} meshes (it would "
+                             f"be {panels}); give fewer, or leave out --png")
+
+
 def available_memory() -> int:
     """Bytes of memory this machine can give now (MemAvailable; the free pages elsewhere)."""
     try:

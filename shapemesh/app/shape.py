@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from shapemesh.app.common import (Progress, cap_workers, check_count, check_output, no_progress, weld_for,
-                                  write_json)
+from shapemesh.app.common import (Progress, cap_workers, check_count, check_output, check_panels, no_progress,
+                                  weld_for, write_json)
 from shapemesh.user_mesh import UserMesh
 from shapemesh.constrain import METHODS as CONSTRAIN_METHODS
 from shapemesh.constrain import MOTIONS, Constraints, build_constraints, constrain_mesh
@@ -133,6 +133,8 @@ def interpolate_files(a, b, out, *, model=None, steps: int = 8, space: str = "fe
         raise ParameterError("steps", f"must be at least 2 (A and B themselves), got {steps}")
     _output_folder(out)
     check_count("steps", steps, steps, 0)  # the files, before their names are listed (1e8 of them: 20 s, 1.5 GB)
+    if png:
+        check_panels("steps", steps, 2 * steps)  # ours above the vertex blend
     refuse_overwriting_inputs(out, [f"step_{k:03d}.obj" for k in range(steps)] + (["strip.png"] if png else [])
                               + ["interp.json"], "interp", a, b, model)
     A = UserMesh.read(a, weld_for(a, weld))
@@ -405,6 +407,8 @@ def explore_file(src, out, *, model=None, directions: int = 4, steps: int = 3, e
         raise ParameterError("directions", f"must be below the model's latent size {net.config.latent} (got "
                              f"{directions})")
     check_count("steps", steps, directions * (2 * steps + 1), len(user.V), per=2 * directions)
+    if png:
+        check_panels("steps", steps, directions * (2 * steps + 1))
     names = [[f"d{k + 1}_{s:+d}.obj" for s in range(-steps, steps + 1)] for k in range(directions)]
     refuse_overwriting_inputs(out, [n for row in names for n in row] + (["explore.png"] if png else [])
                               + ["explore.json"], "explore", src, model)
