@@ -50,8 +50,9 @@ def command(app: typer.Typer, name: str | None = None, flags: dict[str, str] | N
                 fail("terminated; no output file was written or changed", 143)
             except KeyboardInterrupt:
                 fail("interrupted; no output file was written or changed", 130)
-            except MemoryError:
-                fail("out of memory: the job is too large for this machine (try a smaller --size or -n)", 1)
+            except MemoryError:  # gen's flags only where they are the command's (interp named them)
+                hint = " (try a smaller --size or -n)" if fn.__name__ == "gen" else ""
+                fail(f"out of memory: the job is too large for this machine{hint}", 1)
             except OSError as e:
                 where = f" ({e.filename})" if getattr(e, "filename", None) else ""
                 fail(f"{e.strerror or e}{where}", 1)
