@@ -22,6 +22,24 @@ class WriteError(ShapemeshError):
     exit_code = 1
 
 
+# Within one command (:func:`watched_outputs`): each output's identity when it was first checked, before the work.
+_WATCHED: dict[str, object] | None = None
+_UNSEEN = object()
+
+
+@contextlib.contextmanager
+def watched_outputs():
+    """For the length of one command: an output's identity is taken when the command first checks it
+    (:func:`check_writable`, before its work), not when the writing starts, so :func:`atomic_path` sees a
+    replacement made at any time during the work (the CLI runs every command inside)."""
+    global _WATCHED
+    old, _WATCHED = _WATCHED, {}
+    try:
+        yield
+    finally:
+        _WATCHED = old
+
+
 def check_writable(path: str | os.PathLike) -> Path:
     """Refuse, before any work, an output that cannot be written: no folder, a read-only one, a folder in its place.
 
@@ -38,6 +56,8 @@ def check_writable(path: str | os.PathLike) -> Path:
         raise ShapemeshError(f"cannot write {path}: it is a folder")
     if not os.access(folder, os.W_OK | os.X_OK):
         raise ShapemeshError(f"cannot write {path}: folder {folder} is not writable")
+    if _WATCHED is not None:
+        _WATCHED.setdefault(os.path.abspath(path), _identity(path))
     return path
 
 
@@ -87,7 +107,10 @@ def atomic_path(path: str | os.PathLike):
     """
     path = check_writable(path)
     folder = path.parent if str(path.parent) else Path(".")
-    before = _identity(path)
+    # As first checked in this command (watched_outputs), else now; the next write of it starts afresh.
+    before = _WATCHED.pop(os.path.abspath(path), _UNSEEN) if _WATCHED is not None else _UNSEEN
+    if before is _UNSEEN:
+        before = _identity(path)
     try:
         fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(path, folder), suffix=".tmp", dir=folder)
     except OSError as e:

@@ -108,6 +108,29 @@ def test_an_output_replaced_during_the_work_is_left_as_it_is(tmp_path):
     assert q.read_text() == "theirs"
 
 
+def test_within_a_command_the_output_is_watched_from_its_first_check(tmp_path):
+    """The CLI runs each command in watched_outputs: a replacement after the output's check (before the write
+    starts: integrate computes for minutes, then writes) is seen too; each command starts afresh."""
+    from shapemesh.fileio import check_writable, watched_outputs
+
+    p = tmp_path / "x.txt"
+    p.write_text("old")
+    with watched_outputs():
+        check_writable(p)  # the command's check, before its work
+        (tmp_path / "new").write_text("another command's")
+        os.replace(tmp_path / "new", p)
+        with pytest.raises(OutputChanged):
+            with atomic_path(p) as tmp:
+                tmp.write_text("ours")
+    assert p.read_text() == "another command's"
+    with watched_outputs():  # a later command: its own first check
+        check_writable(p)
+        for k in range(2):  # written twice (a checkpoint each epoch): each write starts from the last
+            with atomic_path(p) as tmp:
+                tmp.write_text(f"ours {k}")
+    assert p.read_text() == "ours 1"
+
+
 def test_featurize_in_place_does_not_undo_a_gen_that_finished_meanwhile(tmp_path, tiny_dataset):
     import contextlib
 

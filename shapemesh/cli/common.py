@@ -15,6 +15,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from shapemesh.app import common as app_common
 from shapemesh.app.common import MAKES, check_output, weld_for  # noqa: F401  (the commands' checks, one home)
 from shapemesh.errors import ParameterError, ShapemeshError
+from shapemesh.fileio import watched_outputs
 
 err_console = Console(stderr=True)
 out_console = Console()
@@ -40,7 +41,7 @@ def command(app: typer.Typer, name: str | None = None, flags: dict[str, str] | N
         @functools.wraps(fn)
         def wrapper(*args, **kw):
             try:
-                with _signals_as_exceptions():
+                with _signals_as_exceptions(), watched_outputs():
                     return fn(*args, **kw)
             except ParameterError as e:
                 fail(e.as_flag(flags), e.exit_code)
