@@ -294,9 +294,11 @@ def test_every_command_gives_the_same_result_on_the_transposed_file(rect_models,
         assert r.exit_code == 0, r.output
     A, B = read_obj(tmp_path / "a_rec.obj").V, back(tmp_path / "at_rec.obj")
     assert np.abs(B - A).max() < 1e-4 * diagonal(A)
+    # B transposed with A: the files share their numbering in both runs, and interp keeps it (issue 28)
+    write_obj(tmp_path / "bt.obj", *transposed_file(_val_mesh(data, 1), (3, 5)))
     for name in ("a", "at"):
-        r = run("interp", tmp_path / f"{name}.obj", tmp_path / "b.obj", "--model", ae, "--space", "latent",
-                "--steps", "3", "-o", tmp_path / f"interp_{name}")
+        r = run("interp", tmp_path / f"{name}.obj", tmp_path / ("bt.obj" if name == "at" else "b.obj"), "--model",
+                ae, "--space", "latent", "--steps", "3", "-o", tmp_path / f"interp_{name}")
         assert r.exit_code == 0, r.output
     A, B = read_obj(tmp_path / "interp_a" / "step_001.obj").V, back(tmp_path / "interp_at" / "step_001.obj")
     assert np.abs(B - A).max() < 1e-4 * diagonal(A)
