@@ -5,7 +5,7 @@ For two meshes A and B (OBJ files of the model's grid size) and an integrator
 untimed (the Gauss-Newton solver plans itself once per layout and process),
 then times each method and prints ms per step, the largest length deviation
 of our steps and of a vertex blend, the ends' error against A and B, and the
-worst step over the median step (a jump between fold basins shows above 2).
+worst step over the mean step (vertex motion, in place) (a jump between fold basins shows above 2).
 
     python benchmarks/bench_interp.py --a A.obj --b B.obj --model INT.pt [--ae AE.pt] [--steps 8]
     python benchmarks/bench_interp.py --quick      # tiny 4x4 model trained here (make bench)
