@@ -121,6 +121,10 @@ CASES = [
 
     # issue 30: --json takes a path in every command
     C("models list", "--json not .json", "models list --json {o}/m.txt", "must end in .json"),
+    # issue 28: side files are never the user's own
+    C("train integrator", "the user's OUT.losses.csv beside -o", "train integrator {d} -o {b}/side/m.pt",
+      "{b}/side/m.losses.csv exists and was not written by 'shapemesh train': refusing to replace a file you did "
+      "not name (choose another -o, or remove it)"),
 ]
 
 

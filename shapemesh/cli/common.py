@@ -17,6 +17,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from shapemesh.app import common as app_common
 from shapemesh.app.common import MAKES, check_output, weld_for  # noqa: F401  (the commands' checks, one home)
 from shapemesh.errors import ParameterError, ShapemeshError
+from shapemesh.fileio import watched_outputs
 
 err_console = Console(stderr=True)
 out_console = Console()
@@ -133,7 +134,7 @@ def command(app: typer.Typer, name: str | None = None, flags: dict[str, str] | N
         def wrapper(*args, **kw):
             try:
                 choose_threads()
-                with _signals_as_exceptions():
+                with _signals_as_exceptions(), watched_outputs():
                     return fn(*args, **kw)
             except ParameterError as e:
                 fail(e.as_flag(flags), e.exit_code)
@@ -143,8 +144,9 @@ def command(app: typer.Typer, name: str | None = None, flags: dict[str, str] | N
                 fail("terminated; no output file was written or changed", 143)
             except KeyboardInterrupt:
                 fail("interrupted; no output file was written or changed", 130)
-            except MemoryError:
-                fail("out of memory: the job is too large for this machine (try a smaller --size or -n)", 1)
+            except MemoryError:  # gen's flags only where they are the command's (interp named them)
+                hint = " (try a smaller --size or -n)" if fn.__name__ == "gen" else ""
+                fail(f"out of memory: the job is too large for this machine{hint}", 1)
             except OSError as e:
                 where = f" ({e.filename})" if getattr(e, "filename", None) else ""
                 fail(f"{e.strerror or e}{where}", 1)

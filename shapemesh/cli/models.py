@@ -48,7 +48,10 @@ def list_models(as_json: str = typer.Option(None, "--json", metavar="PATH", help
     from shapemesh.mesh.grid import read_size, size_label
     from shapemesh.store import entries, home
 
-    es = entries()
+    damaged: list = []
+    es = entries(damaged=damaged)
+    for d, why in damaged:  # one line each; the listing goes on
+        say(f"note: {d} is no built entry ({why}): 'shapemesh models build --size ... --force' rebuilds it")
     if as_json == "-":
         typer.echo(json.dumps(es, indent=2))
         return
@@ -101,8 +104,12 @@ def build_model(
         raise ShapemeshError(f"--count must exceed {recipe.val + 10} and the epochs must be at least 1")
     try:
         e = build(n, family=family, recipe=recipe, seed=seed, device=device, force=force, say=say)
-    except KeyboardInterrupt:
-        raise ShapemeshError("interrupted; the store's entry was left as it was") from None
+    except KeyboardInterrupt as stop:  # not bad input (2): the signal's own code, as every command
+        from shapemesh.cli.common import Terminated, fail
+
+        terminated = isinstance(stop, Terminated)
+        fail(f"{'terminated' if terminated else 'interrupted'}; the store's entry was left as it was",
+             143 if terminated else 130)
     mse, shape = accuracy(e)
     result(f"{e['name']}: integrator validation MSE {mse} (the mean shape's {e['integrator']['mean_shape_mse']:.3g}), "
            f"autoencoder reconstruction error {shape} of the diagonal; built in {e['seconds']:.0f} s; {e['path']}")

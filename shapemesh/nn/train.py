@@ -133,11 +133,15 @@ class History:
     def csv(self) -> str:
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
-        w.writerow(["epoch", "train_loss", "val_loss", "lr", "seconds"])
+        w.writerow(LOSSES_HEADER.split(","))
         for row in zip(self.epoch, self.train_loss, self.val_loss, self.lr, self.seconds):
             w.writerow([row[0], f"{row[1]:.9g}", "" if row[2] is None else f"{row[2]:.9g}",
                         f"{row[3]:.6g}", f"{row[4]:.3f}"])
         return buf.getvalue()
+
+
+# The first line of OUT.losses.csv (also how a later run knows the file for its own: fileio.made_by).
+LOSSES_HEADER = "epoch,train_loss,val_loss,lr,seconds"
 
 
 def side_files(out) -> dict[str, Path]:
@@ -189,7 +193,12 @@ def _restore(ckpt_path: Path, run: dict, cfg: FitConfig, model, optimiser,
     if cfg.schedule == "constant":  # only then may a finished run be extended
         saved_cfg.pop("epochs"), now_cfg.pop("epochs")
     differ = [k for k in sorted(set(saved_cfg) | set(now_cfg)) if saved_cfg.get(k) != now_cfg.get(k)]
-    differ += [k for k in sorted(set(ckpt["run"]) | set(run)) if ckpt["run"].get(k) != run.get(k)]
+    # "data" (the dataset's fingerprint) where the checkpoint has it: one from before it was recorded resumes.
+    differ += [k for k in sorted(set(ckpt["run"]) | set(run)) if ckpt["run"].get(k) != run.get(k)
+               and (k != "data" or k in ckpt["run"])]
+    if "data" in differ:
+        raise ShapemeshError(f"{ckpt_path} belongs to a run on another dataset (its meshes or features differ from "
+                             "these): train without --resume to start over on this one, or give the run's dataset")
     if differ:
         raise ShapemeshError(f"{ckpt_path} belongs to a run with other settings ({', '.join(differ)} differ); "
                              "train without --resume to start over, or give the same settings")
@@ -425,4 +434,4 @@ class _Bar:
             self.progress.__exit__(*exc)
 
 
-__all__ = ["FitConfig", "History", "fit", "learning_rate", "side_files"]
+__all__ = ["FitConfig", "History", "LOSSES_HEADER", "fit", "learning_rate", "side_files"]
