@@ -261,14 +261,23 @@ def _progress_log(total: int, description: str, every: float = 5.0):
     say(f"{description}: {done[0]}/{total} done in {time.perf_counter() - start:.1f} s")
 
 
+def _print(message: str, stream) -> None:
+    """``print``, with what the stream cannot encode (a file name's undecodable bytes) as backslash escapes."""
+    try:
+        print(message, file=stream, flush=True)
+    except UnicodeEncodeError:  # stdout is strict where stderr backslash-escapes: the same escapes on both
+        enc = getattr(stream, "encoding", None) or "utf-8"
+        print(message.encode(enc, "backslashreplace").decode(enc), file=stream, flush=True)
+
+
 def say(message: str) -> None:
     """A diagnostic on stderr (progress, a warning, what a step is doing), so stdout stays clean for results."""
-    print(message, file=sys.stderr)
+    _print(message, sys.stderr)
 
 
 def result(message: str) -> None:
     """A command's result line on stdout (what was written, the figures), so it can be piped or captured."""
-    print(message, flush=True)
+    _print(message, sys.stdout)
 
 
 def cap_workers(workers: int, work: int) -> int:
