@@ -325,7 +325,7 @@ def test_counts_that_cannot_fit_name_the_flag_and_the_most_that_fits(monkeypatch
 def test_gen_without_o_writes_a_default_named_dataset(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     r = runner.invoke(app, ["gen", "--size", "3", "-n", "6"])
-    assert r.exit_code == 0 and r.stderr.strip().splitlines()[-1].startswith("wrote grids3.h5: 6 meshes of 3x3")
+    assert r.exit_code == 0 and r.stdout.strip().splitlines()[-1].startswith("wrote grids3.h5: 6 meshes of 3x3")
     r = runner.invoke(app, ["gen", "--size", "4x2", "-n", "6"])
     assert r.exit_code == 0 and (tmp_path / "grids2x4.h5").is_file()
     assert runner.invoke(app, ["gen", "--size", "3", "-n", "7"]).exit_code == 0  # gen's own: replaced
