@@ -30,6 +30,7 @@ LAYERS = [
     {"constrain"},                      # constraints: projection, latent search, distortion
     {"store", "report"},                # the model store; the results page
     {"app"},                            # one function per command
+    {"serve"},                          # the live session: HTTP service, sessions, the page
     {"cli"},                            # parsing and printing
     {"__main__"},                       # python -m shapemesh (and torchrun -m shapemesh)
 ]

@@ -89,7 +89,7 @@ def file_kind(path: Path) -> str:
     """'h5', 'obj', 'pt' or 'ckpt' by the suffix of an existing file (a one-line error otherwise)."""
     existing_file(path)
     suffix = Path(path).suffix.lower()
-    kinds = {".h5": "h5", ".hdf5": "h5", ".obj": "obj", ".pt": "pt", ".ckpt": "ckpt"}
+    kinds = {".h5": "h5", ".hdf5": "h5", ".obj": "obj", ".3dm": "obj", ".pt": "pt", ".ckpt": "ckpt"}
     if suffix in kinds:
         return kinds[suffix]
-    raise ShapemeshError(f"{path}: unknown file type {suffix or '(none)'}; expected .h5, .obj, .pt or .ckpt")
+    raise ShapemeshError(f"{path}: unknown file type {suffix or '(none)'}; expected .h5, .obj, .3dm, .pt or .ckpt")

@@ -128,12 +128,12 @@ def integrate_file(src, out, *, method: str = "gn", model=None, split: str = "al
         raise ParameterError("limit", f"must be at least 1 (got {limit})")
     if limit is not None and index is not None:
         raise ShapemeshError("--index picks one mesh and --limit the first meshes: give one of them")
-    check_output(out, src, force_suffix=(".h5", ".hdf5", ".obj"),
-                 makes=None if out.suffix.lower() == ".obj" else "integrated")
+    check_output(out, src, force_suffix=(".h5", ".hdf5", ".obj", ".3dm"),
+                 makes=None if out.suffix.lower() in (".obj", ".3dm") else "integrated")
     weld_for(src, weld)
     net = load_integrator(model, device) if method in ("net", "net+gn") else unused_model(model)
     kw = dict(method=method, net=net, workers=workers, device=device, progress=progress, say=say)
-    if src.suffix.lower() == ".obj":
+    if src.suffix.lower() in (".obj", ".3dm"):
         return _integrate_obj(src, out, weld=weld, **kw)
     return _integrate_dataset(src, out, split=split, index=index, limit=limit, block=block or BLOCK, **kw)
 
@@ -164,7 +164,7 @@ def _integrate_obj(src: Path, out: Path, *, method, net, workers, device, weld, 
     V = r.V / scale
     if perm is not None:
         V = GridMap(size=size, perm=perm).to_input(V)
-    if out.suffix.lower() == ".obj":
+    if out.suffix.lower() in (".obj", ".3dm"):
         write_obj(out, V[0], F, header=f"shapemesh integrate --method {method} {src.name}")
     else:
         write_meshes(out, V, F, size=size if perm is None else 0, settings={"integrated_from": str(src),
@@ -174,7 +174,7 @@ def _integrate_obj(src: Path, out: Path, *, method, net, workers, device, weld, 
 
 def _integrate_dataset(src: Path, out: Path, *, method, net, split, index, limit, workers, device, progress, say,
                        block: int) -> Integrated:
-    want_obj = out.suffix.lower() == ".obj"
+    want_obj = out.suffix.lower() in (".obj", ".3dm")
     with open_dataset(src) as ds:
         idx = ds.split(split)
         if index is not None:

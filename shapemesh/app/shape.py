@@ -222,7 +222,7 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
     if method == "project" and model is not None:
         raise ShapemeshError("--model goes with --method latent or auto; --method project uses no model")
     out = Path(out) if out is not None else src.with_name(src.stem + ".constrained.obj")
-    check_output(out, src, force_suffix=(".obj",))
+    check_output(out, src, force_suffix=(".obj", ".3dm"))
     if report:
         check_output(report, src, force_suffix=(".json",))
     if png:

@@ -42,6 +42,7 @@ from shapemesh.cli import integrate, report, shape  # noqa: E402,F401
 from shapemesh.cli.models import models_app  # noqa: E402
 
 app.add_typer(models_app, name="models")
+from shapemesh.cli import serve  # noqa: E402,F401
 
 
 

@@ -142,7 +142,8 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
                    weight: float = WEIGHT, project_exactly: bool = True, anchor: float | None = None,
                    smooth: float = SMOOTH, keep_detail: bool = True, motion: str = "rigid",
                    allow_scale: bool = False, max_stretch: float = MAX_STRETCH,
-                   max_iter: int = 200, grid: GridMap | None = None) -> ConstrainResult:
+                   max_iter: int = 200, grid: GridMap | None = None,
+                   start: np.ndarray | None = None) -> ConstrainResult:
     """Constrain a user's grid mesh: free rigid motion, then the shape change, then exactness.
 
     Parameters
@@ -181,6 +182,10 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
         'distorted'.
     grid : GridMap, optional
         The mesh's recognised numbering, if already known (:attr:`UserMesh.grid`).
+    start : (nv, 3) array, optional
+        Where the projection starts (method 'project'): a previous solution, so
+        that a drag step only goes the rest of the way. The result depends on
+        it only through the minimiser the iteration finds.
     """
     if method not in METHODS:
         raise ShapemeshError(f"method must be one of {', '.join(METHODS)} (got {method!r})")
@@ -198,7 +203,7 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
               motion=motion, allow_scale=allow_scale, max_stretch=max_stretch, max_iter=max_iter, grid=grid)
     if method == "auto":
         t_all = time.perf_counter()
-        first = constrain_mesh(V, F, None, constraints, method="project", **kw)
+        first = constrain_mesh(V, F, None, constraints, method="project", start=start, **kw)
         tried = {"project": first.report["distortion"]["stretch"]}
         best = first
         if first.status == "distorted":
@@ -243,7 +248,7 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     if method == "project" or project_exactly:
         t = time.perf_counter()
         P = project(Y, F, constraints, anchor=anchor, smooth=smooth, lines=grid.perm[line_triples(grid.size)],
-                    motion=motion)
+                    motion=motion, start=start if method == "project" and start is not None else None)
         V_out = P.V
         report["projection"] = {"iterations": P.iterations, "seconds": time.perf_counter() - t, "smooth": smooth,
                                 "anchor": anchor, "feature_rms": P.feature_rms,

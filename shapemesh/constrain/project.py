@@ -99,7 +99,12 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
         Grid-line triples (:func:`shapemesh.mesh.grid.line_triples`) in
         ``V0``'s numbering; needed for ``smooth``.
     start : (nv, 3) array, optional
-        Where to start (default ``V0``); moved onto the constraints first.
+        Where to start (default ``V0``); moved onto the constraints first. A
+        warm start (a drag step from the previous solution) stops once a step
+        gains less than ``tol`` of the cost it started from: near the
+        solution the cost is nearly flat along the directions the anchor
+        alone holds, and creeping along them (1% of 1e-10 a step) changes
+        no length or angle that matters.
     motion : {'rigid', 'translation', 'none'}
         What ``m`` may be.
 
@@ -139,6 +144,8 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
     Q = None if D2 is None else (T.T @ (D2.T @ D2) @ T).tocsr()
     jac = BatchJacobian(layout, nv)
     cost = cost_of(x, r, m)
+    # A warm start measures a step's gain against the cost it started from, not the cost left.
+    floor = tol * cost if start is not None else 0.0
     mu, it, solver = 1e-6, 0, None
     for it in range(1, max_iter + 1):
         J = jac(x[None], w) @ T
@@ -166,7 +173,7 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
             break
         m = fit(xn)                      # the closed-form best motion: lowers the cost further
         cn = cost_of(xn, rn, m)
-        done = cost - cn <= tol * max(cost, 1e-300) or np.abs(dy).max() <= 1e-15 * (1 + np.abs(x).max())
+        done = cost - cn <= max(tol * cost, floor, 1e-300) or np.abs(dy).max() <= 1e-15 * (1 + np.abs(x).max())
         x, r, cost = xn, rn, cn
         mu = max(mu / 10, 1e-12)
         if done:

@@ -90,6 +90,12 @@ def read_obj(path: str | os.PathLike, weld: float | None = None) -> ObjMesh:
         message), a non-finite coordinate, an index that is 0 or out of range,
         or no faces at all.
     """
+    if str(path).lower().endswith(".3dm"):  # a Rhino file beside OBJ: its first mesh, in the file's order
+        from shapemesh.mesh.rhino import read_3dm
+
+        V, F = read_3dm(path)
+        mesh = ObjMesh(V=V, faces=list(F), source=str(path), face_lines=[])
+        return mesh if weld is None else weld_vertices(mesh, weld)
     path = existing_file(path, "OBJ file")
     try:
         data = path.read_bytes()
@@ -287,11 +293,21 @@ def write_obj(path: str | os.PathLike, V: np.ndarray, F, *, header: str | None =
     header : str, optional
         A comment written first.
     """
+    if str(path).lower().endswith(".3dm"):  # a Rhino file: the same mesh, through rhino3dm
+        from shapemesh.mesh.rhino import write_3dm
+
+        return write_3dm(path, V, F, name=(header or "").split("\n")[0] or None)
+    text = obj_text(V, F, header=header)
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+
+
+def obj_text(V: np.ndarray, F, *, header: str | None = None) -> str:
+    """The text :func:`write_obj` writes (for a download, a pipe): ``V`` (nv, 3), ``F`` 0-based faces."""
     V = np.asarray(V, dtype=np.float64)
     if V.ndim != 2 or V.shape[1] != 3:
         raise ValueError(f"V must be (nv, 3), got {V.shape}")
     lines = [f"# {h}" for h in (header or "written by shapemesh").splitlines()]
     lines += [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in V.tolist()]
     lines += ["f " + " ".join(str(int(i) + 1) for i in f) for f in F]
-    with atomic_path(path) as tmp:
-        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return "\n".join(lines) + "\n"
