@@ -21,6 +21,7 @@ from pydantic import BaseModel, Field
 
 from shapemesh.errors import ShapemeshError
 from shapemesh.mesh.obj import obj_text
+from shapemesh.serve.solver import KINDS
 from shapemesh.serve.sessions import Limits, NotFound, Session, Sessions, TooLarge, TooMany, jsonable, \
     mesh_from_request
 
@@ -96,11 +97,16 @@ def create_app(mesh: tuple[np.ndarray, np.ndarray, str] | None = None, model=Non
     def page():
         return FileResponse(STATIC / "index.html")
 
+    @app.get("/favicon.ico", include_in_schema=False)
+    def favicon():
+        return Response(status_code=204)
+
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
 
     @app.get("/api", summary="What this service holds")
     def about() -> dict[str, Any]:
         return {"sessions": len(sessions.ids()), "limits": limits.__dict__, "model": _model_json(model),
+                "kinds": list(KINDS),
                 "default_mesh": mesh[2] if mesh else None}
 
     @app.post("/api/sessions", summary="Open a session on a mesh (or on the service's mesh)", status_code=201)

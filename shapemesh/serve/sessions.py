@@ -112,11 +112,13 @@ class Session:
         s = cls(id=sid, V0=V, F=F, grid=recognise_grid(F, len(V), V), edges=mesh_edges(F), rest=np.zeros(0),
                 model=model, name=name, limits=limits)
         s.rest = np.linalg.norm(V[s.edges[:, 1]] - V[s.edges[:, 0]], axis=1)
-        s.current = State(empty_document(), Solved(V=V.copy(), status="met", report={}))
         s.current = State(empty_document(), s._solve(empty_document(), None))
         return s
 
     def _solve(self, document: dict, start: np.ndarray | None) -> Solved:
+        if isinstance(document, dict) and document.get("constraints") == [] and set(document) <= {
+                "version", "up", "constraints"} and document.get("version", 1) == 1:
+            return Solved(V=self.V0.copy(), status="met", report={"status": "met"})  # nothing asked: the input
         return solve_document(self.V0, self.F, document, grid=self.grid, model=self.model, start=start)
 
     def _push(self, state: State) -> None:
