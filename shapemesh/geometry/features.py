@@ -89,8 +89,15 @@ def virtual_quads(F: np.ndarray) -> np.ndarray:
     return np.concatenate([F, np.stack([a, b, f, e], axis=1)], axis=0)
 
 
+# The last few layouts, by their faces: a live session's every edit (the projection, the distortion
+# report) asks for the same mesh's layout, 7-9 ms each at 16x16. Their arrays are read-only, so a
+# shared layout cannot be changed under another caller.
+_LAYOUTS: dict = {}
+_LAYOUTS_KEPT = 8
+
+
 def feature_layout(F: np.ndarray) -> FeatureLayout:
-    """The feature layout of a manifold quad mesh.
+    """The feature layout of a manifold quad mesh (remembered for the last few meshes: read-only arrays).
 
     Parameters
     ----------
@@ -104,6 +111,11 @@ def feature_layout(F: np.ndarray) -> FeatureLayout:
         On an n x n grid: ``2n(n+1) + 2n^2 + 2(n-1)(n+1) + 4n(n-1)`` pairs and
         ``2n^2 + 4n(n-1)`` hinges.
     """
+    F = np.asarray(F)
+    key = (F.shape, F.dtype.str, F.tobytes())
+    known = _LAYOUTS.get(key)
+    if known is not None:
+        return known
     Q = virtual_quads(orient_faces(F))
     sides = np.concatenate([Q[:, [0, 1]], Q[:, [1, 2]], Q[:, [2, 3]], Q[:, [3, 0]],
                             Q[:, [0, 2]], Q[:, [1, 3]]], axis=0)
@@ -111,7 +123,13 @@ def feature_layout(F: np.ndarray) -> FeatureLayout:
     # Two hinges per virtual quad, one per diagonal, interleaved so the hinges of
     # one virtual quad sit side by side.
     hinges = np.stack([Q[:, [0, 2, 1, 3]], Q[:, [1, 3, 2, 0]]], axis=1).reshape(-1, 4)
-    return FeatureLayout(pairs.astype(np.int32), hinges.astype(np.int32))
+    layout = FeatureLayout(pairs.astype(np.int32), hinges.astype(np.int32))
+    layout.pairs.setflags(write=False)
+    layout.hinges.setflags(write=False)
+    while len(_LAYOUTS) >= _LAYOUTS_KEPT:
+        _LAYOUTS.pop(next(iter(_LAYOUTS)))
+    _LAYOUTS[key] = layout
+    return layout
 
 
 def _xp(X):

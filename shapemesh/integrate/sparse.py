@@ -372,8 +372,8 @@ class BandedSPD:
         low = r > c
         n = A.shape[0]
         bw = int((r[low] - c[low]).max(initial=0))
-        ab = np.zeros((bw + 1, n))
-        np.add.at(ab, ((r - c)[low], c[low]), A.data[low])
+        # one bincount over the flat band (np.add.at took as long as the factorisation)
+        ab = np.bincount((r - c)[low] * n + c[low], weights=A.data[low], minlength=(bw + 1) * n).reshape(bw + 1, n)
         ab[0, self.ip] = diagonal
         try:
             y = sla.solveh_banded(ab, b[self.p], lower=True, check_finite=False)

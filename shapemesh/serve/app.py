@@ -9,6 +9,7 @@ for, 429 too many sessions. A bad request never takes the service down.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -69,7 +70,7 @@ def create_app(mesh: tuple[np.ndarray, np.ndarray, str] | None = None, model=Non
         An autoencoder: the learned space's reconstruct, explore and interpolate, and the 'auto' method.
     limits : Limits
     """
-    app = FastAPI(title="shapemesh serve", version="1",
+    app = FastAPI(title="shapemesh serve", version="1", default_response_class=Answer,
                   description="A live design session: a quad mesh, its constraints, drag steps, undo and redo, "
                               "and where a model is loaded, the learned shape space. See docs/formats.md.")
     sessions = Sessions(limits, model)
@@ -104,13 +105,13 @@ def create_app(mesh: tuple[np.ndarray, np.ndarray, str] | None = None, model=Non
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
 
     @app.get("/api", summary="What this service holds")
-    def about() -> dict[str, Any]:
-        return {"sessions": len(sessions.ids()), "limits": limits.__dict__, "model": _model_json(model),
+    def about():
+        return Answer({"sessions": len(sessions.ids()), "limits": limits.__dict__, "model": _model_json(model),
                 "kinds": list(KINDS),
-                "default_mesh": mesh[2] if mesh else None}
+                "default_mesh": mesh[2] if mesh else None})
 
     @app.post("/api/sessions", summary="Open a session on a mesh (or on the service's mesh)", status_code=201)
-    def create(body: MeshIn | None = None) -> dict[str, Any]:
+    def create(body: MeshIn | None = None):
         if body is None or (body.obj is None and body.vertices is None):
             if mesh is None:
                 raise ShapemeshError("this service has no mesh of its own: send one ('obj', or 'vertices' and "
@@ -120,24 +121,24 @@ def create_app(mesh: tuple[np.ndarray, np.ndarray, str] | None = None, model=Non
             V, F = mesh_from_request(body.obj, body.vertices, body.faces, limits)
             name = body.name
         s = sessions.create(V, F, name)
-        return {"session": s.id, "mesh": s.mesh_json(), "result": s.result_json()}
+        return Answer({"session": s.id, "mesh": s.mesh_json(), "result": s.result_json()})
 
     @app.get("/api/sessions", summary="The open sessions")
-    def listing() -> dict[str, Any]:
-        return {"sessions": sessions.ids()}
+    def listing():
+        return Answer({"sessions": sessions.ids()})
 
     @app.get("/api/sessions/{sid}", summary="A session: its mesh, grid and current result")
-    def show(sid: str) -> dict[str, Any]:
+    def show(sid: str):
         s = sessions.get(sid)
-        return {"session": s.id, "mesh": s.mesh_json(), "result": s.result_json()}
+        return Answer({"session": s.id, "mesh": s.mesh_json(), "result": s.result_json()})
 
     @app.delete("/api/sessions/{sid}", summary="Close a session")
-    def delete(sid: str) -> dict[str, Any]:
+    def delete(sid: str):
         sessions.delete(sid)
-        return {"deleted": sid}
+        return Answer({"deleted": sid})
 
     @app.put("/api/sessions/{sid}/mesh", summary="Load another mesh into a session")
-    def load(sid: str, body: MeshIn) -> dict[str, Any]:
+    def load(sid: str, body: MeshIn):
         old = sessions.get(sid)
         V, F = mesh_from_request(body.obj, body.vertices, body.faces, limits)
         with old.lock:
@@ -146,25 +147,25 @@ def create_app(mesh: tuple[np.ndarray, np.ndarray, str] | None = None, model=Non
                 s.put_constraints(old.current.document)
                 s.undo.clear()
             sessions.replace(sid, s)
-        return {"session": s.id, "mesh": s.mesh_json(), "result": s.result_json()}
+        return Answer({"session": s.id, "mesh": s.mesh_json(), "result": s.result_json()})
 
     @app.get("/api/sessions/{sid}/result", summary="The constrained vertices, status and distortion report")
-    def result(sid: str) -> dict[str, Any]:
-        return sessions.get(sid).result_json()
+    def result(sid: str):
+        return Answer(sessions.get(sid).result_json())
 
     @app.get("/api/sessions/{sid}/constraints", summary="The constraints document (save it as a file)")
-    def constraints(sid: str) -> dict[str, Any]:
-        return sessions.get(sid).current.document
+    def constraints(sid: str):
+        return Answer(sessions.get(sid).current.document)
 
     @app.put("/api/sessions/{sid}/constraints", summary="Put the constraints document; solve")
-    def put_constraints(sid: str, document: dict[str, Any]) -> dict[str, Any]:
+    def put_constraints(sid: str, document: dict[str, Any]):
         s = sessions.get(sid)
         with s.lock:
             s.put_constraints(document)
-            return s.result_json()
+            return Answer(s.result_json())
 
     @app.post("/api/sessions/{sid}/move", summary="A drag step: move one vertex or a selection; solve")
-    def move(sid: str, body: MoveIn) -> dict[str, Any]:
+    def move(sid: str, body: MoveIn):
         s = sessions.get(sid)
         picked = [k for k in ("vertices", "row", "column") if getattr(body, k) is not None]
         if len(picked) != 1:
@@ -178,25 +179,25 @@ def create_app(mesh: tuple[np.ndarray, np.ndarray, str] | None = None, model=Non
                s.grid.row(body.row) if body.row is not None else s.grid.column(body.column))
         with s.lock:
             s.move(idx, to=body.to, by=body.by)
-            return s.result_json()
+            return Answer(s.result_json())
 
     @app.post("/api/sessions/{sid}/undo", summary="Back one edit")
-    def undo(sid: str) -> dict[str, Any]:
+    def undo(sid: str):
         s = sessions.get(sid)
         with s.lock:
             if not s.undo:
                 raise Conflict("nothing to undo")
             s.step_back()
-            return s.result_json()
+            return Answer(s.result_json())
 
     @app.post("/api/sessions/{sid}/redo", summary="Forward one undone edit")
-    def redo(sid: str) -> dict[str, Any]:
+    def redo(sid: str):
         s = sessions.get(sid)
         with s.lock:
             if not s.redo:
                 raise Conflict("nothing to redo")
             s.step_forward()
-            return s.result_json()
+            return Answer(s.result_json())
 
     @app.get("/api/sessions/{sid}/mesh.obj", summary="Save: the current mesh as OBJ", response_class=PlainTextResponse)
     def save_obj(sid: str):
@@ -225,18 +226,18 @@ def create_app(mesh: tuple[np.ndarray, np.ndarray, str] | None = None, model=Non
         return model
 
     @app.post("/api/sessions/{sid}/reconstruct", summary="The current design through the learned space")
-    def reconstruct(sid: str) -> dict[str, Any]:
+    def reconstruct(sid: str):
         from shapemesh.shape_space import reconstruct_mesh
 
         net = _needs_model()
         s = sessions.get(sid)
         with s.lock:
             r = reconstruct_mesh(s.current.solved.V, s.F, net, grid=s.grid)
-        return {"vertices": r.V.tolist(), "error": r.error, "rms": r.rms, "max_distance": r.max_distance}
+        return Answer({"vertices": r.V.tolist(), "error": r.error, "rms": r.rms, "max_distance": r.max_distance})
 
     @app.get("/api/sessions/{sid}/explore", summary="Walks along the learned space's main directions")
     def explore(sid: str, directions: int = 4, steps: int = 3, extent: float = 2.0,
-                basis: str = "data") -> dict[str, Any]:
+                basis: str = "data"):
         from shapemesh.shape_space import explore as walk
 
         net = _needs_model()
@@ -246,11 +247,11 @@ def create_app(mesh: tuple[np.ndarray, np.ndarray, str] | None = None, model=Non
         with s.lock:
             r = walk(s.current.solved.V, s.F, net, directions=directions, steps=steps, extent=extent, basis=basis,
                      grid=s.grid)
-        return {"t": r.t.tolist(), "vertices": r.V.tolist(), "displacement": r.displacement.tolist(),
-                "reconstruction_error": r.reconstruction_error, "seconds": r.seconds}
+        return Answer({"t": r.t.tolist(), "vertices": r.V.tolist(), "displacement": r.displacement.tolist(),
+                "reconstruction_error": r.reconstruction_error, "seconds": r.seconds})
 
     @app.post("/api/sessions/{sid}/interpolate", summary="From the current design to mesh B")
-    def interpolate(sid: str, body: InterpolateIn) -> dict[str, Any]:
+    def interpolate(sid: str, body: InterpolateIn):
         from shapemesh.interp import interpolate as blend
 
         if body.space == "latent":
@@ -262,7 +263,7 @@ def create_app(mesh: tuple[np.ndarray, np.ndarray, str] | None = None, model=Non
         with s.lock:
             r = blend(s.current.solved.V, s.F, VB, FB, steps=body.steps, space=body.space, method="gn",
                       model=model if body.space == "latent" else None, grids=(s.grid, None))
-        return {"t": r.t.tolist(), "vertices": np.asarray(r.V).tolist(), "seconds": r.seconds}
+        return Answer({"t": r.t.tolist(), "vertices": np.asarray(r.V).tolist(), "seconds": r.seconds})
 
     return app
 
@@ -305,6 +306,14 @@ class BodyLimit:
             return await receive()
 
         return await self.app(scope, replay, send)
+
+
+class Answer(JSONResponse):
+    """A JSON answer written by :func:`json.dumps` at once: FastAPI's encoder, which walks every float of the
+    vertex lists through pydantic, took longer than a 16 x 16 solve."""
+
+    def render(self, content) -> bytes:
+        return json.dumps(content, separators=(",", ":"), allow_nan=False).encode()
 
 
 class Conflict(ShapemeshError):

@@ -69,6 +69,9 @@ def open_service(mesh=None, *, model=None, host: str = "127.0.0.1", port: int = 
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
     sock = socket.socket(family, socket.SOCK_STREAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    # Answers go out at once: with Nagle's algorithm a response written in two parts (head, body) waited
+    # for the client's delayed acknowledgement, 40 ms on every request. Accepted connections inherit it.
+    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
     try:
         sock.bind((host, port))
     except OSError as e:

@@ -234,9 +234,11 @@ function rowPlane(ids) {
 const TAGS = {  // each toggle's entries carry a tag in their selection, so a toggle finds its own entries
   ground: (doc) => {
     const g = state.mesh.grid, V = state.result.vertices, M = g.rows.length - 1;
+    // the supports: the corners at the lowest level (to a millionth of the mesh's size), on that level
     const corners = [g.rows[0][0], g.rows[0][g.rows[0].length - 1], g.rows[M][0], g.rows[M][g.rows[M].length - 1]];
     const z = Math.min(...corners.map((i) => V[i][2]));
-    return [{ kind: 'plane', vertices: corners, axis: 'z', offset: z }];
+    const low = corners.filter((i) => V[i][2] - z <= 1e-6 * state.size);
+    return [{ kind: 'plane', vertices: low, axis: 'z', offset: z }];
   },
   rowplanes: () => {
     const g = state.mesh.grid, M = g.rows.length - 1;
