@@ -90,14 +90,14 @@ def virtual_quads(F: np.ndarray) -> np.ndarray:
 
 
 # The last few layouts, by their faces: a live session's every edit (the projection, the distortion
-# report) asks for the same mesh's layout, 7-9 ms each at 16x16. Their arrays are read-only, so a
-# shared layout cannot be changed under another caller.
+# report) asks for the same mesh's layout, 7-9 ms each at 16x16. A layout is shared: no caller changes
+# its arrays (not marked read-only: torch warns on every tensor made from a read-only array).
 _LAYOUTS: dict = {}
 _LAYOUTS_KEPT = 8
 
 
 def feature_layout(F: np.ndarray) -> FeatureLayout:
-    """The feature layout of a manifold quad mesh (remembered for the last few meshes: read-only arrays).
+    """The feature layout of a manifold quad mesh (remembered for the last few meshes: do not change it).
 
     Parameters
     ----------
@@ -124,8 +124,6 @@ def feature_layout(F: np.ndarray) -> FeatureLayout:
     # one virtual quad sit side by side.
     hinges = np.stack([Q[:, [0, 2, 1, 3]], Q[:, [1, 3, 2, 0]]], axis=1).reshape(-1, 4)
     layout = FeatureLayout(pairs.astype(np.int32), hinges.astype(np.int32))
-    layout.pairs.setflags(write=False)
-    layout.hinges.setflags(write=False)
     while len(_LAYOUTS) >= _LAYOUTS_KEPT:
         _LAYOUTS.pop(next(iter(_LAYOUTS)))
     _LAYOUTS[key] = layout

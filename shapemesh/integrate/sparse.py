@@ -353,6 +353,11 @@ class BandedSPD:
         self.p = reverse_cuthill_mckee(A.tocsr(), symmetric_mode=True)
         self.ip = np.empty_like(self.p)
         self.ip[self.p] = np.arange(len(self.p))
+        # A grid numbered row by row (as Rhino meshes a surface) is banded as it stands, and narrower than
+        # Cuthill-McKee's diagonal level sets make it (32x32 with hinges: 203 against 328, so the
+        # factorisation, which goes with the square of the band, takes half the time): the narrower wins.
+        if np.abs(A.row - A.col).max(initial=0) < np.abs(self.ip[A.row] - self.ip[A.col]).max(initial=0):
+            self.p = self.ip = np.arange(A.shape[0])
 
     def solve(self, A: sp.coo_matrix, diagonal: np.ndarray, b: np.ndarray) -> np.ndarray | None:
         """The solution of ``A x = b`` with ``A``'s diagonal replaced by ``diagonal``.
