@@ -7,7 +7,7 @@ the outputs in the user's frame and numbering.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -16,12 +16,15 @@ from shapemesh.app.common import Progress, check_output, no_progress, weld_for, 
 from shapemesh.user_mesh import UserMesh
 from shapemesh.constrain import METHODS as CONSTRAIN_METHODS
 from shapemesh.constrain import MOTIONS, Constraints, build_constraints, constrain_mesh
+from shapemesh.constrain.document import CloseTo, ConstraintSet, dump_constraints, load_constraints, read_document
+from shapemesh.constrain.kinds import resolve
 from shapemesh.data.store import open_dataset, write_meshes
 from shapemesh.errors import ParameterError, ShapemeshError
-from shapemesh.fileio import check_writable
+from shapemesh.fileio import check_writable, existing_file
 from shapemesh.interp import Interpolation, interpolate, jump_ratio, length_deviation
 from shapemesh.mesh.grid import grid_shape, size_label
-from shapemesh.mesh.obj import write_obj
+from shapemesh.mesh.obj import read_obj, write_obj
+from shapemesh.mesh.topology import recognise_grid
 from shapemesh.nn.checkpoint import check_layout, load_model
 from shapemesh.nn.device import resolve_device
 from shapemesh.shape_space import BASES, reconstruct_dataset, reconstruct_mesh
@@ -169,22 +172,137 @@ def interpolate_files(a, b, out, *, model=None, steps: int = 8, space: str = "fe
 
 @dataclass
 class Constrained:
-    """What :func:`constrain_file` wrote: the result ``r`` (a ConstrainResult) at ``out``, its report and picture."""
+    """A constrained mesh: the result ``r`` (a ConstrainResult) and, from :func:`constrain_file`, what it wrote.
 
-    out: Path
+    ``V`` (nv, 3) is in the mesh's own numbering and frame, ``status`` one of 'met', 'distorted',
+    'infeasible' (or 'approximate' without the projection), ``report`` a JSON-able dict.
+    """
+
+    out: Path | None
     r: object
     constraints: Constraints
-    report: Path | None = None
+    report_path: Path | None = None
     png: Path | None = None
+    design: object = None
+
+    @property
+    def V(self) -> np.ndarray:
+        return self.r.V
+
+    @property
+    def status(self) -> str:
+        return self.r.status
+
+    @property
+    def report(self) -> dict:
+        return self.r.report
+
+
+def with_references(cs: ConstraintSet, nv: int) -> ConstraintSet:
+    """``cs`` with every ``close-to`` reference file read into its vertices (checked: the same vertex count)."""
+    items = []
+    for c in cs.items:
+        if isinstance(c, CloseTo) and c.vertices is None:
+            ref = read_obj(existing_file(Path(c.reference)))
+            if len(ref.V) != nv:
+                raise ShapemeshError(f"{c.label}: the reference {c.reference} has {len(ref.V)} vertices, the mesh "
+                                     f"{nv}: closeness is vertex to vertex, in the file's numbering")
+            c = replace(c, vertices=tuple(map(tuple, np.asarray(ref.V, float))))
+        items.append(c)
+    return ConstraintSet(up=cs.up, items=items)
+
+
+def _check_options(method, motion, weight, smooth, max_stretch):
+    if method not in CONSTRAIN_METHODS:
+        raise ParameterError("method", f"must be one of {', '.join(CONSTRAIN_METHODS)} (got {method!r})")
+    if motion not in MOTIONS:
+        raise ParameterError("motion", f"must be one of {', '.join(MOTIONS)} (got {motion!r})")
+    for name, value, ok, what in (("weight", weight, weight > 0, "a positive number"),
+                                  ("smooth", smooth, smooth >= 0, "a number >= 0"),
+                                  ("max_stretch", max_stretch, max_stretch >= 1, "a number >= 1")):
+        if not (ok and np.isfinite(value)):
+            raise ParameterError(name, f"must be {what} (got {value})")
+
+
+def solve(V, F, document, *, model=None, method: str = "auto", start=None, grid=None, max_stretch: float = 1.25,
+          max_fold: float | None = None, motion: str = "rigid", smooth: float = 1.0, weight: float = 1e4,
+          allow_scale: bool = False, keep_detail: bool = True, project_exactly: bool = True,
+          linear: Constraints | None = None) -> Constrained:
+    """Constrain a mesh by a constraints document: the one call the CLI and the service share.
+
+    Parameters
+    ----------
+    V : (nv, 3) array, F : (m, 4) int array
+        The input mesh, in its own numbering and frame (a grid).
+    document : dict or ConstraintSet
+        A constraints document (docs/formats.md, "Constraints file"); ``close-to`` references are
+        read here (paths relative to the working folder; :func:`~shapemesh.constrain.document.load_constraints`
+        makes a file's relative to the file).
+    model : LoadedModel, callable() -> LoadedModel, or None
+        An autoencoder for 'latent' and 'auto' (a callable is called only when needed).
+    method : {'auto', 'project', 'latent'}
+    start : (nv, 3) array, optional
+        A warm start (a drag step from the previous solution).
+    grid : GridMap, optional
+        The mesh's grid, if already recognised.
+    max_stretch, max_fold : float
+        The verdict's limits.
+    motion, smooth, weight, allow_scale, keep_detail, project_exactly
+        As :func:`~shapemesh.constrain.constrain_mesh`'s.
+    linear : Constraints, optional
+        Points and planes already built (the command line's), joined to the document's.
+
+    Returns
+    -------
+    Constrained
+        ``.V``, ``.status`` ('met', 'distorted', 'infeasible'), ``.report``.
+    """
+    _check_options(method, motion, weight, smooth, max_stretch)
+    cs = read_document(document)
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F)
+    if grid is None:
+        grid = recognise_grid(F, len(V), V)
+    design = resolve(with_references(cs, len(V)), V, F, grid, linear=linear)
+    r = constrain_mesh(V, F, model, design.linear, method=method, weight=weight, smooth=smooth,
+                       project_exactly=project_exactly, keep_detail=keep_detail, motion=motion,
+                       allow_scale=allow_scale, max_stretch=max_stretch, grid=grid, design=design, start=start)
+    if not np.isfinite(r.V).all():
+        raise ShapemeshError("the constrained mesh came out with non-finite coordinates: the targets are too far "
+                             "from the mesh for the model; move them closer")
+    r.report["constraints_document"] = cs.to_document()
+    return Constrained(out=None, r=r, constraints=design.linear, design=design)
+
+
+def constraint_set(*, constraints=None, fix_point=None, move_point=None, fix_plane=None, row=None, column=None,
+                   vertices=None, **flags) -> ConstraintSet:
+    """The constraints file (``constraints``, a path) joined with the flags' entries (file first)."""
+    from shapemesh.app.constraint_flags import flags_to_set
+
+    cs = flags_to_set(fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row, column=column,
+                      vertices=vertices, **flags)
+    if constraints is not None:
+        cs = load_constraints(constraints) + cs
+    return cs
+
+
+def print_constraints(cs: ConstraintSet, path=None) -> str:
+    """``--print-constraints``: the document's JSON text, written to ``path`` ('-' or None: returned only)."""
+    if path not in (None, "-"):
+        check_output(path, force_suffix=(".json",))
+    return dump_constraints(cs, None if path in (None, "-") else path)
 
 
 def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row: int | None = None,
-                   column: int | None = None, vertices: str | None = None, method: str = "auto", model=None,
+                   column: int | None = None, vertices: str | None = None, constraints=None, hold=None,
+                   planar=None, edge_length=None, edge_ratio=None, on_curve=None, keep_boundary: bool = False,
+                   mirror=None, close_to=None, fairness: float | None = None, method: str = "auto", model=None,
                    motion: str = "rigid", allow_scale: bool = False, max_stretch: float = 1.25,
                    weight: float = 1e4, smooth: float = 1.0, no_detail: bool = False, no_project: bool = False,
                    out=None, report=None, png=None, device: str = "cpu",
                    weld: float | None = None) -> Constrained:
-    """Fix vertices to points and rows to planes, keeping the shape; write the OBJ (and a JSON report, a PNG).
+    """Constrain a mesh file (points, planes, planar faces, edge bounds, curves, symmetry, soft terms); write the
+    OBJ (and a JSON report, a PNG).
 
     Parameters
     ----------
@@ -193,6 +311,10 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
     fix_point, move_point, fix_plane : list of str, optional
         The constraints as text (``I=x,y,z``, ``I=dx,dy,dz``, ``x=0:row=0``; see
         :func:`~shapemesh.constrain.build_constraints`), with ``row``, ``column``, ``vertices``.
+    constraints : path, optional
+        A constraints file (docs/formats.md), joined with the flags.
+    hold, planar, edge_length, edge_ratio, on_curve, keep_boundary, mirror, close_to, fairness
+        The other kinds as typed (:mod:`shapemesh.app.constraint_flags`).
     method, motion, allow_scale, max_stretch, weight, smooth
         As :func:`~shapemesh.constrain.constrain_mesh`'s; ``no_detail``, ``no_project`` negate its
         ``keep_detail`` and ``project_exactly``.
@@ -204,23 +326,19 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
     Returns
     -------
     Constrained
-        Its ``r.status`` is 'distorted' when the constraints were met only by distorting beyond
-        ``max_stretch`` (the outputs are written all the same).
+        Its ``status`` is 'distorted' when the constraints were met only by distorting beyond
+        ``max_stretch``, 'infeasible' when some kind could not be met (the outputs are written all the same).
     """
     src = Path(src)
-    if method not in CONSTRAIN_METHODS:
-        raise ParameterError("method", f"must be one of {', '.join(CONSTRAIN_METHODS)} (got {method!r})")
-    if motion not in MOTIONS:
-        raise ParameterError("motion", f"must be one of {', '.join(MOTIONS)} (got {motion!r})")
-    for name, value, ok, what in (("weight", weight, weight > 0, "a positive number"),
-                                  ("smooth", smooth, smooth >= 0, "a number >= 0"),
-                                  ("max_stretch", max_stretch, max_stretch >= 1, "a number >= 1")):
-        if not (ok and np.isfinite(value)):
-            raise ParameterError(name, f"must be {what} (got {value})")
+    _check_options(method, motion, weight, smooth, max_stretch)
     if method != "latent" and (no_detail or no_project):
         raise ShapemeshError("--no-detail and --no-project go with --method latent")
     if method == "project" and model is not None:
         raise ShapemeshError("--model goes with --method latent or auto; --method project uses no model")
+    # Points and planes of the flags keep their own messages; every other entry is resolved with the file's.
+    rest = constraint_set(constraints=constraints, hold=hold, planar=planar, edge_length=edge_length,
+                          edge_ratio=edge_ratio, on_curve=on_curve, keep_boundary=keep_boundary, mirror=mirror,
+                          close_to=close_to, fairness=fairness)
     out = Path(out) if out is not None else src.with_name(src.stem + ".constrained.obj")
     check_output(out, src, force_suffix=(".obj",))
     if report:
@@ -232,12 +350,15 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
     C = build_constraints(user.V, grid, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
                           column=column, vertices=vertices)
     autoencoder = autoencoder_for(model, method, grid.size, device)
-    r = constrain_mesh(user.V, user.F, autoencoder, C, method=method, weight=weight, smooth=smooth,
-                       project_exactly=not no_project, keep_detail=not no_detail, motion=motion,
-                       allow_scale=allow_scale, max_stretch=max_stretch, grid=grid)
-    if not np.isfinite(r.V).all():
-        raise ShapemeshError("the constrained mesh came out with non-finite coordinates: the targets are too far "
-                             "from the mesh for the model; move them closer")
+    c = solve(user.V, user.F, rest, model=autoencoder, method=method, grid=grid, max_stretch=max_stretch,
+              motion=motion, smooth=smooth, weight=weight, allow_scale=allow_scale, keep_detail=not no_detail,
+              project_exactly=not no_project, linear=C)
+    r = c.r
+    r.report["constraints_document"] = constraint_set(
+        constraints=constraints, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
+        column=column, vertices=vertices, hold=hold, planar=planar, edge_length=edge_length, edge_ratio=edge_ratio,
+        on_curve=on_curve, keep_boundary=keep_boundary, mirror=mirror, close_to=close_to,
+        fairness=fairness).to_document()
     if model is not None or r.report["method"] == "latent":
         r.report["model"] = str(model) if model is not None else "model store"
     write_obj(out, r.V, user.F, header=f"shapemesh constrain {src.name} ({r.status})")
@@ -246,6 +367,7 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
     if png:
         from shapemesh.render import render_constrained  # matplotlib: only to draw
 
+        C = c.constraints
         index, targets = C.points
         stages = {"input": user.V}
         if r.V_latent is not None:
@@ -255,7 +377,7 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
         render_constrained(stages, user.F, png, index=C.index, targets=targets if len(targets) else None,
                            points_index=index, planes=[_drawn_plane(n, d) for n, d in C.planes] or None,
                            title=f"{src.name}: constrained")
-    return Constrained(out=out, r=r, constraints=C, report=report, png=png)
+    return Constrained(out=out, r=r, constraints=c.constraints, report_path=report, png=png, design=c.design)
 
 
 def _drawn_plane(normal: np.ndarray, offset: float):

@@ -7,8 +7,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import re
+
 import numpy as np
 import typer
+from typer.core import TyperCommand
 
 from shapemesh.cli import app
 from shapemesh.cli.common import WELD_HELP, command, progress_bar, say
@@ -51,7 +54,29 @@ def interp(
         + (f"; {out / 'strip.png'}" if png else ""))
 
 
-@command(app)
+class _OptionalValues(TyperCommand):
+    """``--planar`` may stand alone (all faces) or take a selection; ``--print-constraints`` alone prints to stdout.
+
+    click has no option with an optional value here, so the arguments are completed before parsing:
+    ``--planar`` not followed by a selection gets ``all``, ``--print-constraints`` not followed by a
+    ``.json`` path gets ``-``.
+    """
+
+    OPTIONAL = {"--planar": (re.compile(r"(all|rows|columns|faces)\s*(=|$)"), "all"),
+                "--print-constraints": (re.compile(r".*\.json$|-$", re.IGNORECASE), "-")}
+
+    def parse_args(self, ctx, args):
+        out = []
+        for k, a in enumerate(args):
+            out.append(a)
+            if a in self.OPTIONAL:
+                pattern, default = self.OPTIONAL[a]
+                if k + 1 >= len(args) or not pattern.match(args[k + 1]):
+                    out.append(default)
+        return super().parse_args(ctx, out)
+
+
+@command(app, cls=_OptionalValues)
 def constrain(
     src: Path = typer.Argument(..., help="The mesh to constrain (.obj, an n x n grid in any numbering and frame)."),
     fix_point: list[str] = typer.Option(None, "--fix-point", help="I=x,y,z: vertex I (0-based, the OBJ's) to "
@@ -67,6 +92,28 @@ def constrain(
     column: int = typer.Option(None, "--column", help="Grid column for a --fix-plane without its own selection."),
     vertices: str = typer.Option(None, "--vertices", help="I,J,...: vertices (the OBJ's indices) for a "
                                  "--fix-plane without its own selection."),
+    constraints: Path = typer.Option(None, "--constraints", help="A constraints file (JSON, docs/formats.md): any "
+                                     "mix of the kinds below; joined with the flags."),
+    hold: list[str] = typer.Option(None, "--hold", help="I,J,... or 'corners': vertices kept where they are. "
+                                   "Repeatable."),
+    planar: list[str] = typer.Option(None, "--planar", help="Planar faces: alone, every face; or rows=R,... / "
+                                     "columns=C,... (rows or columns of faces) or faces=F,... Repeatable."),
+    edge_length: list[str] = typer.Option(None, "--edge-length", help="MIN..MAX: every edge's length within it, "
+                                          "in the file's units (e.g. 0.9..1.1)."),
+    edge_ratio: list[str] = typer.Option(None, "--edge-ratio", help="MIN..MAX: every edge's length within it times "
+                                         "its input length (e.g. 0.95..1.05; 0..1: none longer than now)."),
+    on_curve: list[str] = typer.Option(None, "--on-curve", help="row=R or column=C: the grid line slides on its "
+                                       "input polyline. Repeatable."),
+    keep_boundary: bool = typer.Option(False, "--keep-boundary", help="All four sides slide on their input curves "
+                                       "(with --hold corners, the corners held too)."),
+    mirror: list[str] = typer.Option(None, "--mirror", help="AXIS=VALUE or A,B,C=D: symmetric about the plane "
+                                     "(vertices paired by the grid symmetry closest to it). Repeatable."),
+    close_to: list[str] = typer.Option(None, "--close-to", help="REF.obj[:WEIGHT]: soft, close to a reference mesh "
+                                       "of the same grid, vertex to vertex (weight 1 by default)."),
+    fairness: float = typer.Option(None, "--fairness", help="Soft: weight of the result's own second differences "
+                                   "along grid lines (straight, even grid lines)."),
+    print_constraints: str = typer.Option(None, "--print-constraints", metavar="[PATH.json]", help="Write the "
+                                          "constraints file of the flags given (to stdout, or PATH.json) and exit."),
     method: str = typer.Option("auto", "--method", help="How the shape changes: 'project' (keep the input's "
                                "lengths and angles, change smoothly, meet the constraints exactly; needs no "
                                "model), 'latent' (the thesis's latent-space search with an autoencoder, then "
@@ -100,32 +147,52 @@ def constrain(
     device: str = typer.Option("cpu", "--device", help="auto, cpu or cuda (--method latent)."),
     weld: float = typer.Option(None, "--weld", metavar="TOL", help=WELD_HELP),
 ):
-    """Fix vertices to points and rows to planes, keeping the shape; constraints met exactly.
+    """Constrain a mesh, keeping its shape: points, planes, planar faces, edge-length bounds, curves, symmetry,
+    closeness and fairness; hard constraints met exactly (to 1e-9 of the mean edge).
 
-    Exit codes: 0 met within --max-stretch; 3 met only by distorting beyond it (the output and report are
-    written); 2 bad input.
+    Exit codes: 0 met within --max-stretch; 3 met only by distorting beyond it, or infeasible (the constraints
+    contradict each other; the output and report are written all the same); 2 bad input.
     """
-    from shapemesh.app.shape import constrain_file
-    from shapemesh.constrain import Distorted
+    from shapemesh.app.shape import constrain_file, constraint_set, print_constraints as write_constraints
+    from shapemesh.constrain import Distorted, Infeasible
 
+    kinds = dict(hold=hold, planar=planar, edge_length=edge_length, edge_ratio=edge_ratio, on_curve=on_curve,
+                 keep_boundary=keep_boundary, mirror=mirror, close_to=close_to, fairness=fairness)
+    if print_constraints is not None:
+        text = write_constraints(constraint_set(constraints=constraints, fix_point=fix_point, move_point=move_point,
+                                                fix_plane=fix_plane, row=row, column=column, vertices=vertices,
+                                                **kinds), print_constraints)
+        if print_constraints == "-":
+            typer.echo(text, nl=False)
+        else:
+            say(f"wrote {print_constraints}")
+        return
     c = constrain_file(src, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row, column=column,
-                       vertices=vertices, method=method, model=model, motion=motion, allow_scale=allow_scale,
-                       max_stretch=max_stretch, weight=weight, smooth=smooth, no_detail=no_detail,
-                       no_project=no_project, out=out, report=report, png=png, device=device, weld=weld)
+                       vertices=vertices, constraints=constraints, **kinds, method=method, model=model,
+                       motion=motion, allow_scale=allow_scale, max_stretch=max_stretch, weight=weight,
+                       smooth=smooth, no_detail=no_detail, no_project=no_project, out=out, report=report, png=png,
+                       device=device, weld=weld)
     r = c.r
     say(summary_line(c.out, r) + (f"; {report}" if report else "") + (f"; {png}" if png else "")
-        + ("" if len(c.constraints) else " (no constraints given: the output is the input)"))
+        + ("" if len(c.constraints) or (c.design is not None and c.design.nonlinear) else
+           " (no constraints given: the output is the input)"))
     verdict = r.verdict()
     if r.status == "distorted":
         raise Distorted(verdict)
+    if r.status == "infeasible":
+        raise Infeasible(verdict)
 
 
 def summary_line(out: Path, r) -> str:
     """The one line ``constrain`` prints: what was met, how the shape fared, the rigid motion taken."""
     d, m = r.report["distortion"], r.report["rigid_motion"]
     moved = f"translation {np.linalg.norm(m['translation']):.3g}, rotation {m['rotation_degrees']:.1f} deg"
-    return (f"wrote {out}: {r.status} ({r.report['method']}); residual "
-            f"{r.report['residual_max_over_diagonal']:.1e} of the diagonal; edge ratios "
+    kinds = r.report.get("residuals") or {}
+    residual = (f"residual {r.report['residual_max_over_diagonal']:.1e} of the diagonal"
+                if set(kinds) <= {"point", "plane"} else
+                "residuals " + ", ".join(f"{k} {v['max_over_mean_edge']:.1e}" for k, v in kinds.items())
+                + " of the mean edge")
+    return (f"wrote {out}: {r.status} ({r.report['method']}); {residual}; edge ratios "
             f"{d['edge_ratio_min']:.3f}..{d['edge_ratio_max']:.3f}, dihedral change up to "
             f"{d['dihedral_change_max_degrees']:.1f} deg, bending energy {d['bending_energy_before']:.3g} -> "
             f"{d['bending_energy_after']:.3g}; rigid motion: {moved}; {r.report['seconds']:.2f} s")

@@ -15,12 +15,12 @@ from shapemesh.constrain.constraints import (AXES, Constraints, PlaneSpec, build
                                              parse_fix_point, parse_vertices)
 from shapemesh.constrain.distortion import MAX_STRETCH, bending_energy, distortion, mesh_edges
 from shapemesh.constrain.latent import WEIGHT, LatentSearch, latent_search
-from shapemesh.constrain.pipeline import (METHOD, METHODS, ConstrainResult, Distorted, best_numbering,
+from shapemesh.constrain.pipeline import (METHOD, METHODS, ConstrainResult, Distorted, Infeasible, best_numbering,
                                           constrain_mesh, roughness)
 from shapemesh.constrain.project import ANCHOR, ANCHOR_HELD, SMOOTH, BandedSPD, Projection, project
 from shapemesh.constrain.rigid import MOTIONS, Motion, fit_motion
 
-__all__ = ["AXES", "ANCHOR", "ANCHOR_HELD", "BandedSPD", "ConstrainResult", "Constraints", "Distorted", "LatentSearch",
+__all__ = ["AXES", "ANCHOR", "ANCHOR_HELD", "BandedSPD", "ConstrainResult", "Constraints", "Distorted", "Infeasible", "LatentSearch",
            "MAX_STRETCH", "METHOD", "METHODS", "MOTIONS", "Motion", "PlaneSpec", "Projection", "SMOOTH", "WEIGHT",
            "bending_energy", "best_numbering", "build_constraints", "constrain_mesh", "distortion", "fit_motion",
            "latent_search", "mesh_edges", "parse_fix_plane", "parse_fix_point", "parse_vertices", "project",

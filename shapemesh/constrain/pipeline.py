@@ -29,7 +29,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from shapemesh.constrain.constraints import Constraints
-from shapemesh.constrain.distortion import MAX_STRETCH, distortion
+from shapemesh.constrain.distortion import MAX_STRETCH, distortion, mesh_edges
+from shapemesh.constrain.guided import project_design
+from shapemesh.constrain.kinds import Design
 from shapemesh.constrain.latent import WEIGHT, latent_search
 from shapemesh.constrain.project import ANCHOR, ANCHOR_HELD, SMOOTH, project
 from shapemesh.constrain.rigid import MOTIONS, Motion, fit_motion
@@ -52,10 +54,19 @@ METHOD = "auto"
 # A residual below this fraction of the bounding-box diagonal counts as met
 # (the projection gives round-off, ~1e-16).
 MET = 1e-9
+# The kinds beyond points and planes hold to this fraction of the mean edge length (the general
+# projection ends at round-off, ~1e-15); a kind left beyond it could not be met: "infeasible".
+MET_EDGE = 1e-9
 
 
 class Distorted(ShapemeshError):
     """The constraints were met, but only by stretching the mesh beyond ``max_stretch``."""
+
+    exit_code = 3
+
+
+class Infeasible(ShapemeshError):
+    """The constraints contradict each other: some kind could not be met (the output is written all the same)."""
 
     exit_code = 3
 
@@ -99,6 +110,11 @@ class ConstrainResult:
             return (f"constraints met only by distorting the mesh: edge {i}-{j} {grow} by a factor of "
                     f"{d['stretch']:.3g} (limit {self.report['max_stretch']:g}); the output is written, see the "
                     f"report's 'distortion', or relax the constraints{hint}")
+        if self.status == "infeasible":
+            f = self.report["infeasible"]
+            return (f"infeasible: the constraints cannot all hold; '{f['kind']}' is left at {f['residual']:.3g} "
+                    f"({f['residual_over_mean_edge']:.2e} of the mean edge, at {f['where']}); the output is written, "
+                    "see the report's 'residuals', or drop a constraint")
         if self.status == "approximate":
             return (f"constraints met only approximately: residual up to "
                     f"{self.report['residual_max_over_diagonal']:.2e} of the diagonal")
@@ -142,7 +158,8 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
                    weight: float = WEIGHT, project_exactly: bool = True, anchor: float | None = None,
                    smooth: float = SMOOTH, keep_detail: bool = True, motion: str = "rigid",
                    allow_scale: bool = False, max_stretch: float = MAX_STRETCH,
-                   max_iter: int = 200, grid: GridMap | None = None) -> ConstrainResult:
+                   max_iter: int = 200, grid: GridMap | None = None, design: Design | None = None,
+                   start: np.ndarray | None = None) -> ConstrainResult:
     """Constrain a user's grid mesh: free rigid motion, then the shape change, then exactness.
 
     Parameters
@@ -181,6 +198,13 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
         'distorted'.
     grid : GridMap, optional
         The mesh's recognised numbering, if already known (:attr:`UserMesh.grid`).
+    design : Design, optional
+        Every kind beyond points and planes (:func:`~shapemesh.constrain.kinds.resolve`; its
+        ``linear`` part is ``constraints``). With any of them (or a soft term) the projection is
+        :func:`~shapemesh.constrain.guided.project_design`; the latent search sees the linear rows
+        only, and the projection after it meets every kind.
+    start : (nv, 3) array, optional
+        A warm start for the projection (a drag step from the previous solution).
     """
     if method not in METHODS:
         raise ShapemeshError(f"method must be one of {', '.join(METHODS)} (got {method!r})")
@@ -195,7 +219,8 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     if anchor is None:
         anchor = ANCHOR if motion == "rigid" else ANCHOR_HELD
     kw = dict(weight=weight, project_exactly=project_exactly, anchor=anchor, smooth=smooth, keep_detail=keep_detail,
-              motion=motion, allow_scale=allow_scale, max_stretch=max_stretch, max_iter=max_iter, grid=grid)
+              motion=motion, allow_scale=allow_scale, max_stretch=max_stretch, max_iter=max_iter, grid=grid,
+              design=design, start=start)
     if method == "auto":
         t_all = time.perf_counter()
         first = constrain_mesh(V, F, None, constraints, method="project", **kw)
@@ -208,7 +233,7 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
                 second = constrain_mesh(V, F, net, constraints, method="latent", **kw)
                 tried["latent"] = second.report["distortion"]["stretch"]
                 # the better status first (met over distorted), then the less stretched
-                rank = {"met": 0, "distorted": 1, "approximate": 2}
+                rank = {"met": 0, "distorted": 1, "approximate": 2, "infeasible": 3}
                 if (rank[second.status], tried["latent"]) < (rank[first.status], tried["project"]):
                     best = second
             else:
@@ -242,12 +267,20 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     V_out = Y
     if method == "project" or project_exactly:
         t = time.perf_counter()
-        P = project(Y, F, constraints, anchor=anchor, smooth=smooth, lines=grid.perm[line_triples(grid.size)],
-                    motion=motion)
+        lines = grid.perm[line_triples(grid.size)]
+        general = design is not None and design.nonlinear
+        if general:
+            P = project_design(Y, F, design, anchor=anchor, smooth=smooth, lines=lines, motion=motion,
+                               start=None if method == "latent" else start)
+        else:
+            P = project(Y, F, constraints, anchor=anchor, smooth=smooth, lines=lines, motion=motion,
+                        start=None if method == "latent" else start)
         V_out = P.V
         report["projection"] = {"iterations": P.iterations, "seconds": time.perf_counter() - t, "smooth": smooth,
                                 "anchor": anchor, "feature_rms": P.feature_rms,
                                 **_stage(constraints, V, V_out, diag, grid)}
+        if general:
+            report["projection"].update(solver="guided", newton_steps=P.newton_steps, row_residual=P.row_residual)
     n, Fc = grid.size, grid_faces(grid.size)
     Vc, Wc = grid.to_canonical(V), grid.to_canonical(V_out)
     dist = distortion(Vc, Wc, Fc, scale=first.scale)
@@ -257,11 +290,46 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     report["input_roughness"], report["roughness"] = roughness(Vc, n), roughness(Wc, n)
     residual = float(constraints.residual(V_out).max(initial=0.0))
     report["residual_max_over_diagonal"] = residual / diag
-    report["status"] = ("distorted" if dist["stretch"] > max_stretch else
-                        "approximate" if residual > MET * diag + 8 * np.finfo(float).eps * np.abs(V_out).max()
-                        else "met")
+    status = ("distorted" if dist["stretch"] > max_stretch else
+              "approximate" if residual > MET * diag + 8 * np.finfo(float).eps * np.abs(V_out).max()
+              else "met")
+    if design is not None:
+        report["residuals"], worst = residuals_by_kind(design, V_out, F)
+        if design.mirror_symmetry:
+            report["mirror"] = design.mirror_symmetry
+        if worst is not None and (method == "project" or project_exactly):
+            report["infeasible"] = worst
+            status = "infeasible"
+    report["status"] = status
     report["seconds"] = time.perf_counter() - t_all
     return ConstrainResult(V=V_out, V_latent=V_latent, report=report)
+
+
+def residuals_by_kind(design: Design, V: np.ndarray, F: np.ndarray) -> tuple[dict, dict | None]:
+    """The largest residual of each hard kind, and the worst kind beyond :data:`MET_EDGE` (None if all hold).
+
+    Returns
+    -------
+    residuals : dict
+        kind -> ``max`` (length units), ``max_over_mean_edge``, ``met``, ``where``, ``constraints`` (labels).
+    worst : dict or None
+        ``kind``, ``residual``, ``residual_over_mean_edge``, ``where``, ``constraints``.
+    """
+    E = mesh_edges(F)
+    L = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
+    out, worst = {}, None
+    # Beyond the tolerance, by the coordinates' own round-off (a mesh far from the origin).
+    floor = MET_EDGE * L + 8 * np.finfo(float).eps * float(np.abs(V).max(initial=0.0))
+    for kind, m in design.measure(V).items():
+        labels = design.labels.get(kind, [])
+        if kind in ("point", "plane"):
+            labels = sorted({it["label"] for it in design.linear.items if it["kind"] == kind})
+        met = m["max"] <= floor
+        out[kind] = {**m, "max_over_mean_edge": m["max"] / L, "met": bool(met), "constraints": labels}
+        if not met and (worst is None or m["max"] / L > worst["residual_over_mean_edge"]):
+            worst = {"kind": kind, "residual": m["max"], "residual_over_mean_edge": m["max"] / L,
+                     "where": m["where"], "constraints": labels}
+    return out, worst
 
 
 def _latent(V1, F, model, grid, constraints, *, weight, keep_detail, rigid, max_iter):

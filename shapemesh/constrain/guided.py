@@ -1,0 +1,248 @@
+"""The exact projection for every kind: penalty continuation, then a Newton projection onto the constraints.
+
+Minimises, over the vertices ``x``, the auxiliary unknowns ``a`` of the
+constraint rows (:class:`~shapemesh.constrain.kinds.Design`: planar faces'
+normals and offsets) and the rigid motion ``m`` of the reference ``Y`` ::
+
+    |r(x)|^2 + anchor |x - m(Y)|^2 + smooth |D2 (x - m(Y))|^2     (today's shape-keeping terms)
+      + close |x - X_ref|^2 + fairness |D2 x|^2                    (soft terms)
+
+subject to the linear rows (points, planes: each vertex moves only in the
+directions they leave free, as in :func:`~shapemesh.constrain.project.project`)
+and the rows ``c(x, a) = 0`` at most quadratic. Two phases:
+
+1. *Penalty continuation* (guided projection's regularised Gauss-Newton):
+   damped Gauss-Newton (Levenberg-Marquardt, every step lowers the cost) on
+   the energy plus ``rho |c|^2``, ``rho`` raised by 100 per stage from 1 to
+   1e6: the shape-keeping terms guide the mesh while the constraints tighten.
+2. *Newton projection*: minimum-norm corrections ``J dz = -c`` (the
+   smallest move, normals weighted by the mean edge so that all unknowns are
+   lengths) until the rows hold to round-off. Edge bounds are an active set:
+   an edge on or outside a bound gets its row, one inside none.
+
+What is left after the projection is what could not be met: the caller
+compares each kind's measure with its tolerance and says "infeasible".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as sla
+
+from shapemesh.constrain.distortion import mesh_edges
+from shapemesh.constrain.kinds import Design
+from shapemesh.constrain.project import ANCHOR, Projection, second_differences
+from shapemesh.constrain.rigid import procrustes
+from shapemesh.geometry.features import FeatureLayout, compute_features, feature_layout
+from shapemesh.integrate.residuals import BatchJacobian, angle_weights, residuals
+from shapemesh.integrate.sparse import BandedSPD
+
+# Penalty weights of the continuation, against the features' weight 1.
+RHOS = (0.1, 1.0, 10.0, 1e2, 1e3, 1e4, 1e6)
+# Gauss-Newton steps per penalty stage at most.
+STAGE_ITER = 15
+# The Newton projection stops when the rows hold to this fraction of the mean edge.
+ROUNDOFF = 1e-13
+NEWTON_ITER = 30
+
+
+def flat_hinges(F: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Indices (into the hinges of ``feature_layout(F)``) of the diagonal folds of ``faces`` (p, 4)."""
+    key = np.sort(np.asarray(F, np.int64), axis=1)
+    want = np.sort(np.asarray(faces, np.int64), axis=1)
+    nv = int(max(key.max(initial=0), want.max(initial=0))) + 1
+    code = lambda k: (k[:, 0] * nv + k[:, 1]) * nv * nv + k[:, 2] * nv + k[:, 3]  # noqa: E731
+    f = np.flatnonzero(np.isin(code(key), code(want)))
+    return np.r_[2 * f, 2 * f + 1]
+
+
+@dataclass
+class GuidedProjection(Projection):
+    """:class:`~shapemesh.constrain.project.Projection` plus the rows' state.
+
+    Attributes
+    ----------
+    aux : (p, 4) array
+        The planar faces' unit normals and offsets.
+    row_residual : float
+        The largest |row| after the Newton projection (length units).
+    newton_steps : int
+    """
+
+    aux: np.ndarray = None
+    row_residual: float = 0.0
+    newton_steps: int = 0
+
+
+def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None, layout: FeatureLayout | None = None,
+                   anchor: float = ANCHOR, smooth: float = 0.0, lines=None, start: np.ndarray | None = None,
+                   motion: str = "rigid", rhos=RHOS, stage_iter: int = STAGE_ITER, tol: float = 1e-7
+                   ) -> GuidedProjection:
+    """Meet every constraint of ``design`` exactly, as close as possible to ``V0``'s shape.
+
+    Parameters
+    ----------
+    V0 : (nv, 3) array
+        The reference mesh ``Y``.
+    F : (m, 4) int array
+    design : Design
+        In ``V0``'s frame and numbering.
+    target, layout, anchor, smooth, lines, motion
+        As :func:`~shapemesh.constrain.project.project`'s (``lines`` are needed for
+        ``smooth`` and the design's fairness).
+    start : (nv, 3) array, optional
+        Where to start (a warm start: the previous solution of a drag).
+    rhos : sequence of float
+        The penalty continuation.
+
+    Returns
+    -------
+    GuidedProjection
+    """
+    layout = layout or feature_layout(F)
+    Y = np.asarray(V0, dtype=np.float64)
+    nv = len(Y)
+    X = compute_features(Y, layout) if target is None else np.array(target, float)
+    w = angle_weights(X[None], layout)
+    if len(design.faces):
+        # A planar face's own hinges (its two diagonal folds, the first 2 m hinges) are flat by the
+        # constraint: their targets become 0, so the shape-keeping terms don't fight the constraints.
+        X[layout.n_lengths + flat_hinges(F, design.faces)] = 0.0
+    lin = design.linear
+    x = lin.meet(Y if start is None else np.asarray(start, float))
+    E = mesh_edges(F)  # the mean edge: the unit of every tolerance
+    L = float(np.linalg.norm(Y[E[:, 0]] - Y[E[:, 1]], axis=1).mean())
+    a_w, s_w, f_w, c_w = float(anchor), float(smooth), float(design.fairness), float(design.close_weight)
+    D2 = second_differences(lines, nv) if lines is not None and len(lines) and (s_w or f_w) else None
+    DTD = None if D2 is None else (D2.T @ D2).tocsr()
+    DY = None if D2 is None else (D2 @ Y.reshape(-1)).reshape(-1, 3)
+    ref = None if design.close_to is None else np.asarray(design.close_to, float).reshape(-1)
+
+    def fit(x):
+        DX = None if D2 is None else (D2 @ x.reshape(-1)).reshape(-1, 3)
+        return procrustes(x, Y, weight=a_w, DX=DX, DY=DY, dweight=s_w if D2 is not None else 0.0, kind=motion)
+
+    def energy(x, r, m):
+        e = (x - m(Y)).reshape(-1)
+        c = r @ r + a_w * (e @ e)
+        if D2 is not None:
+            if s_w:
+                De = D2 @ e
+                c += s_w * (De @ De)
+            if f_w:
+                Dx = D2 @ x.reshape(-1)
+                c += f_w * (Dx @ Dx)
+        if c_w:
+            d = x.reshape(-1) - ref
+            c += c_w * (d @ d)
+        return c
+
+    rows, cols, vals = lin.free_basis(nv)
+    nfree = int(cols.max(initial=-1)) + 1
+    T = sp.csr_matrix((vals, (rows, cols)), shape=(3 * nv, nfree))
+    aux = design.initial_aux(x) if len(design.faces) else np.zeros((0, 4))
+    naux = aux.size
+    # Normals are dimensionless: scaled by the mean edge in the metric, every unknown is a length.
+    metric = np.r_[np.ones(nfree), np.tile([L * L, L * L, L * L, 1.0], len(aux))]
+    jac = BatchJacobian(layout, nv)
+    m = fit(x)
+    r = residuals(x[None], X[None], layout, w)[0]
+
+    def constraint_rows(x, aux, jacobian=True):
+        c, Jx, Ja = design.rows(x, aux, L, jacobian=jacobian)
+        if not jacobian:
+            return c, None
+        return c, sp.hstack([Jx @ T, Ja]).tocsr()
+
+    def step(x, aux, dz):
+        xn = lin.meet(x + (T @ dz[:nfree]).reshape(nv, 3))
+        an = aux + dz[nfree:].reshape(aux.shape) if naux else aux
+        return xn, an
+
+    it = 0
+    if nfree + naux:
+        Hs = a_w * sp.identity(3 * nv, format="csr")
+        if DTD is not None:
+            Hs = Hs + (s_w + f_w) * DTD
+        if c_w:
+            Hs = Hs + c_w * sp.identity(3 * nv, format="csr")
+        Hs = (T.T @ Hs @ T).tocsr()
+        solver = None
+        for rho in rhos:
+            c, Jc = constraint_rows(x, aux)
+            cost = energy(x, r, m) + rho * (c @ c)
+            mu = 1e-6
+            for _ in range(stage_iter):
+                it += 1
+                J = jac(x[None], w) @ T
+                e = (x - m(Y)).reshape(-1)
+                gx = a_w * e
+                if D2 is not None:
+                    if s_w:
+                        gx = gx + s_w * (DTD @ e)
+                    if f_w:
+                        gx = gx + f_w * (DTD @ x.reshape(-1))
+                if c_w:
+                    gx = gx + c_w * (x.reshape(-1) - ref)
+                g = np.r_[J.T @ r + T.T @ gx, np.zeros(naux)] + rho * (Jc.T @ c)
+                H = (sp.block_diag([J.T @ J + Hs, sp.csr_matrix((naux, naux))], format="csr")
+                     + rho * (Jc.T @ Jc)).tocoo()
+                solver = solver or BandedSPD(H)
+                diag = H.diagonal()
+                scale = float(diag.mean()) or 1.0
+                accepted = False
+                while mu <= 1e12:
+                    # Levenberg-Marquardt: the damping scales each unknown's own curvature (an
+                    # auxiliary normal's and a vertex's differ by the length squared).
+                    dz = solver.solve(H, diag + mu * np.maximum(diag, 1e-6 * scale), -g)
+                    if dz is None:  # not positive definite: more damping
+                        mu *= 10
+                        continue
+                    xn, an = step(x, aux, dz)
+                    rn = residuals(xn[None], X[None], layout, w)[0]
+                    cn_rows, _ = constraint_rows(xn, an, jacobian=False)
+                    cn = energy(xn, rn, m) + rho * (cn_rows @ cn_rows)
+                    if np.isfinite(cn) and cn <= cost:
+                        accepted = True
+                        break
+                    mu *= 10
+                if not accepted:
+                    break
+                m = fit(xn)  # the closed-form best motion lowers the cost further
+                done = (cost - cn <= tol * max(cost, 1e-300)
+                        or np.abs(dz).max() <= 1e-15 * (1 + np.abs(x).max()))
+                x, aux, r = xn, an, rn
+                c, Jc = constraint_rows(x, aux)
+                cost = energy(x, r, m) + rho * (c @ c)
+                mu = max(mu / 10, 1e-12)
+                if done:
+                    break
+    # Newton projection: minimum-norm corrections onto c = 0.
+    c, Jc = constraint_rows(x, aux)
+    steps = 0
+    best = (np.abs(c).max(initial=0.0), x, aux)
+    while len(c) and np.abs(c).max() > ROUNDOFF * L and steps < NEWTON_ITER and Jc.shape[1]:
+        steps += 1
+        Jm = Jc @ sp.diags(1 / metric)
+        A = (Jm @ Jc.T).tocsc()
+        A = A + sp.diags(np.full(A.shape[0], 1e-14 * (float(A.diagonal().mean()) or 1.0)))
+        try:
+            lam = sla.splu(A, permc_spec="MMD_AT_PLUS_A").solve(c)
+        except RuntimeError:
+            break
+        dz = -(Jm.T @ lam)
+        x, aux = step(x, aux, dz)
+        c, Jc = constraint_rows(x, aux)
+        top = np.abs(c).max(initial=0.0)
+        if top < best[0]:
+            best = (top, x, aux)
+        elif steps > 5 and top > 0.5 * best[0]:  # no longer converging: the rows contradict each other
+            break
+    top, x, aux = best
+    r = residuals(x[None], X[None], layout, w)[0]
+    m = fit(x)
+    return GuidedProjection(V=x, motion=m, iterations=it, feature_rms=float(np.sqrt((r @ r) / len(r))), aux=aux,
+                            row_residual=float(top), newton_steps=steps)
