@@ -44,6 +44,7 @@ from shapemesh.integrate.sparse import BandedSPD
 RHOS = (0.1, 1.0, 10.0, 1e2, 1e3, 1e4, 1e6)
 # Gauss-Newton steps per penalty stage at most.
 STAGE_ITER = 15
+STAGE_TOL = 1e-3
 # The Newton projection stops when the rows hold to this fraction of the mean edge.
 ROUNDOFF = 1e-13
 NEWTON_ITER = 30
@@ -79,7 +80,7 @@ class GuidedProjection(Projection):
 
 def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None, layout: FeatureLayout | None = None,
                    anchor: float = ANCHOR, smooth: float = 0.0, lines=None, start: np.ndarray | None = None,
-                   motion: str = "rigid", rhos=RHOS, stage_iter: int = STAGE_ITER, tol: float = 1e-7
+                   motion: str = "rigid", rhos=None, stage_iter: int | None = None, tol: float = 1e-7
                    ) -> GuidedProjection:
     """Meet every constraint of ``design`` exactly, as close as possible to ``V0``'s shape.
 
@@ -95,14 +96,18 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
         ``smooth`` and the design's fairness).
     start : (nv, 3) array, optional
         Where to start (a warm start: the previous solution of a drag).
-    rhos : sequence of float
-        The penalty continuation.
+    rhos : sequence of float, optional
+        The penalty continuation [default: :data:`RHOS`].
+    stage_iter : int, optional
+        Gauss-Newton steps per stage at most [default: :data:`STAGE_ITER`].
 
     Returns
     -------
     GuidedProjection
     """
     layout = layout or feature_layout(F)
+    rhos = RHOS if rhos is None else rhos
+    stage_iter = STAGE_ITER if stage_iter is None else stage_iter
     Y = np.asarray(V0, dtype=np.float64)
     nv = len(Y)
     X = compute_features(Y, layout) if target is None else np.array(target, float)
@@ -154,8 +159,8 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
     def constraint_rows(x, aux, jacobian=True):
         c, Jx, Ja = design.rows(x, aux, L, jacobian=jacobian)
         if not jacobian:
-            return c, None
-        return c, sp.hstack([Jx @ T, Ja]).tocsr()
+            return c, None, None
+        return c, (Jx @ T).tocsr(), Ja
 
     def step(x, aux, dz):
         xn = lin.meet(x + (T @ dz[:nfree]).reshape(nv, 3))
@@ -171,8 +176,13 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
             Hs = Hs + c_w * sp.identity(3 * nv, format="csr")
         Hs = (T.T @ Hs @ T).tocsr()
         solver = None
-        for rho in rhos:
-            c, Jc = constraint_rows(x, aux)
+        p = len(aux)
+        blk_r = (4 * np.arange(p)[:, None, None] + np.arange(4)[None, :, None] + 0 * np.arange(4)).reshape(-1)
+        blk_c = (4 * np.arange(p)[:, None, None] + 0 * np.arange(4)[:, None] + np.arange(4)).reshape(-1)
+        for k_rho, rho in enumerate(rhos):
+            # The stages before the last only lead the way: a loose stop (STAGE_TOL) is enough there.
+            stop = tol if k_rho == len(rhos) - 1 else max(tol, STAGE_TOL)
+            c, Jcx, Jca = constraint_rows(x, aux)
             cost = energy(x, r, m) + rho * (c @ c)
             mu = 1e-6
             for _ in range(stage_iter):
@@ -187,23 +197,39 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
                         gx = gx + f_w * (DTD @ x.reshape(-1))
                 if c_w:
                     gx = gx + c_w * (x.reshape(-1) - ref)
-                g = np.r_[J.T @ r + T.T @ gx, np.zeros(naux)] + rho * (Jc.T @ c)
-                H = (sp.block_diag([J.T @ J + Hs, sp.csr_matrix((naux, naux))], format="csr")
-                     + rho * (Jc.T @ Jc)).tocoo()
-                solver = solver or BandedSPD(H)
-                diag = H.diagonal()
-                scale = float(diag.mean()) or 1.0
+                gv = J.T @ r + T.T @ gx + rho * (Jcx.T @ c)
+                ga = rho * (Jca.T @ c)
+                Hx = (J.T @ J + Hs + rho * (Jcx.T @ Jcx)).tocsr()
+                # The auxiliary unknowns (a face's normal and offset) meet only their own face's rows:
+                # their block is 4 x 4 per face, eliminated exactly (a Schur complement), so the
+                # banded solve sees the vertices alone.
+                Hxa = (rho * (Jcx.T @ Jca)).tocsr()
+                # Face f's block, in closed form: its four rows (v_k, -1) and its unit row (L n, 0).
+                q = np.concatenate([x[design.faces], -np.ones((p, 4, 1))], 2)          # (p, 4, 4)
+                nl = np.concatenate([L * aux[:, :3], np.zeros((p, 1))], 1)             # (p, 4)
+                Baa = rho * (np.einsum("pki,pkj->pij", q, q) + nl[:, :, None] * nl[:, None, :])
+                dxd = Hx.diagonal()
+                dad = np.einsum("pii->pi", Baa).reshape(-1)
+                scale = float(np.r_[dxd, dad].mean()) or 1.0
                 accepted = False
                 while mu <= 1e12:
                     # Levenberg-Marquardt: the damping scales each unknown's own curvature (an
                     # auxiliary normal's and a vertex's differ by the length squared).
-                    dz = solver.solve(H, diag + mu * np.maximum(diag, 1e-6 * scale), -g)
-                    if dz is None:  # not positive definite: more damping
+                    Bd = Baa + (mu * np.maximum(dad, 1e-6 * scale)).reshape(p, 4)[:, :, None] * np.eye(4)
+                    Binv = np.linalg.inv(Bd) if p else Baa
+                    Bsp = sp.csr_matrix((Binv.reshape(-1), (blk_r, blk_c)), shape=(naux, naux))
+                    W = (Hxa @ Bsp).tocsr()
+                    S = (Hx - W @ Hxa.T).tocoo()
+                    solver = solver or BandedSPD(S)
+                    dv = solver.solve(S, S.diagonal() + mu * np.maximum(dxd, 1e-6 * scale), -gv + W @ ga)
+                    if dv is None:  # not positive definite: more damping
                         mu *= 10
                         continue
+                    da = (Bsp @ (-ga - Hxa.T @ dv)) if p else np.zeros(0)
+                    dz = np.r_[dv, da]
                     xn, an = step(x, aux, dz)
                     rn = residuals(xn[None], X[None], layout, w)[0]
-                    cn_rows, _ = constraint_rows(xn, an, jacobian=False)
+                    cn_rows, _, _ = constraint_rows(xn, an, jacobian=False)
                     cn = energy(xn, rn, m) + rho * (cn_rows @ cn_rows)
                     if np.isfinite(cn) and cn <= cost:
                         accepted = True
@@ -212,16 +238,17 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
                 if not accepted:
                     break
                 m = fit(xn)  # the closed-form best motion lowers the cost further
-                done = (cost - cn <= tol * max(cost, 1e-300)
+                done = (cost - cn <= stop * max(cost, 1e-300)
                         or np.abs(dz).max() <= 1e-15 * (1 + np.abs(x).max()))
                 x, aux, r = xn, an, rn
-                c, Jc = constraint_rows(x, aux)
+                c, Jcx, Jca = constraint_rows(x, aux)
                 cost = energy(x, r, m) + rho * (c @ c)
                 mu = max(mu / 10, 1e-12)
                 if done:
                     break
     # Newton projection: minimum-norm corrections onto c = 0.
-    c, Jc = constraint_rows(x, aux)
+    c, Jcx, Jca = constraint_rows(x, aux)
+    Jc = sp.hstack([Jcx, Jca]).tocsr()
     steps = 0
     best = (np.abs(c).max(initial=0.0), x, aux)
     while len(c) and np.abs(c).max() > ROUNDOFF * L and steps < NEWTON_ITER and Jc.shape[1]:
@@ -235,7 +262,8 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
             break
         dz = -(Jm.T @ lam)
         x, aux = step(x, aux, dz)
-        c, Jc = constraint_rows(x, aux)
+        c, Jcx, Jca = constraint_rows(x, aux)
+        Jc = sp.hstack([Jcx, Jca]).tocsr()
         top = np.abs(c).max(initial=0.0)
         if top < best[0]:
             best = (top, x, aux)
