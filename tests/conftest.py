@@ -136,6 +136,12 @@ def bad(tmp_path_factory, tiny_dataset, tiny_models) -> Path:
         "unused.obj": g4 + "v 9 9 9\n",
         "collapsed.obj": "\n".join("v 0 0 0" if line.startswith("v ") else line for line in g4.splitlines()),
         "notes.txt": "hello", "text.h5": "not HDF5", "text.pt": "not a model",
+        # constraints files (constrain --constraints)
+        "c_notjson.json": "{not json", "c_v2.json": '{"version": 2, "constraints": []}',
+        "c_kind.json": '{"version": 1, "constraints": [{"kind": "planer"}]}',
+        "c_key.json": '{"version": 1, "constraints": [{"kind": "planar", "face": "all"}]}',
+        "c_range.json": '{"version": 1, "constraints": [{"kind": "edge-length", "min": 2, "max": 1}]}',
+        "c_select.json": '{"version": 1, "constraints": [{"kind": "point", "row": 0, "column": 1}]}',
     }
     for name, text in texts.items():
         (b / name).write_text(text)

@@ -107,6 +107,53 @@ CASES = [
     # issue 15: unwelded exports
     C("constrain", "unwelded export", "constrain {b}/unwelded.obj --fix-point 0=0,0,0 -o {o}/c.obj",
       "the file looks unwelded, each face with its own corners, as some CAD exports write it; --weld"),
+
+    # issue 25: the kinds beyond points and planes, and the constraints file
+    C("constrain", "--planar faces out of range", "constrain {b}/g4.obj --planar faces=0,99 -o {o}/c.obj",
+      "--planar faces=0,99: face 99 is out of range: the mesh has 16 faces (0..15)"),
+    C("constrain", "--planar face row out of range", "constrain {b}/g4.obj --planar rows=4 -o {o}/c.obj",
+      "--planar rows=4: face row 4 is out of range: the mesh has face rows 0..3"),
+    C("constrain", "--planar rows not numbers", "constrain {b}/g4.obj --planar rows=a -o {o}/c.obj",
+      "--planar rows=a: expected comma-separated rows"),
+    C("constrain", "--edge-length syntax", "constrain {b}/g4.obj --edge-length 1 -o {o}/c.obj",
+      "--edge-length '1': expected MIN..MAX, e.g. --edge-length 0.9..1.1"),
+    C("constrain", "--edge-ratio min above max", "constrain {b}/g4.obj --edge-ratio 1.1..0.9 -o {o}/c.obj",
+      "--edge-ratio '1.1..0.9': needs 0 <= MIN <= MAX and MAX > 0"),
+    C("constrain", "edge bounds that exclude each other", "constrain {b}/g4.obj --edge-length 2..3 "
+      "--edge-ratio 0.9..1.1 -o {o}/c.obj", "contradictory constraints: edge 0-1 must be at least 2 long by "
+      "'--edge-length 2..3' and at most 1.1 by '--edge-ratio 0.9..1.1'"),
+    C("constrain", "--on-curve syntax", "constrain {b}/g4.obj --on-curve diagonal=1 -o {o}/c.obj",
+      "--on-curve 'diagonal=1': expected row=R or column=C"),
+    C("constrain", "--on-curve row out of range", "constrain {b}/g4.obj --on-curve row=9 -o {o}/c.obj",
+      "--on-curve row=9: row 9 is out of range: the mesh has rows 0..4"),
+    C("constrain", "--mirror unknown axis", "constrain {b}/g4.obj --mirror w=1 -o {o}/c.obj",
+      "--mirror 'w=1': unknown axis 'w'"),
+    C("constrain", "--mirror plane no grid symmetry pairs", "constrain {b}/g4.obj --mirror x=100 -o {o}/c.obj",
+      "--mirror x=100: no symmetry of the grid pairs the mesh with its mirror image"),
+    C("constrain", "--hold syntax", "constrain {b}/g4.obj --hold corner -o {o}/c.obj",
+      "--hold corner: expected comma-separated vertex indices or 'corners'"),
+    C("constrain", "--close-to missing", "constrain {b}/g4.obj --close-to {b}/missing.obj -o {o}/c.obj",
+      "not found"),
+    C("constrain", "--close-to another grid", "constrain {b}/g4.obj --close-to {b}/g3.obj -o {o}/c.obj",
+      "the reference {b}/g3.obj has 16 vertices, the mesh 25: closeness is vertex to vertex"),
+    C("constrain", "--close-to negative weight", "constrain {b}/g4.obj --close-to {b}/g4.obj:-1 -o {o}/c.obj",
+      "the weight must be a number >= 0"),
+    C("constrain", "--fairness negative", "constrain {b}/g4.obj --fairness -1 -o {o}/c.obj",
+      "--fairness must be a number >= 0"),
+    C("constrain", "--constraints missing", "constrain {b}/g4.obj --constraints {b}/none.json -o {o}/c.obj",
+      "constraints file not found"),
+    C("constrain", "--constraints not JSON", "constrain {b}/g4.obj --constraints {b}/c_notjson.json -o {o}/c.obj",
+      "c_notjson.json is not JSON"),
+    C("constrain", "--constraints version 2", "constrain {b}/g4.obj --constraints {b}/c_v2.json -o {o}/c.obj",
+      "'version' must be 1 (got 2)"),
+    C("constrain", "--constraints unknown kind", "constrain {b}/g4.obj --constraints {b}/c_kind.json -o {o}/c.obj",
+      "constraints[0]: unknown kind 'planer'"),
+    C("constrain", "--constraints unknown key", "constrain {b}/g4.obj --constraints {b}/c_key.json -o {o}/c.obj",
+      "constraints[0] (planar): unknown key 'face'"),
+    C("constrain", "--constraints min above max", "constrain {b}/g4.obj --constraints {b}/c_range.json "
+      "-o {o}/c.obj", "constraints[0] (edge-length): 'min' 2 is above 'max' 1"),
+    C("constrain", "--constraints two selections", "constrain {b}/g4.obj --constraints {b}/c_select.json "
+      "-o {o}/c.obj", "constraints[0] (point): give one selection, not row and column"),
 ]
 
 

@@ -48,6 +48,9 @@ STAGE_TOL = 1e-3
 # The Newton projection stops when the rows hold to this fraction of the mean edge.
 ROUNDOFF = 1e-13
 NEWTON_ITER = 30
+# The Newton steps' damping, tried in turn, relative to the mean of J J^T's diagonal.
+DAMPING = (1e-14, 1e-10, 1e-7, 1e-5, 1e-3, 1e-1, 10.0)
+HOLD_BOUNDS = False
 
 
 def flat_hinges(F: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -148,7 +151,7 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
     rows, cols, vals = lin.free_basis(nv)
     nfree = int(cols.max(initial=-1)) + 1
     T = sp.csr_matrix((vals, (rows, cols)), shape=(3 * nv, nfree))
-    aux = design.initial_aux(x) if len(design.faces) else np.zeros((0, 4))
+    aux, origin = design.initial_aux(x) if len(design.faces) else (np.zeros((0, 4)), np.zeros((0, 3)))
     naux = aux.size
     # Normals are dimensionless: scaled by the mean edge in the metric, every unknown is a length.
     metric = np.r_[np.ones(nfree), np.tile([L * L, L * L, L * L, 1.0], len(aux))]
@@ -156,8 +159,10 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
     m = fit(x)
     r = residuals(x[None], X[None], layout, w)[0]
 
+    held = None
+
     def constraint_rows(x, aux, jacobian=True):
-        c, Jx, Ja = design.rows(x, aux, L, jacobian=jacobian)
+        c, Jx, Ja = design.rows(x, aux, L, origin=origin, held=held, jacobian=jacobian)
         if not jacobian:
             return c, None, None
         return c, (Jx @ T).tocsr(), Ja
@@ -205,23 +210,24 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
                 # banded solve sees the vertices alone.
                 Hxa = (rho * (Jcx.T @ Jca)).tocsr()
                 # Face f's block, in closed form: its four rows (v_k, -1) and its unit row (L n, 0).
-                q = np.concatenate([x[design.faces], -np.ones((p, 4, 1))], 2)          # (p, 4, 4)
+                q = np.concatenate([x[design.faces] - origin[:, None], -np.ones((p, 4, 1))], 2)  # (p, 4, 4)
                 nl = np.concatenate([L * aux[:, :3], np.zeros((p, 1))], 1)             # (p, 4)
                 Baa = rho * (np.einsum("pki,pkj->pij", q, q) + nl[:, :, None] * nl[:, None, :])
+                # Levenberg-Marquardt damping blind to the frame: one scale for the vertices (the mean
+                # of their curvatures), and per face one for its normal (its block's trace) and one
+                # for its offset, so that a turned or moved mesh takes the same steps.
                 dxd = Hx.diagonal()
-                dad = np.einsum("pii->pi", Baa).reshape(-1)
-                scale = float(np.r_[dxd, dad].mean()) or 1.0
+                sv = float(dxd.mean()) if len(dxd) else 1.0
+                sa = np.c_[np.repeat(np.einsum("pii->p", Baa[:, :3, :3])[:, None] / 3, 3, 1), Baa[:, 3, 3]]
                 accepted = False
                 while mu <= 1e12:
-                    # Levenberg-Marquardt: the damping scales each unknown's own curvature (an
-                    # auxiliary normal's and a vertex's differ by the length squared).
-                    Bd = Baa + (mu * np.maximum(dad, 1e-6 * scale)).reshape(p, 4)[:, :, None] * np.eye(4)
+                    Bd = Baa + (mu * sa)[:, :, None] * np.eye(4)
                     Binv = np.linalg.inv(Bd) if p else Baa
                     Bsp = sp.csr_matrix((Binv.reshape(-1), (blk_r, blk_c)), shape=(naux, naux))
                     W = (Hxa @ Bsp).tocsr()
                     S = (Hx - W @ Hxa.T).tocoo()
                     solver = solver or BandedSPD(S)
-                    dv = solver.solve(S, S.diagonal() + mu * np.maximum(dxd, 1e-6 * scale), -gv + W @ ga)
+                    dv = solver.solve(S, S.diagonal() + mu * sv, -gv + W @ ga)
                     if dv is None:  # not positive definite: more damping
                         mu *= 10
                         continue
@@ -246,7 +252,10 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
                 mu = max(mu / 10, 1e-12)
                 if done:
                     break
-    # Newton projection: minimum-norm corrections onto c = 0.
+    # Newton projection: minimum-norm corrections onto c = 0. An edge that meets a bound keeps its
+    # row from then on (held on that bound), so the active set only grows and cannot cycle.
+    if len(design.edges) and HOLD_BOUNDS:
+        held = design.bound_side(x)
     c, Jcx, Jca = constraint_rows(x, aux)
     Jc = sp.hstack([Jcx, Jca]).tocsr()
     steps = 0
@@ -254,21 +263,31 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
     while len(c) and np.abs(c).max() > ROUNDOFF * L and steps < NEWTON_ITER and Jc.shape[1]:
         steps += 1
         Jm = Jc @ sp.diags(1 / metric)
-        A = (Jm @ Jc.T).tocsc()
-        A = A + sp.diags(np.full(A.shape[0], 1e-14 * (float(A.diagonal().mean()) or 1.0)))
-        try:
-            lam = sla.splu(A, permc_spec="MMD_AT_PLUS_A").solve(c)
-        except RuntimeError:
-            break
-        dz = -(Jm.T @ lam)
-        x, aux = step(x, aux, dz)
-        c, Jcx, Jca = constraint_rows(x, aux)
+        A0 = (Jm @ Jc.T).tocsc()
+        base = float(A0.diagonal().mean()) or 1.0
+        before, held0 = c @ c, held
+        # Damped where the rows are nearly dependent (a taut chain of edges): the undamped
+        # minimum-norm step first, more damping only if it does not lower |c|.
+        for delta in DAMPING:
+            try:
+                lam = sla.splu(A0 + sp.diags(np.full(A0.shape[0], delta * base)),
+                               permc_spec="MMD_AT_PLUS_A").solve(c)
+            except RuntimeError:
+                continue
+            xn, an = step(x, aux, -(Jm.T @ lam))
+            if held0 is not None:
+                held = np.where(held0 != 0, held0, design.bound_side(xn))
+            cn, Jcx, Jca = constraint_rows(xn, an)
+            if cn @ cn < before:
+                break
+            held = held0
+        else:
+            break                        # no step lowers |c|: the rows contradict each other
+        x, aux, c = xn, an, cn
         Jc = sp.hstack([Jcx, Jca]).tocsr()
         top = np.abs(c).max(initial=0.0)
         if top < best[0]:
             best = (top, x, aux)
-        elif steps > 5 and top > 0.5 * best[0]:  # no longer converging: the rows contradict each other
-            break
     top, x, aux = best
     r = residuals(x[None], X[None], layout, w)[0]
     m = fit(x)

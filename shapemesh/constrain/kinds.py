@@ -98,6 +98,12 @@ class Design:
     labels: dict = field(default_factory=dict)
     mirror_symmetry: list = field(default_factory=list)
 
+    def bound_side(self, V: np.ndarray) -> np.ndarray:
+        """(e,) +1 for an edge on or above its upper bound, -1 on or below its lower, 0 inside."""
+        e = V[self.edges[:, 0]] - V[self.edges[:, 1]]
+        sq = np.einsum("ec,ec->e", e, e)
+        return np.where(sq >= self.hi ** 2, 1, np.where((sq <= self.lo ** 2) & (self.lo > 0), -1, 0))
+
     @property
     def nonlinear(self) -> bool:
         """Anything beyond points and planes (a kind or a soft term): the general projection is needed."""
@@ -115,26 +121,36 @@ class Design:
 
     # -- rows --------------------------------------------------------------
 
-    def initial_aux(self, V: np.ndarray) -> np.ndarray:
-        """(p, 4) each planar face's best-fit unit normal (oriented with its diagonals' cross) and offset."""
+    def initial_aux(self, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each planar face's best-fit plane: (aux (p, 4): unit normal, oriented with its diagonals' cross, and
+        offset 0; origin (p, 3): the face's centroid)."""
         Q = V[self.faces]                                     # (p, 4, 3)
         c = Q.mean(1)
         _, _, Vt = np.linalg.svd(Q - c[:, None], full_matrices=False)
         n = Vt[:, 2]
         cross = np.cross(Q[:, 2] - Q[:, 0], Q[:, 3] - Q[:, 1])
         n *= np.where(np.einsum("pc,pc->p", n, cross) < 0, -1.0, 1.0)[:, None]
-        return np.concatenate([n, np.einsum("pc,pc->p", n, c)[:, None]], 1)
+        return np.concatenate([n, np.zeros((len(n), 1))], 1), c
 
-    def rows(self, V: np.ndarray, aux: np.ndarray, length: float, *, jacobian: bool = True):
+    def rows(self, V: np.ndarray, aux: np.ndarray, length: float, *, origin: np.ndarray | None = None,
+             held: np.ndarray | None = None, jacobian: bool = True):
         """The equations' residuals and their Jacobians.
 
         Parameters
         ----------
         V : (nv, 3) array
         aux : (p, 4) array
-            Planar faces' normals and offsets.
+            Planar faces' unit normals ``n`` and offsets ``e``, the plane being
+            ``n . (v - origin) = e``.
         length : float
             The mean edge length (scales the unit-normal rows).
+        origin : (p, 3) array, optional
+            A point of each face's frame (its centroid at the start): offsets measured from it
+            do not change when the mesh is moved, so the solver's steps don't either.
+        held : (e,) int array, optional
+            Edges whose bound row is kept whatever their length: +1 the upper bound, -1 the lower
+            (the Newton projection holds an edge on the bound it once met, so the active set cannot
+            cycle).
 
         Returns
         -------
@@ -156,7 +172,7 @@ class Design:
         p = len(self.faces)
         if p:
             n, d = aux[:, :3], aux[:, 3]
-            Q = V[self.faces]                                  # (p, 4, 3)
+            Q = V[self.faces] - (0.0 if origin is None else origin[:, None])  # (p, 4, 3)
             res = (np.einsum("pkc,pc->pk", Q, n) - d[:, None]).reshape(-1)
             unit = 0.5 * length * (np.einsum("pc,pc->p", n, n) - 1)
             r4 = np.arange(4 * p)
@@ -171,6 +187,8 @@ class Design:
             e = V[self.edges[:, 0]] - V[self.edges[:, 1]]
             sq = np.einsum("ec,ec->e", e, e)
             over, under = sq >= self.hi ** 2, (sq <= self.lo ** 2) & (self.lo > 0)
+            if held is not None:
+                over, under = (over | (held > 0)) & ~(held < 0), (under | (held < 0)) & ~(held > 0)
             act = over | under
             b = np.where(over, self.hi, self.lo)[act]
             k = int(act.sum())
