@@ -15,7 +15,7 @@ import numpy as np
 from shapemesh.app.common import Progress, check_output, no_progress, weld_for, write_json
 from shapemesh.user_mesh import UserMesh
 from shapemesh.constrain import METHODS as CONSTRAIN_METHODS
-from shapemesh.constrain import MOTIONS, Constraints, build_constraints, constrain_mesh
+from shapemesh.constrain import MAX_FOLD, MOTION, MOTIONS, UP, Constraints, build_constraints, constrain_mesh
 from shapemesh.constrain.document import CloseTo, ConstraintSet, dump_constraints, load_constraints, read_document
 from shapemesh.constrain.kinds import resolve
 from shapemesh.data.store import open_dataset, write_meshes
@@ -212,21 +212,22 @@ def with_references(cs: ConstraintSet, nv: int) -> ConstraintSet:
     return ConstraintSet(up=cs.up, items=items)
 
 
-def _check_options(method, motion, weight, smooth, max_stretch):
+def _check_options(method, motion, weight, smooth, max_stretch, max_fold):
     if method not in CONSTRAIN_METHODS:
         raise ParameterError("method", f"must be one of {', '.join(CONSTRAIN_METHODS)} (got {method!r})")
     if motion not in MOTIONS:
         raise ParameterError("motion", f"must be one of {', '.join(MOTIONS)} (got {motion!r})")
     for name, value, ok, what in (("weight", weight, weight > 0, "a positive number"),
                                   ("smooth", smooth, smooth >= 0, "a number >= 0"),
-                                  ("max_stretch", max_stretch, max_stretch >= 1, "a number >= 1")):
+                                  ("max_stretch", max_stretch, max_stretch >= 1, "a number >= 1"),
+                                  ("max_fold", max_fold, max_fold >= 0, "a number of degrees >= 0")):
         if not (ok and np.isfinite(value)):
             raise ParameterError(name, f"must be {what} (got {value})")
 
 
 def solve(V, F, document, *, model=None, method: str = "auto", start=None, grid=None, max_stretch: float = 1.25,
-          max_fold: float | None = None, motion: str = "rigid", smooth: float = 1.0, weight: float = 1e4,
-          allow_scale: bool = False, keep_detail: bool = True, project_exactly: bool = True,
+          max_fold: float = MAX_FOLD, motion: str = MOTION, up: str | None = None, smooth: float = 1.0,
+          weight: float = 1e4, allow_scale: bool = False, keep_detail: bool = True, project_exactly: bool = True,
           linear: Constraints | None = None) -> Constrained:
     """Constrain a mesh by a constraints document: the one call the CLI and the service share.
 
@@ -246,7 +247,9 @@ def solve(V, F, document, *, model=None, method: str = "auto", start=None, grid=
     grid : GridMap, optional
         The mesh's grid, if already recognised.
     max_stretch, max_fold : float
-        The verdict's limits.
+        The verdict's limits (an edge-length ratio; degrees of fold change).
+    up : {'x', 'y', 'z'}, optional
+        The vertical [default: the document's ``up``].
     motion, smooth, weight, allow_scale, keep_detail, project_exactly
         As :func:`~shapemesh.constrain.constrain_mesh`'s.
     linear : Constraints, optional
@@ -257,8 +260,10 @@ def solve(V, F, document, *, model=None, method: str = "auto", start=None, grid=
     Constrained
         ``.V``, ``.status`` ('met', 'distorted', 'infeasible'), ``.report``.
     """
-    _check_options(method, motion, weight, smooth, max_stretch)
+    _check_options(method, motion, weight, smooth, max_stretch, max_fold)
     cs = read_document(document)
+    if up is not None and up not in ("x", "y", "z"):
+        raise ParameterError("up", f"must be one of x, y, z (got {up!r})")
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F)
     if grid is None:
@@ -266,7 +271,8 @@ def solve(V, F, document, *, model=None, method: str = "auto", start=None, grid=
     design = resolve(with_references(cs, len(V)), V, F, grid, linear=linear)
     r = constrain_mesh(V, F, model, design.linear, method=method, weight=weight, smooth=smooth,
                        project_exactly=project_exactly, keep_detail=keep_detail, motion=motion,
-                       allow_scale=allow_scale, max_stretch=max_stretch, grid=grid, design=design, start=start)
+                       allow_scale=allow_scale, max_stretch=max_stretch, max_fold=max_fold, grid=grid,
+                       up=up or cs.up, design=design, start=start)
     if not np.isfinite(r.V).all():
         raise ShapemeshError("the constrained mesh came out with non-finite coordinates: the targets are too far "
                              "from the mesh for the model; move them closer")
@@ -275,15 +281,17 @@ def solve(V, F, document, *, model=None, method: str = "auto", start=None, grid=
 
 
 def constraint_set(*, constraints=None, fix_point=None, move_point=None, fix_plane=None, row=None, column=None,
-                   vertices=None, **flags) -> ConstraintSet:
-    """The constraints file (``constraints``, a path) joined with the flags' entries (file first)."""
+                   vertices=None, up: str | None = None, **flags) -> ConstraintSet:
+    """The constraints file (``constraints``, a path) joined with the flags' entries (file first); ``up``, when
+    given, is the set's vertical (else the file's, else z)."""
     from shapemesh.app.constraint_flags import flags_to_set
 
     cs = flags_to_set(fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row, column=column,
                       vertices=vertices, **flags)
     if constraints is not None:
-        cs = load_constraints(constraints) + cs
-    return cs
+        f = load_constraints(constraints)
+        return ConstraintSet(up=up or f.up, items=[*f.items, *cs.items])
+    return ConstraintSet(up=up or "z", items=cs.items)
 
 
 def print_constraints(cs: ConstraintSet, path=None) -> str:
@@ -297,10 +305,10 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
                    column: int | None = None, vertices: str | None = None, constraints=None, hold=None,
                    planar=None, edge_length=None, edge_ratio=None, on_curve=None, keep_boundary: bool = False,
                    mirror=None, close_to=None, fairness: float | None = None, method: str = "auto", model=None,
-                   motion: str = "rigid", allow_scale: bool = False, max_stretch: float = 1.25,
+                   motion: str = MOTION, allow_scale: bool = False, max_stretch: float = 1.25,
                    weight: float = 1e4, smooth: float = 1.0, no_detail: bool = False, no_project: bool = False,
                    out=None, report=None, png=None, device: str = "cpu",
-                   weld: float | None = None) -> Constrained:
+                   weld: float | None = None, up: str | None = None, max_fold: float = MAX_FOLD) -> Constrained:
     """Constrain a mesh file (points, planes, planar faces, edge bounds, curves, symmetry, soft terms); write the
     OBJ (and a JSON report, a PNG).
 
@@ -315,7 +323,9 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
         A constraints file (docs/formats.md), joined with the flags.
     hold, planar, edge_length, edge_ratio, on_curve, keep_boundary, mirror, close_to, fairness
         The other kinds as typed (:mod:`shapemesh.app.constraint_flags`).
-    method, motion, allow_scale, max_stretch, weight, smooth
+    up : {'x', 'y', 'z'}, optional
+        The vertical [default: the constraints file's ``up``, else z].
+    method, motion, allow_scale, max_stretch, max_fold, weight, smooth
         As :func:`~shapemesh.constrain.constrain_mesh`'s; ``no_detail``, ``no_project`` negate its
         ``keep_detail`` and ``project_exactly``.
     model : path, optional
@@ -330,7 +340,9 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
         ``max_stretch``, 'infeasible' when some kind could not be met (the outputs are written all the same).
     """
     src = Path(src)
-    _check_options(method, motion, weight, smooth, max_stretch)
+    _check_options(method, motion, weight, smooth, max_stretch, max_fold)
+    if up is not None and up not in ("x", "y", "z"):
+        raise ParameterError("up", f"must be one of x, y, z (got {up!r})")
     if method != "latent" and (no_detail or no_project):
         raise ShapemeshError("--no-detail and --no-project go with --method latent")
     if method == "project" and model is not None:
@@ -338,7 +350,7 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
     # Points and planes of the flags keep their own messages; every other entry is resolved with the file's.
     rest = constraint_set(constraints=constraints, hold=hold, planar=planar, edge_length=edge_length,
                           edge_ratio=edge_ratio, on_curve=on_curve, keep_boundary=keep_boundary, mirror=mirror,
-                          close_to=close_to, fairness=fairness)
+                          close_to=close_to, fairness=fairness, up=up)
     out = Path(out) if out is not None else src.with_name(src.stem + ".constrained.obj")
     check_output(out, src, force_suffix=(".obj",))
     if report:
@@ -352,13 +364,13 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
     autoencoder = autoencoder_for(model, method, grid.size, device)
     c = solve(user.V, user.F, rest, model=autoencoder, method=method, grid=grid, max_stretch=max_stretch,
               motion=motion, smooth=smooth, weight=weight, allow_scale=allow_scale, keep_detail=not no_detail,
-              project_exactly=not no_project, linear=C)
+              project_exactly=not no_project, linear=C, max_fold=max_fold)
     r = c.r
     r.report["constraints_document"] = constraint_set(
         constraints=constraints, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
         column=column, vertices=vertices, hold=hold, planar=planar, edge_length=edge_length, edge_ratio=edge_ratio,
         on_curve=on_curve, keep_boundary=keep_boundary, mirror=mirror, close_to=close_to,
-        fairness=fairness).to_document()
+        fairness=fairness, up=up).to_document()
     if model is not None or r.report["method"] == "latent":
         r.report["model"] = str(model) if model is not None else "model store"
     write_obj(out, r.V, user.F, header=f"shapemesh constrain {src.name} ({r.status})")

@@ -34,8 +34,8 @@ import scipy.sparse.linalg as sla
 
 from shapemesh.constrain.distortion import mesh_edges
 from shapemesh.constrain.kinds import Design
-from shapemesh.constrain.project import ANCHOR, Projection, second_differences
-from shapemesh.constrain.rigid import procrustes
+from shapemesh.constrain.project import ANCHOR, HOLD, Projection, second_differences, turn_modes
+from shapemesh.constrain.rigid import UP, procrustes, up_vector
 from shapemesh.geometry.features import FeatureLayout, compute_features, feature_layout
 from shapemesh.integrate.residuals import BatchJacobian, angle_weights, residuals
 from shapemesh.integrate.sparse import BandedSPD
@@ -51,6 +51,26 @@ NEWTON_ITER = 30
 # The Newton steps' damping, tried in turn, relative to the mean of J J^T's diagonal.
 DAMPING = (1e-14, 1e-10, 1e-7, 1e-5, 1e-3, 1e-1, 10.0)
 HOLD_BOUNDS = False
+
+
+def _solve(solver: BandedSPD, S, diagonal: np.ndarray, rhs: np.ndarray, U: np.ndarray, weight: np.ndarray):
+    """``(S + U diag(weight) U^T) x = rhs`` (``S``'s diagonal replaced), by Woodbury over the banded solve.
+
+    None where the matrix is not positive definite.
+    """
+    use = weight > 0
+    U, weight = U[:, use], weight[use]
+    if U.shape[1] == 0:
+        return solver.solve(S, diagonal, rhs)
+    Z = solver.solve(S, diagonal, np.column_stack([rhs, U]))
+    if Z is None:
+        return None
+    z0, ZU = Z[:, 0], Z[:, 1:]
+    K = np.diag(1 / weight) + U.T @ ZU
+    try:
+        return z0 - ZU @ np.linalg.solve(K, U.T @ z0)
+    except np.linalg.LinAlgError:
+        return None
 
 
 def flat_hinges(F: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -83,7 +103,8 @@ class GuidedProjection(Projection):
 
 def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None, layout: FeatureLayout | None = None,
                    anchor: float = ANCHOR, smooth: float = 0.0, lines=None, start: np.ndarray | None = None,
-                   motion: str = "rigid", rhos=None, stage_iter: int | None = None, tol: float = 1e-7
+                   motion: str = "rigid", up=UP, hold: float | None = None, rhos=None,
+                   stage_iter: int | None = None, tol: float = 1e-7
                    ) -> GuidedProjection:
     """Meet every constraint of ``design`` exactly, as close as possible to ``V0``'s shape.
 
@@ -94,9 +115,10 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
     F : (m, 4) int array
     design : Design
         In ``V0``'s frame and numbering.
-    target, layout, anchor, smooth, lines, motion
+    target, layout, anchor, smooth, lines, motion, up, hold
         As :func:`~shapemesh.constrain.project.project`'s (``lines`` are needed for
-        ``smooth`` and the design's fairness).
+        ``smooth`` and the design's fairness); the change's own turn is held as there
+        (``hold |P (x - m(Y))|^2``, P the turns the motion does not allow).
     start : (nv, 3) array, optional
         Where to start (a warm start: the previous solution of a drag).
     rhos : sequence of float, optional
@@ -129,13 +151,21 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
     DY = None if D2 is None else (D2 @ Y.reshape(-1)).reshape(-1, 3)
     ref = None if design.close_to is None else np.asarray(design.close_to, float).reshape(-1)
 
+    up = up_vector(up)
+    b_w = float(HOLD if hold is None else hold)
+
     def fit(x):
         DX = None if D2 is None else (D2 @ x.reshape(-1)).reshape(-1, 3)
-        return procrustes(x, Y, weight=a_w, DX=DX, DY=DY, dweight=s_w if D2 is not None else 0.0, kind=motion)
+        return procrustes(x, Y, weight=a_w, DX=DX, DY=DY, dweight=s_w if D2 is not None else 0.0, kind=motion,
+                          up=up)
 
-    def energy(x, r, m):
+    def turns(m):
+        return turn_modes(m(Y), motion, up, hold=b_w)
+
+    def energy(x, r, m, P):
         e = (x - m(Y)).reshape(-1)
-        c = r @ r + a_w * (e @ e)
+        Pe = P[0].T @ e
+        c = r @ r + a_w * (e @ e) + P[1] @ (Pe * Pe)
         if D2 is not None:
             if s_w:
                 De = D2 @ e
@@ -157,6 +187,7 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
     metric = np.r_[np.ones(nfree), np.tile([L * L, L * L, L * L, 1.0], len(aux))]
     jac = BatchJacobian(layout, nv)
     m = fit(x)
+    P = turns(m)
     r = residuals(x[None], X[None], layout, w)[0]
 
     held = None
@@ -188,13 +219,14 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
             # The stages before the last only lead the way: a loose stop (STAGE_TOL) is enough there.
             stop = tol if k_rho == len(rhos) - 1 else max(tol, STAGE_TOL)
             c, Jcx, Jca = constraint_rows(x, aux)
-            cost = energy(x, r, m) + rho * (c @ c)
+            cost = energy(x, r, m, P) + rho * (c @ c)
             mu = 1e-6
             for _ in range(stage_iter):
                 it += 1
                 J = jac(x[None], w) @ T
                 e = (x - m(Y)).reshape(-1)
-                gx = a_w * e
+                gx = a_w * e + P[0] @ (P[1] * (P[0].T @ e))
+                U = T.T @ P[0]           # the turns' low-rank part of the Hessian: U diag(P[1]) U^T
                 if D2 is not None:
                     if s_w:
                         gx = gx + s_w * (DTD @ e)
@@ -227,7 +259,7 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
                     W = (Hxa @ Bsp).tocsr()
                     S = (Hx - W @ Hxa.T).tocoo()
                     solver = solver or BandedSPD(S)
-                    dv = solver.solve(S, S.diagonal() + mu * sv, -gv + W @ ga)
+                    dv = _solve(solver, S, S.diagonal() + mu * sv, -gv + W @ ga, U, P[1])
                     if dv is None:  # not positive definite: more damping
                         mu *= 10
                         continue
@@ -236,19 +268,24 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
                     xn, an = step(x, aux, dz)
                     rn = residuals(xn[None], X[None], layout, w)[0]
                     cn_rows, _, _ = constraint_rows(xn, an, jacobian=False)
-                    cn = energy(xn, rn, m) + rho * (cn_rows @ cn_rows)
+                    cn = energy(xn, rn, m, P) + rho * (cn_rows @ cn_rows)
                     if np.isfinite(cn) and cn <= cost:
                         accepted = True
                         break
                     mu *= 10
                 if not accepted:
                     break
-                m = fit(xn)  # the closed-form best motion lowers the cost further
+                # The closed-form best motion lowers the pulls further; it does not see the turns'
+                # term, which depends on it, so it is kept only where the energy falls.
+                m2 = fit(xn)
+                P2 = turns(m2)
+                if energy(xn, rn, m2, P2) <= energy(xn, rn, m, P):
+                    m, P = m2, P2
                 done = (cost - cn <= stop * max(cost, 1e-300)
                         or np.abs(dz).max() <= 1e-15 * (1 + np.abs(x).max()))
                 x, aux, r = xn, an, rn
                 c, Jcx, Jca = constraint_rows(x, aux)
-                cost = energy(x, r, m) + rho * (c @ c)
+                cost = energy(x, r, m, P) + rho * (c @ c)
                 mu = max(mu / 10, 1e-12)
                 if done:
                     break
