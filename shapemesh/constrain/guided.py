@@ -41,13 +41,15 @@ from shapemesh.integrate.residuals import BatchJacobian, angle_weights, residual
 from shapemesh.integrate.sparse import BandedSPD
 
 # Penalty weights of the continuation, against the features' weight 1.
-RHOS = (0.1, 1.0, 10.0, 1e2, 1e3, 1e4, 1e6)
+RHOS = (1.0, 1e2, 1e4, 1e6)
 # Gauss-Newton steps per penalty stage at most.
 STAGE_ITER = 15
 STAGE_TOL = 1e-3
 # The Newton projection stops when the rows hold to this fraction of the mean edge.
 ROUNDOFF = 1e-13
 NEWTON_ITER = 30
+# The Newton projection gives up when STALL steps have not halved the largest row.
+STALL = 5
 # The Newton steps' damping, tried in turn, relative to the mean of J J^T's diagonal.
 DAMPING = (1e-14, 1e-10, 1e-7, 1e-5, 1e-3, 1e-1, 10.0)
 HOLD_BOUNDS = False
@@ -297,6 +299,7 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
     Jc = sp.hstack([Jcx, Jca]).tocsr()
     steps = 0
     best = (np.abs(c).max(initial=0.0), x, aux)
+    history = [best[0]]
     while len(c) and np.abs(c).max() > ROUNDOFF * L and steps < NEWTON_ITER and Jc.shape[1]:
         steps += 1
         Jm = Jc @ sp.diags(1 / metric)
@@ -325,6 +328,9 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
         top = np.abs(c).max(initial=0.0)
         if top < best[0]:
             best = (top, x, aux)
+        history.append(top)
+        if len(history) > STALL and history[-1] > 0.5 * history[-1 - STALL]:
+            break                        # creeping: rows that meet only in the limit, or not at all
     top, x, aux = best
     r = residuals(x[None], X[None], layout, w)[0]
     m = fit(x)
