@@ -2,8 +2,11 @@
 
 1. *Rigid motion.* Lengths and angles don't see rigid motions, so the
    motion of the input that best meets the constraints comes first, for
-   free (:func:`~shapemesh.constrain.rigid.fit_motion`). Constraints that a
-   rigid motion can meet are met by one, exactly.
+   free (:func:`~shapemesh.constrain.rigid.fit_motion`), of the kind the
+   user allows: by default 'upright' (translations and turns about the up
+   axis, z unless ``up`` says otherwise: a designer's frame has gravity, and
+   a shell is not tipped onto its side to put an arch on the ground).
+   Constraints that such a motion can meet are met by one, exactly.
 2. *Shape change*, by one of two methods:
 
    - ``project``: the exact projection from the (moved) input itself: keep
@@ -13,7 +16,9 @@
 
 3. *Verdict.* The result is measured against the input, rigid motions aside
    (:func:`~shapemesh.constrain.distortion.distortion`): beyond
-   ``max_stretch`` on any edge it is "distorted", never "met".
+   ``max_stretch`` on any edge, or ``max_fold`` on any fold (both diagonal
+   splits of every quad, every edge between two quads), it is "distorted",
+   never "met". The report gives the tilt of the up axis.
 
 Everything runs in the user's frame and numbering; the latent search alone
 works in the model's frame, in a grid numbering chosen from the shape (the
@@ -29,10 +34,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from shapemesh.constrain.constraints import Constraints
-from shapemesh.constrain.distortion import MAX_STRETCH, distortion
+from shapemesh.constrain.distortion import MAX_FOLD, MAX_STRETCH, STRETCH_TOLERANCE, distortion, mesh_edges
+from shapemesh.constrain.guided import project_design
+from shapemesh.constrain.kinds import Design
 from shapemesh.constrain.latent import WEIGHT, latent_search
 from shapemesh.constrain.project import ANCHOR, ANCHOR_HELD, SMOOTH, project
-from shapemesh.constrain.rigid import MOTIONS, Motion, fit_motion
+from shapemesh.constrain.rigid import MOTION, MOTIONS, UP, Motion, fit_motion, tilt_degrees, up_vector
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import proper_rotation
 from shapemesh.geometry.features import compute_features
@@ -52,10 +59,19 @@ METHOD = "auto"
 # A residual below this fraction of the bounding-box diagonal counts as met
 # (the projection gives round-off, ~1e-16).
 MET = 1e-9
+# The kinds beyond points and planes hold to this fraction of the mean edge length (the general
+# projection ends at round-off, ~1e-15); a kind left beyond it could not be met: "infeasible".
+MET_EDGE = 1e-9
 
 
 class Distorted(ShapemeshError):
-    """The constraints were met, but only by stretching the mesh beyond ``max_stretch``."""
+    """The constraints were met, but only by stretching beyond ``max_stretch`` or folding beyond ``max_fold``."""
+
+    exit_code = 3
+
+
+class Infeasible(ShapemeshError):
+    """The constraints contradict each other: some kind could not be met (the output is written all the same)."""
 
     exit_code = 3
 
@@ -91,14 +107,27 @@ class ConstrainResult:
         if self.status == "distorted":
             i, j = d["worst_edge"]
             grow = "stretched" if d["worst_edge_ratio"] > 1 else "shrunk"
+            what = []
+            if d["stretch"] > self.report["max_stretch"] * (1 + STRETCH_TOLERANCE):
+                what.append(f"edge {i}-{j} {grow} by a factor of {d['stretch']:.3g} (limit "
+                            f"{self.report['max_stretch']:g})")
+            if d["fold_max_degrees"] > self.report["max_fold"]:
+                p, q, a, b = d["worst_fold"]
+                where = "across the quad's diagonal" if d["worst_fold_at"] == "diagonal" else "across the quads' edge"
+                what.append(f"the fold at {p}-{q} {where} (triangles {p}-{q}-{a}, {q}-{p}-{b}) changed by "
+                            f"{d['fold_max_degrees']:.1f} deg (limit {self.report['max_fold']:g})")
             hint = ""
             if self.report.get("stretch_tried", {}).get("latent", 0) is None:
                 n = self.report["mesh"]["grid"]
                 hint = (f"; the learned space was not tried: no {n} model (shapemesh models build --size {n}, "
                         "or --model AE.pt)")
-            return (f"constraints met only by distorting the mesh: edge {i}-{j} {grow} by a factor of "
-                    f"{d['stretch']:.3g} (limit {self.report['max_stretch']:g}); the output is written, see the "
-                    f"report's 'distortion', or relax the constraints{hint}")
+            return (f"constraints met only by distorting the mesh: {' and '.join(what)}; the output is written, "
+                    f"see the report's 'distortion', or relax the constraints{hint}")
+        if self.status == "infeasible":
+            f = self.report["infeasible"]
+            return (f"infeasible: the constraints cannot all hold; '{f['kind']}' is left at {f['residual']:.3g} "
+                    f"({f['residual_over_mean_edge']:.2e} of the mean edge, at {f['where']}); the output is written, "
+                    "see the report's 'residuals', or drop a constraint")
         if self.status == "approximate":
             return (f"constraints met only approximately: residual up to "
                     f"{self.report['residual_max_over_diagonal']:.2e} of the diagonal")
@@ -140,9 +169,9 @@ def roughness(V: np.ndarray, size) -> float:
 
 def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints, *, method: str = METHOD,
                    weight: float = WEIGHT, project_exactly: bool = True, anchor: float | None = None,
-                   smooth: float = SMOOTH, keep_detail: bool = True, motion: str = "rigid",
-                   allow_scale: bool = False, max_stretch: float = MAX_STRETCH,
-                   max_iter: int = 200, grid: GridMap | None = None,
+                   smooth: float = SMOOTH, keep_detail: bool = True, motion: str = MOTION,
+                   allow_scale: bool = False, max_stretch: float = MAX_STRETCH, max_fold: float = MAX_FOLD,
+                   max_iter: int = 200, grid: GridMap | None = None, up=UP, design: Design | None = None,
                    start: np.ndarray | None = None) -> ConstrainResult:
     """Constrain a user's grid mesh: free rigid motion, then the shape change, then exactness.
 
@@ -167,25 +196,35 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
         Run the projection after the latent search (method 'latent').
     anchor, smooth : float
         The projection's weights (:func:`~shapemesh.constrain.project.project`);
-        ``anchor`` by default ``ANCHOR`` with the rigid motion free, else
-        ``ANCHOR_HELD``.
+        ``anchor`` by default ``ANCHOR`` where a motion is free, else
+        (``motion='none'``) ``ANCHOR_HELD``.
     keep_detail : bool
         Latent search over the input moved by the learned change (True) or
         over the decoded shapes themselves (the thesis).
-    motion : {'rigid', 'translation', 'none'}
-        What the mesh may do for free.
+    motion : {'upright', 'rigid', 'translation', 'none'}
+        What the mesh may do for free: 'upright' (the default) translations
+        and turns about ``up``; 'rigid' any rotation too; 'translation';
+        'none' holds it where it is (no rigid motion, the projection's
+        included).
     allow_scale : bool
         Also a free uniform scale (the distortion is then measured against
         the scaled input).
     max_stretch : float
         The edge-length ratio (or its inverse) beyond which the result is
-        'distorted'.
+        'distorted' (beyond round-off: ``max_stretch (1 + 1e-9)``).
+    max_fold : float
+        The change of any fold, in degrees, beyond which it is 'distorted'.
     grid : GridMap, optional
         The mesh's recognised numbering, if already known (:attr:`UserMesh.grid`).
+    up : {'x', 'y', 'z'} or (3,) array
+        The vertical of the mesh's frame.
+    design : Design, optional
+        Every kind beyond points and planes (:func:`~shapemesh.constrain.kinds.resolve`; its
+        ``linear`` part is ``constraints``). With any of them (or a soft term) the projection is
+        :func:`~shapemesh.constrain.guided.project_design`; the latent search sees the linear rows
+        only, and the projection after it meets every kind.
     start : (nv, 3) array, optional
-        Where the projection starts (method 'project'): a previous solution, so
-        that a drag step only goes the rest of the way. The result depends on
-        it only through the minimiser the iteration finds.
+        A warm start for the projection (a drag step from the previous solution).
     """
     if method not in METHODS:
         raise ShapemeshError(f"method must be one of {', '.join(METHODS)} (got {method!r})")
@@ -197,13 +236,17 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
         raise ShapemeshError(f"smooth must be a number >= 0 (got {smooth})")
     if not (max_stretch >= 1 and np.isfinite(max_stretch)):
         raise ShapemeshError(f"max_stretch must be a number >= 1 (got {max_stretch})")
+    if not (max_fold >= 0 and np.isfinite(max_fold)):
+        raise ShapemeshError(f"max_fold must be a number of degrees >= 0 (got {max_fold})")
+    up_vec = up_vector(up)
     if anchor is None:
-        anchor = ANCHOR if motion == "rigid" else ANCHOR_HELD
+        anchor = ANCHOR_HELD if motion == "none" else ANCHOR
     kw = dict(weight=weight, project_exactly=project_exactly, anchor=anchor, smooth=smooth, keep_detail=keep_detail,
-              motion=motion, allow_scale=allow_scale, max_stretch=max_stretch, max_iter=max_iter, grid=grid)
+              motion=motion, allow_scale=allow_scale, max_stretch=max_stretch, max_fold=max_fold, max_iter=max_iter,
+              grid=grid, up=up, design=design, start=start)
     if method == "auto":
         t_all = time.perf_counter()
-        first = constrain_mesh(V, F, None, constraints, method="project", start=start, **kw)
+        first = constrain_mesh(V, F, None, constraints, method="project", **kw)
         tried = {"project": first.report["distortion"]["stretch"]}
         best = first
         if first.status == "distorted":
@@ -213,7 +256,7 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
                 second = constrain_mesh(V, F, net, constraints, method="latent", **kw)
                 tried["latent"] = second.report["distortion"]["stretch"]
                 # the better status first (met over distorted), then the less stretched
-                rank = {"met": 0, "distorted": 1, "approximate": 2}
+                rank = {"met": 0, "distorted": 1, "approximate": 2, "infeasible": 3}
                 if (rank[second.status], tried["latent"]) < (rank[first.status], tried["project"]):
                     best = second
             else:
@@ -229,10 +272,11 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     t_all = time.perf_counter()
     if grid is None:
         grid = recognise_grid(F, len(V), V)
-    first = fit_motion(V, constraints, kind=motion, allow_scale=allow_scale)
+    first = fit_motion(V, constraints, kind=motion, allow_scale=allow_scale, up=up_vec)
     V1 = first(V)
     report = {"mesh": {"vertices": len(V), "grid": grid.label, "bbox_diagonal": diag},
-              "method": method, "motion": motion, "allow_scale": allow_scale, "max_stretch": max_stretch}
+              "method": method, "motion": motion, "up": up if isinstance(up, str) else up_vec.tolist(),
+              "allow_scale": allow_scale, "max_stretch": max_stretch, "max_fold": max_fold}
     V_latent = None
     Y = V1
     if method == "latent":
@@ -240,36 +284,83 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
             raise ShapemeshError("method 'latent' needs an autoencoder model")
         grid.oriented_for(model.size)  # refused here, before the search, with both sizes named
         V_latent, report["latent"] = _latent(V1, F, model, grid, constraints, weight=weight,
-                                             keep_detail=keep_detail, rigid=motion == "rigid", max_iter=max_iter)
+                                             keep_detail=keep_detail, motion=motion, up=up_vec,
+                                             max_iter=max_iter)
         report["latent"].update(_stage(constraints, V, V_latent, diag, grid))
         report["weight"], report["keep_detail"] = weight, keep_detail
         Y = V_latent
     V_out = Y
     if method == "project" or project_exactly:
         t = time.perf_counter()
-        P = project(Y, F, constraints, anchor=anchor, smooth=smooth, lines=grid.perm[line_triples(grid.size)],
-                    motion=motion, start=start if method == "project" and start is not None else None)
+        lines = grid.perm[line_triples(grid.size)]
+        general = design is not None and design.nonlinear
+        if general:
+            P = project_design(Y, F, design, anchor=anchor, smooth=smooth, lines=lines, motion=motion, up=up_vec,
+                               start=None if method == "latent" else start)
+        else:
+            P = project(Y, F, constraints, anchor=anchor, smooth=smooth, lines=lines, motion=motion, up=up_vec,
+                        start=None if method == "latent" else start)
         V_out = P.V
         report["projection"] = {"iterations": P.iterations, "seconds": time.perf_counter() - t, "smooth": smooth,
                                 "anchor": anchor, "feature_rms": P.feature_rms,
                                 **_stage(constraints, V, V_out, diag, grid)}
+        if general:
+            report["projection"].update(solver="guided", newton_steps=P.newton_steps, row_residual=P.row_residual)
     n, Fc = grid.size, grid_faces(grid.size)
     Vc, Wc = grid.to_canonical(V), grid.to_canonical(V_out)
     dist = distortion(Vc, Wc, Fc, scale=first.scale)
     dist["worst_edge"] = [int(grid.perm[k]) for k in dist["worst_edge"]]  # the user's vertex indices
+    dist["worst_fold"] = [int(grid.perm[k]) for k in dist["worst_fold"]]
     report["distortion"] = dist
-    report["rigid_motion"] = rigid_part(V, V_out).report() | {"scale": first.scale}
+    moved = rigid_part(V, V_out)
+    report["rigid_motion"] = moved.report() | {"scale": first.scale, "tilt_degrees": tilt_degrees(moved.R, up_vec)}
     report["input_roughness"], report["roughness"] = roughness(Vc, n), roughness(Wc, n)
     residual = float(constraints.residual(V_out).max(initial=0.0))
     report["residual_max_over_diagonal"] = residual / diag
-    report["status"] = ("distorted" if dist["stretch"] > max_stretch else
-                        "approximate" if residual > MET * diag + 8 * np.finfo(float).eps * np.abs(V_out).max()
-                        else "met")
+    too_far = dist["stretch"] > max_stretch * (1 + STRETCH_TOLERANCE) or dist["fold_max_degrees"] > max_fold
+    status = ("distorted" if too_far else
+              "approximate" if residual > MET * diag + 8 * np.finfo(float).eps * np.abs(V_out).max()
+              else "met")
+    if design is not None:
+        report["residuals"], worst = residuals_by_kind(design, V_out, F)
+        if design.mirror_symmetry:
+            report["mirror"] = design.mirror_symmetry
+        if worst is not None and (method == "project" or project_exactly):
+            report["infeasible"] = worst
+            status = "infeasible"
+    report["status"] = status
     report["seconds"] = time.perf_counter() - t_all
     return ConstrainResult(V=V_out, V_latent=V_latent, report=report)
 
 
-def _latent(V1, F, model, grid, constraints, *, weight, keep_detail, rigid, max_iter):
+def residuals_by_kind(design: Design, V: np.ndarray, F: np.ndarray) -> tuple[dict, dict | None]:
+    """The largest residual of each hard kind, and the worst kind beyond :data:`MET_EDGE` (None if all hold).
+
+    Returns
+    -------
+    residuals : dict
+        kind -> ``max`` (length units), ``max_over_mean_edge``, ``met``, ``where``, ``constraints`` (labels).
+    worst : dict or None
+        ``kind``, ``residual``, ``residual_over_mean_edge``, ``where``, ``constraints``.
+    """
+    E = mesh_edges(F)
+    L = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
+    out, worst = {}, None
+    # Beyond the tolerance, by the coordinates' own round-off (a mesh far from the origin).
+    floor = MET_EDGE * L + 8 * np.finfo(float).eps * float(np.abs(V).max(initial=0.0))
+    for kind, m in design.measure(V).items():
+        labels = design.labels.get(kind, [])
+        if kind in ("point", "plane"):
+            labels = sorted({it["label"] for it in design.linear.items if it["kind"] == kind})
+        met = m["max"] <= floor
+        out[kind] = {**m, "max_over_mean_edge": m["max"] / L, "met": bool(met), "constraints": labels}
+        if not met and (worst is None or m["max"] / L > worst["residual_over_mean_edge"]):
+            worst = {"kind": kind, "residual": m["max"], "residual_over_mean_edge": m["max"] / L,
+                     "where": m["where"], "constraints": labels}
+    return out, worst
+
+
+def _latent(V1, F, model, grid, constraints, *, weight, keep_detail, motion, up, max_iter):
     """The latent search from ``V1`` (user frame), back in the user's frame: (V, report)."""
     from shapemesh.nn.autoencoder import decoder_to_vertices, encode_features, integrator_of
 
@@ -279,6 +370,7 @@ def _latent(V1, F, model, grid, constraints, *, weight, keep_detail, rigid, max_
     rows = constraints.renumbered(ug.grid.inverse).moved(ug.scale, ug.R, ug.t)
     decode = decoder_to_vertices(model, integrator_of(model))
     ls = latent_search(lambda z: decode(z)[1], z0, ug.model_vertices, rows.vertex, rows.normal, rows.offset,
-                       weight=weight, keep_detail=keep_detail, rigid=rigid, max_iter=max_iter)
+                       weight=weight, keep_detail=keep_detail, rigid=motion in ("rigid", "upright"),
+                       motion="upright" if motion == "upright" else "rigid", up=ug.R @ up, max_iter=max_iter)
     return ug.to_user_mesh(ls.V), {"iterations": ls.iterations, "evaluations": ls.evaluations, "cost": ls.cost,
                                    "seconds": time.perf_counter() - t}

@@ -1,0 +1,338 @@
+"""The exact projection for every kind: penalty continuation, then a Newton projection onto the constraints.
+
+Minimises, over the vertices ``x``, the auxiliary unknowns ``a`` of the
+constraint rows (:class:`~shapemesh.constrain.kinds.Design`: planar faces'
+normals and offsets) and the rigid motion ``m`` of the reference ``Y`` ::
+
+    |r(x)|^2 + anchor |x - m(Y)|^2 + smooth |D2 (x - m(Y))|^2     (today's shape-keeping terms)
+      + close |x - X_ref|^2 + fairness |D2 x|^2                    (soft terms)
+
+subject to the linear rows (points, planes: each vertex moves only in the
+directions they leave free, as in :func:`~shapemesh.constrain.project.project`)
+and the rows ``c(x, a) = 0`` at most quadratic. Two phases:
+
+1. *Penalty continuation* (guided projection's regularised Gauss-Newton):
+   damped Gauss-Newton (Levenberg-Marquardt, every step lowers the cost) on
+   the energy plus ``rho |c|^2``, ``rho`` raised by 100 per stage from 1 to
+   1e6: the shape-keeping terms guide the mesh while the constraints tighten.
+2. *Newton projection*: minimum-norm corrections ``J dz = -c`` (the
+   smallest move, normals weighted by the mean edge so that all unknowns are
+   lengths) until the rows hold to round-off. Edge bounds are an active set:
+   an edge on or outside a bound gets its row, one inside none.
+
+What is left after the projection is what could not be met: the caller
+compares each kind's measure with its tolerance and says "infeasible".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as sla
+
+from shapemesh.constrain.distortion import mesh_edges
+from shapemesh.constrain.kinds import Design
+from shapemesh.constrain.project import ANCHOR, HOLD, Projection, second_differences, turn_modes
+from shapemesh.constrain.rigid import UP, procrustes, up_vector
+from shapemesh.geometry.features import FeatureLayout, compute_features, feature_layout
+from shapemesh.integrate.residuals import BatchJacobian, angle_weights, residuals
+from shapemesh.integrate.sparse import BandedSPD
+
+# Penalty weights of the continuation, against the features' weight 1.
+RHOS = (1.0, 1e2, 1e4, 1e6)
+# Gauss-Newton steps per penalty stage at most.
+STAGE_ITER = 15
+STAGE_TOL = 1e-3
+# The Newton projection stops when the rows hold to this fraction of the mean edge.
+ROUNDOFF = 1e-13
+NEWTON_ITER = 30
+# The Newton projection gives up when STALL steps have not halved the largest row.
+STALL = 5
+# The Newton steps' damping, tried in turn, relative to the mean of J J^T's diagonal.
+DAMPING = (1e-14, 1e-10, 1e-7, 1e-5, 1e-3, 1e-1, 10.0)
+HOLD_BOUNDS = False
+
+
+def _solve(solver: BandedSPD, S, diagonal: np.ndarray, rhs: np.ndarray, U: np.ndarray, weight: np.ndarray):
+    """``(S + U diag(weight) U^T) x = rhs`` (``S``'s diagonal replaced), by Woodbury over the banded solve.
+
+    None where the matrix is not positive definite.
+    """
+    use = weight > 0
+    U, weight = U[:, use], weight[use]
+    if U.shape[1] == 0:
+        return solver.solve(S, diagonal, rhs)
+    Z = solver.solve(S, diagonal, np.column_stack([rhs, U]))
+    if Z is None:
+        return None
+    z0, ZU = Z[:, 0], Z[:, 1:]
+    K = np.diag(1 / weight) + U.T @ ZU
+    try:
+        return z0 - ZU @ np.linalg.solve(K, U.T @ z0)
+    except np.linalg.LinAlgError:
+        return None
+
+
+def flat_hinges(F: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Indices (into the hinges of ``feature_layout(F)``) of the diagonal folds of ``faces`` (p, 4)."""
+    key = np.sort(np.asarray(F, np.int64), axis=1)
+    want = np.sort(np.asarray(faces, np.int64), axis=1)
+    nv = int(max(key.max(initial=0), want.max(initial=0))) + 1
+    code = lambda k: (k[:, 0] * nv + k[:, 1]) * nv * nv + k[:, 2] * nv + k[:, 3]  # noqa: E731
+    f = np.flatnonzero(np.isin(code(key), code(want)))
+    return np.r_[2 * f, 2 * f + 1]
+
+
+@dataclass
+class GuidedProjection(Projection):
+    """:class:`~shapemesh.constrain.project.Projection` plus the rows' state.
+
+    Attributes
+    ----------
+    aux : (p, 4) array
+        The planar faces' unit normals and offsets.
+    row_residual : float
+        The largest |row| after the Newton projection (length units).
+    newton_steps : int
+    """
+
+    aux: np.ndarray = None
+    row_residual: float = 0.0
+    newton_steps: int = 0
+
+
+def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None, layout: FeatureLayout | None = None,
+                   anchor: float = ANCHOR, smooth: float = 0.0, lines=None, start: np.ndarray | None = None,
+                   motion: str = "rigid", up=UP, hold: float | None = None, rhos=None,
+                   stage_iter: int | None = None, tol: float = 1e-7
+                   ) -> GuidedProjection:
+    """Meet every constraint of ``design`` exactly, as close as possible to ``V0``'s shape.
+
+    Parameters
+    ----------
+    V0 : (nv, 3) array
+        The reference mesh ``Y``.
+    F : (m, 4) int array
+    design : Design
+        In ``V0``'s frame and numbering.
+    target, layout, anchor, smooth, lines, motion, up, hold
+        As :func:`~shapemesh.constrain.project.project`'s (``lines`` are needed for
+        ``smooth`` and the design's fairness); the change's own turn is held as there
+        (``hold |P (x - m(Y))|^2``, P the turns the motion does not allow).
+    start : (nv, 3) array, optional
+        Where to start (a warm start: the previous solution of a drag).
+    rhos : sequence of float, optional
+        The penalty continuation [default: :data:`RHOS`].
+    stage_iter : int, optional
+        Gauss-Newton steps per stage at most [default: :data:`STAGE_ITER`].
+
+    Returns
+    -------
+    GuidedProjection
+    """
+    layout = layout or feature_layout(F)
+    rhos = RHOS if rhos is None else rhos
+    stage_iter = STAGE_ITER if stage_iter is None else stage_iter
+    Y = np.asarray(V0, dtype=np.float64)
+    nv = len(Y)
+    X = compute_features(Y, layout) if target is None else np.array(target, float)
+    w = angle_weights(X[None], layout)
+    if len(design.faces):
+        # A planar face's own hinges (its two diagonal folds, the first 2 m hinges) are flat by the
+        # constraint: their targets become 0, so the shape-keeping terms don't fight the constraints.
+        X[layout.n_lengths + flat_hinges(F, design.faces)] = 0.0
+    lin = design.linear
+    x = lin.meet(Y if start is None else np.asarray(start, float))
+    E = mesh_edges(F)  # the mean edge: the unit of every tolerance
+    L = float(np.linalg.norm(Y[E[:, 0]] - Y[E[:, 1]], axis=1).mean())
+    a_w, s_w, f_w, c_w = float(anchor), float(smooth), float(design.fairness), float(design.close_weight)
+    D2 = second_differences(lines, nv) if lines is not None and len(lines) and (s_w or f_w) else None
+    DTD = None if D2 is None else (D2.T @ D2).tocsr()
+    DY = None if D2 is None else (D2 @ Y.reshape(-1)).reshape(-1, 3)
+    ref = None if design.close_to is None else np.asarray(design.close_to, float).reshape(-1)
+
+    up = up_vector(up)
+    b_w = float(HOLD if hold is None else hold)
+
+    def fit(x):
+        DX = None if D2 is None else (D2 @ x.reshape(-1)).reshape(-1, 3)
+        return procrustes(x, Y, weight=a_w, DX=DX, DY=DY, dweight=s_w if D2 is not None else 0.0, kind=motion,
+                          up=up)
+
+    def turns(m):
+        return turn_modes(m(Y), motion, up, hold=b_w)
+
+    def energy(x, r, m, P):
+        e = (x - m(Y)).reshape(-1)
+        Pe = P[0].T @ e
+        c = r @ r + a_w * (e @ e) + P[1] @ (Pe * Pe)
+        if D2 is not None:
+            if s_w:
+                De = D2 @ e
+                c += s_w * (De @ De)
+            if f_w:
+                Dx = D2 @ x.reshape(-1)
+                c += f_w * (Dx @ Dx)
+        if c_w:
+            d = x.reshape(-1) - ref
+            c += c_w * (d @ d)
+        return c
+
+    rows, cols, vals = lin.free_basis(nv)
+    nfree = int(cols.max(initial=-1)) + 1
+    T = sp.csr_matrix((vals, (rows, cols)), shape=(3 * nv, nfree))
+    aux, origin = design.initial_aux(x) if len(design.faces) else (np.zeros((0, 4)), np.zeros((0, 3)))
+    naux = aux.size
+    # Normals are dimensionless: scaled by the mean edge in the metric, every unknown is a length.
+    metric = np.r_[np.ones(nfree), np.tile([L * L, L * L, L * L, 1.0], len(aux))]
+    jac = BatchJacobian(layout, nv)
+    m = fit(x)
+    P = turns(m)
+    r = residuals(x[None], X[None], layout, w)[0]
+
+    held = None
+
+    def constraint_rows(x, aux, jacobian=True):
+        c, Jx, Ja = design.rows(x, aux, L, origin=origin, held=held, jacobian=jacobian)
+        if not jacobian:
+            return c, None, None
+        return c, (Jx @ T).tocsr(), Ja
+
+    def step(x, aux, dz):
+        xn = lin.meet(x + (T @ dz[:nfree]).reshape(nv, 3))
+        an = aux + dz[nfree:].reshape(aux.shape) if naux else aux
+        return xn, an
+
+    it = 0
+    if nfree + naux:
+        Hs = a_w * sp.identity(3 * nv, format="csr")
+        if DTD is not None:
+            Hs = Hs + (s_w + f_w) * DTD
+        if c_w:
+            Hs = Hs + c_w * sp.identity(3 * nv, format="csr")
+        Hs = (T.T @ Hs @ T).tocsr()
+        solver = None
+        p = len(aux)
+        blk_r = (4 * np.arange(p)[:, None, None] + np.arange(4)[None, :, None] + 0 * np.arange(4)).reshape(-1)
+        blk_c = (4 * np.arange(p)[:, None, None] + 0 * np.arange(4)[:, None] + np.arange(4)).reshape(-1)
+        for k_rho, rho in enumerate(rhos):
+            # The stages before the last only lead the way: a loose stop (STAGE_TOL) is enough there.
+            stop = tol if k_rho == len(rhos) - 1 else max(tol, STAGE_TOL)
+            c, Jcx, Jca = constraint_rows(x, aux)
+            cost = energy(x, r, m, P) + rho * (c @ c)
+            mu = 1e-6
+            for _ in range(stage_iter):
+                it += 1
+                J = jac(x[None], w) @ T
+                e = (x - m(Y)).reshape(-1)
+                gx = a_w * e + P[0] @ (P[1] * (P[0].T @ e))
+                U = T.T @ P[0]           # the turns' low-rank part of the Hessian: U diag(P[1]) U^T
+                if D2 is not None:
+                    if s_w:
+                        gx = gx + s_w * (DTD @ e)
+                    if f_w:
+                        gx = gx + f_w * (DTD @ x.reshape(-1))
+                if c_w:
+                    gx = gx + c_w * (x.reshape(-1) - ref)
+                gv = J.T @ r + T.T @ gx + rho * (Jcx.T @ c)
+                ga = rho * (Jca.T @ c)
+                Hx = (J.T @ J + Hs + rho * (Jcx.T @ Jcx)).tocsr()
+                # The auxiliary unknowns (a face's normal and offset) meet only their own face's rows:
+                # their block is 4 x 4 per face, eliminated exactly (a Schur complement), so the
+                # banded solve sees the vertices alone.
+                Hxa = (rho * (Jcx.T @ Jca)).tocsr()
+                # Face f's block, in closed form: its four rows (v_k, -1) and its unit row (L n, 0).
+                q = np.concatenate([x[design.faces] - origin[:, None], -np.ones((p, 4, 1))], 2)  # (p, 4, 4)
+                nl = np.concatenate([L * aux[:, :3], np.zeros((p, 1))], 1)             # (p, 4)
+                Baa = rho * (np.einsum("pki,pkj->pij", q, q) + nl[:, :, None] * nl[:, None, :])
+                # Levenberg-Marquardt damping blind to the frame: one scale for the vertices (the mean
+                # of their curvatures), and per face one for its normal (its block's trace) and one
+                # for its offset, so that a turned or moved mesh takes the same steps.
+                dxd = Hx.diagonal()
+                sv = float(dxd.mean()) if len(dxd) else 1.0
+                sa = np.c_[np.repeat(np.einsum("pii->p", Baa[:, :3, :3])[:, None] / 3, 3, 1), Baa[:, 3, 3]]
+                accepted = False
+                while mu <= 1e12:
+                    Bd = Baa + (mu * sa)[:, :, None] * np.eye(4)
+                    Binv = np.linalg.inv(Bd) if p else Baa
+                    Bsp = sp.csr_matrix((Binv.reshape(-1), (blk_r, blk_c)), shape=(naux, naux))
+                    W = (Hxa @ Bsp).tocsr()
+                    S = (Hx - W @ Hxa.T).tocoo()
+                    solver = solver or BandedSPD(S)
+                    dv = _solve(solver, S, S.diagonal() + mu * sv, -gv + W @ ga, U, P[1])
+                    if dv is None:  # not positive definite: more damping
+                        mu *= 10
+                        continue
+                    da = (Bsp @ (-ga - Hxa.T @ dv)) if p else np.zeros(0)
+                    dz = np.r_[dv, da]
+                    xn, an = step(x, aux, dz)
+                    rn = residuals(xn[None], X[None], layout, w)[0]
+                    cn_rows, _, _ = constraint_rows(xn, an, jacobian=False)
+                    cn = energy(xn, rn, m, P) + rho * (cn_rows @ cn_rows)
+                    if np.isfinite(cn) and cn <= cost:
+                        accepted = True
+                        break
+                    mu *= 10
+                if not accepted:
+                    break
+                # The closed-form best motion lowers the pulls further; it does not see the turns'
+                # term, which depends on it, so it is kept only where the energy falls.
+                m2 = fit(xn)
+                P2 = turns(m2)
+                if energy(xn, rn, m2, P2) <= energy(xn, rn, m, P):
+                    m, P = m2, P2
+                done = (cost - cn <= stop * max(cost, 1e-300)
+                        or np.abs(dz).max() <= 1e-15 * (1 + np.abs(x).max()))
+                x, aux, r = xn, an, rn
+                c, Jcx, Jca = constraint_rows(x, aux)
+                cost = energy(x, r, m, P) + rho * (c @ c)
+                mu = max(mu / 10, 1e-12)
+                if done:
+                    break
+    # Newton projection: minimum-norm corrections onto c = 0. An edge that meets a bound keeps its
+    # row from then on (held on that bound), so the active set only grows and cannot cycle.
+    if len(design.edges) and HOLD_BOUNDS:
+        held = design.bound_side(x)
+    c, Jcx, Jca = constraint_rows(x, aux)
+    Jc = sp.hstack([Jcx, Jca]).tocsr()
+    steps = 0
+    best = (np.abs(c).max(initial=0.0), x, aux)
+    history = [best[0]]
+    while len(c) and np.abs(c).max() > ROUNDOFF * L and steps < NEWTON_ITER and Jc.shape[1]:
+        steps += 1
+        Jm = Jc @ sp.diags(1 / metric)
+        A0 = (Jm @ Jc.T).tocsc()
+        base = float(A0.diagonal().mean()) or 1.0
+        before, held0 = c @ c, held
+        # Damped where the rows are nearly dependent (a taut chain of edges): the undamped
+        # minimum-norm step first, more damping only if it does not lower |c|.
+        for delta in DAMPING:
+            try:
+                lam = sla.splu(A0 + sp.diags(np.full(A0.shape[0], delta * base)),
+                               permc_spec="MMD_AT_PLUS_A").solve(c)
+            except RuntimeError:
+                continue
+            xn, an = step(x, aux, -(Jm.T @ lam))
+            if held0 is not None:
+                held = np.where(held0 != 0, held0, design.bound_side(xn))
+            cn, Jcx, Jca = constraint_rows(xn, an)
+            if cn @ cn < before:
+                break
+            held = held0
+        else:
+            break                        # no step lowers |c|: the rows contradict each other
+        x, aux, c = xn, an, cn
+        Jc = sp.hstack([Jcx, Jca]).tocsr()
+        top = np.abs(c).max(initial=0.0)
+        if top < best[0]:
+            best = (top, x, aux)
+        history.append(top)
+        if len(history) > STALL and history[-1] > 0.5 * history[-1 - STALL]:
+            break                        # creeping: rows that meet only in the limit, or not at all
+    top, x, aux = best
+    r = residuals(x[None], X[None], layout, w)[0]
+    m = fit(x)
+    return GuidedProjection(V=x, motion=m, iterations=it, feature_rms=float(np.sqrt((r @ r) / len(r))), aux=aux,
+                            row_residual=float(top), newton_steps=steps)
