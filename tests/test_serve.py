@@ -205,13 +205,13 @@ BAD = [
     ("post", "/api/sessions/{sid}/move", {"json": {"vertices": [1, 2], "to": [0, 0, 1]}}, 400, "'to' moves one"),
     ("post", "/api/sessions/{sid}/move", {"json": {"row": 9, "by": [0, 0, 1]}}, 400, "row 9 is out of range"),
     ("post", "/api/sessions/{sid}/move", {"json": {"by": [0, 0, 1]}}, 400, "exactly one of"),
-    ("put", "/api/sessions/{sid}/constraints", {"json": {"version": 2, "constraints": []}}, 400, "version 2"),
-    ("put", "/api/sessions/{sid}/constraints", {"json": {"constraints": [{"kind": "twist"}]}}, 400,
-     "constraints[0] (twist)"),
+    ("put", "/api/sessions/{sid}/constraints", {"json": {"version": 2, "constraints": []}}, 400, "'version' must be 1"),
+    ("put", "/api/sessions/{sid}/constraints", {"json": {"version": 1, "constraints": [{"kind": "twist"}]}}, 400,
+     "constraints[0]: unknown kind 'twist'"),
     ("put", "/api/sessions/{sid}/constraints",
-     {"json": {"constraints": [{"kind": "plane", "row": 0, "axis": "x", "offset": 0},
+     {"json": {"version": 1, "constraints": [{"kind": "plane", "row": 0, "axis": "x", "offset": 0},
                                {"kind": "plane", "row": 0, "axis": "x", "offset": 1}]}}, 400, "contradictory"),
-    ("put", "/api/sessions/{sid}/constraints", {"json": {"constraints": [{"kind": "point", "vertices": [1],
+    ("put", "/api/sessions/{sid}/constraints", {"json": {"version": 1, "constraints": [{"kind": "point", "vertices": [1],
                                                                              "at": [0, 0, 1e300]}]}}, 400, "finite"),
     ("post", "/api/sessions/nosuch/move", {"json": {"vertices": [1], "by": [0, 0, 1]}}, 404, "no session"),
     ("get", "/api/sessions/nosuch/result", {}, 404, "no session"),
@@ -318,11 +318,11 @@ def test_a_service_without_a_mesh_asks_for_one():
 
 def test_the_command_prints_the_url_and_serves_the_page(tmp_path):
     p = subprocess.Popen([sys.executable, "-m", "shapemesh", "serve", str(HYPAR), "--port", "0"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
-        line = p.stdout.readline()
+        line = p.stderr.readline()  # status lines go to stderr
         m = re.search(r"(http://127\.0\.0\.1:\d+/)", line)
-        assert m, line + p.stderr.read()
+        assert m, line
         assert httpx.get(m.group(1), timeout=30).status_code == 200
         assert httpx.post(m.group(1) + "api/sessions", timeout=60).status_code == 201
     finally:

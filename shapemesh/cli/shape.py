@@ -153,6 +153,9 @@ def constrain(
                              "positions red."),
     device: str = typer.Option("cpu", "--device", help="auto, cpu or cuda (--method latent)."),
     weld: float = typer.Option(None, "--weld", metavar="TOL", help=WELD_HELP),
+    watch: bool = typer.Option(False, "--watch", help="Solve again whenever the mesh or the --constraints file "
+                               "changes on disk (Rhino, a Grasshopper file writer): one line per solve, the "
+                               "output replaced atomically; Ctrl-C ends it (exit 130)."),
 ):
     """Constrain a mesh, keeping its shape: points, planes, planar faces, edge-length bounds, curves, symmetry,
     closeness and fairness; hard constraints met exactly (to 1e-9 of the mean edge).
@@ -175,11 +178,16 @@ def constrain(
         else:
             say(f"wrote {print_constraints}")
         return
-    c = constrain_file(src, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row, column=column,
-                       vertices=vertices, constraints=constraints, **kinds, method=method, model=model,
-                       motion=motion, allow_scale=allow_scale, max_stretch=max_stretch, max_fold=max_fold, up=up,
-                       weight=weight, smooth=smooth, no_detail=no_detail, no_project=no_project, out=out,
-                       report=report, png=png, device=device, weld=weld)
+    def run():
+        return constrain_file(src, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
+                              column=column, vertices=vertices, constraints=constraints, **kinds, method=method,
+                              model=model, motion=motion, allow_scale=allow_scale, max_stretch=max_stretch,
+                              max_fold=max_fold, up=up, weight=weight, smooth=smooth, no_detail=no_detail,
+                              no_project=no_project, out=out, report=report, png=png, device=device, weld=weld)
+
+    if watch:
+        _watch(run, [src] + ([constraints] if constraints else []))
+    c = run()
     r = c.r
     say(summary_line(c.out, r) + (f"; {report}" if report else "") + (f"; {png}" if png else "")
         + ("" if len(c.constraints) or (c.design is not None and c.design.nonlinear) else
@@ -189,6 +197,25 @@ def constrain(
         raise Distorted(verdict)
     if r.status == "infeasible":
         raise Infeasible(verdict)
+
+
+def _watch(run, paths):
+    """constrain --watch: a line per solve (time, the summary or the error); Ctrl-C ends it with 130."""
+    import time
+
+    from shapemesh.app.watch import watch
+
+    def once():
+        c = run()
+        return f"[{time.strftime('%H:%M:%S')}] " + summary_line(c.out, c.r)
+
+    say(f"watching {', '.join(map(str, paths))} (Ctrl-C to stop)")
+    try:
+        n = watch(paths, once, say)
+    except KeyboardInterrupt:
+        say("stopped watching")
+        raise typer.Exit(130)
+    raise typer.Exit(0 if n else 1)  # pragma: no cover (watch returns only with solves=)
 
 
 def summary_line(out: Path, r) -> str:

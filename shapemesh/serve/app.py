@@ -22,7 +22,7 @@ from pydantic import BaseModel, Field
 
 from shapemesh.errors import ShapemeshError
 from shapemesh.mesh.obj import obj_text
-from shapemesh.serve.solver import KINDS
+from shapemesh.constrain.document import KINDS
 from shapemesh.serve.sessions import Limits, NotFound, Session, Sessions, TooLarge, TooMany, jsonable, \
     mesh_from_request
 
@@ -121,7 +121,7 @@ def create_app(mesh: tuple[np.ndarray, np.ndarray, str] | None = None, model=Non
             V, F = mesh_from_request(body.obj, body.vertices, body.faces, limits)
             name = body.name
         s = sessions.create(V, F, name)
-        return Answer({"session": s.id, "mesh": s.mesh_json(), "result": s.result_json()})
+        return Answer({"session": s.id, "mesh": s.mesh_json(), "result": s.result_json()}, status_code=201)
 
     @app.get("/api/sessions", summary="The open sessions")
     def listing():

@@ -21,7 +21,34 @@ from shapemesh.constrain.distortion import mesh_edges
 from shapemesh.errors import ShapemeshError
 from shapemesh.mesh.obj import MAX_COORDINATE, parse_obj
 from shapemesh.mesh.topology import GridMap, check_quad_mesh, recognise_grid
-from shapemesh.serve.solver import Solved, solve_document
+
+
+@dataclass
+class Solved:
+    """A solved document: ``V`` (nv, 3) in the mesh's numbering and frame, ``status`` and ``report``."""
+
+    V: np.ndarray
+    status: str
+    report: dict
+
+
+def solve_document(V: np.ndarray, F: np.ndarray, document: dict, *, grid: GridMap, model=None,
+                   start: np.ndarray | None = None) -> Solved:
+    """The app's :func:`~shapemesh.app.shape.solve`, as constrain runs it: the projection from the input (and,
+    with a model, the learned space where that distorts), started at ``start`` (the previous solution).
+
+    ``close-to`` references come inline (``{"vertices": [...]}``): a path would let a request read files.
+    """
+    from shapemesh.app.shape import solve
+
+    if isinstance(document, dict) and isinstance(document.get("constraints"), list):
+        for k, e in enumerate(document["constraints"]):
+            if isinstance(e, dict) and e.get("kind") == "close-to" and isinstance(e.get("reference"), str):
+                raise ShapemeshError(f"constraints[{k}] (close-to): over HTTP the reference is given inline, "
+                                     "as {\"vertices\": [[x, y, z], ...]}, not as a file name")
+    c = solve(V, F, document, model=model, method="auto" if model is not None else "project", start=start,
+              grid=grid)
+    return Solved(V=np.asarray(c.V), status=c.status, report=c.report)
 
 
 class NotFound(ShapemeshError):
