@@ -126,7 +126,10 @@ function showResult(result) {
     if (e.kind === 'point' && e.vertices) for (const i of e.vertices) {
       const p = new THREE.Mesh(pinGeometry, pinMaterial); p.position.set(...V[i]); pins.add(p);
     }
-  if (state.picked !== null) handle.position.set(...V[state.picked]);
+  if (state.picked !== null) {
+    handle.position.set(...V[state.picked]);
+    $('picked').textContent = `picked vertex ${state.picked} (${V[state.picked].map((x) => x.toFixed(3)).join(', ')})`;
+  }
   const st = $('status');
   st.textContent = result.status_line;
   st.dataset.status = result.status;
