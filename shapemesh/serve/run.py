@@ -74,10 +74,11 @@ def open_service(mesh=None, *, model=None, host: str = "127.0.0.1", port: int = 
     sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
     try:
         sock.bind((host, port))
-    except OSError as e:
+    except (OSError, UnicodeError) as e:  # taken, not ours, or no such address
         sock.close()
-        raise ShapemeshError(f"cannot listen on {host}:{port}: {e.strerror or e} (another service there? try "
-                             "--port 0 for any free port)") from None
+        why = getattr(e, "strerror", None) or e
+        raise ShapemeshError(f"cannot listen on {host}:{port}: {why} (another service there? try --port 0 for "
+                             "any free port; --host takes an address of this machine)") from None
     sock.listen(64)
     bound = sock.getsockname()[1]
     shown = f"[{host}]" if ":" in host else host
