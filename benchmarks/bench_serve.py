@@ -11,8 +11,12 @@ tests/data/hypar.obj), one session, and:
 Each edit's time is the client's wall time for one POST .../move (JSON in and out, the solve, the
 distortion report); the solve alone is the report's ``seconds``.
 
-    python benchmarks/bench_serve.py [--sizes 8,16,32] [--steps 100] [--json OUT.json]
-    python benchmarks/bench_serve.py --quick          # 8 and 16, 20 steps (make bench)
+    python benchmarks/bench_serve.py [--sizes 8,16,32] [--steps 100] [--planar-sizes 8,16] [--planar-steps 20]
+                                     [--json OUT.json]
+    python benchmarks/bench_serve.py --quick          # 8 and 16, 20 steps, planarity 5 steps at 8 (make bench)
+
+Planarity runs fewer steps (its solve, the guided projection, takes seconds where the projection takes
+tens of milliseconds: 100 steps at 16x16 would take the better part of an hour on 2 cores).
 """
 
 from __future__ import annotations
@@ -96,11 +100,13 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", default="8,16,32")
     ap.add_argument("--steps", type=int, default=100)
+    ap.add_argument("--planar-sizes", default="8,16")
+    ap.add_argument("--planar-steps", type=int, default=20)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args()
     if a.quick:
-        a.sizes, a.steps = "8,16", 20
+        a.sizes, a.steps, a.planar_sizes, a.planar_steps = "8,16", 20, "8", 5
     import uvicorn
 
     from shapemesh.serve.run import open_service
@@ -116,18 +122,19 @@ def main():
     print("| grid | constraints | p50 ms | p95 ms | max ms | solve p50 / p95 ms | first solve ms | status at the end |")
     print("|---|---|---|---|---|---|---|---|")
     out = []
-    for n in [int(s) for s in a.sizes.split(",")]:
-        for planar in (False, True):
-            r = run(svc.url, n, a.steps, planar)
-            out.append(r)
-            what = "points, planes" + (", every face planar" if planar else "")
-            if "skipped" in r:
-                print(f"| {n}x{n} | {what} | - | - | - | - | - | not run: {r['skipped']} |")
-                continue
-            print(f"| {n}x{n} | {what} | {r['p50_ms']:.0f} | {r['p95_ms']:.0f} | {r['max_ms']:.0f} | "
-                  f"{r['solve_p50_ms']:.0f} / {r['solve_p95_ms']:.0f} | {r['first_solve_ms']:.0f} | "
-                  f"{r['final_status']} ({', '.join(f'{k} {v}' for k, v in sorted(r['statuses'].items()))}) |",
-                  flush=True)
+    planar_sizes = {int(s) for s in a.planar_sizes.split(",") if s}
+    runs = [(int(s), False) for s in a.sizes.split(",")] + [(n, True) for n in sorted(planar_sizes)]
+    for n, planar in runs:
+        r = run(svc.url, n, a.planar_steps if planar else a.steps, planar)
+        out.append(r)
+        what = "points, planes" + (f", every face planar ({a.planar_steps} steps)" if planar else "")
+        if "skipped" in r:
+            print(f"| {n}x{n} | {what} | - | - | - | - | - | not run: {r['skipped']} |")
+            continue
+        print(f"| {n}x{n} | {what} | {r['p50_ms']:.0f} | {r['p95_ms']:.0f} | {r['max_ms']:.0f} | "
+              f"{r['solve_p50_ms']:.0f} / {r['solve_p95_ms']:.0f} | {r['first_solve_ms']:.0f} | "
+              f"{r['final_status']} ({', '.join(f'{k} {v}' for k, v in sorted(r['statuses'].items()))}) |",
+              flush=True)
     server.should_exit = True
     if a.json:
         a.json.write_text(json.dumps(out, indent=1))
