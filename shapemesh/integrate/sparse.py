@@ -373,12 +373,19 @@ class BandedSPD:
         -------
         (n,) array, or None if the matrix is not positive definite.
         """
-        r, c = self.ip[A.row], self.ip[A.col]
-        low = r > c
         n = A.shape[0]
-        bw = int((r[low] - c[low]).max(initial=0))
+        # Where each entry goes in the band, found once for a pattern and kept while the next matrix
+        # has the same (the projection's every iteration): the index arithmetic over all nonzeros
+        # cost a third of the factorisation at 32x32.
+        known = getattr(self, "_scatter", None)
+        if known is None or not (np.array_equal(known[0], A.row) and np.array_equal(known[1], A.col)):
+            r, c = self.ip[A.row], self.ip[A.col]
+            low = np.flatnonzero(r > c)
+            bw = int((r[low] - c[low]).max(initial=0))
+            known = self._scatter = (A.row.copy(), A.col.copy(), low, (r - c)[low] * n + c[low], bw)
+        _, _, low, at, bw = known
         # one bincount over the flat band (np.add.at took as long as the factorisation)
-        ab = np.bincount((r - c)[low] * n + c[low], weights=A.data[low], minlength=(bw + 1) * n).reshape(bw + 1, n)
+        ab = np.bincount(at, weights=A.data[low], minlength=(bw + 1) * n).reshape(bw + 1, n)
         ab[0, self.ip] = diagonal
         try:
             y = sla.solveh_banded(ab, b[self.p], lower=True, check_finite=False)
