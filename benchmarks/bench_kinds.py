@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -60,6 +61,10 @@ def cases():
     for k in (8, 16, 24):
         V, F = dome(k)
         yield f"dome {k}x{k} planar, corners held", V, F, [{"kind": "planar"}, {"kind": "point", "corners": True}]
+        if k == 16:  # the reference on the same machine at the same moment: the linear projection of before
+            mid = int(vertex_index(k, k // 2, k // 2))
+            yield ("dome 16x16 corners held, crown +5% (points only: the linear projection)", V, F,
+                   [{"kind": "point", "corners": True}, {"kind": "point", "vertices": [mid], "move": [0, 0, 0.37]}])
     yield "hypar 8x8 planar, corners held", h.V, h.F, [{"kind": "planar"}, {"kind": "point", "corners": True}]
     yield "shell 9x9 crown +10%, edges 0.95..1.05", s.V, s.F, [
         *crown, {"kind": "edge-length", "min": 0.95, "max": 1.05, "relative": True}]
@@ -80,12 +85,13 @@ def measure(name, V, F, entries, repeat):
     ratio = np.linalg.norm(c.V[E[:, 0]] - c.V[E[:, 1]], axis=1) / np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
     L = float(np.linalg.norm(c.V[E[:, 0]] - c.V[E[:, 1]], axis=1).mean())
     d = c.report["distortion"]
-    return {"case": name, "vertices": len(V), "status": c.status,
+    return {"case": name, "vertices": len(V), "status": c.status, "solver": c.report["projection"].get("solver", "linear"),
             "residuals": {k: v["max_over_mean_edge"] for k, v in c.report["residuals"].items()},
             "planarity_after": float(planarity(c.V, F).max() / L),
             "edge_ratio_min": float(ratio.min()), "edge_ratio_max": float(ratio.max()),
             "fold_max_degrees": d["fold_max_degrees"], "tilt_degrees": c.report["rigid_motion"]["tilt_degrees"],
-            "iterations": c.report["projection"]["iterations"], "newton_steps": c.report["projection"]["newton_steps"],
+            "iterations": c.report["projection"]["iterations"],
+            "newton_steps": c.report["projection"].get("newton_steps", 0),
             "seconds_best": min(times), "seconds_median": float(np.median(times))}
 
 
@@ -95,7 +101,9 @@ def main():
     ap.add_argument("--json", type=Path)
     a = ap.parse_args()
     rows = [measure(*c, a.repeat) for c in cases()]
-    print(f"# {platform.processor() or platform.machine()}, OMP_NUM_THREADS=1, best of {a.repeat} after a warm-up")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, load average {load:.1f}, "
+          f"OMP_NUM_THREADS=1, best of {a.repeat} after a warm-up")
     print("| case | status | largest residual per kind (of the mean edge) | edge ratios | fold change (deg) "
           "| iterations + Newton | time (s) |")
     print("|---|---|---|---|---|---|---|")

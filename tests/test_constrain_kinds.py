@@ -317,3 +317,21 @@ def test_contradictory_set_is_infeasible_exit_3(tmp_path):
     assert set(rep["residuals"]) == {"point", "planar", "edge-length"}
     assert rep["residuals"]["point"]["met"]
     assert out.exists()
+
+
+def test_the_learned_space_joins_and_the_projection_meets_every_kind(tiny_models):
+    """--method latent: the latent search sees the points, the projection after it makes the faces planar."""
+    from shapemesh.nn.checkpoint import load_model
+
+    ae = load_model(tiny_models[1])
+    n = 4
+    V, F = dome(n), grid_faces(n)
+    d = doc({"kind": "planar"}, {"kind": "point", "corners": True},
+            {"kind": "point", "vertices": [int(vertex_index(n, 2, 2))], "move": [0, 0, 0.1]})
+    c = solve(V, F, d, model=ae, method="latent")
+    assert c.report["method"] == "latent" and "latent" in c.report
+    assert planarity(c.V, F).max() <= 1e-9 * mean_edge(c.V, F)
+    assert c.report["residuals"]["point"]["max"] <= 1e-12
+    # 'auto' with the model: the projection first; the result meets every kind whichever is kept.
+    a = solve(V, F, d, model=ae, method="auto")
+    assert a.report["method_asked"] == "auto" and planarity(a.V, F).max() <= 1e-9 * mean_edge(a.V, F)
