@@ -12,7 +12,8 @@ Cases (``--method project``, the defaults):
 - infeasible: the hypar planar, its corners held, every edge length fixed (``--edge-ratio 1..1``).
 
 Time: the best of ``--repeat`` runs of :func:`shapemesh.app.shape.solve` after one warm-up run (start-up,
-imports and first calls, excluded), with OMP_NUM_THREADS=1.
+imports and first calls, excluded), with OMP_NUM_THREADS=1: wall-clock, and the process's CPU time (which
+other jobs on shared cores inflate less); the load average is printed with them.
 
     OMP_NUM_THREADS=1 python benchmarks/bench_kinds.py [--repeat 5] [--json OUT.json]
 """
@@ -76,11 +77,12 @@ def cases():
 def measure(name, V, F, entries, repeat):
     doc = {"version": 1, "constraints": entries}
     solve(V, F, doc, method="project")                       # warm-up: first calls
-    times = []
+    times, cpu = [], []
     for _ in range(repeat):
-        t = time.perf_counter()
+        t, tc = time.perf_counter(), time.process_time()
         c = solve(V, F, doc, method="project")
         times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - tc)
     E = mesh_edges(F)
     ratio = np.linalg.norm(c.V[E[:, 0]] - c.V[E[:, 1]], axis=1) / np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
     L = float(np.linalg.norm(c.V[E[:, 0]] - c.V[E[:, 1]], axis=1).mean())
@@ -92,7 +94,7 @@ def measure(name, V, F, entries, repeat):
             "fold_max_degrees": d["fold_max_degrees"], "tilt_degrees": c.report["rigid_motion"]["tilt_degrees"],
             "iterations": c.report["projection"]["iterations"],
             "newton_steps": c.report["projection"].get("newton_steps", 0),
-            "seconds_best": min(times), "seconds_median": float(np.median(times))}
+            "seconds_best": min(times), "seconds_median": float(np.median(times)), "cpu_seconds_best": min(cpu)}
 
 
 def main():
@@ -105,12 +107,13 @@ def main():
     print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, load average {load:.1f}, "
           f"OMP_NUM_THREADS=1, best of {a.repeat} after a warm-up")
     print("| case | status | largest residual per kind (of the mean edge) | edge ratios | fold change (deg) "
-          "| iterations + Newton | time (s) |")
-    print("|---|---|---|---|---|---|---|")
+          "| iterations + Newton | time (s) | CPU time (s) |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         res = ", ".join(f"{k} {v:.1e}" for k, v in r["residuals"].items())
         print(f"| {r['case']} | {r['status']} | {res} | {r['edge_ratio_min']:.3f}..{r['edge_ratio_max']:.3f} "
-              f"| {r['fold_max_degrees']:.1f} | {r['iterations']} + {r['newton_steps']} | {r['seconds_best']:.3f} |")
+              f"| {r['fold_max_degrees']:.1f} | {r['iterations']} + {r['newton_steps']} | {r['seconds_best']:.3f} "
+              f"| {r['cpu_seconds_best']:.3f} |")
     if a.json:
         a.json.write_text(json.dumps(rows, indent=2) + "\n")
 

@@ -215,8 +215,12 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
         Hs = (T.T @ Hs @ T).tocsr()
         solver = None
         p = len(aux)
-        blk_r = (4 * np.arange(p)[:, None, None] + np.arange(4)[None, :, None] + 0 * np.arange(4)).reshape(-1)
-        blk_c = (4 * np.arange(p)[:, None, None] + 0 * np.arange(4)[:, None] + np.arange(4)).reshape(-1)
+        # Per face, the vertex-coordinate pairs of its Schur block (p, 4, 4, 3, 3), and each face corner's
+        # coordinates (p, 4, 3).
+        fc = 3 * design.faces[:, :, None] + np.arange(3)                               # (p, 4, 3)
+        sch_r = np.broadcast_to(fc[:, :, None, :, None], (p, 4, 4, 3, 3)).reshape(-1)
+        sch_c = np.broadcast_to(fc[:, None, :, None, :], (p, 4, 4, 3, 3)).reshape(-1)
+        face_coord = fc.reshape(-1)
         for k_rho, rho in enumerate(rhos):
             # The stages before the last only lead the way: a loose stop (STAGE_TOL) is enough there.
             stop = tol if k_rho == len(rhos) - 1 else max(tol, STAGE_TOL)
@@ -242,7 +246,6 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
                 # The auxiliary unknowns (a face's normal and offset) meet only their own face's rows:
                 # their block is 4 x 4 per face, eliminated exactly (a Schur complement), so the
                 # banded solve sees the vertices alone.
-                Hxa = (rho * (Jcx.T @ Jca)).tocsr()
                 # Face f's block, in closed form: its four rows (v_k, -1) and its unit row (L n, 0).
                 q = np.concatenate([x[design.faces] - origin[:, None], -np.ones((p, 4, 1))], 2)  # (p, 4, 4)
                 nl = np.concatenate([L * aux[:, :3], np.zeros((p, 1))], 1)             # (p, 4)
@@ -257,15 +260,33 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
                 while mu <= 1e12:
                     Bd = Baa + (mu * sa)[:, :, None] * np.eye(4)
                     Binv = np.linalg.inv(Bd) if p else Baa
-                    Bsp = sp.csr_matrix((Binv.reshape(-1), (blk_r, blk_c)), shape=(naux, naux))
-                    W = (Hxa @ Bsp).tocsr()
-                    S = (Hx - W @ Hxa.T).tocoo()
+                    # The coupling of face f's vertex v_k and its unknowns is rho n_f (q_k, -1)^T,
+                    # so the Schur complement adds rho^2 (q_k^T Binv_f q_l) n_f n_f^T to the
+                    # block of vertices (v_k, v_l): assembled in closed form, per face.
+                    if p:
+                        G = np.einsum("pki,pij,plj->pkl", q, Binv, q)                  # (p, 4, 4)
+                        nn = aux[:, :3, None] * aux[:, None, :3]                       # (p, 3, 3)
+                        blocks = (rho * rho) * G[:, :, :, None, None] * nn[:, None, None]
+                        Sc = (T.T @ sp.csr_matrix((blocks.reshape(-1), (sch_r, sch_c)), shape=(3 * nv, 3 * nv))
+                              @ T)
+                        S = (Hx - Sc).tocoo()
+                        y = np.einsum("pij,pj->pi", Binv, ga.reshape(p, 4))            # Binv ga, per face
+                        Wga = T.T @ np.bincount(
+                            face_coord, (rho * np.einsum("pki,pi->pk", q, y)[:, :, None]
+                                         * aux[:, None, :3]).reshape(-1), 3 * nv)
+                    else:
+                        S, Wga = Hx.tocoo(), 0.0
                     solver = solver or BandedSPD(S)
-                    dv = _solve(solver, S, S.diagonal() + mu * sv, -gv + W @ ga, U, P[1])
+                    dv = _solve(solver, S, S.diagonal() + mu * sv, -gv + Wga, U, P[1])
                     if dv is None:  # not positive definite: more damping
                         mu *= 10
                         continue
-                    da = (Bsp @ (-ga - Hxa.T @ dv)) if p else np.zeros(0)
+                    if p:
+                        dvf = (T @ dv).reshape(nv, 3)[design.faces]                    # (p, 4, 3)
+                        coupled = rho * np.einsum("pki,pk->pi", q, np.einsum("pkc,pc->pk", dvf, aux[:, :3]))
+                        da = np.einsum("pij,pj->pi", Binv, -ga.reshape(p, 4) - coupled).reshape(-1)
+                    else:
+                        da = np.zeros(0)
                     dz = np.r_[dv, da]
                     xn, an = step(x, aux, dz)
                     rn = residuals(xn[None], X[None], layout, w)[0]
