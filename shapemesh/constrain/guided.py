@@ -34,10 +34,12 @@ import scipy.sparse.linalg as sla
 
 from shapemesh.constrain.distortion import mesh_edges
 from shapemesh.constrain.kinds import Design
-from shapemesh.constrain.project import ANCHOR, HOLD, Projection, second_differences, turn_modes
+from shapemesh.constrain.distortion import fold_hinges
+from shapemesh.constrain.project import (ANCHOR, EDGES, FOLDS, HOLD, TURN_DAMP, Projection, pinned_turn,
+                                         second_differences, turn_modes)
 from shapemesh.constrain.rigid import UP, procrustes, up_vector
-from shapemesh.geometry.features import FeatureLayout, compute_features, feature_layout
-from shapemesh.integrate.residuals import BatchJacobian, angle_weights, residuals
+from shapemesh.geometry.features import FeatureLayout, compute_features, feature_layout, wrap_angle
+from shapemesh.integrate.residuals import BatchJacobian, angle_weights, hinge_terms, residuals
 from shapemesh.integrate.sparse import BandedSPD
 
 # Penalty weights of the continuation, against the features' weight 1.
@@ -75,14 +77,13 @@ def _solve(solver: BandedSPD, S, diagonal: np.ndarray, rhs: np.ndarray, U: np.nd
         return None
 
 
-def flat_hinges(F: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Indices (into the hinges of ``feature_layout(F)``) of the diagonal folds of ``faces`` (p, 4)."""
+def face_index(F: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """The rows of ``F`` that are ``faces`` (p, 4) (as vertex sets, any winding or first corner)."""
     key = np.sort(np.asarray(F, np.int64), axis=1)
     want = np.sort(np.asarray(faces, np.int64), axis=1)
     nv = int(max(key.max(initial=0), want.max(initial=0))) + 1
     code = lambda k: (k[:, 0] * nv + k[:, 1]) * nv * nv + k[:, 2] * nv + k[:, 3]  # noqa: E731
-    f = np.flatnonzero(np.isin(code(key), code(want)))
-    return np.r_[2 * f, 2 * f + 1]
+    return np.flatnonzero(np.isin(code(key), code(want)))
 
 
 @dataclass
@@ -105,8 +106,8 @@ class GuidedProjection(Projection):
 
 def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None, layout: FeatureLayout | None = None,
                    anchor: float = ANCHOR, smooth: float = 0.0, lines=None, start: np.ndarray | None = None,
-                   motion: str = "rigid", up=UP, hold: float | None = None, rhos=None,
-                   stage_iter: int | None = None, tol: float = 1e-7
+                   motion: str = "rigid", up=UP, hold: float | None = None, edges: float | None = None,
+                   folds: float | None = None, rhos=None, stage_iter: int | None = None, tol: float = 1e-7
                    ) -> GuidedProjection:
     """Meet every constraint of ``design`` exactly, as close as possible to ``V0``'s shape.
 
@@ -117,10 +118,12 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
     F : (m, 4) int array
     design : Design
         In ``V0``'s frame and numbering.
-    target, layout, anchor, smooth, lines, motion, up, hold
-        As :func:`~shapemesh.constrain.project.project`'s (``lines`` are needed for
-        ``smooth`` and the design's fairness); the change's own turn is held as there
-        (``hold |P (x - m(Y))|^2``, P the turns the motion does not allow).
+    target, layout, anchor, smooth, lines, motion, up, hold, edges, folds
+        As :func:`~shapemesh.constrain.project.project`'s, the same shape-keeping terms
+        (features, the mesh's edges, every fold, a smooth change, the change's own turn held
+        relative to what fixed points demand); ``lines`` are needed for ``smooth`` and the
+        design's fairness. A planar face's own folds (its diagonal splits) are flat by the
+        constraint: their targets are 0, so the shape-keeping terms don't fight it.
     start : (nv, 3) array, optional
         Where to start (a warm start: the previous solution of a drag).
     rhos : sequence of float, optional
@@ -139,10 +142,44 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
     nv = len(Y)
     X = compute_features(Y, layout) if target is None else np.array(target, float)
     w = angle_weights(X[None], layout)
-    if len(design.faces):
-        # A planar face's own hinges (its two diagonal folds, the first 2 m hinges) are flat by the
-        # constraint: their targets become 0, so the shape-keeping terms don't fight the constraints.
-        X[layout.n_lengths + flat_hinges(F, design.faces)] = 0.0
+    flat = face_index(F, design.faces) if len(design.faces) else np.zeros(0, np.int64)
+    # A planar face's own hinges: features 2f and 2f + 1 (the layout's first 2 m hinges), folds f and m + f.
+    X[layout.n_lengths + np.r_[2 * flat, 2 * flat + 1]] = 0.0
+    nfeat = len(X)
+    ew = float(EDGES if edges is None else edges)
+    Es = mesh_edges(F) if ew else np.zeros((0, 2), np.int64)
+    E0 = np.linalg.norm(Y[Es[:, 1]] - Y[Es[:, 0]], axis=1)
+    fw = float(FOLDS if folds is None else folds)
+    Hf = fold_hinges(F)[0] if fw else np.zeros((0, 4), np.int64)
+    fscale = np.sqrt(fw) * float(w[0])
+    theta0 = hinge_terms(*(Y[Hf[:, k]].T for k in range(4)), grad=False)[0] if fw else np.zeros(0)
+    if fw and len(flat):
+        theta0[np.r_[flat, len(F) + flat]] = 0.0
+    jac = BatchJacobian(layout, nv)
+
+    def resid(x):
+        r = [residuals(x[None], X[None], layout, w)[0]]
+        if ew:
+            r.append(np.sqrt(ew) * (np.linalg.norm(x[Es[:, 1]] - x[Es[:, 0]], axis=1) - E0))
+        if fw:
+            r.append(fscale * wrap_angle(hinge_terms(*(x[Hf[:, k]].T for k in range(4)), grad=False)[0] - theta0))
+        return np.concatenate(r)
+
+    def jacobian(x):
+        blocks = [jac(x[None], w)]
+        if ew:
+            d = x[Es[:, 1]] - x[Es[:, 0]]
+            u = np.sqrt(ew) * d / np.linalg.norm(d, axis=1, keepdims=True)
+            cols = np.c_[3 * Es[:, [0]] + np.arange(3), 3 * Es[:, [1]] + np.arange(3)]
+            blocks.append(sp.csr_matrix((np.c_[-u, u].ravel(), (np.repeat(np.arange(len(Es)), 6), cols.ravel())),
+                                        shape=(len(Es), 3 * nv)))
+        if fw:
+            G = hinge_terms(*(x[Hf[:, k]].T for k in range(4)), grad=True)[1]   # (4 corners, 3, h)
+            cols = 3 * Hf.T[:, None, :] + np.arange(3)[None, :, None]
+            rows = np.broadcast_to(np.arange(len(Hf)), G.shape)
+            blocks.append(sp.csr_matrix(((fscale * G).ravel(), (rows.ravel(), cols.ravel())),
+                                        shape=(len(Hf), 3 * nv)))
+        return blocks[0] if len(blocks) == 1 else sp.vstack(blocks).tocsr()
     lin = design.linear
     x = lin.meet(Y if start is None else np.asarray(start, float))
     E = mesh_edges(F)  # the mean edge: the unit of every tolerance
@@ -161,12 +198,26 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
         return procrustes(x, Y, weight=a_w, DX=DX, DY=DY, dweight=s_w if D2 is not None else 0.0, kind=motion,
                           up=up)
 
+    # The fixed points (vertices whose rows fix all three coordinates): the turn they demand is
+    # theirs, not a free motion, so the change's turn is held relative to it (as in project).
+    pv, A, bA, _ = lin.by_vertex()
+    full = (np.linalg.svd(A, compute_uv=False)[:, -1] > 1e-9 if len(pv) and A.shape[1] >= 3
+            else np.zeros(len(pv), bool))
+    pins = pv[full]
+    pin_at = np.einsum("mck,mk->mc", np.linalg.pinv(A[full]), bA[full]) if full.any() else np.zeros((0, 3))
+
     def turns(m):
-        return turn_modes(m(Y), motion, up, hold=b_w)
+        """(P, weight, aim): the turns, their weights, and the held turns the fixed points demand."""
+        Z = m(Y)
+        P, wt, held_turn = turn_modes(Z, motion, up, hold=b_w, damp=TURN_DAMP * max(1.0, ew))
+        R = pinned_turn(Z[pins], pin_at)
+        c = Z[pins].mean(0) if len(pins) else Z.mean(0)
+        aim = np.where(held_turn, P.T @ ((Z - c) @ R.T + c - Z).reshape(-1), 0.0)
+        return P, wt, aim
 
     def energy(x, r, m, P):
         e = (x - m(Y)).reshape(-1)
-        Pe = P[0].T @ e
+        Pe = P[0].T @ e - P[2]
         c = r @ r + a_w * (e @ e) + P[1] @ (Pe * Pe)
         if D2 is not None:
             if s_w:
@@ -187,10 +238,9 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
     naux = aux.size
     # Normals are dimensionless: scaled by the mean edge in the metric, every unknown is a length.
     metric = np.r_[np.ones(nfree), np.tile([L * L, L * L, L * L, 1.0], len(aux))]
-    jac = BatchJacobian(layout, nv)
     m = fit(x)
     P = turns(m)
-    r = residuals(x[None], X[None], layout, w)[0]
+    r = resid(x)
 
     held = None
 
@@ -221,7 +271,9 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
         sch_r = np.broadcast_to(fc[:, :, None, :, None], (p, 4, 4, 3, 3)).reshape(-1)
         sch_c = np.broadcast_to(fc[:, None, :, None, :], (p, 4, 4, 3, 3)).reshape(-1)
         face_coord = fc.reshape(-1)
-        for k_rho, rho in enumerate(rhos):
+        # The penalty measured against the stiffest shape term (the edges'), so that it leads in the end.
+        stiff = max(1.0, ew)
+        for k_rho, rho in enumerate(stiff * np.asarray(rhos, float)):
             # The stages before the last only lead the way: a loose stop (STAGE_TOL) is enough there.
             stop = tol if k_rho == len(rhos) - 1 else max(tol, STAGE_TOL)
             c, Jcx, Jca = constraint_rows(x, aux)
@@ -229,9 +281,9 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
             mu = 1e-6
             for _ in range(stage_iter):
                 it += 1
-                J = jac(x[None], w) @ T
+                J = jacobian(x) @ T
                 e = (x - m(Y)).reshape(-1)
-                gx = a_w * e + P[0] @ (P[1] * (P[0].T @ e))
+                gx = a_w * e + P[0] @ (P[1] * (P[0].T @ e - P[2]))
                 U = T.T @ P[0]           # the turns' low-rank part of the Hessian: U diag(P[1]) U^T
                 if D2 is not None:
                     if s_w:
@@ -289,7 +341,7 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
                         da = np.zeros(0)
                     dz = np.r_[dv, da]
                     xn, an = step(x, aux, dz)
-                    rn = residuals(xn[None], X[None], layout, w)[0]
+                    rn = resid(xn)
                     cn_rows, _, _ = constraint_rows(xn, an, jacobian=False)
                     cn = energy(xn, rn, m, P) + rho * (cn_rows @ cn_rows)
                     if np.isfinite(cn) and cn <= cost:
@@ -353,7 +405,7 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
         if len(history) > STALL and history[-1] > 0.5 * history[-1 - STALL]:
             break                        # creeping: rows that meet only in the limit, or not at all
     top, x, aux = best
-    r = residuals(x[None], X[None], layout, w)[0]
+    r = resid(x)[:nfeat]
     m = fit(x)
     return GuidedProjection(V=x, motion=m, iterations=it, feature_rms=float(np.sqrt((r @ r) / len(r))), aux=aux,
                             row_residual=float(top), newton_steps=steps)
