@@ -29,6 +29,7 @@ before), planarity (largest distance between a quad's diagonals over their mean 
 displacement (largest vertex move over the diagonal), tilt (degrees, of the best-fit rotation), time.
 
     OMP_NUM_THREADS=1 python benchmarks/bench_peers.py [--json OUT.json] [--markdown OUT.md]
+    OMP_NUM_THREADS=1 python benchmarks/bench_peers.py --kinds      # planarity and edge bounds (KIND_CASES)
 
 Needs the optional benchmark dependencies: ``pip install -c constraints.txt '.[peers]'``.
 """
@@ -264,14 +265,170 @@ def table(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
+# -- the kinds beyond points and planes (issue 25): planarity and edge bounds -------------------------------------
+#
+# Each case is a constraints document for shapemesh and the same constraints in ShapeOp's own terms: its plane
+# constraint on every quad that must be planar, its edge-strain constraint (a relative range) on every edge, its
+# closeness constraints at the held vertices, with the bending and edge-strain terms of run_shapeop keeping the
+# shape (weights as there, plane 100; and 'shapeop-strong': plane 1000, edge strain 100, pushed towards its
+# constraints). ARAP has no planarity or length-range constraint, so it is left out of these cases. Residuals
+# are each hard constraint's largest (points: distance from the target; planar: a vertex's distance from the
+# plane of the other three of its quad; edges: how far outside its range an edge is), over the result's mean
+# edge; stretch and fold as measure()'s.
+
+KIND_MESHES = {"hypar": ROOT / "tests/data/hypar.obj", "planar shell": ROOT / "tests/data/quadmesh_planar.obj",
+               "shell": ROOT / "tests/data/quadmesh.obj", "canopy": ROOT / "tests/data/canopy_12x7.obj",
+               "vault": ROOT / "tests/data/vault_20x6.obj"}
+KIND_CASES = [
+    {"name": "planarize", "meshes": ["hypar", "shell"], "planar": True},
+    {"name": "crown +10%, planar", "meshes": ["planar shell"], "planar": True, "crown": 0.10},
+    {"name": "crown +10%, edges 0.95..1.05", "meshes": list(KIND_MESHES), "crown": 0.10, "edges": (0.95, 1.05)},
+]
+
+
+def kind_document(case: dict, V, grid, up=np.array([0.0, 0.0, 1.0])) -> tuple[dict, np.ndarray, np.ndarray]:
+    """(the constraints document, held vertices, their targets) of a kinds case on mesh ``V``."""
+    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
+    entries, held, at = [], [], []
+    if case.get("planar"):
+        entries.append({"kind": "planar"})
+    if "edges" in case:
+        lo, hi = case["edges"]
+        entries.append({"kind": "edge-length", "min": lo, "max": hi, "relative": True})
+    if "crown" in case:
+        M, N = grid.shape
+        mid = int(grid.row(M // 2)[N // 2])
+        held = _corners(grid) + [mid]
+        at = [V[c] for c in held[:4]] + [V[mid] + case["crown"] * diag * up]
+        entries += [{"kind": "point", "vertices": [int(i)], "at": [float(x) for x in p]} for i, p in zip(held, at)]
+    return {"version": 1, "constraints": entries}, np.array(held, np.int64), np.array(at, float).reshape(-1, 3)
+
+
+def kind_shapemesh(V, F, case, doc, held, at, grid):
+    from shapemesh.app.shape import solve
+
+    return solve(V, F, doc, method="project", grid=grid).V
+
+
+def kind_shapeop(V, F, case, doc, held, at, grid, iterations=300, edge=10.0, bend=1.0, plane=100.0):
+    from compas_shapeop.shapeop import Solver
+
+    from shapemesh.mesh.topology import interior_edge_faces
+
+    s = Solver()
+    s.points = V
+    for i, p in zip(held, at):
+        s.add_closeness_constraint_with_position(int(i), 1e5, *map(float, p))
+    lo, hi = case.get("edges", (1.0, 1.0))
+    for u, v in mesh_edges(F):
+        s.add_edge_strain_constraint(int(u), int(v), edge, float(lo), float(hi))
+    T = triangles(F)
+    f1, k1, f2, k2 = interior_edge_faces(T)
+    for a, ka, c, kc in zip(f1, k1, f2, k2):
+        u, v = T[a, ka], T[a, (ka + 1) % 3]
+        s.add_bending_constraint([int(u), int(v), int(T[a, (ka + 2) % 3]), int(T[c, (kc + 2) % 3])], bend, 1.0, 1.0)
+    if case.get("planar"):
+        for q in F:
+            s.add_plane_constraint([int(k) for k in q], plane)
+    s.init()
+    s.solve(iterations)
+    return np.array(s.points, dtype=float)
+
+
+def kind_shapeop_strong(V, F, case, doc, held, at, grid):
+    """ShapeOp pushed towards its constraints: plane weight 1000, edge-strain weight 100."""
+    return kind_shapeop(V, F, case, doc, held, at, grid, plane=1e3, edge=1e2)
+
+
+KIND_METHODS = {"shapemesh": kind_shapemesh, "shapeop": kind_shapeop, "shapeop-strong": kind_shapeop_strong}
+
+
+def kind_measure(V_in, V_out, F, case, held, at, seconds) -> dict:
+    """The hard constraints' residuals (each over the result's mean edge), stretch, fold, time."""
+    from shapemesh.constrain.kinds import planarity as quad_planarity
+
+    E = mesh_edges(F)
+    L_in = np.linalg.norm(V_in[E[:, 1]] - V_in[E[:, 0]], axis=1)
+    L_out = np.linalg.norm(V_out[E[:, 1]] - V_out[E[:, 0]], axis=1)
+    mean = float(L_out.mean())
+    ratio = L_out / L_in
+    out = {"points": float(np.linalg.norm(V_out[held] - at, axis=1).max(initial=0.0)) / mean,
+           "planar": float(quad_planarity(V_out, F).max()) / mean if case.get("planar") else None,
+           "edges": None, "stretch": float(np.maximum(ratio, 1 / ratio).max()),
+           "fold": fold_change(V_in, V_out, F)[0], "seconds": seconds}
+    if "edges" in case:
+        lo, hi = case["edges"]
+        out["edges"] = float(np.maximum(np.maximum(L_out - hi * L_in, lo * L_in - L_out), 0).max()) / mean
+    return out
+
+
+def bench_kinds(cases=KIND_CASES, methods=KIND_METHODS) -> list[dict]:
+    rows = []
+    for case in cases:
+        for key in case["meshes"]:
+            mesh, F = load_quad_mesh(KIND_MESHES[key])
+            V = mesh.V
+            grid = recognise_grid(F, len(V), V)
+            doc, held, at = kind_document(case, V, grid)
+            for name, fn in methods.items():
+                t = time.perf_counter()
+                W = fn(V, F, case, doc, held, at, grid)
+                rows.append({"mesh": key, "case": case["name"], "method": name,
+                             **kind_measure(V, W, F, case, held, at, time.perf_counter() - t)})
+    return rows
+
+
+def kind_table(rows: list[dict]) -> str:
+    """Markdown: every case and mesh, the methods side by side; then the count of cases ahead and behind."""
+    keys = ["points", "planar", "edges", "stretch", "fold", "seconds"]
+    fmt = {"points": ".1e", "planar": ".1e", "edges": ".1e", "stretch": ".3f", "fold": ".1f", "seconds": ".2f"}
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    head = "| case | mesh | " + " | ".join(f"{k} ({m})" for k in keys for m in methods) + " |"
+    out = [head, "|" + "---|" * (2 + len(keys) * len(methods))]
+    get = {(r["case"], r["mesh"], r["method"]): r for r in rows}
+    cases = list(dict.fromkeys((r["case"], r["mesh"]) for r in rows))
+    for c in cases:
+        cells = []
+        for k in keys:
+            for m in methods:
+                v = get[c + (m,)][k]
+                cells.append("-" if v is None else format(v, fmt[k]))
+        out.append(f"| {c[0]} | {c[1]} | " + " | ".join(cells) + " |")
+    out += ["", "| shapemesh against | on | ahead | behind | even |", "|---|---|---|---|---|"]
+    for peer, k, what in [(p, k, what) for p in methods if p != "shapemesh"
+                          for k, what in (("hard", "every hard constraint to 1e-9 of the mean edge"),
+                                          ("stretch", "stretch"), ("fold", "fold change"))]:
+        ahead = behind = even = 0
+        for c in cases:
+            a, b = get[c + ("shapemesh",)], get[c + (peer,)]
+            if k == "hard":
+                ours = max(v for kk, v in a.items() if kk in ("points", "planar", "edges") and v is not None)
+                theirs = max(v for kk, v in b.items() if kk in ("points", "planar", "edges") and v is not None)
+                ok_a, ok_b = ours <= 1e-9, theirs <= 1e-9
+                ahead += ok_a and not ok_b
+                behind += ok_b and not ok_a
+                even += ok_a == ok_b
+            else:
+                ahead += a[k] < b[k] - 1e-9
+                behind += a[k] > b[k] + 1e-9
+                even += abs(a[k] - b[k]) <= 1e-9
+        out.append(f"| {peer} | {what} (of {len(cases)}) | {ahead} | {behind} | {even} |")
+    return "\n".join(out)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--json", type=Path)
     ap.add_argument("--markdown", type=Path)
     ap.add_argument("--methods", default=",".join(METHODS))
+    ap.add_argument("--kinds", action="store_true", help="the planarity and edge-bound cases (KIND_CASES) instead")
     args = ap.parse_args()
-    rows = bench(methods={m: METHODS[m] for m in args.methods.split(",")})
-    md = table(rows)
+    if args.kinds:
+        rows = bench_kinds()
+        md = kind_table(rows)
+    else:
+        rows = bench(methods={m: METHODS[m] for m in args.methods.split(",")})
+        md = table(rows)
     print(md)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
