@@ -335,3 +335,29 @@ def test_the_learned_space_joins_and_the_projection_meets_every_kind(tiny_models
     # 'auto' with the model: the projection first; the result meets every kind whichever is kept.
     a = solve(V, F, d, model=ae, method="auto")
     assert a.report["method_asked"] == "auto" and planarity(a.V, F).max() <= 1e-9 * mean_edge(a.V, F)
+
+
+def test_points_and_planes_alone_keep_the_linear_projection():
+    """A document of points and planes takes the exact linear projection of before, bit for bit."""
+    from shapemesh.constrain import Constraints, constrain_mesh
+
+    n = 4
+    V, F = smooth_grid(n, seed=3), grid_faces(n)
+    mid = int(vertex_index(n, 2, 2))
+    c = solve(V, F, doc({"kind": "point", "vertices": [mid], "move": [0, 0, 0.2]},
+                        {"kind": "plane", "row": 0, "axis": "z", "offset": 0.0}), method="project")
+    C = Constraints().add_point(mid, V[mid] + [0, 0, 0.2], "p").add_plane(row_vertices(n, 0), [0, 0, 1], 0.0, "q")
+    r = constrain_mesh(V, F, None, C, method="project")
+    assert "solver" not in c.report["projection"] and np.array_equal(c.V, r.V)
+
+
+def test_a_warm_start_ends_where_a_cold_one_does():
+    """solve(start=...) (the service's drag step): from the previous solution, the same constraints met."""
+    n = 4
+    V, F = dome(n), grid_faces(n)
+    d = doc({"kind": "planar"}, {"kind": "point", "corners": True},
+            {"kind": "point", "vertices": [int(vertex_index(n, 2, 2))], "move": [0, 0, 0.1]})
+    cold = solve(V, F, d, method="project")
+    warm = solve(V, F, d, method="project", start=cold.V)
+    assert planarity(warm.V, F).max() <= 1e-9 * mean_edge(warm.V, F)
+    assert np.abs(warm.V - cold.V).max() < 1e-4 * mean_edge(V, F)
