@@ -14,7 +14,8 @@ and the rows ``c(x, a) = 0`` at most quadratic. Two phases:
 1. *Penalty continuation* (guided projection's regularised Gauss-Newton):
    damped Gauss-Newton (Levenberg-Marquardt, every step lowers the cost) on
    the energy plus ``rho |c|^2``, ``rho`` raised by 100 per stage from 1 to
-   1e6: the shape-keeping terms guide the mesh while the constraints tighten.
+   1e6 times the edge term's weight: the shape-keeping terms guide the mesh
+   while the constraints tighten.
 2. *Newton projection*: minimum-norm corrections ``J dz = -c`` (the
    smallest move, normals weighted by the mean edge so that all unknowns are
    lengths) until the rows hold to round-off. Edge bounds are an active set:
