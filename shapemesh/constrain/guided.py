@@ -4,8 +4,10 @@ Minimises, over the vertices ``x``, the auxiliary unknowns ``a`` of the
 constraint rows (:class:`~shapemesh.constrain.kinds.Design`: planar faces'
 normals and offsets) and the rigid motion ``m`` of the reference ``Y`` ::
 
-    |r(x)|^2 + anchor |x - m(Y)|^2 + smooth |D2 (x - m(Y))|^2     (today's shape-keeping terms)
-      + close |x - X_ref|^2 + fairness |D2 x|^2                    (soft terms)
+    |r(x)|^2 + edges |(|e| - |e|_Y)|^2 + folds |theta - theta_Y|^2
+      + anchor |x - m(Y)|^2 + smooth |D2 (x - m(Y))|^2 + hold |P (x - m(Y)) - aim|^2
+                                                   (the shape-keeping terms of project, the same weights)
+      + close |x - X_ref|^2 + fairness |D2 x|^2    (soft terms)
 
 subject to the linear rows (points, planes: each vertex moves only in the
 directions they leave free, as in :func:`~shapemesh.constrain.project.project`)
