@@ -1,12 +1,15 @@
-"""Constrained shapes: fix vertices to points and rows to planes, keeping the shape.
+"""Constrained shapes: points, planes, planar faces, edge bounds, curves, symmetry, soft terms, keeping the shape.
 
 The pipeline reads in the order of its modules:
 
-- :mod:`~shapemesh.constrain.constraints`: constraints as linear rows, and the
+- :mod:`~shapemesh.constrain.document`: the constraints document, typed entries of every kind;
+- :mod:`~shapemesh.constrain.constraints`: points and planes as linear rows, and the
   command line's spellings of them;
+- :mod:`~shapemesh.constrain.kinds`: every other kind on a mesh, as equations at most quadratic;
 - :mod:`~shapemesh.constrain.rigid`: the free rigid motion;
 - :mod:`~shapemesh.constrain.latent`: the thesis's latent-space search;
-- :mod:`~shapemesh.constrain.project`: the exact projection;
+- :mod:`~shapemesh.constrain.project`: the exact projection of points and planes;
+- :mod:`~shapemesh.constrain.guided`: the exact projection of every kind (guided projection);
 - :mod:`~shapemesh.constrain.distortion`: what the result did to the shape;
 - :mod:`~shapemesh.constrain.pipeline`: the whole job, :func:`constrain_mesh`.
 """

@@ -125,8 +125,10 @@ class ConstrainResult:
                     f"see the report's 'distortion', or relax the constraints{hint}")
         if self.status == "infeasible":
             f = self.report["infeasible"]
+            where = ", ".join(f"{k.replace('_', ' ')} {'-'.join(map(str, v)) if isinstance(v, list) else v}"
+                              for k, v in f["where"].items())
             return (f"infeasible: the constraints cannot all hold; '{f['kind']}' is left at {f['residual']:.3g} "
-                    f"({f['residual_over_mean_edge']:.2e} of the mean edge, at {f['where']}); the output is written, "
+                    f"({f['residual_over_mean_edge']:.2e} of the mean edge, at {where}); the output is written, "
                     "see the report's 'residuals', or drop a constraint")
         if self.status == "approximate":
             return (f"constraints met only approximately: residual up to "
