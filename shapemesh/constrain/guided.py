@@ -60,6 +60,43 @@ DAMPING = (1e-14, 1e-10, 1e-7, 1e-5, 1e-3, 1e-1, 10.0)
 HOLD_BOUNDS = False
 
 
+class _Basis:
+    """The free directions ``T`` (3 nv, f) of the linear rows; a plain selection of coordinates (points and
+    axis planes only, the common case) is applied by indexing, not by sparse products."""
+
+    def __init__(self, T: sp.csr_matrix):
+        self.T = T.copy()
+        self.T.eliminate_zeros()
+        c = self.T.tocoo()
+        self.sel = None
+        if len(c.data) == T.shape[1] and np.all(c.data == 1.0) and len(np.unique(c.row)) == len(c.row):
+            sel = np.empty(T.shape[1], np.int64)
+            sel[c.col] = c.row
+            self.sel = sel
+
+    def right(self, M):
+        """``M @ T``."""
+        return M.tocsr()[:, self.sel] if self.sel is not None else (M @ self.T).tocsr()
+
+    def both(self, M):
+        """``T^T M T``."""
+        if self.sel is not None:
+            return M.tocsr()[self.sel][:, self.sel]
+        return (self.T.T @ M @ self.T).tocsr()
+
+    def left(self, v):
+        """``T^T v`` for vectors or dense (3 nv, k) arrays."""
+        return v[self.sel] if self.sel is not None else self.T.T @ v
+
+    def lift(self, dy):
+        """``T dy``."""
+        if self.sel is None:
+            return self.T @ dy
+        out = np.zeros(self.T.shape[0])
+        out[self.sel] = dy
+        return out
+
+
 def _solve(solver: BandedSPD, S, diagonal: np.ndarray, rhs: np.ndarray, U: np.ndarray, weight: np.ndarray):
     """``(S + U diag(weight) U^T) x = rhs`` (``S``'s diagonal replaced), by Woodbury over the banded solve.
 
@@ -236,7 +273,7 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
 
     rows, cols, vals = lin.free_basis(nv)
     nfree = int(cols.max(initial=-1)) + 1
-    T = sp.csr_matrix((vals, (rows, cols)), shape=(3 * nv, nfree))
+    T = _Basis(sp.csr_matrix((vals, (rows, cols)), shape=(3 * nv, nfree)))
     aux, origin = design.initial_aux(x) if len(design.faces) else (np.zeros((0, 4)), np.zeros((0, 3)))
     naux = aux.size
     # Normals are dimensionless: scaled by the mean edge in the metric, every unknown is a length.
@@ -251,10 +288,10 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
         c, Jx, Ja = design.rows(x, aux, L, origin=origin, held=held, jacobian=jacobian)
         if not jacobian:
             return c, None, None
-        return c, (Jx @ T).tocsr(), Ja
+        return c, T.right(Jx), Ja
 
     def step(x, aux, dz):
-        xn = lin.meet(x + (T @ dz[:nfree]).reshape(nv, 3))
+        xn = lin.meet(x + T.lift(dz[:nfree]).reshape(nv, 3))
         an = aux + dz[nfree:].reshape(aux.shape) if naux else aux
         return xn, an
 
@@ -265,7 +302,7 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
             Hs = Hs + (s_w + f_w) * DTD
         if c_w:
             Hs = Hs + c_w * sp.identity(3 * nv, format="csr")
-        Hs = (T.T @ Hs @ T).tocsr()
+        Hs = T.both(Hs)
         solver = None
         p = len(aux)
         # Per face, the vertex-coordinate pairs of its Schur block (p, 4, 4, 3, 3), and each face corner's
@@ -284,10 +321,10 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
             mu = 1e-6
             for _ in range(stage_iter):
                 it += 1
-                J = jacobian(x) @ T
+                J = T.right(jacobian(x))
                 e = (x - m(Y)).reshape(-1)
                 gx = a_w * e + P[0] @ (P[1] * (P[0].T @ e - P[2]))
-                U = T.T @ P[0]           # the turns' low-rank part of the Hessian: U diag(P[1]) U^T
+                U = T.left(P[0])         # the turns' low-rank part of the Hessian: U diag(P[1]) U^T
                 if D2 is not None:
                     if s_w:
                         gx = gx + s_w * (DTD @ e)
@@ -295,7 +332,7 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
                         gx = gx + f_w * (DTD @ x.reshape(-1))
                 if c_w:
                     gx = gx + c_w * (x.reshape(-1) - ref)
-                gv = J.T @ r + T.T @ gx + rho * (Jcx.T @ c)
+                gv = J.T @ r + T.left(gx) + rho * (Jcx.T @ c)
                 ga = rho * (Jca.T @ c)
                 Hx = (J.T @ J + Hs + rho * (Jcx.T @ Jcx)).tocsr()
                 # The auxiliary unknowns (a face's normal and offset) meet only their own face's rows:
@@ -322,13 +359,12 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
                         G = np.einsum("pki,pij,plj->pkl", q, Binv, q)                  # (p, 4, 4)
                         nn = aux[:, :3, None] * aux[:, None, :3]                       # (p, 3, 3)
                         blocks = (rho * rho) * G[:, :, :, None, None] * nn[:, None, None]
-                        Sc = (T.T @ sp.csr_matrix((blocks.reshape(-1), (sch_r, sch_c)), shape=(3 * nv, 3 * nv))
-                              @ T)
+                        Sc = T.both(sp.csr_matrix((blocks.reshape(-1), (sch_r, sch_c)), shape=(3 * nv, 3 * nv)))
                         S = (Hx - Sc).tocoo()
                         y = np.einsum("pij,pj->pi", Binv, ga.reshape(p, 4))            # Binv ga, per face
-                        Wga = T.T @ np.bincount(
+                        Wga = T.left(np.bincount(
                             face_coord, (rho * np.einsum("pki,pi->pk", q, y)[:, :, None]
-                                         * aux[:, None, :3]).reshape(-1), 3 * nv)
+                                         * aux[:, None, :3]).reshape(-1), 3 * nv))
                     else:
                         S, Wga = Hx.tocoo(), 0.0
                     solver = solver or BandedSPD(S)
@@ -337,7 +373,7 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
                         mu *= 10
                         continue
                     if p:
-                        dvf = (T @ dv).reshape(nv, 3)[design.faces]                    # (p, 4, 3)
+                        dvf = T.lift(dv).reshape(nv, 3)[design.faces]                    # (p, 4, 3)
                         coupled = rho * np.einsum("pki,pk->pi", q, np.einsum("pkc,pc->pk", dvf, aux[:, :3]))
                         da = np.einsum("pij,pj->pi", Binv, -ga.reshape(p, 4) - coupled).reshape(-1)
                     else:
