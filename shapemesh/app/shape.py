@@ -15,7 +15,7 @@ import numpy as np
 from shapemesh.app.common import Progress, check_output, no_progress, weld_for, write_json
 from shapemesh.user_mesh import UserMesh
 from shapemesh.constrain import METHODS as CONSTRAIN_METHODS
-from shapemesh.constrain import MAX_FOLD, MOTION, MOTIONS, UP, Constraints, build_constraints, constrain_mesh
+from shapemesh.constrain import MAX_FOLD, MOTION, MOTIONS, SMOOTH, UP, Constraints, build_constraints, constrain_mesh
 from shapemesh.constrain.document import CloseTo, ConstraintSet, dump_constraints, load_constraints, read_document
 from shapemesh.constrain.kinds import resolve
 from shapemesh.data.store import open_dataset, write_meshes
@@ -226,7 +226,7 @@ def _check_options(method, motion, weight, smooth, max_stretch, max_fold):
 
 
 def solve(V, F, document, *, model=None, method: str = "auto", start=None, grid=None, max_stretch: float = 1.25,
-          max_fold: float = MAX_FOLD, motion: str = MOTION, up: str | None = None, smooth: float = 1.0,
+          max_fold: float = MAX_FOLD, motion: str = MOTION, up: str | None = None, smooth: float = SMOOTH,
           weight: float = 1e4, allow_scale: bool = False, keep_detail: bool = True, project_exactly: bool = True,
           linear: Constraints | None = None) -> Constrained:
     """Constrain a mesh by a constraints document: the one call the CLI and the service share.
@@ -306,7 +306,7 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
                    planar=None, edge_length=None, edge_ratio=None, on_curve=None, keep_boundary: bool = False,
                    mirror=None, close_to=None, fairness: float | None = None, method: str = "auto", model=None,
                    motion: str = MOTION, allow_scale: bool = False, max_stretch: float = 1.25,
-                   weight: float = 1e4, smooth: float = 1.0, no_detail: bool = False, no_project: bool = False,
+                   weight: float = 1e4, smooth: float = SMOOTH, no_detail: bool = False, no_project: bool = False,
                    out=None, report=None, png=None, device: str = "cpu",
                    weld: float | None = None, up: str | None = None, max_fold: float = MAX_FOLD) -> Constrained:
     """Constrain a mesh file (points, planes, planar faces, edge bounds, curves, symmetry, soft terms); write the

@@ -20,9 +20,12 @@ from shapemesh.mesh.topology import interior_edge_faces
 MAX_STRETCH = 1.25
 # ``--max-fold``: a fold (any hinge of :func:`fold_hinges`) that opens or
 # closes by more than this many degrees makes a result "distorted". Chosen by
-# measurement (docs/benchmarks.md, "Fold limit"): issue 24's edits that keep
-# their shape change folds by up to 15 degrees (the hypar's crown raised
-# 0.77 m: 14.6; the shell's arch on the ground: 11.8), its creases by 28-65.
+# measurement (docs/benchmarks.md, "Against the peers"): on the 45 cases of
+# benchmarks/bench_peers.py shapemesh's folds change by a median 6.3 degrees
+# and 36 stay under 20; the 9 above are crowns raised 10-20% of the diagonal
+# and 30% squeezes (up to 65 degrees on the COMPAS shells), visible creases,
+# as are issue 24's (28-65 degrees); issue 24's upright edits that keep the
+# shape stay under 17.
 MAX_FOLD = 20.0
 # A limit within this of 1 (an edge ratio of 1 +- 1e-9) cannot separate a
 # change from round-off: a mesh that was only moved has ratios 1 +- 1e-15.
@@ -51,7 +54,16 @@ def fold_hinges(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """
     F = np.asarray(F, dtype=np.int64)
     diag = np.concatenate([F[:, [0, 2, 1, 3]], F[:, [1, 3, 2, 0]]])
-    f1, k1, f2, k2 = interior_edge_faces(F)
+    # Quad sides matched as unordered pairs, so that faces of either
+    # orientation (a file's own, mixed) give the same hinges.
+    p, q = F.reshape(-1), np.roll(F, -1, axis=1).reshape(-1)
+    key = np.minimum(p, q) * (int(F.max(initial=0)) + 1) + np.maximum(p, q)
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    twin = np.flatnonzero(ks[1:] == ks[:-1])
+    twin = twin[(np.r_[twin[1:], -10] != twin + 1) & (np.r_[-10, twin[:-1]] != twin - 1)]  # exactly two sides
+    s1, s2 = order[twin], order[twin + 1]
+    f1, k1, f2, k2 = s1 // 4, s1 % 4, s2 // 4, s2 % 4
     p, q = F[f1, k1], F[f1, (k1 + 1) % 4]
     wings1 = np.stack([F[f1, (k1 + 2) % 4], F[f1, (k1 + 3) % 4]], 1)
     wings2 = np.stack([F[f2, (k2 + 2) % 4], F[f2, (k2 + 3) % 4]], 1)
