@@ -360,3 +360,38 @@ def test_another_host_is_opened_with_a_warning(monkeypatch, capsys):
     cli_serve.serve(mesh=None, model=None, port=1, host="0.0.0.0", device="cpu")
     out = capsys.readouterr()
     assert "warning: listening on 0.0.0.0" in out.out + out.err
+
+
+@pytest.mark.slow  # a tiny autoencoder trained first (tests/conftest.py's tiny_models)
+def test_the_learned_space_endpoints_with_a_model(tiny_models, tmp_path):
+    from shapemesh.mesh.grid import grid_faces
+    from shapemesh.mesh.obj import write_obj
+    from tests.conftest import smooth_grid
+
+    a, b = tmp_path / "a.obj", tmp_path / "b.obj"
+    write_obj(a, smooth_grid(4, seed=1), grid_faces(4))
+    write_obj(b, smooth_grid(4, seed=2), grid_faces(4))
+    with running(mesh=a, model=tiny_models[1]) as u, httpx.Client(base_url=u, timeout=120) as c:
+        about = c.get("/api").json()
+        assert about["model"]["kind"] == "autoencoder" and about["model"]["size"] == 4
+        sid = c.post("/api/sessions").json()["session"]
+        r = c.post(f"/api/sessions/{sid}/reconstruct")
+        assert r.status_code == 200, r.text
+        assert np.array(r.json()["vertices"]).shape == (25, 3) and np.isfinite(r.json()["error"])
+        r = c.get(f"/api/sessions/{sid}/explore", params={"directions": 2, "steps": 1, "basis": "jacobian"})
+        assert r.status_code == 200, r.text
+        ex = r.json()
+        assert np.array(ex["vertices"]).shape == (2, 3, 25, 3) and ex["t"] == [-1.0, 0.0, 1.0]
+        assert max(d[1] for d in ex["displacement"]) < 1e-3        # step 0 is the design itself
+        assert c.get(f"/api/sessions/{sid}/explore", params={"steps": 11}).status_code == 400
+        r = c.post(f"/api/sessions/{sid}/interpolate", json={"obj": b.read_text(), "steps": 3})
+        assert r.status_code == 200, r.text
+        blend = np.array(r.json()["vertices"])
+        assert blend.shape == (3, 25, 3) and r.json()["t"] == [0.0, 0.5, 1.0]
+        assert np.allclose(blend[0], read_obj(a).V, rtol=0, atol=1e-9)   # A itself at t = 0
+        r = c.post(f"/api/sessions/{sid}/interpolate", json={"obj": b.read_text(), "space": "nowhere"})
+        assert r.status_code == 400 and "space must be" in r.json()["error"]
+        # with a model the solve is constrain's 'auto': the projection, the learned space where it distorts
+        r = c.put(f"/api/sessions/{sid}/constraints",
+                  json={"version": 1, "constraints": [{"kind": "point", "vertices": [0], "move": [0, 0, 0.2]}]})
+        assert r.status_code == 200 and r.json()["report"]["method_asked"] == "auto"
