@@ -395,3 +395,16 @@ def test_the_learned_space_endpoints_with_a_model(tiny_models, tmp_path):
         r = c.put(f"/api/sessions/{sid}/constraints",
                   json={"version": 1, "constraints": [{"kind": "point", "vertices": [0], "move": [0, 0, 0.2]}]})
         assert r.status_code == 200 and r.json()["report"]["method_asked"] == "auto"
+
+
+def test_an_idle_session_gives_way_to_a_new_one():
+    from shapemesh.serve.sessions import Sessions
+
+    mesh = read_obj(HYPAR)
+    box = Sessions(Limits(sessions=2, idle_seconds=0.0))
+    first = box.create(mesh.V, mesh.quads())
+    second = box.create(mesh.V, mesh.quads())
+    second.touched = first.touched + 1.0                 # the first is the longer idle
+    third = box.create(mesh.V, mesh.quads())
+    assert sorted(box.ids()) == sorted([second.id, third.id])
+    assert np.array_equal(third.current.solved.V, mesh.V)

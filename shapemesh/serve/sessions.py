@@ -325,7 +325,8 @@ class Sessions:
         with self._lock:
             if len(self._all) >= self.limits.sessions:
                 now = time.monotonic()
-                idle = [s for s in self._all.values() if now - s.touched > self.limits.idle_seconds]
+                idle = [s for s in self._all.values()
+                        if s is not None and now - s.touched > self.limits.idle_seconds]
                 if not idle:
                     raise TooMany(f"{len(self._all)} sessions are open, the most this service keeps: delete one "
                                   "(DELETE /api/sessions/ID)")
