@@ -5,7 +5,8 @@ each grid size, a hyperbolic paraboloid of that many quads (side 0.625 m per qua
 tests/data/hypar.obj), one session, and:
 
 - points and planes: the four corners pinned, rows 0 and M on the vertical planes through their ends;
-  then a scripted drag of the middle vertex: 100 steps up, 0.2% of the diagonal each;
+  then a scripted drag of the middle vertex: 100 steps up, 0.2% of the diagonal each, each a drag step
+  (``"drag": true``: the looser stop), then the release (``POST .../settle``: the full solve);
 - planarity (where the solver has the 'planar' kind): the same with every face planar.
 
 Each edit's time is the client's wall time for one POST .../move (JSON in and out, the solve, the
@@ -82,18 +83,25 @@ def run(url: str, n: int, steps: int, planar: bool) -> dict:
         wall, solve, status = [], [], []
         for _ in range(steps):
             t = time.perf_counter()
-            r = c.post(f"/api/sessions/{sid}/move", json={"vertices": [middle], "by": [0, 0, 0.002 * diag]})
+            r = c.post(f"/api/sessions/{sid}/move", json={"vertices": [middle], "by": [0, 0, 0.002 * diag],
+                                                          "drag": True})
             wall.append(time.perf_counter() - t)
             r.raise_for_status()
             res = r.json()
             solve.append(res["report"].get("seconds", 0.0))
             status.append(res["status"])
+        t = time.perf_counter()
+        r = c.post(f"/api/sessions/{sid}/settle")   # the drag released: the last step solved fully
+        settle = time.perf_counter() - t
+        r.raise_for_status()
+        settled = r.json()["status"]
         c.delete(f"/api/sessions/{sid}")
     ms = lambda x, q: 1e3 * float(np.percentile(x, q))  # noqa: E731
     return {"size": n, "planar": planar, "vertices": len(V), "open_ms": 1e3 * opened, "first_solve_ms": 1e3 * first,
             "p50_ms": ms(wall, 50), "p95_ms": ms(wall, 95), "max_ms": ms(wall, 100),
             "solve_p50_ms": ms(solve, 50), "solve_p95_ms": ms(solve, 95),
-            "final_status": status[-1], "statuses": {s: status.count(s) for s in set(status)}}
+            "final_status": status[-1], "statuses": {s: status.count(s) for s in set(status)},
+            "settle_ms": 1e3 * settle, "settled_status": settled}
 
 
 def main():
@@ -119,8 +127,9 @@ def main():
         time.sleep(0.02)
     print(f"# bench_serve: {a.steps}-step drag through {svc.url}; {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} cores, OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}")
-    print("| grid | constraints | p50 ms | p95 ms | max ms | solve p50 / p95 ms | first solve ms | status at the end |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| grid | constraints | p50 ms | p95 ms | max ms | solve p50 / p95 ms | first solve ms | settle ms | "
+          "status at the end (settled) |")
+    print("|---|---|---|---|---|---|---|---|---|")
     out = []
     planar_sizes = {int(s) for s in a.planar_sizes.split(",") if s}
     runs = [(int(s), False) for s in a.sizes.split(",")] + [(n, True) for n in sorted(planar_sizes)]
@@ -129,11 +138,12 @@ def main():
         out.append(r)
         what = "points, planes" + (f", every face planar ({a.planar_steps} steps)" if planar else "")
         if "skipped" in r:
-            print(f"| {n}x{n} | {what} | - | - | - | - | - | not run: {r['skipped']} |")
+            print(f"| {n}x{n} | {what} | - | - | - | - | - | - | not run: {r['skipped']} |")
             continue
         print(f"| {n}x{n} | {what} | {r['p50_ms']:.0f} | {r['p95_ms']:.0f} | {r['max_ms']:.0f} | "
               f"{r['solve_p50_ms']:.0f} / {r['solve_p95_ms']:.0f} | {r['first_solve_ms']:.0f} | "
-              f"{r['final_status']} ({', '.join(f'{k} {v}' for k, v in sorted(r['statuses'].items()))}) |",
+              f"{r['settle_ms']:.0f} | {r['final_status']} ({', '.join(f'{k} {v}' for k, v in sorted(r['statuses'].items()))}"
+              f"; {r['settled_status']}) |",
               flush=True)
     server.should_exit = True
     if a.json:

@@ -408,3 +408,27 @@ def test_an_idle_session_gives_way_to_a_new_one():
     third = box.create(mesh.V, mesh.quads())
     assert sorted(box.ids()) == sorted([second.id, third.id])
     assert np.array_equal(third.current.solved.V, mesh.V)
+
+
+def test_drag_steps_meet_the_constraints_and_settle_solves_fully(client, session):
+    sid, body = session
+    doc = {"version": 1, "constraints": [{"kind": "plane", "row": 0, "axis": "z", "offset": 0.0}]}
+    client.put(f"/api/sessions/{sid}/constraints", json=doc)
+    row0 = body["mesh"]["grid"]["rows"][0]
+    for k in range(3):
+        r = client.post(f"/api/sessions/{sid}/move", json={"vertices": [40], "by": [0, 0, 0.05], "drag": True})
+        res = r.json()
+        assert r.status_code == 200 and res["settled"] is False
+        V = np.array(res["vertices"])
+        assert (V[row0, 2] == 0).all()                              # exact during the drag too
+    dragged = res
+    settled = client.post(f"/api/sessions/{sid}/settle").json()
+    assert settled["settled"] is True and settled["undo"] == dragged["undo"]   # no new history step
+    V = np.array(settled["vertices"])
+    assert (V[row0, 2] == 0).all() and V[40].tolist() == dragged["vertices"][40]
+    # the full solve from the drag's end is where a full solve of the document ends
+    full = client.put(f"/api/sessions/{sid}/constraints", json=settled["constraints"]).json()
+    diag = np.linalg.norm(V.max(0) - V.min(0))
+    assert np.abs(np.array(full["vertices"]) - V).max() < 1e-3 * diag
+    again = client.post(f"/api/sessions/{sid}/settle").json()   # settled already: nothing to do
+    assert again["vertices"] == full["vertices"]

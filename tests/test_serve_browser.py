@@ -75,4 +75,5 @@ def test_dragging_a_vertex_in_the_page_meets_the_constraints_and_says_so(tmp_pat
         assert np.abs(V[grid["rows"][e["row"]]] @ e["normal"] - e["offset"]).max() < 1e-9 * diag
     assert served["report"]["residual_max_over_diagonal"] < 1e-9
     assert status == served["status_line"] and served["status"] in status
+    assert served["settled"] is True                                   # released: the full solve
     assert shot.stat().st_size > 10_000

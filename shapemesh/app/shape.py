@@ -228,7 +228,7 @@ def _check_options(method, motion, weight, smooth, max_stretch, max_fold):
 def solve(V, F, document, *, model=None, method: str = "auto", start=None, grid=None, max_stretch: float = 1.25,
           max_fold: float = MAX_FOLD, motion: str = MOTION, up: str | None = None, smooth: float = SMOOTH,
           weight: float = 1e4, allow_scale: bool = False, keep_detail: bool = True, project_exactly: bool = True,
-          linear: Constraints | None = None) -> Constrained:
+          linear: Constraints | None = None, tol: float | None = None) -> Constrained:
     """Constrain a mesh by a constraints document: the one call the CLI and the service share.
 
     Parameters
@@ -244,6 +244,8 @@ def solve(V, F, document, *, model=None, method: str = "auto", start=None, grid=
     method : {'auto', 'project', 'latent'}
     start : (nv, 3) array, optional
         A warm start (a drag step from the previous solution).
+    tol : float, optional
+        The projection's stop, for a live drag's intermediate steps (:func:`constrain_mesh`'s).
     grid : GridMap, optional
         The mesh's grid, if already recognised.
     max_stretch, max_fold : float
@@ -272,7 +274,7 @@ def solve(V, F, document, *, model=None, method: str = "auto", start=None, grid=
     r = constrain_mesh(V, F, model, design.linear, method=method, weight=weight, smooth=smooth,
                        project_exactly=project_exactly, keep_detail=keep_detail, motion=motion,
                        allow_scale=allow_scale, max_stretch=max_stretch, max_fold=max_fold, grid=grid,
-                       up=up or cs.up, design=design, start=start)
+                       up=up or cs.up, design=design, start=start, tol=tol)
     if not np.isfinite(r.V).all():
         raise ShapemeshError("the constrained mesh came out with non-finite coordinates: the targets are too far "
                              "from the mesh for the model; move them closer")

@@ -209,7 +209,7 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
                    smooth: float = SMOOTH, keep_detail: bool = True, motion: str = MOTION,
                    allow_scale: bool = False, max_stretch: float = MAX_STRETCH, max_fold: float = MAX_FOLD,
                    max_iter: int = 200, grid: GridMap | None = None, up=UP, design: Design | None = None,
-                   start: np.ndarray | None = None) -> ConstrainResult:
+                   start: np.ndarray | None = None, tol: float | None = None) -> ConstrainResult:
     """Constrain a user's grid mesh: free rigid motion, then the shape change, then exactness.
 
     Parameters
@@ -262,6 +262,10 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
         only, and the projection after it meets every kind.
     start : (nv, 3) array, optional
         A warm start for the projection (a drag step from the previous solution).
+    tol : float, optional
+        The projection's stop (:func:`~shapemesh.constrain.project.project`'s ``tol``, default 1e-7; points
+        and planes only, the guided projection keeps its own): a live drag's intermediate steps take a
+        looser one (the constraints are met exactly all the same).
     """
     if method not in METHODS:
         raise ShapemeshError(f"method must be one of {', '.join(METHODS)} (got {method!r})")
@@ -280,7 +284,7 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
         anchor = ANCHOR_HELD if motion == "none" else ANCHOR
     kw = dict(weight=weight, project_exactly=project_exactly, anchor=anchor, smooth=smooth, keep_detail=keep_detail,
               motion=motion, allow_scale=allow_scale, max_stretch=max_stretch, max_fold=max_fold, max_iter=max_iter,
-              grid=grid, up=up, design=design, start=start)
+              grid=grid, up=up, design=design, start=start, tol=tol)
     if method == "auto":
         t_all = time.perf_counter()
         first = constrain_mesh(V, F, None, constraints, method="project", **kw)
@@ -337,7 +341,7 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
                                start=None if method == "latent" else start)
         else:
             P = project(Y, F, constraints, anchor=anchor, smooth=smooth, lines=lines, motion=motion, up=up_vec,
-                        start=None if method == "latent" else start)
+                        start=None if method == "latent" else start, **({} if tol is None else {"tol": tol}))
         V_out = P.V
         report["projection"] = {"iterations": P.iterations, "seconds": time.perf_counter() - t, "smooth": smooth,
                                 "anchor": anchor, "feature_rms": P.feature_rms,

@@ -48,6 +48,8 @@ class MoveIn(BaseModel):
     column: int | None = Field(None, description="A grid column.")
     to: list[float] | None = Field(None, description="[x, y, z]: where the one vertex goes.")
     by: list[float] | None = Field(None, description="[dx, dy, dz]: how far the selection moves.")
+    drag: bool = Field(False, description="An intermediate step of a drag: solved with a looser stop "
+                       "(constraints still met exactly); POST .../settle when the drag ends.")
 
 
 class InterpolateIn(BaseModel):
@@ -178,7 +180,14 @@ def create_app(mesh: tuple[np.ndarray, np.ndarray, str] | None = None, model=Non
         idx = (np.asarray(body.vertices, dtype=np.int64) if body.vertices is not None else
                s.grid.row(body.row) if body.row is not None else s.grid.column(body.column))
         with s.lock:
-            s.move(idx, to=body.to, by=body.by)
+            s.move(idx, to=body.to, by=body.by, drag=body.drag)
+            return Answer(s.result_json())
+
+    @app.post("/api/sessions/{sid}/settle", summary="End a drag: solve the current document fully")
+    def settle(sid: str):
+        s = sessions.get(sid)
+        with s.lock:
+            s.settle()
             return Answer(s.result_json())
 
     @app.post("/api/sessions/{sid}/undo", summary="Back one edit")

@@ -32,8 +32,15 @@ class Solved:
     report: dict
 
 
+# A drag step's stop: a step gaining less than this fraction of the cost it started from ends it (the
+# full solve's is 1e-7). Measured on the 16x16 hypar drag of benchmarks/bench_serve.py: 3 iterations
+# where the full stop took 34-40, the shape 3.5e-4 of the diagonal from the converged one; the
+# constraints are met exactly all the same. Releasing the drag (settle) solves fully.
+DRAG_TOL = 1e-4
+
+
 def solve_document(V: np.ndarray, F: np.ndarray, document: dict, *, grid: GridMap, model=None,
-                   start: np.ndarray | None = None) -> Solved:
+                   start: np.ndarray | None = None, tol: float | None = None) -> Solved:
     """The app's :func:`~shapemesh.app.shape.solve`, as constrain runs it: the projection from the input (and,
     with a model, the learned space where that distorts), started at ``start`` (the previous solution).
 
@@ -47,7 +54,7 @@ def solve_document(V: np.ndarray, F: np.ndarray, document: dict, *, grid: GridMa
                 raise ShapemeshError(f"constraints[{k}] (close-to): over HTTP the reference is given inline, "
                                      "as {\"vertices\": [[x, y, z], ...]}, not as a file name")
     c = solve(V, F, document, model=model, method="auto" if model is not None else "project", start=start,
-              grid=grid)
+              grid=grid, tol=tol)
     return Solved(V=np.asarray(c.V), status=c.status, report=c.report)
 
 
@@ -99,6 +106,7 @@ class State:
 
     document: dict
     solved: Solved
+    settled: bool = True   # False after a drag step (its looser stop) until settle() solves it fully
 
 
 @dataclass
@@ -142,11 +150,11 @@ class Session:
         s.current = State(empty_document(), s._solve(empty_document(), None))
         return s
 
-    def _solve(self, document: dict, start: np.ndarray | None) -> Solved:
+    def _solve(self, document: dict, start: np.ndarray | None, tol: float | None = None) -> Solved:
         if isinstance(document, dict) and document.get("constraints") == [] and set(document) <= {
                 "version", "up", "constraints"} and document.get("version", 1) == 1:
             return Solved(V=self.V0.copy(), status="met", report={"status": "met"})  # nothing asked: the input
-        return solve_document(self.V0, self.F, document, grid=self.grid, model=self.model, start=start)
+        return solve_document(self.V0, self.F, document, grid=self.grid, model=self.model, start=start, tol=tol)
 
     def _push(self, state: State) -> None:
         self.undo.append(self.current)
@@ -162,11 +170,12 @@ class Session:
         self._push(State(document, self._solve(document, self.current.solved.V)))
         return self.current
 
-    def move(self, vertices: np.ndarray, *, to=None, by=None) -> State:
+    def move(self, vertices: np.ndarray, *, to=None, by=None, drag: bool = False) -> State:
         """A drag step: ``vertices`` pinned at ``to`` (one vertex) or where they are now plus ``by``.
 
         Earlier point entries on these vertices give way to the new ones; every other entry stays. The
-        solve starts from the current solution.
+        solve starts from the current solution; with ``drag`` it stops early (:data:`DRAG_TOL`) and the
+        state is unsettled until :meth:`settle`.
         """
         nv = len(self.V0)
         vertices = np.unique(np.asarray(vertices, dtype=np.int64))
@@ -197,7 +206,13 @@ class Session:
         kept += [{"kind": "point", "vertices": [int(i)], "at": [float(c) for c in p]}
                  for i, p in zip(vertices, targets)]
         doc["constraints"] = kept
-        self._push(State(doc, self._solve(doc, V)))
+        self._push(State(doc, self._solve(doc, V, DRAG_TOL if drag else None), settled=not drag))
+        return self.current
+
+    def settle(self) -> State:
+        """The current document solved fully from the current solution (after a drag); no new history step."""
+        if not self.current.settled:
+            self.current = State(self.current.document, self._solve(self.current.document, self.current.solved.V))
         return self.current
 
     def step_back(self) -> State:
@@ -233,6 +248,7 @@ class Session:
         return {"session": self.id, "status": s.status, "status_line": status_line(s),
                 "vertices": s.V.tolist(), "stretch": self.stretch(s.V).tolist(),
                 "report": jsonable(s.report), "constraints": self.current.document,
+                "settled": self.current.settled,
                 "undo": len(self.undo), "redo": len(self.redo)}
 
 

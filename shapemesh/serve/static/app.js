@@ -199,7 +199,10 @@ renderer.domElement.addEventListener('pointermove', (e) => {
   queueMove(p.clone());
 });
 
-renderer.domElement.addEventListener('pointerup', () => { if (drag) { drag.done = true; flush(); } drag = null; });
+renderer.domElement.addEventListener('pointerup', () => {
+  if (drag) { drag.done = true; state.pending = state.pending || { drag, p: null }; flush(); }
+  drag = null;
+});
 
 function queueMove(p) {
   state.pending = { drag, p };
@@ -213,10 +216,16 @@ async function flush() {
   state.pending = null;
   state.busy = true;
   try {
-    const body = d.select.vertices ? { vertices: d.select.vertices, to: p.toArray() }
-                                   : { ...d.select, by: p.clone().sub(d.sent).toArray() };
-    const result = await api('POST', `/api/sessions/${state.session}/move`, body);
-    d.sent.copy(p);
+    let result;
+    if (p === null) {  // the drag ended: the last step solved fully
+      result = await api('POST', `/api/sessions/${state.session}/settle`);
+    } else {
+      const body = d.select.vertices ? { vertices: d.select.vertices, to: p.toArray(), drag: true }
+                                     : { ...d.select, by: p.clone().sub(d.sent).toArray(), drag: true };
+      result = await api('POST', `/api/sessions/${state.session}/move`, body);
+      d.sent.copy(p);
+      if (d.done && !state.pending) state.pending = { drag: d, p: null };  // released meanwhile: settle next
+    }
     showError(null);
     showResult(result);
   } catch (e) { showError(e); }
