@@ -87,7 +87,8 @@ def measure(name, V, F, entries, repeat):
     ratio = np.linalg.norm(c.V[E[:, 0]] - c.V[E[:, 1]], axis=1) / np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
     L = float(np.linalg.norm(c.V[E[:, 0]] - c.V[E[:, 1]], axis=1).mean())
     d = c.report["distortion"]
-    return {"case": name, "vertices": len(V), "status": c.status, "solver": c.report["projection"].get("solver", "linear"),
+    return {"case": name, "vertices": len(V), "status": c.status,
+            "solver": c.report["projection"].get("solver", "linear"),
             "residuals": {k: v["max_over_mean_edge"] for k, v in c.report["residuals"].items()},
             "planarity_after": float(planarity(c.V, F).max() / L),
             "edge_ratio_min": float(ratio.min()), "edge_ratio_max": float(ratio.max()),

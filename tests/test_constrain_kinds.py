@@ -16,8 +16,7 @@ from shapemesh.app.constraint_flags import flags_to_set
 from shapemesh.app.shape import solve
 from shapemesh.cli import app
 from shapemesh.constrain.distortion import mesh_edges
-from shapemesh.constrain.document import (Boundary, CloseTo, ConstraintSet, EdgeLength, Fairness, Mirror, OnCurve,
-                                          Planar, Point, Selection, dump_constraints, load_constraints,
+from shapemesh.constrain.document import (CloseTo, ConstraintSet, Fairness, dump_constraints, load_constraints,
                                           read_document)
 from shapemesh.constrain.kinds import closest_on_polylines, planarity, resolve
 from shapemesh.errors import ShapemeshError

@@ -15,7 +15,7 @@ import numpy as np
 from shapemesh.app.common import Progress, check_output, no_progress, weld_for, write_json
 from shapemesh.user_mesh import UserMesh
 from shapemesh.constrain import METHODS as CONSTRAIN_METHODS
-from shapemesh.constrain import MAX_FOLD, MOTION, MOTIONS, SMOOTH, UP, Constraints, build_constraints, constrain_mesh
+from shapemesh.constrain import MAX_FOLD, MOTION, MOTIONS, SMOOTH, Constraints, build_constraints, constrain_mesh
 from shapemesh.constrain.document import CloseTo, ConstraintSet, dump_constraints, load_constraints, read_document
 from shapemesh.constrain.kinds import resolve
 from shapemesh.data.store import open_dataset, write_meshes

@@ -127,8 +127,8 @@ def constrain(
                                "mesh is never tipped), 'rigid' (any rotation too), 'translation' (move only) or "
                                "'none' (held where it is)."),
     up: str = typer.Option(None, "--up", help="The vertical of the file's frame: x, y or z (z: Rhino's; y for "
-                           "y-up files) \\[default: the constraints file's up, else z]. 'upright' turns about it; the report gives the "
-                           "tilt."),
+                           "y-up files) \\[default: the constraints file's up, else z]. 'upright' turns about "
+                           "it; the report gives the tilt."),
     allow_scale: bool = typer.Option(False, "--allow-scale", help="Also a free uniform scale; distortion is then "
                                      "measured against the scaled input."),
     max_stretch: float = typer.Option(1.25, "--max-stretch", help="An edge longer or shorter than the input's by "
