@@ -315,7 +315,7 @@ for (const [id, verb] of [['undo', 'undo'], ['redo', 'redo']])
     catch (e) { showError(e); }
   });
 window.addEventListener('keydown', (e) => {
-  if ((e.ctrlKey || e.metaKey) && e.key === 'z') $(e.shiftKey ? 'redo' : 'undo').click();
+  if ((e.ctrlKey || e.metaKey) && e.key.toLowerCase() === 'z') $(e.shiftKey ? 'redo' : 'undo').click();
 });
 
 // -- the learned space's sliders ------------------------------------------------------------------------------
