@@ -50,10 +50,12 @@ def main():
     """The console script: typer's own usage errors come out as one line too."""
     import sys
 
-    try:  # typer before 0.20 runs on click; later ones carry their own copy
-        from click import exceptions as cx
-    except ImportError:
+    # typer before 0.20 runs on click; later ones carry their own copy, whose exceptions are not click's
+    # even where click is installed too (uvicorn, for shapemesh serve, brings it): typer's own first.
+    try:
         from typer._click import exceptions as cx
+    except ImportError:
+        from click import exceptions as cx
 
     try:
         code = app(standalone_mode=False)
