@@ -34,7 +34,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from shapemesh.constrain.constraints import Constraints
-from shapemesh.constrain.distortion import MAX_FOLD, MAX_STRETCH, STRETCH_TOLERANCE, distortion
+from shapemesh.constrain.distortion import MAX_FOLD, MAX_STRETCH, STRETCH_TOLERANCE, distortion, mesh_edges
+from shapemesh.constrain.guided import project_design
+from shapemesh.constrain.kinds import Design
 from shapemesh.constrain.latent import WEIGHT, latent_search
 from shapemesh.constrain.project import ANCHOR, ANCHOR_HELD, SMOOTH, project
 from shapemesh.constrain.rigid import MOTION, MOTIONS, UP, Motion, fit_motion, tilt_degrees, up_vector
@@ -57,10 +59,19 @@ METHOD = "auto"
 # A residual below this fraction of the bounding-box diagonal counts as met
 # (the projection gives round-off, ~1e-16).
 MET = 1e-9
+# The kinds beyond points and planes hold to this fraction of the mean edge length (the general
+# projection ends at round-off, ~1e-15); a kind left beyond it could not be met: "infeasible".
+MET_EDGE = 1e-9
 
 
 class Distorted(ShapemeshError):
     """The constraints were met, but only by stretching beyond ``max_stretch`` or folding beyond ``max_fold``."""
+
+    exit_code = 3
+
+
+class Infeasible(ShapemeshError):
+    """The constraints contradict each other: some kind could not be met (the output is written all the same)."""
 
     exit_code = 3
 
@@ -117,6 +128,14 @@ class ConstrainResult:
                     + (f"{report}'s 'distortion' has every measure" if report else
                        "--report FILE writes every measure")
                     + f"; or relax the constraints{hint}")
+        if self.status == "infeasible":
+            f = self.report["infeasible"]
+            where = ", ".join(f"{k.replace('_', ' ')} {'-'.join(map(str, v)) if isinstance(v, list) else v}"
+                              for k, v in f["where"].items())
+            return (f"infeasible: the constraints cannot all hold; '{f['kind']}' is left at {f['residual']:.3g} "
+                    f"({f['residual_over_mean_edge']:.2e} of the mean edge, at {where}); the output is written; "
+                    + (f"{report}'s 'residuals' has every kind's" if report else "--report FILE writes every kind's")
+                    + "; or drop a constraint")
         if self.status == "approximate":
             return (f"constraints met only approximately: residual up to "
                     f"{self.report['residual_max_over_diagonal']:.2e} of the diagonal")
@@ -195,7 +214,8 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
                    weight: float = WEIGHT, project_exactly: bool = True, anchor: float | None = None,
                    smooth: float = SMOOTH, keep_detail: bool = True, motion: str = MOTION,
                    allow_scale: bool = False, max_stretch: float = MAX_STRETCH, max_fold: float = MAX_FOLD,
-                   max_iter: int = 200, grid: GridMap | None = None, up=UP) -> ConstrainResult:
+                   max_iter: int = 200, grid: GridMap | None = None, up=UP, design: Design | None = None,
+                   start: np.ndarray | None = None, tol: float | None = None) -> ConstrainResult:
     """Constrain a user's grid mesh: free rigid motion, then the shape change, then exactness.
 
     Parameters
@@ -241,6 +261,17 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
         The mesh's recognised numbering, if already known (:attr:`UserMesh.grid`).
     up : {'x', 'y', 'z'} or (3,) array
         The vertical of the mesh's frame.
+    design : Design, optional
+        Every kind beyond points and planes (:func:`~shapemesh.constrain.kinds.resolve`; its
+        ``linear`` part is ``constraints``). With any of them (or a soft term) the projection is
+        :func:`~shapemesh.constrain.guided.project_design`; the latent search sees the linear rows
+        only, and the projection after it meets every kind.
+    start : (nv, 3) array, optional
+        A warm start for the projection (a drag step from the previous solution).
+    tol : float, optional
+        The projection's stop (:func:`~shapemesh.constrain.project.project`'s ``tol``, default 1e-7; points
+        and planes only, the guided projection keeps its own): a live drag's intermediate steps take a
+        looser one (the constraints are met exactly all the same).
     """
     if method not in METHODS:
         raise ShapemeshError(f"method must be one of {', '.join(METHODS)} (got {method!r})")
@@ -259,7 +290,7 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
         anchor = ANCHOR_HELD if motion == "none" else ANCHOR
     kw = dict(weight=weight, project_exactly=project_exactly, anchor=anchor, smooth=smooth, keep_detail=keep_detail,
               motion=motion, allow_scale=allow_scale, max_stretch=max_stretch, max_fold=max_fold, max_iter=max_iter,
-              grid=grid, up=up)
+              grid=grid, up=up, design=design, start=start, tol=tol)
     if method == "auto":
         t_all = time.perf_counter()
         first = constrain_mesh(V, F, None, constraints, method="project", **kw)
@@ -272,7 +303,7 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
                 second = constrain_mesh(V, F, net, constraints, method="latent", **kw)
                 tried["latent"] = second.report["distortion"]["stretch"]
                 # the better status first (met over distorted), then the less stretched
-                rank = {"met": 0, "distorted": 1, "approximate": 2}
+                rank = {"met": 0, "distorted": 1, "approximate": 2, "infeasible": 3}
                 if (rank[second.status], tried["latent"]) < (rank[first.status], tried["project"]):
                     best = second
             else:
@@ -309,12 +340,20 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     V_out = Y
     if method == "project" or project_exactly:
         t = time.perf_counter()
-        P = project(Y, F, constraints, anchor=anchor, smooth=smooth, lines=grid.perm[line_triples(grid.size)],
-                    motion=motion, up=up_vec)
+        lines = grid.perm[line_triples(grid.size)]
+        general = design is not None and design.nonlinear
+        if general:
+            P = project_design(Y, F, design, anchor=anchor, smooth=smooth, lines=lines, motion=motion, up=up_vec,
+                               start=None if method == "latent" else start)
+        else:
+            P = project(Y, F, constraints, anchor=anchor, smooth=smooth, lines=lines, motion=motion, up=up_vec,
+                        start=None if method == "latent" else start, **({} if tol is None else {"tol": tol}))
         V_out = P.V
         report["projection"] = {"iterations": P.iterations, "seconds": time.perf_counter() - t, "smooth": smooth,
                                 "anchor": anchor, "feature_rms": P.feature_rms,
                                 **_stage(constraints, V, V_out, diag, grid)}
+        if general:
+            report["projection"].update(solver="guided", newton_steps=P.newton_steps, row_residual=P.row_residual)
     if not np.isfinite(V_out).all():
         raise ShapemeshError("the constrained mesh came out with non-finite coordinates: the constraints are too "
                              "far from the mesh or degenerate for it; move them closer")
@@ -330,11 +369,46 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     residual = float(constraints.residual(V_out).max(initial=0.0))
     report["residual_max_over_diagonal"] = residual / diag
     too_far = dist["stretch"] > max_stretch * (1 + STRETCH_TOLERANCE) or dist["fold_max_degrees"] > max_fold
-    report["status"] = ("distorted" if too_far else
-                        "approximate" if residual > MET * diag + 8 * np.finfo(float).eps * np.abs(V_out).max()
-                        else "met")
+    status = ("distorted" if too_far else
+              "approximate" if residual > MET * diag + 8 * np.finfo(float).eps * np.abs(V_out).max()
+              else "met")
+    if design is not None:
+        report["residuals"], worst = residuals_by_kind(design, V_out, F)
+        if design.mirror_symmetry:
+            report["mirror"] = design.mirror_symmetry
+        if worst is not None and (method == "project" or project_exactly):
+            report["infeasible"] = worst
+            status = "infeasible"
+    report["status"] = status
     report["seconds"] = time.perf_counter() - t_all
     return ConstrainResult(V=V_out, V_latent=V_latent, report=report)
+
+
+def residuals_by_kind(design: Design, V: np.ndarray, F: np.ndarray) -> tuple[dict, dict | None]:
+    """The largest residual of each hard kind, and the worst kind beyond :data:`MET_EDGE` (None if all hold).
+
+    Returns
+    -------
+    residuals : dict
+        kind -> ``max`` (length units), ``max_over_mean_edge``, ``met``, ``where``, ``constraints`` (labels).
+    worst : dict or None
+        ``kind``, ``residual``, ``residual_over_mean_edge``, ``where``, ``constraints``.
+    """
+    E = mesh_edges(F)
+    L = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
+    out, worst = {}, None
+    # Beyond the tolerance, by the coordinates' own round-off (a mesh far from the origin).
+    floor = MET_EDGE * L + 8 * np.finfo(float).eps * float(np.abs(V).max(initial=0.0))
+    for kind, m in design.measure(V).items():
+        labels = design.labels.get(kind, [])
+        if kind in ("point", "plane"):
+            labels = sorted({it["label"] for it in design.linear.items if it["kind"] == kind})
+        met = m["max"] <= floor
+        out[kind] = {**m, "max_over_mean_edge": m["max"] / L, "met": bool(met), "constraints": labels}
+        if not met and (worst is None or m["max"] / L > worst["residual_over_mean_edge"]):
+            worst = {"kind": kind, "residual": m["max"], "residual_over_mean_edge": m["max"] / L,
+                     "where": m["where"], "constraints": labels}
+    return out, worst
 
 
 def _latent(V1, F, model, grid, constraints, *, weight, keep_detail, motion, up, max_iter):

@@ -200,7 +200,12 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
         Grid-line triples (:func:`shapemesh.mesh.grid.line_triples`) in
         ``V0``'s numbering; needed for ``smooth``.
     start : (nv, 3) array, optional
-        Where to start (default ``V0``); moved onto the constraints first.
+        Where to start (default ``V0``); moved onto the constraints first. A
+        warm start (a drag step from the previous solution) stops once a step
+        gains less than ``tol`` of the cost it started from: near the
+        solution the cost is nearly flat along the directions the anchor
+        alone holds, and creeping along them (1% of 1e-10 a step) changes
+        no length or angle that matters.
     motion : {'upright', 'rigid', 'translation', 'none'}
         What ``m`` may be (the change's own turn is held by ``hold``).
     up : {'x', 'y', 'z'} or (3,) array
@@ -310,6 +315,8 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
     Q = None if D2 is None else (T.T @ (D2.T @ D2) @ T).tocsr()
     jac = BatchJacobian(layout, nv)
     cost = cost_of(x, r, m, P)
+    # A warm start measures a step's gain against the cost it started from, not the cost left.
+    floor = tol * cost if start is not None else 0.0
     mu, it, solver = 1e-6, 0, None
     for it in range(1, max_iter + 1):
         J = jacobian(x) @ T
@@ -345,7 +352,7 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
         c2 = cost_of(xn, rn, m2, P2)
         if c2 <= cn:
             m, P, cn = m2, P2, c2
-        done = cost - cn <= tol * max(cost, 1e-300) or np.abs(dy).max() <= 1e-15 * (1 + np.abs(x).max())
+        done = cost - cn <= max(tol * cost, floor, 1e-300) or np.abs(dy).max() <= 1e-15 * (1 + np.abs(x).max())
         x, r, cost = xn, rn, cn
         mu = max(mu / 10, 1e-12)
         if done:

@@ -353,6 +353,11 @@ class BandedSPD:
         self.p = reverse_cuthill_mckee(A.tocsr(), symmetric_mode=True)
         self.ip = np.empty_like(self.p)
         self.ip[self.p] = np.arange(len(self.p))
+        # A grid numbered row by row (as Rhino meshes a surface) is banded as it stands, and narrower than
+        # Cuthill-McKee's diagonal level sets make it (32x32 with hinges: 203 against 328, so the
+        # factorisation, which goes with the square of the band, takes half the time): the narrower wins.
+        if np.abs(A.row - A.col).max(initial=0) < np.abs(self.ip[A.row] - self.ip[A.col]).max(initial=0):
+            self.p = self.ip = np.arange(A.shape[0])
 
     def solve(self, A: sp.coo_matrix, diagonal: np.ndarray, b: np.ndarray) -> np.ndarray | None:
         """The solution of ``A x = b`` with ``A``'s diagonal replaced by ``diagonal``.
@@ -368,12 +373,19 @@ class BandedSPD:
         -------
         (n,) array, or None if the matrix is not positive definite.
         """
-        r, c = self.ip[A.row], self.ip[A.col]
-        low = r > c
         n = A.shape[0]
-        bw = int((r[low] - c[low]).max(initial=0))
-        ab = np.zeros((bw + 1, n))
-        np.add.at(ab, ((r - c)[low], c[low]), A.data[low])
+        # Where each entry goes in the band, found once for a pattern and kept while the next matrix
+        # has the same (the projection's every iteration): the index arithmetic over all nonzeros
+        # cost a third of the factorisation at 32x32.
+        known = getattr(self, "_scatter", None)
+        if known is None or not (np.array_equal(known[0], A.row) and np.array_equal(known[1], A.col)):
+            r, c = self.ip[A.row], self.ip[A.col]
+            low = np.flatnonzero(r > c)
+            bw = int((r[low] - c[low]).max(initial=0))
+            known = self._scatter = (A.row.copy(), A.col.copy(), low, (r - c)[low] * n + c[low], bw)
+        _, _, low, at, bw = known
+        # one bincount over the flat band (np.add.at took as long as the factorisation)
+        ab = np.bincount(at, weights=A.data[low], minlength=(bw + 1) * n).reshape(bw + 1, n)
         ab[0, self.ip] = diagonal
         try:
             y = sla.solveh_banded(ab, b[self.p], lower=True, check_finite=False)
