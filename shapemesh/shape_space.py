@@ -382,3 +382,50 @@ def explore(V: np.ndarray, F: np.ndarray, model: LoadedModel, *, directions: int
     return Exploration(V=W, t=t.astype(float), directions=D, scale=scale * extent / steps, displacement=disp,
                        reconstruction_error=float(relative_rms(r.V[-1:], M[None])[0]),
                        seconds=time.perf_counter() - t0)
+
+
+def latent_steps(V: np.ndarray, F: np.ndarray, model: LoadedModel, coefficients: np.ndarray, *,
+                 basis: str = "data", grid: GridMap | None = None) -> tuple[np.ndarray, float]:
+    """Decode steps around a design along combinations of its latent directions, keeping its detail.
+
+    Step ``n`` decodes ``z0 + sum_i coefficients[n, i] * scale_i * d_i`` (``d_i``, ``scale_i`` of
+    :func:`latent_directions`, ``m`` of them) and, as :func:`explore` does, integrates the design's features
+    plus the decoded change (net+gn), so a zero step is the design itself.
+
+    Parameters
+    ----------
+    V : (nv, 3) array, F : (m, 4) int array
+        The design (any numbering and frame).
+    model : LoadedModel
+        An autoencoder for its grid size.
+    coefficients : (N, m) array
+        Each step's multiples of the first ``m`` directions' scales.
+    basis : {'data', 'jacobian'}
+    grid : GridMap, optional
+
+    Returns
+    -------
+    W : (N, nv, 3) array
+        The decoded meshes in the design's frame and numbering, each moved rigidly onto it (NaN where a step
+        decodes to an edge length of zero or less: beyond what the model knows).
+    reconstruction_error : float
+        The design's own reconstruction error (how well the model knows it).
+    """
+    coefficients = np.atleast_2d(np.asarray(coefficients, float))
+    V = np.asarray(V, dtype=np.float64)
+    ug = best_numbering(model, V, F, grid if grid is not None else recognise_grid(F, len(V)))
+    M = ug.model_vertices
+    X0 = compute_features(M, model.layout)
+    z0 = encode_features(model, X0[None])[0]
+    D, scale = latent_directions(model, X0, coefficients.shape[1], basis)
+    Z = z0 + (coefficients * scale) @ D
+    Xd = decode_features(model, np.concatenate([z0[None], Z]))
+    X = X0 + (Xd[1:] - Xd[0])
+    # A step that decodes to a length of zero or less leaves what the model knows: it comes back as NaN.
+    bad = ~(X[:, :model.layout.n_lengths] > 0).all(1)
+    X[bad] = X0
+    r = integrate(np.concatenate([X, Xd[:1]]), model.layout, len(M), method="net+gn", size=model.size,
+                  align=model.align, model=integrator_of(model), inconsistent=True)
+    W = kabsch(ug.to_user_mesh(kabsch(r.V[:-1], M)), V)
+    W[bad] = np.nan
+    return W, float(relative_rms(r.V[-1:], M[None])[0])

@@ -541,3 +541,140 @@ def explore_file(src, out, *, model=None, directions: int = 4, steps: int = 3, e
                      row_labels=[f"direction {k + 1}" for k in range(directions)],
                      titles=[f"step {int(s):+d}" for s in r.t], title=f"{src.name}: the shape space around it")
     return Explored(out=out, r=r, names=names, summary=summary, png=out / "explore.png" if png else None)
+
+
+@dataclass
+class ExploredAlternatives:
+    """What :func:`explore_alternatives` wrote into ``out``: alt_01.obj ... (``names``), design.obj, explore.json,
+    explore.png; ``alternatives`` the library's result, ``centre`` the constrained design."""
+
+    out: Path
+    alternatives: object
+    centre: Constrained
+    names: list[str]
+    summary: dict
+    png: Path | None
+
+
+EXPLORE_BASES = ("data", "jacobian", "tangent")
+
+
+def explore_alternatives(src, out, *, k: int = 8, basis: str = "tangent", seed: int = 0, directions: int = 8,
+                         candidates: int = 32, max_stretch: float = 1.25, constraints=None, fix_point=None,
+                         move_point=None, fix_plane=None, row: int | None = None, column: int | None = None,
+                         vertices: str | None = None, hold=None, planar=None, edge_length=None, edge_ratio=None,
+                         on_curve=None, keep_boundary: bool = False, mirror=None, close_to=None,
+                         fairness: float | None = None, motion: str = "rigid", smooth: float = 1.0, model=None,
+                         png: bool = True, device: str = "auto", weld: float | None = None) -> ExploredAlternatives:
+    """K alternatives around a design that all meet its hard constraints; write OUT/alt_01.obj ..., OUT/design.obj
+    (the design constrained: the centre), OUT/explore.json (each one's distortion report) and OUT/explore.png.
+
+    Parameters
+    ----------
+    src : path
+        The design (.obj grid, any numbering and frame).
+    out : path
+        The output folder.
+    k : int
+        How many alternatives.
+    basis : {'tangent', 'data', 'jacobian'}
+        'tangent': the least shape-energy directions inside the constraints' tangent space (no model);
+        'data', 'jacobian': the learned space's (:func:`shapemesh.shape_space.latent_directions`).
+    seed : int
+        The random combinations' seed.
+    directions : int
+        How many directions to combine.
+    candidates : int
+        How many random combinations to project and choose from (spread over four step sizes).
+    max_stretch : float
+        Drop candidates that stretch or shrink an edge of the design by more than this factor.
+    constraints, fix_point, ..., fairness
+        The constraints, as :func:`constrain_file` takes them.
+    motion, smooth
+        As :func:`constrain_file`'s (the free motions, the shape energy's smoothness weight).
+    model : path, optional
+        Autoencoder for the learned bases [default: the model store's for the grid size].
+
+    Returns
+    -------
+    ExploredAlternatives
+    """
+    from shapemesh.constrain.explore import explore_design
+
+    src, out = Path(src), Path(out)
+    if basis not in EXPLORE_BASES:
+        raise ParameterError("basis", f"must be one of {', '.join(EXPLORE_BASES)} (got {basis!r})")
+    for name, value in (("k", k), ("directions", directions)):
+        if value < 1:
+            raise ParameterError(name, f"must be at least 1 (got {value})")
+    if candidates < k:
+        raise ParameterError("candidates", f"must be at least k = {k} (got {candidates})")
+    if not (np.isfinite(max_stretch) and max_stretch >= 1):
+        raise ParameterError("max_stretch", f"must be a number >= 1 (got {max_stretch})")
+    if basis == "tangent" and model is not None:
+        raise ShapemeshError("--model goes with --basis data or jacobian; --basis tangent uses no model")
+    _check_options("project", motion, 1e4, smooth, max_stretch)
+    _output_folder(out)
+    names = [f"alt_{i + 1:02d}.obj" for i in range(k)]
+    refuse_overwriting_inputs(out, names + ["design.obj"] + (["explore.png"] if png else []) + ["explore.json"],
+                              "explore", src, model, constraints)
+    rest = constraint_set(constraints=constraints, hold=hold, planar=planar, edge_length=edge_length,
+                          edge_ratio=edge_ratio, on_curve=on_curve, keep_boundary=keep_boundary, mirror=mirror,
+                          close_to=close_to, fairness=fairness)
+    user = UserMesh.read(src, weld_for(src, weld))
+    grid = user.require_grid()
+    C = build_constraints(user.V, grid, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
+                          column=column, vertices=vertices)
+    net = None
+    if basis != "tangent":
+        net = checked_autoencoder(model, grid.size, device, f"explore --basis {basis}")
+        if directions >= net.config.latent:
+            raise ParameterError("directions", f"must be below the model's latent size {net.config.latent} (got "
+                                 f"{directions})")
+    centre = solve(user.V, user.F, rest, method="project", grid=grid, max_stretch=max_stretch, motion=motion,
+                   smooth=smooth, linear=C)
+    if centre.status == "infeasible":
+        from shapemesh.constrain import Infeasible
+
+        raise Infeasible(centre.r.verdict().replace("; the output is written, see the report's 'residuals', or "
+                                                    "drop a constraint", "") + ": nothing to explore around")
+    per_step = max(1, -(-candidates // 4))
+    up = np.eye(3)["xyz".index(rest.up or "z")]
+    alt = explore_design(user.V, centre.V, user.F, centre.design, grid, basis=basis, k=k, seed=seed,
+                         directions=directions, per_step=per_step, max_stretch=max_stretch, motion=motion, up=up,
+                         smooth=smooth, model=net)
+    if len(alt.V) == 0:
+        raise ShapemeshError(f"no candidate met the constraints within --max-stretch {max_stretch:g} "
+                             f"({alt.summary['failed']} failed, {alt.summary['over_stretched']} stretched beyond it): "
+                             "raise --max-stretch or relax the constraints")
+    out.mkdir(parents=True, exist_ok=True)
+    names = names[:len(alt.V)]
+    write_obj(out / "design.obj", centre.V, user.F, header=f"shapemesh explore {src.name}: the design, constrained "
+              f"({centre.status})")
+    for i, (name, V) in enumerate(zip(names, alt.V)):
+        write_obj(out / name, V, user.F, header=f"shapemesh explore {src.name}: alternative {i + 1} ({basis})")
+    summary = {"source": str(src), "basis": basis, "k": k, "seed": seed, "directions": directions,
+               "model": None if basis == "tangent" else str(model or "model store"),
+               "constraints_document": constraint_set(
+                   constraints=constraints, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
+                   column=column, vertices=vertices, hold=hold, planar=planar, edge_length=edge_length,
+                   edge_ratio=edge_ratio, on_curve=on_curve, keep_boundary=keep_boundary, mirror=mirror,
+                   close_to=close_to, fairness=fairness).to_document(),
+               "design": {"file": "design.obj", "status": centre.status, "distortion": centre.report["distortion"],
+                          "residuals": centre.report.get("residuals")},
+               **{key: v for key, v in alt.summary.items() if key != "basis"},
+               "files": names, "alternatives": alt.reports}
+    write_json(out / "explore.json", summary)
+    if png:
+        from shapemesh.render import render_strip  # matplotlib: only to draw
+
+        n = len(alt.V)
+        half = -(-n // 2) if n > 4 else n
+        rows = [[centre.V, *alt.V[:half]]] + ([[centre.V, *alt.V[half:]]] if n > 4 else [])
+        labels = [f"alt 1-{half}"] + ([f"alt {half + 1}-{n}"] if n > 4 else [])
+        titles = ["design"] + [f"+{i + 1}" for i in range(half)]
+        render_strip(None, user.F, out / "explore.png", rows=rows, titles=titles, row_labels=labels,
+                     title=f"{src.name}: {len(alt.V)} alternatives ({basis}), diversity "
+                     f"{100 * alt.summary['diversity']:.1f}% of the diagonal")
+    return ExploredAlternatives(out=out, alternatives=alt, centre=centre, names=names, summary=summary,
+                                png=out / "explore.png" if png else None)

@@ -237,33 +237,93 @@ def reconstruct(
     say(line + (f"; wrote {out}" if out else "") + (f"; {json_path}" if json_path else ""))
 
 
-@command(app)
+@command(app, cls=_OptionalValues)
 def explore(
     src: Path = typer.Argument(..., help="The design (.obj, an n x n grid in any numbering and frame)."),
-    out: Path = typer.Option(..., "-o", "--out", help="Output folder: dK_+S.obj for direction K (1 first) and "
-                             "step S, and explore.json."),
-    model: Path = typer.Option(None, "--model", help="Autoencoder (.pt) \\[default: the model store's for the "
-                               "grid size]."),
-    directions: int = typer.Option(4, "--directions", help="How many main directions of the shape space to walk."),
-    steps: int = typer.Option(3, "--steps", help="Steps each way along each direction (2 x STEPS + 1 meshes, the "
-                              "design in the middle)."),
-    extent: float = typer.Option(2.0, "--extent", help="The last step, in standard deviations of the training "
-                                 "data along the direction ('data' basis) or in units of 5% of the grid's side "
-                                 "of vertex motion ('jacobian')."),
-    basis: str = typer.Option("data", "--basis", help="data (the principal directions of the training data's "
-                              "encodings: the shape space's main ways of varying, the same for every design) or "
-                              "jacobian (the directions that move this design most)."),
-    png: bool = typer.Option(False, "--png", help="Also draw OUT/explore.png: a row per direction."),
+    out: Path = typer.Option(..., "-o", "--out", help="Output folder: with -k or constraints alt_01.obj ... (the "
+                             "alternatives), design.obj (the design constrained), explore.json and explore.png; "
+                             "else dK_+S.obj for direction K (1 first) and step S, and explore.json."),
+    k: int = typer.Option(None, "-k", help="Write K alternatives that all meet the constraints, spread apart "
+                          "(farthest-point choice among --candidates projected steps) \[default 8 with "
+                          "constraints or --basis tangent]."),
+    basis: str = typer.Option(None, "--basis", help="tangent (with -k: the directions of least shape-energy change "
+                              "inside the constraints' tangent space; no model), data (the principal directions of "
+                              "the training data's encodings) or jacobian (the directions that move this design "
+                              "most) \[default: tangent with -k or constraints, else data]."),
+    seed: int = typer.Option(0, "--seed", help="With -k: seed of the random combinations of directions."),
+    candidates: int = typer.Option(32, "--candidates", help="With -k: random combinations projected and chosen "
+                                   "from (over four step sizes)."),
+    max_stretch: float = typer.Option(1.25, "--max-stretch", help="With -k: drop candidates that stretch or "
+                                      "shrink an edge of the (constrained) design by more than this factor."),
+    constraints: Path = typer.Option(None, "--constraints", help="A constraints file (JSON, docs/formats.md), as "
+                                     "constrain takes it; implies -k."),
+    fix_point: list[str] = typer.Option(None, "--fix-point", help="As constrain's (I=x,y,z). Repeatable."),
+    move_point: list[str] = typer.Option(None, "--move-point", help="As constrain's (I=dx,dy,dz). Repeatable."),
+    fix_plane: list[str] = typer.Option(None, "--fix-plane", help="As constrain's (x=0:row=0). Repeatable."),
+    row: int = typer.Option(None, "--row", help="Grid row for a --fix-plane without its own selection."),
+    column: int = typer.Option(None, "--column", help="Grid column for a --fix-plane without its own selection."),
+    vertices: str = typer.Option(None, "--vertices", help="I,J,...: vertices for a --fix-plane without its own "
+                                 "selection."),
+    hold: list[str] = typer.Option(None, "--hold", help="I,J,... or 'corners': vertices kept where they are."),
+    planar: list[str] = typer.Option(None, "--planar", help="Planar faces: alone, every face; or rows=R,... / "
+                                     "columns=C,... / faces=F,..."),
+    edge_length: list[str] = typer.Option(None, "--edge-length", help="MIN..MAX: every edge's length within it."),
+    edge_ratio: list[str] = typer.Option(None, "--edge-ratio", help="MIN..MAX: every edge's length within it times "
+                                         "its input length."),
+    on_curve: list[str] = typer.Option(None, "--on-curve", help="row=R or column=C: the line slides on its input "
+                                       "polyline."),
+    keep_boundary: bool = typer.Option(False, "--keep-boundary", help="All four sides slide on their input curves."),
+    mirror: list[str] = typer.Option(None, "--mirror", help="AXIS=VALUE or A,B,C=D: symmetric about the plane."),
+    close_to: list[str] = typer.Option(None, "--close-to", help="REF.obj[:WEIGHT]: soft, close to a reference."),
+    fairness: float = typer.Option(None, "--fairness", help="Soft: weight of straight, even grid lines."),
+    motion: str = typer.Option("rigid", "--motion", help="With -k: what the design may do for free (as "
+                               "constrain's); free motions are not alternatives."),
+    smooth: float = typer.Option(1.0, "--smooth", help="With -k: weight of a smooth change in the shape energy "
+                                 "(directions and projection), as constrain's."),
+    model: Path = typer.Option(None, "--model", help="Autoencoder (.pt) for --basis data or jacobian \[default: "
+                               "the model store's for the grid size]."),
+    directions: int = typer.Option(None, "--directions", help="How many main directions of the shape space to walk "
+                                   "(default 4), or with -k to combine (default 8)."),
+    steps: int = typer.Option(3, "--steps", help="Without -k: steps each way along each direction (2 x STEPS + 1 "
+                              "meshes, the design in the middle)."),
+    extent: float = typer.Option(2.0, "--extent", help="Without -k: the last step, in standard deviations of the "
+                                 "training data along the direction ('data' basis) or in units of 5% of the grid's "
+                                 "side of vertex motion ('jacobian')."),
+    png: bool = typer.Option(False, "--png", help="Without -k: also draw OUT/explore.png, a row per direction (with "
+                             "-k it is always drawn)."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda."),
     weld: float = typer.Option(None, "--weld", metavar="TOL", help=WELD_HELP),
 ):
-    """Walk the main directions of the learned shape space around a design: a few meaningful knobs, not 256."""
-    from shapemesh.app.shape import explore_file
+    """Explore around a design: K alternatives that all meet the constraints (-k, any constraint of constrain, or
+    --basis tangent), or a walk along the main directions of the learned shape space.
 
-    e = explore_file(src, out, model=model, directions=directions, steps=steps, extent=extent, basis=basis, png=png,
-                     device=device, weld=weld)
+    Exit codes: 0 written; 3 the constraints are infeasible (nothing to explore around); 2 bad input.
+    """
+    from shapemesh.app.shape import explore_alternatives, explore_file
+
+    kinds = dict(constraints=constraints, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
+                 column=column, vertices=vertices, hold=hold, planar=planar, edge_length=edge_length,
+                 edge_ratio=edge_ratio, on_curve=on_curve, keep_boundary=keep_boundary, mirror=mirror,
+                 close_to=close_to, fairness=fairness)
+    constrained = any(v not in (None, False, []) for v in kinds.values())
+    if k is not None or constrained or basis == "tangent":
+        e = explore_alternatives(src, out, k=8 if k is None else k, basis=basis or "tangent", seed=seed,
+                                 directions=8 if directions is None else directions, candidates=candidates,
+                                 max_stretch=max_stretch, **kinds, motion=motion, smooth=smooth, model=model,
+                                 device=device, weld=weld)
+        s = e.summary
+        stretch = max(r["change"]["stretch"] for r in s["alternatives"])
+        worst = max(max((v["max_over_mean_edge"] for v in r["residuals"].values()), default=0.0)
+                    for r in s["alternatives"])
+        say(f"wrote {len(e.names)} alternatives ({s['basis']}) to {out}/ in {s['seconds']['total']:.2f} s: diversity "
+            f"{100 * s['diversity']:.2f}% of the diagonal, stretch against the design up to {stretch:.3f}, residuals "
+            f"up to {worst:.1e} of the mean edge; {s['feasible']} of {s['candidates']} candidates feasible within "
+            f"--max-stretch ({s['failed']} failed); {out / 'explore.png'}")
+        return
+    e = explore_file(src, out, model=model, directions=4 if directions is None else directions, steps=steps,
+                     extent=extent, basis=basis or "data", png=png, device=device, weld=weld)
     r = e.r
-    say(f"wrote {directions} x {len(r.t)} meshes to {out}/ in {r.seconds:.2f} s; the last steps move the design by "
-        + ", ".join(f"{100 * r.displacement[k, -1]:.1f}%" for k in range(directions))
+    say(f"wrote {e.summary['directions']} x {len(r.t)} meshes to {out}/ in {r.seconds:.2f} s; the last steps move "
+        "the design by " + ", ".join(f"{100 * r.displacement[k, -1]:.1f}%" for k in range(e.summary['directions']))
         + f" of its diagonal (the design's own reconstruction error: {100 * r.reconstruction_error:.2f}%)"
         + (f"; {out / 'explore.png'}" if png else ""))
