@@ -244,12 +244,12 @@ def explore(
                              "alternatives), design.obj (the design constrained), explore.json and explore.png; "
                              "else dK_+S.obj for direction K (1 first) and step S, and explore.json."),
     k: int = typer.Option(None, "-k", help="Write K alternatives that all meet the constraints, spread apart "
-                          "(farthest-point choice among --candidates projected steps) \[default 8 with "
+                          "(farthest-point choice among --candidates projected steps) \\[default 8 with "
                           "constraints or --basis tangent]."),
     basis: str = typer.Option(None, "--basis", help="tangent (with -k: the directions of least shape-energy change "
                               "inside the constraints' tangent space; no model), data (the principal directions of "
                               "the training data's encodings) or jacobian (the directions that move this design "
-                              "most) \[default: tangent with -k or constraints, else data]."),
+                              "most) \\[default: tangent with -k or constraints, else data]."),
     seed: int = typer.Option(0, "--seed", help="With -k: seed of the random combinations of directions."),
     candidates: int = typer.Option(32, "--candidates", help="With -k: random combinations projected and chosen "
                                    "from (over four step sizes)."),
@@ -280,7 +280,7 @@ def explore(
                                "constrain's); free motions are not alternatives."),
     smooth: float = typer.Option(1.0, "--smooth", help="With -k: weight of a smooth change in the shape energy "
                                  "(directions and projection), as constrain's."),
-    model: Path = typer.Option(None, "--model", help="Autoencoder (.pt) for --basis data or jacobian \[default: "
+    model: Path = typer.Option(None, "--model", help="Autoencoder (.pt) for --basis data or jacobian \\[default: "
                                "the model store's for the grid size]."),
     directions: int = typer.Option(None, "--directions", help="How many main directions of the shape space to walk "
                                    "(default 4), or with -k to combine (default 8)."),

@@ -344,12 +344,25 @@ class Projector:
             return x, 0.0
         nv, f, L = len(x), self.f, self.L
         metric = np.r_[np.ones(f), np.tile([L * L, L * L, L * L, 1.0], self.p)]
-        best = (np.inf, x)
+        best = (np.inf, x, aux)
+        des = self.design
+        sticky = np.zeros(len(des.edges), bool)
         for step in range(NEWTON_ITER + 1):
-            c, Jx, Ja = self.design.rows(x, aux, L)
+            if len(des.edges):
+                # Edge bounds as a growing active set: an edge that reaches (or nearly reaches) a bound keeps
+                # an equality row on it from then on, so the set cannot flip back and forth between steps.
+                e = np.linalg.norm(x[des.edges[:, 0]] - x[des.edges[:, 1]], axis=1)
+                up = e >= des.hi * (1 - 1e-9)
+                down = (e <= des.lo * (1 + 1e-9)) & (des.lo > 0)
+                sticky |= up | down
+                b = np.where(np.abs(e - des.hi) <= np.abs(e - des.lo), des.hi, des.lo)[sticky]
+                rows_of = replace(des, edges=des.edges[sticky], lo=b, hi=b)
+            else:
+                rows_of = des
+            c, Jx, Ja = rows_of.rows(x, aux, L)
             top = float(np.abs(c).max(initial=0.0))
             if top < best[0]:
-                best = (top, x)
+                best = (top, x, aux)
             elif step > 5 and top > 0.5 * best[0]:
                 break  # no longer converging: the rows contradict each other here
             if top <= ROUNDOFF * L or step == NEWTON_ITER:
@@ -366,7 +379,18 @@ class Projector:
             x = self.design.linear.meet(x + (self.T @ dz[:f]).reshape(nv, 3))
             if self.p:
                 aux = aux + dz[f:].reshape(-1, 4)
-        return best[1], best[0] / L
+        _, x, aux = best
+        c = des.rows(x, aux, L, jacobian=False)[0]  # the design's own rows: bounds as they are
+        return x, float(np.abs(c).max(initial=0.0)) / L
+
+
+def own_diagonal(x: np.ndarray) -> float:
+    """The bounding-box diagonal of ``x`` in its own principal axes: blind to where the mesh lies and how it is
+    turned (a box in the file's axes grows and shrinks as the mesh turns)."""
+    c = x - x.mean(0)
+    _, _, Vt = np.linalg.svd(c, full_matrices=False)
+    p = c @ Vt.T
+    return float(np.linalg.norm(p.max(0) - p.min(0)))
 
 
 def pairwise_distance(W: np.ndarray, diag: float) -> np.ndarray:
@@ -439,7 +463,8 @@ class Alternatives:
         design), ``residuals`` (per kind), ``roughness``, ``distance_from_design``, ``coefficients``, ``step``.
     summary : dict
         Candidates tried, failed (infeasible) and dropped (stretched beyond ``max_stretch``), the diversity
-        (mean pairwise RMS vertex distance after rigid alignment over the diagonal), times.
+        (mean pairwise RMS vertex distance after rigid alignment over the design's diagonal,
+        :func:`own_diagonal`), times.
     """
 
     V: np.ndarray
@@ -484,7 +509,7 @@ def choose(V_in, x0, Y, F, grid, design, projector: Projector, k: int, max_stret
     ok = met & (stretch <= max_stretch if max_stretch is not None else True)
     seconds["measure"] = time.perf_counter() - t
     t = time.perf_counter()
-    diag = float(np.linalg.norm(x0.max(0) - x0.min(0)))
+    diag = own_diagonal(x0)
     idx = np.flatnonzero(ok)
     chosen, Dm = farthest_points(W[idx], x0, k, diag) if len(idx) else ([], np.zeros((0, 0)))
     seconds["choice"] = time.perf_counter() - t
