@@ -67,6 +67,21 @@ CASES = [
     C("explore", "an integrator as --model", "explore {b}/g4.obj --model {i} -o {o}/e",
       "is an integrator model; explore needs an autoencoder"),
     C("explore", "-o a file", "explore {b}/g4.obj --model {a} -o {b}/g4.obj", "exists and is not a folder"),
+    # issue 27: explore -k, alternatives that meet constraints
+    C("explore", "-k 0", "explore {b}/g4.obj -k 0 -o {o}/e", "-k must be at least 1 (got 0)"),
+    C("explore", "--candidates below -k", "explore {b}/g4.obj -k 4 --candidates 2 -o {o}/e",
+      "--candidates must be at least k = 4 (got 2)"),
+    C("explore", "-k --max-stretch below 1", "explore {b}/g4.obj -k 2 --max-stretch 0.5 -o {o}/e",
+      "--max-stretch must be a number >= 1 (got 0.5)"),
+    C("explore", "--basis tangent with --model", "explore {b}/g4.obj --basis tangent --model {a} -o {o}/e",
+      "--model goes with --basis data or jacobian; --basis tangent uses no model"),
+    C("explore", "-k --basis sideways", "explore {b}/g4.obj -k 2 --basis sideways -o {o}/e",
+      "--basis must be one of data, jacobian, tangent"),
+    C("explore", "-k --hold out of range", "explore {b}/g4.obj --hold 99 -o {o}/e", "vertex 99 is out of range"),
+    C("explore", "-k learned basis, no model in the store", "explore {b}/g4.obj -k 2 --basis data -o {o}/e",
+      "no 4x4 model in the model store"),
+    C("explore", "-k infeasible constraints", "explore {b}/g4.obj --hold corners --edge-length 0.001..0.002 "
+      "-o {o}/e", "infeasible: the constraints cannot all hold", code=3),
 
     # issue 15: outputs that are inputs, or files the command did not make
     C("interp", "-o the inputs' folder", "interp {b}/st/step_000.obj {b}/st/step_002.obj --model {i} -o {b}/st",

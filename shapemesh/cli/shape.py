@@ -237,7 +237,7 @@ def reconstruct(
     say(line + (f"; wrote {out}" if out else "") + (f"; {json_path}" if json_path else ""))
 
 
-@command(app, cls=_OptionalValues)
+@command(app, cls=_OptionalValues, flags={"k": "-k"})
 def explore(
     src: Path = typer.Argument(..., help="The design (.obj, an n x n grid in any numbering and frame)."),
     out: Path = typer.Option(..., "-o", "--out", help="Output folder: with -k or constraints alt_01.obj ... (the "
