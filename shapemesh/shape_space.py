@@ -385,12 +385,13 @@ def explore(V: np.ndarray, F: np.ndarray, model: LoadedModel, *, directions: int
 
 
 def latent_steps(V: np.ndarray, F: np.ndarray, model: LoadedModel, coefficients: np.ndarray, *,
-                 basis: str = "data", grid: GridMap | None = None) -> tuple[np.ndarray, float]:
+                 basis: str = "data", grid: GridMap | None = None, max_iter: int = 10) -> tuple[np.ndarray, float]:
     """Decode steps around a design along combinations of its latent directions, keeping its detail.
 
     Step ``n`` decodes ``z0 + sum_i coefficients[n, i] * scale_i * d_i`` (``d_i``, ``scale_i`` of
     :func:`latent_directions`, ``m`` of them) and, as :func:`explore` does, integrates the design's features
-    plus the decoded change (net+gn), so a zero step is the design itself.
+    plus the decoded change, so a zero step is the design itself: by Gauss-Newton started from the design
+    (``max_iter`` iterations at most).
 
     Parameters
     ----------
@@ -424,8 +425,12 @@ def latent_steps(V: np.ndarray, F: np.ndarray, model: LoadedModel, coefficients:
     # A step that decodes to a length of zero or less leaves what the model knows: it comes back as NaN.
     bad = ~(X[:, :model.layout.n_lengths] > 0).all(1)
     X[bad] = X0
-    r = integrate(np.concatenate([X, Xd[:1]]), model.layout, len(M), method="net+gn", size=model.size,
-                  align=model.align, model=integrator_of(model), inconsistent=True)
+    from shapemesh.integrate.gn import integrate_gn
+
+    # Gauss-Newton from the design itself: each step's features are the design's plus a change, so the design
+    # is a start a few iterations away (the network and the constructive starts cost 5-10 times more here).
+    r = integrate_gn(np.concatenate([X, Xd[:1]]), model.layout, len(M), starts=[np.repeat(M[None], len(X) + 1, 0)],
+                     multistart=False, constructive=False, max_iter=max_iter)
     W = kabsch(ug.to_user_mesh(kabsch(r.V[:-1], M)), V)
     W[bad] = np.nan
-    return W, float(relative_rms(r.V[-1:], M[None])[0])
+    return W, float(relative_rms(kabsch(r.V[-1:], M), M[None])[0])

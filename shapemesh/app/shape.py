@@ -560,7 +560,7 @@ EXPLORE_BASES = ("data", "jacobian", "tangent")
 
 
 def explore_alternatives(src, out, *, k: int = 8, basis: str = "tangent", seed: int = 0, directions: int = 8,
-                         candidates: int = 32, max_stretch: float = 1.25, constraints=None, fix_point=None,
+                         candidates: int = 32, max_stretch: float = 1.25, max_fold: float = 20.0, constraints=None, fix_point=None,
                          move_point=None, fix_plane=None, row: int | None = None, column: int | None = None,
                          vertices: str | None = None, hold=None, planar=None, edge_length=None, edge_ratio=None,
                          on_curve=None, keep_boundary: bool = False, mirror=None, close_to=None,
@@ -588,6 +588,9 @@ def explore_alternatives(src, out, *, k: int = 8, basis: str = "tangent", seed: 
         How many random combinations to project and choose from (spread over four step sizes).
     max_stretch : float
         Drop candidates that stretch or shrink an edge of the design by more than this factor.
+    max_fold : float
+        Drop candidates that turn a hinge of the design (a quad's diagonal fold, an edge between quads) by more
+        than this many degrees.
     constraints, fix_point, ..., fairness
         The constraints, as :func:`constrain_file` takes them.
     motion, smooth
@@ -611,6 +614,8 @@ def explore_alternatives(src, out, *, k: int = 8, basis: str = "tangent", seed: 
         raise ParameterError("candidates", f"must be at least k = {k} (got {candidates})")
     if not (np.isfinite(max_stretch) and max_stretch >= 1):
         raise ParameterError("max_stretch", f"must be a number >= 1 (got {max_stretch})")
+    if not (np.isfinite(max_fold) and 0 < max_fold <= 180):
+        raise ParameterError("max_fold", f"must be a number of degrees in (0, 180] (got {max_fold})")
     if basis == "tangent" and model is not None:
         raise ShapemeshError("--model goes with --basis data or jacobian; --basis tangent uses no model")
     _check_options("project", motion, 1e4, smooth, max_stretch)
@@ -641,12 +646,14 @@ def explore_alternatives(src, out, *, k: int = 8, basis: str = "tangent", seed: 
     per_step = max(1, -(-candidates // 4))
     up = np.eye(3)["xyz".index(rest.up or "z")]
     alt = explore_design(user.V, centre.V, user.F, centre.design, grid, basis=basis, k=k, seed=seed,
-                         directions=directions, per_step=per_step, max_stretch=max_stretch, motion=motion, up=up,
+                         directions=directions, per_step=per_step, max_stretch=max_stretch, max_fold=max_fold,
+                         motion=motion, up=up,
                          smooth=smooth, model=net)
     if len(alt.V) == 0:
-        raise ShapemeshError(f"no candidate met the constraints within --max-stretch {max_stretch:g} "
-                             f"({alt.summary['failed']} failed, {alt.summary['over_stretched']} stretched beyond it): "
-                             "raise --max-stretch or relax the constraints")
+        raise ShapemeshError(f"no candidate met the constraints within --max-stretch {max_stretch:g} and --max-fold "
+                             f"{max_fold:g} ({alt.summary['failed']} failed, {alt.summary['over_stretched']} stretched "
+                             f"and {alt.summary['over_folded']} folded beyond them): raise the limits or relax the "
+                             "constraints")
     out.mkdir(parents=True, exist_ok=True)
     names = names[:len(alt.V)]
     write_obj(out / "design.obj", centre.V, user.F, header=f"shapemesh explore {src.name}: the design, constrained "

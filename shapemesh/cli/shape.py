@@ -255,6 +255,9 @@ def explore(
                                    "from (over four step sizes)."),
     max_stretch: float = typer.Option(1.25, "--max-stretch", help="With -k: drop candidates that stretch or "
                                       "shrink an edge of the (constrained) design by more than this factor."),
+    max_fold: float = typer.Option(20.0, "--max-fold", help="With -k: drop candidates that turn a hinge of the "
+                                   "design (a quad's diagonal fold, an edge between quads) by more than this many "
+                                   "degrees."),
     constraints: Path = typer.Option(None, "--constraints", help="A constraints file (JSON, docs/formats.md), as "
                                      "constrain takes it; implies -k."),
     fix_point: list[str] = typer.Option(None, "--fix-point", help="As constrain's (I=x,y,z). Repeatable."),
@@ -309,7 +312,7 @@ def explore(
     if k is not None or constrained or basis == "tangent":
         e = explore_alternatives(src, out, k=8 if k is None else k, basis=basis or "tangent", seed=seed,
                                  directions=8 if directions is None else directions, candidates=candidates,
-                                 max_stretch=max_stretch, **kinds, motion=motion, smooth=smooth, model=model,
+                                 max_stretch=max_stretch, max_fold=max_fold, **kinds, motion=motion, smooth=smooth, model=model,
                                  device=device, weld=weld)
         s = e.summary
         stretch = max(r["change"]["stretch"] for r in s["alternatives"])
@@ -318,7 +321,7 @@ def explore(
         say(f"wrote {len(e.names)} alternatives ({s['basis']}) to {out}/ in {s['seconds']['total']:.2f} s: diversity "
             f"{100 * s['diversity']:.2f}% of the diagonal, stretch against the design up to {stretch:.3f}, residuals "
             f"up to {worst:.1e} of the mean edge; {s['feasible']} of {s['candidates']} candidates feasible within "
-            f"--max-stretch ({s['failed']} failed); {out / 'explore.png'}")
+            f"the limits ({s['failed']} failed); {out / 'explore.png'}")
         return
     e = explore_file(src, out, model=model, directions=4 if directions is None else directions, steps=steps,
                      extent=extent, basis=basis or "data", png=png, device=device, weld=weld)

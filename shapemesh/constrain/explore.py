@@ -61,12 +61,14 @@ from shapemesh.constrain.kinds import Design
 from shapemesh.constrain.project import ANCHOR, SMOOTH, second_differences
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import kabsch
-from shapemesh.geometry.features import compute_features, feature_layout
+from shapemesh.geometry.features import compute_features, dihedral_angles, feature_layout
 from shapemesh.integrate.residuals import BatchJacobian, angle_weights
 from shapemesh.mesh.grid import grid_faces, line_triples
 from shapemesh.mesh.topology import GridMap
 
 BASES = ("tangent", "data", "jacobian")
+# Candidates turning a hinge by more than this (degrees) against the design are dropped (constrain's --max-fold).
+MAX_FOLD = 20.0
 # Step sizes of the tangent basis: the stretch each step would give to first order (the largest edge-length
 # ratio to the design along the straight step), so steps of every direction go equally far in distortion.
 TANGENT_STEPS = (1.02, 1.05, 1.1, 1.2)
@@ -492,8 +494,9 @@ def evaluate(V_in, x0, W, F, grid: GridMap, design: Design) -> list[dict]:
 
 
 def choose(V_in, x0, Y, F, grid, design, projector: Projector, k: int, max_stretch: float | None,
-           coefficients=None, step=None, seconds: dict | None = None) -> Alternatives:
-    """Project the candidates ``Y``, drop the failed and the over-stretched, choose ``k`` by farthest points."""
+           coefficients=None, step=None, seconds: dict | None = None, max_fold: float | None = None) -> Alternatives:
+    """Project the candidates ``Y``, drop the failed, the over-stretched and the over-folded (a hinge turned by
+    more than ``max_fold`` degrees against the design), choose ``k`` by farthest points."""
     t = time.perf_counter()
     W, res = projector.project(Y)
     seconds = dict(seconds or {})
@@ -506,7 +509,15 @@ def choose(V_in, x0, Y, F, grid, design, projector: Projector, k: int, max_stret
         ratio = length(W) / length(x0)
         stretch = np.where(finite, np.maximum(ratio, 1 / ratio).max(1), np.inf)
     met = finite & (res <= 1e-9)
-    ok = met & (stretch <= max_stretch if max_stretch is not None else True)
+    hinges = feature_layout(F).hinges
+    d0 = dihedral_angles(x0, hinges)
+    fold = np.full(len(W), np.inf)
+    for i in np.flatnonzero(met):  # a loop over candidates (tens), each vectorised over the hinges
+        d = dihedral_angles(W[i], hinges) - d0
+        fold[i] = np.degrees(np.abs(np.arctan2(np.sin(d), np.cos(d))).max(initial=0.0))
+    stretched = met & (stretch > max_stretch if max_stretch is not None else False)
+    folded = met & ~stretched & (fold > max_fold if max_fold is not None else False)
+    ok = met & ~stretched & ~folded
     seconds["measure"] = time.perf_counter() - t
     t = time.perf_counter()
     diag = own_diagonal(x0)
@@ -528,7 +539,8 @@ def choose(V_in, x0, Y, F, grid, design, projector: Projector, k: int, max_stret
             r["coefficients"] = np.asarray(coefficients[i]).tolist()
             r["step"] = float(step[i])
         out.append(r)
-    summary = {"candidates": len(Y), "failed": int((~met).sum()), "over_stretched": int((met & ~ok).sum()),
+    summary = {"candidates": len(Y), "failed": int((~met).sum()), "over_stretched": int(stretched.sum()),
+               "over_folded": int(folded.sum()), "max_fold": max_fold,
                "feasible": int(ok.sum()), "chosen": kk, "diversity": diversity,
                "max_stretch": max_stretch, "seconds": seconds}
     return Alternatives(V=W[pick], design=x0, reports=out, summary=summary)
@@ -536,7 +548,7 @@ def choose(V_in, x0, Y, F, grid, design, projector: Projector, k: int, max_stret
 
 def explore_design(V_in: np.ndarray, x0: np.ndarray, F: np.ndarray, design: Design, grid: GridMap, *,
                    basis: str = "tangent", k: int = 8, seed: int = 0, directions: int = 8, steps=None,
-                   per_step: int = 8, max_stretch: float | None = None, motion: str = "rigid", up=(0.0, 0.0, 1.0),
+                   per_step: int = 8, max_stretch: float | None = None, max_fold: float | None = MAX_FOLD, motion: str = "rigid", up=(0.0, 0.0, 1.0),
                    smooth: float = SMOOTH, anchor: float = ANCHOR, model=None) -> Alternatives:
     """K feasible alternatives around a constrained design.
 
@@ -562,6 +574,9 @@ def explore_design(V_in: np.ndarray, x0: np.ndarray, F: np.ndarray, design: Desi
         Random combinations per step size.
     max_stretch : float, optional
         Drop candidates stretching (or shrinking) an edge of the design beyond this factor.
+    max_fold : float, optional
+        Drop candidates turning a hinge (a quad's diagonal fold or an edge between quads) by more than this
+        many degrees against the design: a planar quad folded onto itself is planar, but no alternative.
     motion, up
         The free motions (taken out of the tangent directions).
     smooth, anchor
@@ -604,7 +619,7 @@ def explore_design(V_in: np.ndarray, x0: np.ndarray, F: np.ndarray, design: Desi
     seconds["directions_and_steps"] = time.perf_counter() - t
     good = np.isfinite(cand.Y).all((1, 2))
     alt = choose(V_in, x0, cand.Y[good], F, grid, design, projector, k, max_stretch,
-                 coefficients=cand.coefficients[good], step=cand.step[good], seconds=seconds)
+                 coefficients=cand.coefficients[good], step=cand.step[good], seconds=seconds, max_fold=max_fold)
     alt.summary["failed"] += int((~good).sum())
     alt.summary["candidates"] = len(cand.Y)
     alt.summary["seconds"]["total"] = time.perf_counter() - t0
