@@ -122,18 +122,26 @@ def constrain(
                                "docs/results.md)."),
     model: Path = typer.Option(None, "--model", help="Autoencoder for --method latent and auto \\[default: the "
                                "model store's for the mesh's grid size, 'shapemesh models list']."),
-    motion: str = typer.Option("rigid", "--motion", help="What the mesh may do for free: 'rigid' (rotate and "
-                               "move: constraints a rigid motion can meet are met by one), 'translation' (move "
-                               "only) or 'none'."),
+    motion: str = typer.Option("upright", "--motion", help="What the mesh may do for free: 'upright' (move and "
+                               "turn about the up axis: constraints such a motion can meet are met by one; the "
+                               "mesh is never tipped), 'rigid' (any rotation too), 'translation' (move only) or "
+                               "'none' (held where it is)."),
+    up: str = typer.Option(None, "--up", help="The vertical of the file's frame: x, y or z (z: Rhino's; y for "
+                           "y-up files) \\[default: the constraints file's up, else z]. 'upright' turns about it; the report gives the "
+                           "tilt."),
     allow_scale: bool = typer.Option(False, "--allow-scale", help="Also a free uniform scale; distortion is then "
                                      "measured against the scaled input."),
     max_stretch: float = typer.Option(1.25, "--max-stretch", help="An edge longer or shorter than the input's by "
                                       "more than this factor makes the result 'distorted': the output is still "
                                       "written, and the command exits with code 3."),
+    max_fold: float = typer.Option(20.0, "--max-fold", help="Degrees: a fold (across either diagonal of a quad "
+                                   "or an edge between two quads) that changes by more makes the result "
+                                   "'distorted' (exit 3)."),
     weight: float = typer.Option(1e4, "--weight", help="--method latent: the thesis's w, the constraints' "
                                  "weight in the latent search."),
-    smooth: float = typer.Option(1.0, "--smooth", help="Projection: weight of a smooth change (second "
-                                 "differences along grid lines) against the lengths and angles; 0: those only."),
+    smooth: float = typer.Option(10.0, "--smooth", help="Projection: weight of a smooth change (second "
+                                 "differences along grid lines) against the lengths and angles; 0: those only "
+                                 "(docs/benchmarks.md: 10 measured best beside the edge and fold terms)."),
     no_detail: bool = typer.Option(False, "--no-detail", help="--method latent: search the decoded shapes "
                                    "themselves, as the thesis does (the result is the autoencoder's version of "
                                    "the mesh)."),
@@ -150,8 +158,9 @@ def constrain(
     """Constrain a mesh, keeping its shape: points, planes, planar faces, edge-length bounds, curves, symmetry,
     closeness and fairness; hard constraints met exactly (to 1e-9 of the mean edge).
 
-    Exit codes: 0 met within --max-stretch; 3 met only by distorting beyond it, or infeasible (the constraints
-    contradict each other; the output and report are written all the same); 2 bad input.
+    Exit codes: 0 met within --max-stretch and --max-fold; 3 met only by distorting beyond them, or
+    infeasible (the constraints contradict each other; the output and report are written all the same);
+    2 bad input.
     """
     from shapemesh.app.shape import constrain_file, constraint_set, print_constraints as write_constraints
     from shapemesh.constrain import Distorted, Infeasible
@@ -161,7 +170,7 @@ def constrain(
     if print_constraints is not None:
         text = write_constraints(constraint_set(constraints=constraints, fix_point=fix_point, move_point=move_point,
                                                 fix_plane=fix_plane, row=row, column=column, vertices=vertices,
-                                                **kinds), print_constraints)
+                                                up=up, **kinds), print_constraints)
         if print_constraints == "-":
             typer.echo(text, nl=False)
         else:
@@ -169,9 +178,9 @@ def constrain(
         return
     c = constrain_file(src, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row, column=column,
                        vertices=vertices, constraints=constraints, **kinds, method=method, model=model,
-                       motion=motion, allow_scale=allow_scale, max_stretch=max_stretch, weight=weight,
-                       smooth=smooth, no_detail=no_detail, no_project=no_project, out=out, report=report, png=png,
-                       device=device, weld=weld)
+                       motion=motion, allow_scale=allow_scale, max_stretch=max_stretch, max_fold=max_fold, up=up,
+                       weight=weight, smooth=smooth, no_detail=no_detail, no_project=no_project, out=out,
+                       report=report, png=png, device=device, weld=weld)
     r = c.r
     say(summary_line(c.out, r) + (f"; {report}" if report else "") + (f"; {png}" if png else "")
         + ("" if len(c.constraints) or (c.design is not None and c.design.nonlinear) else
@@ -186,15 +195,16 @@ def constrain(
 def summary_line(out: Path, r) -> str:
     """The one line ``constrain`` prints: what was met, how the shape fared, the rigid motion taken."""
     d, m = r.report["distortion"], r.report["rigid_motion"]
-    moved = f"translation {np.linalg.norm(m['translation']):.3g}, rotation {m['rotation_degrees']:.1f} deg"
+    moved = (f"translation {np.linalg.norm(m['translation']):.3g}, rotation {m['rotation_degrees']:.1f} deg, "
+             f"tilt {m['tilt_degrees']:.1f} deg")
     kinds = r.report.get("residuals") or {}
     residual = (f"residual {r.report['residual_max_over_diagonal']:.1e} of the diagonal"
                 if set(kinds) <= {"point", "plane"} else
                 "residuals " + ", ".join(f"{k} {v['max_over_mean_edge']:.1e}" for k, v in kinds.items())
                 + " of the mean edge")
     return (f"wrote {out}: {r.status} ({r.report['method']}); {residual}; edge ratios "
-            f"{d['edge_ratio_min']:.3f}..{d['edge_ratio_max']:.3f}, dihedral change up to "
-            f"{d['dihedral_change_max_degrees']:.1f} deg, bending energy {d['bending_energy_before']:.3g} -> "
+            f"{d['edge_ratio_min']:.3f}..{d['edge_ratio_max']:.3f}, fold change up to "
+            f"{d['fold_max_degrees']:.1f} deg, bending energy {d['bending_energy_before']:.3g} -> "
             f"{d['bending_energy_after']:.3g}; rigid motion: {moved}; {r.report['seconds']:.2f} s")
 
 

@@ -4,8 +4,10 @@ Minimises, over the vertices ``x``, the auxiliary unknowns ``a`` of the
 constraint rows (:class:`~shapemesh.constrain.kinds.Design`: planar faces'
 normals and offsets) and the rigid motion ``m`` of the reference ``Y`` ::
 
-    |r(x)|^2 + anchor |x - m(Y)|^2 + smooth |D2 (x - m(Y))|^2     (today's shape-keeping terms)
-      + close |x - X_ref|^2 + fairness |D2 x|^2                    (soft terms)
+    |r(x)|^2 + edges |(|e| - |e|_Y)|^2 + folds |theta - theta_Y|^2
+      + anchor |x - m(Y)|^2 + smooth |D2 (x - m(Y))|^2 + hold |P (x - m(Y)) - aim|^2
+                                                   (the shape-keeping terms of project, the same weights)
+      + close |x - X_ref|^2 + fairness |D2 x|^2    (soft terms)
 
 subject to the linear rows (points, planes: each vertex moves only in the
 directions they leave free, as in :func:`~shapemesh.constrain.project.project`)
@@ -14,7 +16,8 @@ and the rows ``c(x, a) = 0`` at most quadratic. Two phases:
 1. *Penalty continuation* (guided projection's regularised Gauss-Newton):
    damped Gauss-Newton (Levenberg-Marquardt, every step lowers the cost) on
    the energy plus ``rho |c|^2``, ``rho`` raised by 100 per stage from 1 to
-   1e6: the shape-keeping terms guide the mesh while the constraints tighten.
+   1e6 times the edge term's weight: the shape-keeping terms guide the mesh
+   while the constraints tighten.
 2. *Newton projection*: minimum-norm corrections ``J dz = -c`` (the
    smallest move, normals weighted by the mean edge so that all unknowns are
    lengths) until the rows hold to round-off. Edge bounds are an active set:
@@ -34,30 +37,56 @@ import scipy.sparse.linalg as sla
 
 from shapemesh.constrain.distortion import mesh_edges
 from shapemesh.constrain.kinds import Design
-from shapemesh.constrain.project import ANCHOR, Projection, second_differences
-from shapemesh.constrain.rigid import procrustes
-from shapemesh.geometry.features import FeatureLayout, compute_features, feature_layout
-from shapemesh.integrate.residuals import BatchJacobian, angle_weights, residuals
+from shapemesh.constrain.distortion import fold_hinges
+from shapemesh.constrain.project import (ANCHOR, EDGES, FOLDS, HOLD, TURN_DAMP, Projection, pinned_turn,
+                                         second_differences, turn_modes)
+from shapemesh.constrain.rigid import UP, procrustes, up_vector
+from shapemesh.geometry.features import FeatureLayout, compute_features, feature_layout, wrap_angle
+from shapemesh.integrate.residuals import BatchJacobian, angle_weights, hinge_terms, residuals
 from shapemesh.integrate.sparse import BandedSPD
 
 # Penalty weights of the continuation, against the features' weight 1.
-RHOS = (0.1, 1.0, 10.0, 1e2, 1e3, 1e4, 1e6)
+RHOS = (1.0, 1e2, 1e4, 1e6)
 # Gauss-Newton steps per penalty stage at most.
 STAGE_ITER = 15
 STAGE_TOL = 1e-3
 # The Newton projection stops when the rows hold to this fraction of the mean edge.
 ROUNDOFF = 1e-13
 NEWTON_ITER = 30
+# The Newton projection gives up when STALL steps have not halved the largest row.
+STALL = 5
+# The Newton steps' damping, tried in turn, relative to the mean of J J^T's diagonal.
+DAMPING = (1e-14, 1e-10, 1e-7, 1e-5, 1e-3, 1e-1, 10.0)
+HOLD_BOUNDS = False
 
 
-def flat_hinges(F: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Indices (into the hinges of ``feature_layout(F)``) of the diagonal folds of ``faces`` (p, 4)."""
+def _solve(solver: BandedSPD, S, diagonal: np.ndarray, rhs: np.ndarray, U: np.ndarray, weight: np.ndarray):
+    """``(S + U diag(weight) U^T) x = rhs`` (``S``'s diagonal replaced), by Woodbury over the banded solve.
+
+    None where the matrix is not positive definite.
+    """
+    use = weight > 0
+    U, weight = U[:, use], weight[use]
+    if U.shape[1] == 0:
+        return solver.solve(S, diagonal, rhs)
+    Z = solver.solve(S, diagonal, np.column_stack([rhs, U]))
+    if Z is None:
+        return None
+    z0, ZU = Z[:, 0], Z[:, 1:]
+    K = np.diag(1 / weight) + U.T @ ZU
+    try:
+        return z0 - ZU @ np.linalg.solve(K, U.T @ z0)
+    except np.linalg.LinAlgError:
+        return None
+
+
+def face_index(F: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """The rows of ``F`` that are ``faces`` (p, 4) (as vertex sets, any winding or first corner)."""
     key = np.sort(np.asarray(F, np.int64), axis=1)
     want = np.sort(np.asarray(faces, np.int64), axis=1)
     nv = int(max(key.max(initial=0), want.max(initial=0))) + 1
     code = lambda k: (k[:, 0] * nv + k[:, 1]) * nv * nv + k[:, 2] * nv + k[:, 3]  # noqa: E731
-    f = np.flatnonzero(np.isin(code(key), code(want)))
-    return np.r_[2 * f, 2 * f + 1]
+    return np.flatnonzero(np.isin(code(key), code(want)))
 
 
 @dataclass
@@ -80,7 +109,8 @@ class GuidedProjection(Projection):
 
 def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None, layout: FeatureLayout | None = None,
                    anchor: float = ANCHOR, smooth: float = 0.0, lines=None, start: np.ndarray | None = None,
-                   motion: str = "rigid", rhos=None, stage_iter: int | None = None, tol: float = 1e-7
+                   motion: str = "rigid", up=UP, hold: float | None = None, edges: float | None = None,
+                   folds: float | None = None, rhos=None, stage_iter: int | None = None, tol: float = 1e-7
                    ) -> GuidedProjection:
     """Meet every constraint of ``design`` exactly, as close as possible to ``V0``'s shape.
 
@@ -91,9 +121,12 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
     F : (m, 4) int array
     design : Design
         In ``V0``'s frame and numbering.
-    target, layout, anchor, smooth, lines, motion
-        As :func:`~shapemesh.constrain.project.project`'s (``lines`` are needed for
-        ``smooth`` and the design's fairness).
+    target, layout, anchor, smooth, lines, motion, up, hold, edges, folds
+        As :func:`~shapemesh.constrain.project.project`'s, the same shape-keeping terms
+        (features, the mesh's edges, every fold, a smooth change, the change's own turn held
+        relative to what fixed points demand); ``lines`` are needed for ``smooth`` and the
+        design's fairness. A planar face's own folds (its diagonal splits) are flat by the
+        constraint: their targets are 0, so the shape-keeping terms don't fight it.
     start : (nv, 3) array, optional
         Where to start (a warm start: the previous solution of a drag).
     rhos : sequence of float, optional
@@ -112,10 +145,44 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
     nv = len(Y)
     X = compute_features(Y, layout) if target is None else np.array(target, float)
     w = angle_weights(X[None], layout)
-    if len(design.faces):
-        # A planar face's own hinges (its two diagonal folds, the first 2 m hinges) are flat by the
-        # constraint: their targets become 0, so the shape-keeping terms don't fight the constraints.
-        X[layout.n_lengths + flat_hinges(F, design.faces)] = 0.0
+    flat = face_index(F, design.faces) if len(design.faces) else np.zeros(0, np.int64)
+    # A planar face's own hinges: features 2f and 2f + 1 (the layout's first 2 m hinges), folds f and m + f.
+    X[layout.n_lengths + np.r_[2 * flat, 2 * flat + 1]] = 0.0
+    nfeat = len(X)
+    ew = float(EDGES if edges is None else edges)
+    Es = mesh_edges(F) if ew else np.zeros((0, 2), np.int64)
+    E0 = np.linalg.norm(Y[Es[:, 1]] - Y[Es[:, 0]], axis=1)
+    fw = float(FOLDS if folds is None else folds)
+    Hf = fold_hinges(F)[0] if fw else np.zeros((0, 4), np.int64)
+    fscale = np.sqrt(fw) * float(w[0])
+    theta0 = hinge_terms(*(Y[Hf[:, k]].T for k in range(4)), grad=False)[0] if fw else np.zeros(0)
+    if fw and len(flat):
+        theta0[np.r_[flat, len(F) + flat]] = 0.0
+    jac = BatchJacobian(layout, nv)
+
+    def resid(x):
+        r = [residuals(x[None], X[None], layout, w)[0]]
+        if ew:
+            r.append(np.sqrt(ew) * (np.linalg.norm(x[Es[:, 1]] - x[Es[:, 0]], axis=1) - E0))
+        if fw:
+            r.append(fscale * wrap_angle(hinge_terms(*(x[Hf[:, k]].T for k in range(4)), grad=False)[0] - theta0))
+        return np.concatenate(r)
+
+    def jacobian(x):
+        blocks = [jac(x[None], w)]
+        if ew:
+            d = x[Es[:, 1]] - x[Es[:, 0]]
+            u = np.sqrt(ew) * d / np.linalg.norm(d, axis=1, keepdims=True)
+            cols = np.c_[3 * Es[:, [0]] + np.arange(3), 3 * Es[:, [1]] + np.arange(3)]
+            blocks.append(sp.csr_matrix((np.c_[-u, u].ravel(), (np.repeat(np.arange(len(Es)), 6), cols.ravel())),
+                                        shape=(len(Es), 3 * nv)))
+        if fw:
+            G = hinge_terms(*(x[Hf[:, k]].T for k in range(4)), grad=True)[1]   # (4 corners, 3, h)
+            cols = 3 * Hf.T[:, None, :] + np.arange(3)[None, :, None]
+            rows = np.broadcast_to(np.arange(len(Hf)), G.shape)
+            blocks.append(sp.csr_matrix(((fscale * G).ravel(), (rows.ravel(), cols.ravel())),
+                                        shape=(len(Hf), 3 * nv)))
+        return blocks[0] if len(blocks) == 1 else sp.vstack(blocks).tocsr()
     lin = design.linear
     x = lin.meet(Y if start is None else np.asarray(start, float))
     E = mesh_edges(F)  # the mean edge: the unit of every tolerance
@@ -126,13 +193,35 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
     DY = None if D2 is None else (D2 @ Y.reshape(-1)).reshape(-1, 3)
     ref = None if design.close_to is None else np.asarray(design.close_to, float).reshape(-1)
 
+    up = up_vector(up)
+    b_w = float(HOLD if hold is None else hold)
+
     def fit(x):
         DX = None if D2 is None else (D2 @ x.reshape(-1)).reshape(-1, 3)
-        return procrustes(x, Y, weight=a_w, DX=DX, DY=DY, dweight=s_w if D2 is not None else 0.0, kind=motion)
+        return procrustes(x, Y, weight=a_w, DX=DX, DY=DY, dweight=s_w if D2 is not None else 0.0, kind=motion,
+                          up=up)
 
-    def energy(x, r, m):
+    # The fixed points (vertices whose rows fix all three coordinates): the turn they demand is
+    # theirs, not a free motion, so the change's turn is held relative to it (as in project).
+    pv, A, bA, _ = lin.by_vertex()
+    full = (np.linalg.svd(A, compute_uv=False)[:, -1] > 1e-9 if len(pv) and A.shape[1] >= 3
+            else np.zeros(len(pv), bool))
+    pins = pv[full]
+    pin_at = np.einsum("mck,mk->mc", np.linalg.pinv(A[full]), bA[full]) if full.any() else np.zeros((0, 3))
+
+    def turns(m):
+        """(P, weight, aim): the turns, their weights, and the held turns the fixed points demand."""
+        Z = m(Y)
+        P, wt, held_turn = turn_modes(Z, motion, up, hold=b_w, damp=TURN_DAMP * max(1.0, ew))
+        R = pinned_turn(Z[pins], pin_at)
+        c = Z[pins].mean(0) if len(pins) else Z.mean(0)
+        aim = np.where(held_turn, P.T @ ((Z - c) @ R.T + c - Z).reshape(-1), 0.0)
+        return P, wt, aim
+
+    def energy(x, r, m, P):
         e = (x - m(Y)).reshape(-1)
-        c = r @ r + a_w * (e @ e)
+        Pe = P[0].T @ e - P[2]
+        c = r @ r + a_w * (e @ e) + P[1] @ (Pe * Pe)
         if D2 is not None:
             if s_w:
                 De = D2 @ e
@@ -148,16 +237,18 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
     rows, cols, vals = lin.free_basis(nv)
     nfree = int(cols.max(initial=-1)) + 1
     T = sp.csr_matrix((vals, (rows, cols)), shape=(3 * nv, nfree))
-    aux = design.initial_aux(x) if len(design.faces) else np.zeros((0, 4))
+    aux, origin = design.initial_aux(x) if len(design.faces) else (np.zeros((0, 4)), np.zeros((0, 3)))
     naux = aux.size
     # Normals are dimensionless: scaled by the mean edge in the metric, every unknown is a length.
     metric = np.r_[np.ones(nfree), np.tile([L * L, L * L, L * L, 1.0], len(aux))]
-    jac = BatchJacobian(layout, nv)
     m = fit(x)
-    r = residuals(x[None], X[None], layout, w)[0]
+    P = turns(m)
+    r = resid(x)
+
+    held = None
 
     def constraint_rows(x, aux, jacobian=True):
-        c, Jx, Ja = design.rows(x, aux, L, jacobian=jacobian)
+        c, Jx, Ja = design.rows(x, aux, L, origin=origin, held=held, jacobian=jacobian)
         if not jacobian:
             return c, None, None
         return c, (Jx @ T).tocsr(), Ja
@@ -177,19 +268,26 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
         Hs = (T.T @ Hs @ T).tocsr()
         solver = None
         p = len(aux)
-        blk_r = (4 * np.arange(p)[:, None, None] + np.arange(4)[None, :, None] + 0 * np.arange(4)).reshape(-1)
-        blk_c = (4 * np.arange(p)[:, None, None] + 0 * np.arange(4)[:, None] + np.arange(4)).reshape(-1)
-        for k_rho, rho in enumerate(rhos):
+        # Per face, the vertex-coordinate pairs of its Schur block (p, 4, 4, 3, 3), and each face corner's
+        # coordinates (p, 4, 3).
+        fc = 3 * design.faces[:, :, None] + np.arange(3)                               # (p, 4, 3)
+        sch_r = np.broadcast_to(fc[:, :, None, :, None], (p, 4, 4, 3, 3)).reshape(-1)
+        sch_c = np.broadcast_to(fc[:, None, :, None, :], (p, 4, 4, 3, 3)).reshape(-1)
+        face_coord = fc.reshape(-1)
+        # The penalty measured against the stiffest shape term (the edges'), so that it leads in the end.
+        stiff = max(1.0, ew)
+        for k_rho, rho in enumerate(stiff * np.asarray(rhos, float)):
             # The stages before the last only lead the way: a loose stop (STAGE_TOL) is enough there.
             stop = tol if k_rho == len(rhos) - 1 else max(tol, STAGE_TOL)
             c, Jcx, Jca = constraint_rows(x, aux)
-            cost = energy(x, r, m) + rho * (c @ c)
+            cost = energy(x, r, m, P) + rho * (c @ c)
             mu = 1e-6
             for _ in range(stage_iter):
                 it += 1
-                J = jac(x[None], w) @ T
+                J = jacobian(x) @ T
                 e = (x - m(Y)).reshape(-1)
-                gx = a_w * e
+                gx = a_w * e + P[0] @ (P[1] * (P[0].T @ e - P[2]))
+                U = T.T @ P[0]           # the turns' low-rank part of the Hessian: U diag(P[1]) U^T
                 if D2 is not None:
                     if s_w:
                         gx = gx + s_w * (DTD @ e)
@@ -203,74 +301,114 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
                 # The auxiliary unknowns (a face's normal and offset) meet only their own face's rows:
                 # their block is 4 x 4 per face, eliminated exactly (a Schur complement), so the
                 # banded solve sees the vertices alone.
-                Hxa = (rho * (Jcx.T @ Jca)).tocsr()
                 # Face f's block, in closed form: its four rows (v_k, -1) and its unit row (L n, 0).
-                q = np.concatenate([x[design.faces], -np.ones((p, 4, 1))], 2)          # (p, 4, 4)
+                q = np.concatenate([x[design.faces] - origin[:, None], -np.ones((p, 4, 1))], 2)  # (p, 4, 4)
                 nl = np.concatenate([L * aux[:, :3], np.zeros((p, 1))], 1)             # (p, 4)
                 Baa = rho * (np.einsum("pki,pkj->pij", q, q) + nl[:, :, None] * nl[:, None, :])
+                # Levenberg-Marquardt damping blind to the frame: one scale for the vertices (the mean
+                # of their curvatures), and per face one for its normal (its block's trace) and one
+                # for its offset, so that a turned or moved mesh takes the same steps.
                 dxd = Hx.diagonal()
-                dad = np.einsum("pii->pi", Baa).reshape(-1)
-                scale = float(np.r_[dxd, dad].mean()) or 1.0
+                sv = float(dxd.mean()) if len(dxd) else 1.0
+                sa = np.c_[np.repeat(np.einsum("pii->p", Baa[:, :3, :3])[:, None] / 3, 3, 1), Baa[:, 3, 3]]
                 accepted = False
                 while mu <= 1e12:
-                    # Levenberg-Marquardt: the damping scales each unknown's own curvature (an
-                    # auxiliary normal's and a vertex's differ by the length squared).
-                    Bd = Baa + (mu * np.maximum(dad, 1e-6 * scale)).reshape(p, 4)[:, :, None] * np.eye(4)
+                    Bd = Baa + (mu * sa)[:, :, None] * np.eye(4)
                     Binv = np.linalg.inv(Bd) if p else Baa
-                    Bsp = sp.csr_matrix((Binv.reshape(-1), (blk_r, blk_c)), shape=(naux, naux))
-                    W = (Hxa @ Bsp).tocsr()
-                    S = (Hx - W @ Hxa.T).tocoo()
+                    # The coupling of face f's vertex v_k and its unknowns is rho n_f (q_k, -1)^T,
+                    # so the Schur complement adds rho^2 (q_k^T Binv_f q_l) n_f n_f^T to the
+                    # block of vertices (v_k, v_l): assembled in closed form, per face.
+                    if p:
+                        G = np.einsum("pki,pij,plj->pkl", q, Binv, q)                  # (p, 4, 4)
+                        nn = aux[:, :3, None] * aux[:, None, :3]                       # (p, 3, 3)
+                        blocks = (rho * rho) * G[:, :, :, None, None] * nn[:, None, None]
+                        Sc = (T.T @ sp.csr_matrix((blocks.reshape(-1), (sch_r, sch_c)), shape=(3 * nv, 3 * nv))
+                              @ T)
+                        S = (Hx - Sc).tocoo()
+                        y = np.einsum("pij,pj->pi", Binv, ga.reshape(p, 4))            # Binv ga, per face
+                        Wga = T.T @ np.bincount(
+                            face_coord, (rho * np.einsum("pki,pi->pk", q, y)[:, :, None]
+                                         * aux[:, None, :3]).reshape(-1), 3 * nv)
+                    else:
+                        S, Wga = Hx.tocoo(), 0.0
                     solver = solver or BandedSPD(S)
-                    dv = solver.solve(S, S.diagonal() + mu * np.maximum(dxd, 1e-6 * scale), -gv + W @ ga)
+                    dv = _solve(solver, S, S.diagonal() + mu * sv, -gv + Wga, U, P[1])
                     if dv is None:  # not positive definite: more damping
                         mu *= 10
                         continue
-                    da = (Bsp @ (-ga - Hxa.T @ dv)) if p else np.zeros(0)
+                    if p:
+                        dvf = (T @ dv).reshape(nv, 3)[design.faces]                    # (p, 4, 3)
+                        coupled = rho * np.einsum("pki,pk->pi", q, np.einsum("pkc,pc->pk", dvf, aux[:, :3]))
+                        da = np.einsum("pij,pj->pi", Binv, -ga.reshape(p, 4) - coupled).reshape(-1)
+                    else:
+                        da = np.zeros(0)
                     dz = np.r_[dv, da]
                     xn, an = step(x, aux, dz)
-                    rn = residuals(xn[None], X[None], layout, w)[0]
+                    rn = resid(xn)
                     cn_rows, _, _ = constraint_rows(xn, an, jacobian=False)
-                    cn = energy(xn, rn, m) + rho * (cn_rows @ cn_rows)
+                    cn = energy(xn, rn, m, P) + rho * (cn_rows @ cn_rows)
                     if np.isfinite(cn) and cn <= cost:
                         accepted = True
                         break
                     mu *= 10
                 if not accepted:
                     break
-                m = fit(xn)  # the closed-form best motion lowers the cost further
+                # The closed-form best motion lowers the pulls further; it does not see the turns'
+                # term, which depends on it, so it is kept only where the energy falls.
+                m2 = fit(xn)
+                P2 = turns(m2)
+                if energy(xn, rn, m2, P2) <= energy(xn, rn, m, P):
+                    m, P = m2, P2
                 done = (cost - cn <= stop * max(cost, 1e-300)
                         or np.abs(dz).max() <= 1e-15 * (1 + np.abs(x).max()))
                 x, aux, r = xn, an, rn
                 c, Jcx, Jca = constraint_rows(x, aux)
-                cost = energy(x, r, m) + rho * (c @ c)
+                cost = energy(x, r, m, P) + rho * (c @ c)
                 mu = max(mu / 10, 1e-12)
                 if done:
                     break
-    # Newton projection: minimum-norm corrections onto c = 0.
+    # Newton projection: minimum-norm corrections onto c = 0. An edge that meets a bound keeps its
+    # row from then on (held on that bound), so the active set only grows and cannot cycle.
+    if len(design.edges) and HOLD_BOUNDS:
+        held = design.bound_side(x)
     c, Jcx, Jca = constraint_rows(x, aux)
     Jc = sp.hstack([Jcx, Jca]).tocsr()
     steps = 0
     best = (np.abs(c).max(initial=0.0), x, aux)
+    history = [best[0]]
     while len(c) and np.abs(c).max() > ROUNDOFF * L and steps < NEWTON_ITER and Jc.shape[1]:
         steps += 1
         Jm = Jc @ sp.diags(1 / metric)
-        A = (Jm @ Jc.T).tocsc()
-        A = A + sp.diags(np.full(A.shape[0], 1e-14 * (float(A.diagonal().mean()) or 1.0)))
-        try:
-            lam = sla.splu(A, permc_spec="MMD_AT_PLUS_A").solve(c)
-        except RuntimeError:
-            break
-        dz = -(Jm.T @ lam)
-        x, aux = step(x, aux, dz)
-        c, Jcx, Jca = constraint_rows(x, aux)
+        A0 = (Jm @ Jc.T).tocsc()
+        base = float(A0.diagonal().mean()) or 1.0
+        before, held0 = c @ c, held
+        # Damped where the rows are nearly dependent (a taut chain of edges): the undamped
+        # minimum-norm step first, more damping only if it does not lower |c|.
+        for delta in DAMPING:
+            try:
+                lam = sla.splu(A0 + sp.diags(np.full(A0.shape[0], delta * base)),
+                               permc_spec="MMD_AT_PLUS_A").solve(c)
+            except RuntimeError:
+                continue
+            xn, an = step(x, aux, -(Jm.T @ lam))
+            if held0 is not None:
+                held = np.where(held0 != 0, held0, design.bound_side(xn))
+            cn, Jcx, Jca = constraint_rows(xn, an)
+            if cn @ cn < before:
+                break
+            held = held0
+        else:
+            break                        # no step lowers |c|: the rows contradict each other
+        x, aux, c = xn, an, cn
         Jc = sp.hstack([Jcx, Jca]).tocsr()
         top = np.abs(c).max(initial=0.0)
         if top < best[0]:
             best = (top, x, aux)
-        elif steps > 5 and top > 0.5 * best[0]:  # no longer converging: the rows contradict each other
-            break
+        history.append(top)
+        if len(history) > STALL and history[-1] > 0.5 * history[-1 - STALL]:
+            break                        # creeping: rows that meet only in the limit, or not at all
     top, x, aux = best
-    r = residuals(x[None], X[None], layout, w)[0]
+    r = resid(x)[:nfeat]
     m = fit(x)
     return GuidedProjection(V=x, motion=m, iterations=it, feature_rms=float(np.sqrt((r @ r) / len(r))), aux=aux,
                             row_residual=float(top), newton_steps=steps)
