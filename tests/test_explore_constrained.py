@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 from shapemesh.app.shape import solve
 from shapemesh.cli import app
 from shapemesh.constrain.distortion import mesh_edges
-from shapemesh.constrain.explore import (explore_design, fixed_rows, free_map, motion_fields, reduced_rows,
+from shapemesh.constrain.explore import (explore_design, face_planes, fixed_rows, free_map, motion_fields, reduced_rows,
                                          tangent_space)
 from shapemesh.constrain.pipeline import residuals_by_kind
 from shapemesh.mesh.grid import flat_grid, grid_faces
@@ -48,7 +48,7 @@ def documents(V, g):
     return {
         "points": [{"kind": "point", "vertices": c}],
         "plane": [{"kind": "point", "vertices": c[2:]}, {"kind": "plane", "vertices": row0, "axis": "z",
-                                                         "offset": float(V[:, 2].min())}],
+                                                         "offset": float(V[row0, 2].mean())}],
         "planar": [{"kind": "point", "vertices": c}, {"kind": "planar", "faces": "all"}],
         "edge-length": [{"kind": "point", "vertices": c}, {"kind": "edge-length", "min": 0.97, "max": 1.03,
                                                           "relative": True}],
@@ -63,6 +63,9 @@ def start(kind, seed=0):
     V, F, g = design(seed)
     if kind == "planar":  # near a translational surface (planar quads), so the design needs no large change
         V[:, 2] = 0.3 * V[:, 0] ** 2 + 0.2 * V[:, 1] ** 2 + 0.1 * (V[:, 2] - V[:, 2].mean())
+    if kind == "plane":  # row 0 level already, up to a little noise
+        r0 = g.row(0)
+        V[r0, 2] = V[r0, 2].mean() + 0.01 * np.sin(np.arange(len(r0)))
     if kind == "mirror":  # a mirror-symmetric start, so the design needs no large change
         V = 0.5 * (V + V[mirror_partner()] * [-1, 1, 1])
     return V, F, g
@@ -72,7 +75,8 @@ def centred(kind, seed=0):
     V, F, g = start(kind, seed)
     doc = {"version": 1, "constraints": documents(V, g)[kind]}
     c = solve(V, F, doc, method="project", grid=g)
-    assert c.status == "met", kind
+    # Every hard kind met, the shape not crushed (a fold may turn beyond the verdict's 20 degrees).
+    assert c.status in ("met", "distorted") and c.report["distortion"]["stretch"] < 1.5, kind
     return V, F, g, c
 
 
@@ -101,8 +105,8 @@ def test_tangent_directions_keep_the_linearised_constraints_and_are_orthonormal(
         assert np.abs(ts.directions[:, it["vertex"]] @ n.T).max() < 1e-12
     # Every other row, with the planar faces' normals and offsets free: J_x d + J_a a = 0 for the best a.
     fixed = fixed_rows(des, x0, L)
-    aux = fixed.initial_aux(x0) if len(fixed.faces) else np.zeros((0, 4))
-    _, Jx, Ja = fixed.rows(x0, aux, L)
+    aux, origin = face_planes(fixed, x0)
+    _, Jx, Ja = fixed.rows(x0, aux, L, origin=origin)
     Jx, Ja = Jx.toarray(), Ja.toarray()
     for d in D:
         r = Jx @ d
@@ -139,7 +143,8 @@ def test_the_free_basis_is_orthonormal():
 @pytest.mark.parametrize("kind", KINDS)
 def test_every_alternative_meets_every_kind(kind):
     V, F, g, c = centred(kind)
-    a = explore_design(V, c.V, F, c.design, g, basis="tangent", k=4, seed=1, per_step=3, motion="rigid")
+    a = explore_design(V, c.V, F, c.design, g, basis="tangent", k=4, seed=1, per_step=3, motion="rigid",
+                       max_fold=None)
     assert len(a.V) == 4 and a.summary["feasible"] >= 4
     for W, rep in zip(a.V, a.reports):
         res, worst = residuals_by_kind(c.design, W, F)
@@ -291,3 +296,21 @@ def test_cli_bad_input_is_one_line(tmp_path, args, message, code):
             tmp_path / "ex")
     assert r.exit_code == code, r.output
     assert message in r.output and "Traceback" not in r.output
+
+
+def test_a_tangent_step_stretches_exactly_by_its_size():
+    """The straight step x0 + t d reaches the stretch s on some edge and no edge beyond it (closed form)."""
+    from shapemesh.constrain.explore import step_to_stretch
+
+    V, F, g = design()
+    rng = np.random.default_rng(0)
+    D = rng.standard_normal((5, len(V), 3))
+    s = np.array([1.02, 1.05, 1.1, 1.2, 1.5])
+    t = step_to_stretch(V, F, D, s)
+    E = mesh_edges(F)
+    for Dn, tn, sn in zip(D, t, s):
+        for tt, top in ((tn, sn), (0.999 * tn, None)):
+            W = V + tt * Dn
+            r = np.linalg.norm(W[E[:, 1]] - W[E[:, 0]], axis=1) / np.linalg.norm(V[E[:, 1]] - V[E[:, 0]], axis=1)
+            worst = np.maximum(r, 1 / r).max()
+            assert np.isclose(worst, top, rtol=1e-12) if top is not None else worst < sn

@@ -576,7 +576,8 @@ def explore_alternatives(src, out, *, k: int = 8, basis: str = "tangent", seed: 
                          move_point=None, fix_plane=None, row: int | None = None, column: int | None = None,
                          vertices: str | None = None, hold=None, planar=None, edge_length=None, edge_ratio=None,
                          on_curve=None, keep_boundary: bool = False, mirror=None, close_to=None,
-                         fairness: float | None = None, motion: str = "rigid", smooth: float = 1.0, model=None,
+                         fairness: float | None = None, motion: str = MOTION, up: str | None = None,
+                         smooth: float = SMOOTH, model=None,
                          png: bool = True, device: str = "auto", weld: float | None = None) -> ExploredAlternatives:
     """K alternatives around a design that all meet its hard constraints; write OUT/alt_01.obj ..., OUT/design.obj
     (the design constrained: the centre), OUT/explore.json (each one's distortion report) and OUT/explore.png.
@@ -605,8 +606,8 @@ def explore_alternatives(src, out, *, k: int = 8, basis: str = "tangent", seed: 
         than this many degrees.
     constraints, fix_point, ..., fairness
         The constraints, as :func:`constrain_file` takes them.
-    motion, smooth
-        As :func:`constrain_file`'s (the free motions, the shape energy's smoothness weight).
+    motion, up, smooth
+        As :func:`constrain_file`'s (the free motions, the vertical, the shape energy's smoothness weight).
     model : path, optional
         Autoencoder for the learned bases [default: the model store's for the grid size].
 
@@ -626,18 +627,16 @@ def explore_alternatives(src, out, *, k: int = 8, basis: str = "tangent", seed: 
         raise ParameterError("candidates", f"must be at least k = {k} (got {candidates})")
     if not (np.isfinite(max_stretch) and max_stretch >= 1):
         raise ParameterError("max_stretch", f"must be a number >= 1 (got {max_stretch})")
-    if not (np.isfinite(max_fold) and 0 < max_fold <= 180):
-        raise ParameterError("max_fold", f"must be a number of degrees in (0, 180] (got {max_fold})")
     if basis == "tangent" and model is not None:
         raise ShapemeshError("--model goes with --basis data or jacobian; --basis tangent uses no model")
-    _check_options("project", motion, 1e4, smooth, max_stretch)
+    _check_options("project", motion, 1e4, smooth, max_stretch, max_fold)
     _output_folder(out)
     names = [f"alt_{i + 1:02d}.obj" for i in range(k)]
     refuse_overwriting_inputs(out, names + ["design.obj"] + (["explore.png"] if png else []) + ["explore.json"],
                               "explore", src, model, constraints)
     rest = constraint_set(constraints=constraints, hold=hold, planar=planar, edge_length=edge_length,
                           edge_ratio=edge_ratio, on_curve=on_curve, keep_boundary=keep_boundary, mirror=mirror,
-                          close_to=close_to, fairness=fairness)
+                          close_to=close_to, fairness=fairness, up=up)
     user = UserMesh.read(src, weld_for(src, weld))
     grid = user.require_grid()
     C = build_constraints(user.V, grid, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
@@ -648,19 +647,18 @@ def explore_alternatives(src, out, *, k: int = 8, basis: str = "tangent", seed: 
         if directions >= net.config.latent:
             raise ParameterError("directions", f"must be below the model's latent size {net.config.latent} (got "
                                  f"{directions})")
-    centre = solve(user.V, user.F, rest, method="project", grid=grid, max_stretch=max_stretch, motion=motion,
-                   smooth=smooth, linear=C)
+    centre = solve(user.V, user.F, rest, method="project", grid=grid, max_stretch=max_stretch, max_fold=max_fold,
+                   motion=motion, up=rest.up, smooth=smooth, linear=C)
     if centre.status == "infeasible":
         from shapemesh.constrain import Infeasible
 
         raise Infeasible(centre.r.verdict().replace("; the output is written, see the report's 'residuals', or "
                                                     "drop a constraint", "") + ": nothing to explore around")
     per_step = max(1, -(-candidates // 4))
-    up = np.eye(3)["xyz".index(rest.up or "z")]
+    vertical = np.eye(3)["xyz".index(rest.up or "z")]
     alt = explore_design(user.V, centre.V, user.F, centre.design, grid, basis=basis, k=k, seed=seed,
                          directions=directions, per_step=per_step, max_stretch=max_stretch, max_fold=max_fold,
-                         motion=motion, up=up,
-                         smooth=smooth, model=net)
+                         motion=motion, up=vertical, smooth=smooth, model=net)
     if len(alt.V) == 0:
         raise ShapemeshError(f"no candidate met the constraints within --max-stretch {max_stretch:g} and --max-fold "
                              f"{max_fold:g} ({alt.summary['failed']} failed, {alt.summary['over_stretched']} stretched "
@@ -678,7 +676,7 @@ def explore_alternatives(src, out, *, k: int = 8, basis: str = "tangent", seed: 
                    constraints=constraints, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
                    column=column, vertices=vertices, hold=hold, planar=planar, edge_length=edge_length,
                    edge_ratio=edge_ratio, on_curve=on_curve, keep_boundary=keep_boundary, mirror=mirror,
-                   close_to=close_to, fairness=fairness).to_document(),
+                   close_to=close_to, fairness=fairness, up=up).to_document(),
                "design": {"file": "design.obj", "status": centre.status, "distortion": centre.report["distortion"],
                           "residuals": centre.report.get("residuals")},
                **{key: v for key, v in alt.summary.items() if key != "basis"},

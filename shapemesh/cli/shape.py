@@ -289,9 +289,11 @@ def explore(
     mirror: list[str] = typer.Option(None, "--mirror", help="AXIS=VALUE or A,B,C=D: symmetric about the plane."),
     close_to: list[str] = typer.Option(None, "--close-to", help="REF.obj[:WEIGHT]: soft, close to a reference."),
     fairness: float = typer.Option(None, "--fairness", help="Soft: weight of straight, even grid lines."),
-    motion: str = typer.Option("rigid", "--motion", help="With -k: what the design may do for free (as "
-                               "constrain's); free motions are not alternatives."),
-    smooth: float = typer.Option(1.0, "--smooth", help="With -k: weight of a smooth change in the shape energy "
+    motion: str = typer.Option("upright", "--motion", help="With -k: what the design may do for free (as "
+                               "constrain's: upright, rigid, translation, none); free motions are not alternatives."),
+    up: str = typer.Option(None, "--up", help="With -k: the vertical, x, y or z \\[default: the constraints file's, "
+                           "else z]."),
+    smooth: float = typer.Option(10.0, "--smooth", help="With -k: weight of a smooth change in the shape energy "
                                  "(directions and projection), as constrain's."),
     model: Path = typer.Option(None, "--model", help="Autoencoder (.pt) for --basis data or jacobian \\[default: "
                                "the model store's for the grid size]."),
@@ -322,7 +324,8 @@ def explore(
     if k is not None or constrained or basis == "tangent":
         e = explore_alternatives(src, out, k=8 if k is None else k, basis=basis or "tangent", seed=seed,
                                  directions=8 if directions is None else directions, candidates=candidates,
-                                 max_stretch=max_stretch, max_fold=max_fold, **kinds, motion=motion, smooth=smooth, model=model,
+                                 max_stretch=max_stretch, max_fold=max_fold, **kinds, motion=motion, up=up, smooth=smooth,
+                                 model=model,
                                  device=device, weld=weld)
         s = e.summary
         stretch = max(r["change"]["stretch"] for r in s["alternatives"])

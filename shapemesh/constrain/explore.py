@@ -7,15 +7,11 @@ constraints, and the K of them that lie farthest apart chosen:
 
 directions
     ``tangent`` (no model; Yang et al. 2011 in spirit): the directions of
-    least change of the projection's shape-keeping energy ::
-
-        E(x) = |r(x)|^2 + smooth |D2 (x - x0)|^2 + anchor |x - x0|^2
-
-    (``r`` the length and angle residuals against ``x0``'s, ``D2`` the second
-    differences along grid lines) inside the null space of the constraints'
-    Jacobian at ``x0``: the smallest eigenpairs of its Gauss-Newton Hessian
-    ``H = J_r^T J_r + smooth D2^T D2 + anchor I`` restricted to that null
-    space, the free rigid motions taken out. Points and planes are met by the
+    least change of the projection's shape-keeping energy (lengths and angles,
+    the mesh's edges, every fold, a smooth change, :func:`shape_hessian`)
+    inside the null space of the constraints' Jacobian at ``x0``: the
+    smallest eigenpairs of its Gauss-Newton Hessian ``H`` restricted to that
+    null space, the free motions taken out. Points and planes are met by the
     free basis ``T`` (each vertex moves only in the directions they leave
     free); a planar face's normal and offset are eliminated per face (the
     left null vector of their 5 x 4 block), which leaves one linearised
@@ -55,22 +51,23 @@ import scipy.linalg as sl
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
-from shapemesh.constrain.distortion import distortion, mesh_edges
+from shapemesh.constrain.distortion import distortion, fold_hinges, mesh_edges
 from shapemesh.constrain.guided import NEWTON_ITER, ROUNDOFF
 from shapemesh.constrain.kinds import Design
-from shapemesh.constrain.project import ANCHOR, SMOOTH, second_differences
+from shapemesh.constrain.project import ANCHOR, EDGES, FOLDS, SMOOTH, second_differences
+from shapemesh.constrain.rigid import MOTION
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import kabsch
 from shapemesh.geometry.features import compute_features, dihedral_angles, feature_layout
-from shapemesh.integrate.residuals import BatchJacobian, angle_weights
+from shapemesh.integrate.residuals import BatchJacobian, angle_weights, hinge_terms
 from shapemesh.mesh.grid import grid_faces, line_triples
 from shapemesh.mesh.topology import GridMap
 
 BASES = ("tangent", "data", "jacobian")
 # Candidates turning a hinge by more than this (degrees) against the design are dropped (constrain's --max-fold).
 MAX_FOLD = 20.0
-# Step sizes of the tangent basis: the stretch each step would give to first order (the largest edge-length
-# ratio to the design along the straight step), so steps of every direction go equally far in distortion.
+# Step sizes of the tangent basis: the stretch of the straight step (the largest edge-length ratio, or its
+# inverse, to the design), so steps of every direction go equally far in distortion.
 TANGENT_STEPS = (1.02, 1.05, 1.1, 1.2)
 # Step sizes of the learned bases: in units of each latent direction's scale (the data's standard deviations
 # for 'data'; 5% of the grid's side of vertex motion, to first order, for 'jacobian').
@@ -123,6 +120,18 @@ def fixed_rows(design: Design, x0: np.ndarray, length: float) -> Design:
     return replace(design, edges=design.edges[act], lo=b, hi=b)
 
 
+def face_planes(design: Design, x: np.ndarray, origin: np.ndarray | None = None):
+    """The planar faces' best-fit planes at ``x``: (aux (p, 4): unit normal and offset from ``origin``; origin
+    (p, 3), by default the faces' centroids at ``x``)."""
+    if not len(design.faces):
+        return np.zeros((0, 4)), np.zeros((0, 3))
+    aux, c = design.initial_aux(x)
+    if origin is None:
+        return aux, c
+    aux[:, 3] = np.einsum("pc,pc->p", aux[:, :3], c - origin)
+    return aux, origin
+
+
 def reduced_rows(design: Design, x0: np.ndarray, length: float) -> np.ndarray:
     """The constraints' Jacobian at ``x0`` in the vertices alone (k, 3 nv), dense.
 
@@ -134,12 +143,12 @@ def reduced_rows(design: Design, x0: np.ndarray, length: float) -> np.ndarray:
     """
     d = fixed_rows(design, x0, length)
     p = len(d.faces)
-    aux = d.initial_aux(x0) if p else np.zeros((0, 4))
-    _, Jx, Ja = d.rows(x0, aux, length)
+    aux, origin = face_planes(d, x0)
+    _, Jx, Ja = d.rows(x0, aux, length, origin=origin)
     Jx = Jx.toarray()
     if not p:
         return Jx
-    Q = x0[d.faces]                                                      # (p, 4, 3)
+    Q = x0[d.faces] - origin[:, None]                                    # (p, 4, 3)
     blk = np.zeros((p, 5, 4))
     blk[:, :4, :3], blk[:, :4, 3] = Q, -1.0
     blk[:, 4, :3] = length * aux[:, :3]
@@ -153,14 +162,34 @@ def reduced_rows(design: Design, x0: np.ndarray, length: float) -> np.ndarray:
 
 
 def shape_hessian(x0: np.ndarray, F: np.ndarray, grid: GridMap, *, smooth: float = SMOOTH,
-                  anchor: float = ANCHOR) -> sp.csr_matrix:
-    """The projection's shape-keeping energy's Gauss-Newton Hessian at ``x0`` (3 nv, 3 nv), sparse:
-    ``J_r^T J_r + smooth D2^T D2 + anchor I`` (the residuals weighted as the projection weighs them)."""
+                  anchor: float = ANCHOR, edges: float = EDGES, folds: float = FOLDS) -> sp.csr_matrix:
+    """The projection's shape-keeping energy's Gauss-Newton Hessian at ``x0`` (3 nv, 3 nv), sparse::
+
+        J_r^T J_r + edges J_e^T J_e + folds w^2 J_f^T J_f + smooth D2^T D2 + anchor I
+
+    ``r`` the length and angle residuals (weighted as the projection weighs them), ``e`` the mesh's edge
+    lengths, ``f`` every fold (both diagonal splits of each quad, every edge between two quads), ``D2`` the
+    second differences along grid lines: the terms of :func:`~shapemesh.constrain.guided.project_design`."""
     nv = len(x0)
     layout = feature_layout(F)
     X = compute_features(x0, layout)
     w = angle_weights(X[None], layout)
-    J = BatchJacobian(layout, nv)(x0[None], w)
+    blocks = [BatchJacobian(layout, nv)(x0[None], w)]
+    if edges:
+        Es = mesh_edges(F)
+        d = x0[Es[:, 1]] - x0[Es[:, 0]]
+        u = np.sqrt(edges) * d / np.linalg.norm(d, axis=1, keepdims=True)
+        cols = np.c_[3 * Es[:, [0]] + np.arange(3), 3 * Es[:, [1]] + np.arange(3)]
+        blocks.append(sp.csr_matrix((np.c_[-u, u].ravel(), (np.repeat(np.arange(len(Es)), 6), cols.ravel())),
+                                    shape=(len(Es), 3 * nv)))
+    if folds:
+        Hf = fold_hinges(F)[0]
+        G = hinge_terms(*(x0[Hf[:, k]].T for k in range(4)), grad=True)[1]      # (4 corners, 3, h)
+        cols = 3 * Hf.T[:, None, :] + np.arange(3)[None, :, None]
+        rows = np.broadcast_to(np.arange(len(Hf)), G.shape)
+        blocks.append(sp.csr_matrix(((np.sqrt(folds) * float(w[0]) * G).ravel(), (rows.ravel(), cols.ravel())),
+                                    shape=(len(Hf), 3 * nv)))
+    J = sp.vstack(blocks).tocsr()
     H = (J.T @ J).tocsr() + anchor * sp.identity(3 * nv, format="csr")
     if smooth:
         D2 = second_differences(grid.perm[line_triples(grid.size)], nv)
@@ -193,7 +222,7 @@ class TangentSpace:
 
 
 def tangent_space(x0: np.ndarray, F: np.ndarray, design: Design, grid: GridMap, k: int, *, smooth: float = SMOOTH,
-                  anchor: float = ANCHOR, motion: str = "rigid", up=(0.0, 0.0, 1.0)) -> TangentSpace:
+                  anchor: float = ANCHOR, motion: str = MOTION, up=(0.0, 0.0, 1.0)) -> TangentSpace:
     """The ``k`` directions of least shape-energy change that keep the linearised constraints at ``x0``.
 
     Parameters
@@ -276,8 +305,9 @@ class Projector:
         self.fixed = fixed_rows(design, self.x0, self.L)
         self.T = free_map(design, nv)
         self.p = len(design.faces)
-        aux = design.initial_aux(self.x0) if self.p else np.zeros((0, 4))
-        c, Jx, Ja = self.fixed.rows(self.x0, aux, self.L)
+        # Offsets measured from the faces' centroids at the design: the same frame for every candidate.
+        aux, self.origin = face_planes(design, self.x0)
+        c, Jx, Ja = self.fixed.rows(self.x0, aux, self.L, origin=self.origin)
         self.k = len(c)
         self.H = shape_hessian(self.x0, F, grid, smooth=smooth, anchor=anchor)
         self.TH = (self.T.T @ self.H).tocsr()          # the pull's gradient: T^T H (x - Y), every coordinate
@@ -300,7 +330,7 @@ class Projector:
         Y = np.asarray(Y, float)
         lin, nv = self.design.linear, len(self.x0)
         X = np.stack([lin.meet(y) for y in Y]) if len(Y) else np.zeros((0, nv, 3))
-        aux = [self.design.initial_aux(x) if self.p else np.zeros((0, 4)) for x in X]
+        aux = [face_planes(self.design, x, self.origin)[0] for x in X]
         ok = np.ones(len(Y), bool)
         if self.lu is not None:
             f, na = self.f, self.na
@@ -310,7 +340,8 @@ class Projector:
                 idx = np.flatnonzero(active)
                 if not len(idx):
                     break
-                C = np.stack([self.fixed.rows(X[i], aux[i], self.L, jacobian=False)[0] for i in idx])   # (n, k)
+                C = np.stack([self.fixed.rows(X[i], aux[i], self.L, origin=self.origin, jacobian=False)[0]
+                              for i in idx])                                                          # (n, k)
                 top = np.abs(C).max(1, initial=0.0)
                 if first is None:
                     first = np.maximum(top, self.L)
@@ -361,7 +392,7 @@ class Projector:
                 rows_of = replace(des, edges=des.edges[sticky], lo=b, hi=b)
             else:
                 rows_of = des
-            c, Jx, Ja = rows_of.rows(x, aux, L)
+            c, Jx, Ja = rows_of.rows(x, aux, L, origin=self.origin)
             top = float(np.abs(c).max(initial=0.0))
             if top < best[0]:
                 best = (top, x, aux)
@@ -382,7 +413,7 @@ class Projector:
             if self.p:
                 aux = aux + dz[f:].reshape(-1, 4)
         _, x, aux = best
-        c = des.rows(x, aux, L, jacobian=False)[0]  # the design's own rows: bounds as they are
+        c = des.rows(x, aux, L, origin=self.origin, jacobian=False)[0]  # the design's own rows: bounds as they are
         return x, float(np.abs(c).max(initial=0.0)) / L
 
 
@@ -438,15 +469,33 @@ def random_combinations(rng: np.random.Generator, m: int, steps, per_step: int) 
     return c, np.repeat(np.asarray(steps, float), per_step)
 
 
+def step_to_stretch(x0: np.ndarray, F: np.ndarray, D: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Per direction ``D[n]`` (N, nv, 3) the step ``t`` at which the straight step ``x0 + t D[n]`` first stretches
+    or shrinks an edge by the factor ``s[n]`` (exactly: the least positive root over the edges of
+    ``|e + t de| = s |e|`` and ``= |e| / s``). Low-energy directions keep lengths to first order, so a
+    first-order rule would step them far too long."""
+    E = mesh_edges(F)
+    e = x0[E[:, 1]] - x0[E[:, 0]]                                         # (e, 3)
+    de = D[:, E[:, 1]] - D[:, E[:, 0]]                                    # (N, e, 3)
+    a = np.einsum("nec,nec->ne", de, de)
+    b = np.einsum("ec,nec->ne", e, de)
+    ee = np.einsum("ec,ec->e", e, e)
+    s = np.asarray(s, float)[:, None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        grow = (-b + np.sqrt(b * b + a * (s * s - 1) * ee)) / a               # the positive root: always real
+        c = (1 - 1 / (s * s)) * ee
+        disc = b * b - a * c
+        shrink = np.where((disc >= 0) & (b < 0), (-b - np.sqrt(np.maximum(disc, 0))) / a, np.inf)
+    t = np.minimum(np.where(a > 0, grow, np.inf), np.where(a > 0, shrink, np.inf)).min(1)
+    return np.where(np.isfinite(t), t, 0.0)
+
+
 def tangent_candidates(x0, F, ts: TangentSpace, rng, steps=TANGENT_STEPS, per_step: int = 8) -> Candidates:
     """The tangent directions' random unit combinations ``d``, each stepped to ``x0 + t d`` with ``t`` the step
-    whose first-order stretch is the step size ``s``: ``t = (s - 1) / max_e |e . de| / |e|^2``."""
+    whose straight line reaches the stretch ``s`` (:func:`step_to_stretch`): every step size is a distortion."""
     c, s = random_combinations(rng, len(ts.directions), steps, per_step)
     D = np.einsum("nm,mvc->nvc", c, ts.directions)
-    E = mesh_edges(F)
-    e = x0[E[:, 1]] - x0[E[:, 0]]
-    rate = np.abs(np.einsum("ec,nec->ne", e, D[:, E[:, 1]] - D[:, E[:, 0]])) / np.einsum("ec,ec->e", e, e)
-    t = (s - 1) / np.maximum(rate.max(1), 1e-300)
+    t = step_to_stretch(x0, F, D, s)
     return Candidates(Y=x0 + t[:, None, None] * D, coefficients=c, step=s)
 
 
@@ -548,7 +597,8 @@ def choose(V_in, x0, Y, F, grid, design, projector: Projector, k: int, max_stret
 
 def explore_design(V_in: np.ndarray, x0: np.ndarray, F: np.ndarray, design: Design, grid: GridMap, *,
                    basis: str = "tangent", k: int = 8, seed: int = 0, directions: int = 8, steps=None,
-                   per_step: int = 8, max_stretch: float | None = None, max_fold: float | None = MAX_FOLD, motion: str = "rigid", up=(0.0, 0.0, 1.0),
+                   per_step: int = 8, max_stretch: float | None = None, max_fold: float | None = MAX_FOLD,
+                   motion: str = MOTION, up=(0.0, 0.0, 1.0),
                    smooth: float = SMOOTH, anchor: float = ANCHOR, model=None) -> Alternatives:
     """K feasible alternatives around a constrained design.
 
