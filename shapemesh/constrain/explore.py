@@ -72,10 +72,12 @@ TANGENT_STEPS = (1.02, 1.05, 1.1, 1.2)
 # Step sizes of the learned bases: in units of each latent direction's scale (the data's standard deviations
 # for 'data'; 5% of the grid's side of vertex motion, to first order, for 'jacobian').
 LATENT_STEPS = (0.25, 0.5, 1.0, 2.0)
-# Chord iterations of the projection at most; the exact Newton finish follows.
-CHORD_ITER = 40
+# Chord iterations of the projection at most; the exact Newton finish follows. The chord converges only
+# linearly: on 16x16 with every face planar, stopping it at 1e-3 of the mean edge (at most 10 steps) and
+# letting Newton go on took 2.3 s for 32 candidates where 1e-7 (40 steps) took 3.1 s and failed 6 of them.
+CHORD_ITER = 10
 # The chord stops at this fraction of the mean edge; the exact Newton finish goes on to round-off.
-CHORD_TOL = 1e-7
+CHORD_TOL = 1e-3
 # A singular value of the stacked rows below this fraction of the largest counts as zero (the null space).
 RANK = 1e-10
 # The normals' and offsets' weight in the projection's metric (against the vertices' energy Hessian).
