@@ -18,6 +18,7 @@ through its first k principal directions (``--directions k``).
 
     OMP_NUM_THREADS=1 python benchmarks/bench_explore.py --models 8=AE8.pt,9=AE9.pt --data 8=GRIDS8.h5 \\
         --data 16=GRIDS16.h5 --latent-models 16=AE16.pt,32=AE32.pt --json OUT.json --png FIG.png
+    python benchmarks/bench_explore.py --markdown OUT.json      # the tables of docs/benchmarks.md
 """
 
 from __future__ import annotations
@@ -105,6 +106,46 @@ def parse_map(text: str | None) -> dict:
     return out
 
 
+def markdown(path: str) -> str:
+    """The tables of docs/benchmarks.md from a --json file: every row, the mean per basis, the latent sizes."""
+    d = json.loads(Path(path).read_text())
+    out = ["| mesh | scenario | basis | diversity (1.25) | diversity (1.1), K | edge ratios | dihedral | bending | "
+           "roughness | residual | failed | s |", "|" + "---|" * 12]
+    for r in d["rows"]:
+        out.append(f"| {r['mesh']} | {r['scenario']} | {r['basis']} | {100 * r['diversity']:.2f}% | "
+                   f"{100 * r['diversity_1.1']:.2f}%, {r['chosen_1.1']} | {r.get('ratio_min', 0):.2f}..{r.get('ratio_max', 0):.2f} | "
+                   f"{r.get('dihedral', 0):.1f} | {r.get('bending', 0):.2f} | {r.get('roughness', 0):.3f} | "
+                   f"{r.get('residual', 0):.0e} | {r['failed']}/{r['candidates']} | {r['seconds']:.2f} |")
+    out += ["", "| basis | cases | mean diversity (1.25) | mean diversity (1.1) | cases where it is the most diverse "
+            "(1.1) | mean s |", "|---|---|---|---|---|---|"]
+    both = {}
+    for r in d["rows"]:
+        both.setdefault((r["mesh"], r["scenario"]), {})[r["basis"]] = r
+    # Every case where all three ran and one of them explored at all (the diversity of a few chosen counts as
+    # it is; a centre crushed flat by its constraints leaves nothing to explore around).
+    learned = [k for k, v in both.items() if len(v) == 3 and max(r["diversity"] for r in v.values()) > 1e-4]
+    for b in ("tangent", "data", "jacobian"):
+        rs = [both[k][b] for k in learned]
+        wins = sum(max(both[k], key=lambda q: both[k][q]["diversity_1.1"]) == b for k in learned)
+        out.append(f"| {b} | {len(rs)} | {100 * np.mean([r['diversity'] for r in rs]):.2f}% | "
+                   f"{100 * np.mean([r['diversity_1.1'] for r in rs]):.2f}% | {wins} | "
+                   f"{np.mean([r['seconds'] for r in rs]):.2f} |")
+    if d["latent"]:
+        out += ["", "| model | mesh | diversity (1.25) | diversity (1.1) | edge ratios | dihedral | s |",
+                "|---|---|---|---|---|---|---|"]
+        for r in d["latent"]:
+            out.append(f"| {r['model']} | {r['mesh']} | {100 * r['diversity']:.2f}% | {100 * r['diversity_1.1']:.2f}% "
+                       f"| {r.get('ratio_min', 0):.2f}..{r.get('ratio_max', 0):.2f} | {r.get('dihedral', 0):.1f} | "
+                       f"{r['seconds']:.2f} |")
+        models = sorted({r["model"] for r in d["latent"]}, key=lambda m: [r["model"] for r in d["latent"]].index(m))
+        out += ["", "| model | mean diversity (1.25) | mean diversity (1.1) |", "|---|---|---|"]
+        for m in models:
+            rs = [r for r in d["latent"] if r["model"] == m]
+            out.append(f"| {m} | {100 * np.mean([r['diversity'] for r in rs]):.2f}% | "
+                       f"{100 * np.mean([r['diversity_1.1'] for r in rs]):.2f}% |")
+    return "\n".join(out)
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--models", help="N=AE.pt,...: the autoencoder per grid size for the learned bases")
@@ -114,7 +155,11 @@ def main():
     p.add_argument("--latent-meshes", type=int, default=2)
     p.add_argument("--json")
     p.add_argument("--png", help="picture: 8 alternatives per basis, quadmesh.obj with its edge on the ground")
+    p.add_argument("--markdown", metavar="JSON", help="print the tables of docs/benchmarks.md from a --json file")
     args = p.parse_args()
+    if args.markdown:
+        print(markdown(args.markdown))
+        return
     models = {n: load_model(Path(f)) for n, f in parse_map(args.models).items()}
     data = {}
     for d in args.data:
