@@ -242,7 +242,7 @@ def test_learned_bases_give_exact_alternatives(tiny_models, tiny_dataset):
 def test_cli_writes_k_alternatives_their_reports_and_a_picture(tmp_path):
     from tests.conftest import picture
 
-    V, F, g = design()
+    V, F, g = start("planar")
     write_obj(tmp_path / "d.obj", V, F)
     r = run("explore", tmp_path / "d.obj", "--hold", "corners", "--planar", "-k", 3, "--candidates", 8, "--seed",
             2, "-o", tmp_path / "ex")
