@@ -325,10 +325,11 @@ class Projector:
         K = K - sp.block_diag([sp.csr_matrix((f + na, f + na)), 1e-12 * scale * sp.identity(self.k)], format="csc")
         self.lu = sla.splu(K) if K.shape[0] else None
 
-    def project(self, Y: np.ndarray, chord_iter: int = CHORD_ITER) -> tuple[np.ndarray, np.ndarray]:
+    def project(self, Y: np.ndarray, chord_iter: int = CHORD_ITER, finish: bool = True):
         """Project meshes ``Y`` (N, nv, 3); returns the projections (N, nv, 3) and each one's largest row
         residual over the mean edge (N,) after the exact finish (the tolerance of ``constrain`` is 1e-9; NaN
-        where the projection diverged: the step went too far for the constraints)."""
+        where the projection diverged: the step went too far for the constraints). With ``finish`` False: the
+        chord's projections, NaN where it diverged, and the planar faces' planes (a list) for :meth:`finish`."""
         Y = np.asarray(Y, float)
         lin, nv = self.design.linear, len(self.x0)
         X = np.stack([lin.meet(y) for y in Y]) if len(Y) else np.zeros((0, nv, 3))
@@ -364,6 +365,9 @@ class Projector:
                     if self.p:
                         aux[i] = aux[i] + dz[f:f + na, j].reshape(-1, 4)
                 active[idx[done]] = False
+        if not finish:
+            X[~ok] = np.nan
+            return np.stack([lin.meet(x) for x in X]) if len(X) else X, aux
         out, res = np.full_like(X, np.nan), np.full(len(X), np.nan)
         for i, x in enumerate(X):
             if ok[i] and np.isfinite(x).all():
@@ -547,54 +551,83 @@ def evaluate(V_in, x0, W, F, grid: GridMap, design: Design) -> list[dict]:
 def choose(V_in, x0, Y, F, grid, design, projector: Projector, k: int, max_stretch: float | None,
            coefficients=None, step=None, seconds: dict | None = None, max_fold: float | None = None) -> Alternatives:
     """Project the candidates ``Y``, drop the failed, the over-stretched and the over-folded (a hinge turned by
-    more than ``max_fold`` degrees against the design), choose ``k`` by farthest points."""
+    more than ``max_fold`` degrees against the design), choose ``k`` by farthest points.
+
+    The chord projects every candidate (one factorisation); the exact finish, the costly part, runs only on
+    those the farthest-point choice reaches: a candidate it rejects (a kind left unmet, or beyond a limit once
+    exact) is skipped and the choice goes on, so the K are the farthest points of the accepted ones."""
     t = time.perf_counter()
-    W, res = projector.project(Y)
     seconds = dict(seconds or {})
+    W, aux = projector.project(Y, finish=False)
     seconds["projection"] = time.perf_counter() - t
     t = time.perf_counter()
     E = mesh_edges(F)
-    finite = np.isfinite(W).all((1, 2)) & np.isfinite(res)
-    length = lambda A: np.linalg.norm(A[..., E[:, 1], :] - A[..., E[:, 0], :], axis=-1)  # noqa: E731
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ratio = length(W) / length(x0)
-        stretch = np.where(finite, np.maximum(ratio, 1 / ratio).max(1), np.inf)
-    met = finite & (res <= 1e-9)
     hinges = feature_layout(F).hinges
-    d0 = dihedral_angles(x0, hinges)
-    fold = np.full(len(W), np.inf)
-    for i in np.flatnonzero(met):  # a loop over candidates (tens), each vectorised over the hinges
-        d = dihedral_angles(W[i], hinges) - d0
-        fold[i] = np.degrees(np.abs(np.arctan2(np.sin(d), np.cos(d))).max(initial=0.0))
-    stretched = met & (stretch > max_stretch if max_stretch is not None else False)
-    folded = met & ~stretched & (fold > max_fold if max_fold is not None else False)
-    ok = met & ~stretched & ~folded
+    a0 = dihedral_angles(x0, hinges)
+    L0 = np.linalg.norm(x0[E[:, 1]] - x0[E[:, 0]], axis=1)
+
+    def limits(w):
+        """(stretch, fold) of one mesh against the design."""
+        ratio = np.linalg.norm(w[E[:, 1]] - w[E[:, 0]], axis=1) / L0
+        d = dihedral_angles(w, hinges) - a0
+        return (float(np.maximum(ratio, 1 / ratio).max()),
+                float(np.degrees(np.abs(np.arctan2(np.sin(d), np.cos(d))).max(initial=0.0))))
+
+    finite = np.isfinite(W).all((1, 2))
+    sf = np.array([limits(w) if f else (np.inf, np.inf) for w, f in zip(W, finite)]).reshape(-1, 2)
+    over_s = lambda v: max_stretch is not None and v > max_stretch  # noqa: E731
+    over_f = lambda v: max_fold is not None and v > max_fold  # noqa: E731
+    stretched = finite & np.array([over_s(v) for v in sf[:, 0]], bool)
+    folded = finite & ~stretched & np.array([over_f(v) for v in sf[:, 1]], bool)
+    failed = ~finite
+    pool = np.flatnonzero(finite & ~stretched & ~folded)
     seconds["measure"] = time.perf_counter() - t
     t = time.perf_counter()
     diag = own_diagonal(x0)
-    idx = np.flatnonzero(ok)
-    chosen, Dm = farthest_points(W[idx], x0, k, diag) if len(idx) else ([], np.zeros((0, 0)))
-    seconds["choice"] = time.perf_counter() - t
-    pick = idx[chosen]
-    Dk = Dm[np.ix_(chosen, chosen)]
+    D = pairwise_distance(np.concatenate([x0[None], W[pool]]), diag) if len(pool) else np.zeros((1, 1))
+    near = D[0, 1:].copy()
+    chosen, finished, res = [], {}, {}
+    t_finish = 0.0
+    while len(chosen) < k and len(near) and near.max() >= 0:
+        c = int(np.argmax(near))
+        i = int(pool[c])
+        tf = time.perf_counter()
+        w, r = projector.finish(W[i], aux[i])
+        t_finish += time.perf_counter() - tf
+        near[c] = -1.0
+        if not (np.isfinite(w).all() and r <= 1e-9):
+            failed[i] = True
+            continue
+        st, fo = limits(w)
+        if over_s(st) or over_f(fo):
+            (stretched if over_s(st) else folded)[i] = True
+            continue
+        finished[i], res[i] = w, r
+        chosen.append(c)
+        near = np.minimum(near, np.where(near < 0, -1.0, D[c + 1, 1:]))
+    seconds["finish"] = t_finish
+    seconds["choice"] = time.perf_counter() - t - t_finish
+    pick = pool[chosen]
+    Wk = np.stack([finished[int(i)] for i in pick]) if len(pick) else np.zeros((0,) + x0.shape)
     kk = len(pick)
-    diversity = float(Dk[np.triu_indices(kk, 1)].mean()) if kk > 1 else 0.0
-    d0 = pairwise_distance(np.concatenate([x0[None], W[pick]]), diag)[0, 1:] if kk else np.zeros(0)
+    Dk = pairwise_distance(np.concatenate([x0[None], Wk]), diag) if kk else np.zeros((1, 1))
+    diversity = float(Dk[1:, 1:][np.triu_indices(kk, 1)].mean()) if kk > 1 else 0.0
     t = time.perf_counter()
-    reports = evaluate(V_in, x0, W[pick], F, grid, design)
+    reports = evaluate(V_in, x0, Wk, F, grid, design)
     seconds["report"] = time.perf_counter() - t
     out = []
     for n, i in enumerate(pick):
-        r = dict(reports[n], distance_from_design=float(d0[n]), candidate=int(i), residual_over_mean_edge=float(res[i]))
+        r = dict(reports[n], distance_from_design=float(Dk[0, n + 1]), candidate=int(i),
+                 residual_over_mean_edge=float(res[int(i)]))
         if coefficients is not None:
             r["coefficients"] = np.asarray(coefficients[i]).tolist()
             r["step"] = float(step[i])
         out.append(r)
-    summary = {"candidates": len(Y), "failed": int((~met).sum()), "over_stretched": int(stretched.sum()),
+    summary = {"candidates": len(Y), "failed": int(failed.sum()), "over_stretched": int(stretched.sum()),
                "over_folded": int(folded.sum()), "max_fold": max_fold,
-               "feasible": int(ok.sum()), "chosen": kk, "diversity": diversity,
-               "max_stretch": max_stretch, "seconds": seconds}
-    return Alternatives(V=W[pick], design=x0, reports=out, summary=summary)
+               "feasible": int(len(Y) - failed.sum() - stretched.sum() - folded.sum()), "chosen": kk,
+               "diversity": diversity, "max_stretch": max_stretch, "seconds": seconds}
+    return Alternatives(V=Wk, design=x0, reports=out, summary=summary)
 
 
 def explore_design(V_in: np.ndarray, x0: np.ndarray, F: np.ndarray, design: Design, grid: GridMap, *,
