@@ -329,12 +329,14 @@ class Projector:
         """Project meshes ``Y`` (N, nv, 3); returns the projections (N, nv, 3) and each one's largest row
         residual over the mean edge (N,) after the exact finish (the tolerance of ``constrain`` is 1e-9; NaN
         where the projection diverged: the step went too far for the constraints). With ``finish`` False: the
-        chord's projections, NaN where it diverged, and the planar faces' planes (a list) for :meth:`finish`."""
+        chord's projections, NaN where it diverged, the planar faces' planes (a list) for :meth:`finish`, and
+        whether the chord came within :data:`CHORD_TOL` of the rows (N,)."""
         Y = np.asarray(Y, float)
         lin, nv = self.design.linear, len(self.x0)
         X = np.stack([lin.meet(y) for y in Y]) if len(Y) else np.zeros((0, nv, 3))
         aux = [face_planes(self.design, x, self.origin)[0] for x in X]
         ok = np.ones(len(Y), bool)
+        near = np.zeros(len(Y), bool)   # the chord came within CHORD_TOL of the rows
         if self.lu is not None:
             f, na = self.f, self.na
             active = np.ones(len(Y), bool)
@@ -365,9 +367,12 @@ class Projector:
                     if self.p:
                         aux[i] = aux[i] + dz[f:f + na, j].reshape(-1, 4)
                 active[idx[done]] = False
+                near[idx[done & ~bad]] = True
+        else:
+            near[:] = True
         if not finish:
             X[~ok] = np.nan
-            return np.stack([lin.meet(x) for x in X]) if len(X) else X, aux
+            return (np.stack([lin.meet(x) for x in X]) if len(X) else X), aux, near
         out, res = np.full_like(X, np.nan), np.full(len(X), np.nan)
         for i, x in enumerate(X):
             if ok[i] and np.isfinite(x).all():
@@ -558,7 +563,7 @@ def choose(V_in, x0, Y, F, grid, design, projector: Projector, k: int, max_stret
     exact) is skipped and the choice goes on, so the K are the farthest points of the accepted ones."""
     t = time.perf_counter()
     seconds = dict(seconds or {})
-    W, aux = projector.project(Y, finish=False)
+    W, aux, close = projector.project(Y, finish=False)
     seconds["projection"] = time.perf_counter() - t
     t = time.perf_counter()
     E = mesh_edges(F)
@@ -577,8 +582,10 @@ def choose(V_in, x0, Y, F, grid, design, projector: Projector, k: int, max_stret
     sf = np.array([limits(w) if f else (np.inf, np.inf) for w, f in zip(W, finite)]).reshape(-1, 2)
     over_s = lambda v: max_stretch is not None and v > max_stretch  # noqa: E731
     over_f = lambda v: max_fold is not None and v > max_fold  # noqa: E731
-    stretched = finite & np.array([over_s(v) for v in sf[:, 0]], bool)
-    folded = finite & ~stretched & np.array([over_f(v) for v in sf[:, 1]], bool)
+    # Limits judged before the finish only where the chord came close (within 1e-3 of the mean edge: the finish
+    # moves those by no more); the others are judged once exact.
+    stretched = finite & close & np.array([over_s(v) for v in sf[:, 0]], bool)
+    folded = finite & close & ~stretched & np.array([over_f(v) for v in sf[:, 1]], bool)
     failed = ~finite
     pool = np.flatnonzero(finite & ~stretched & ~folded)
     seconds["measure"] = time.perf_counter() - t
