@@ -310,7 +310,7 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
     Q = None if D2 is None else (T.T @ (D2.T @ D2) @ T).tocsr()
     jac = BatchJacobian(layout, nv)
     cost = cost_of(x, r, m, P)
-    mu, it, solver = 1e-6, 0, None
+    mu, nu, it, solver = 1e-6, 2.0, 0, None
     for it in range(1, max_iter + 1):
         J = jacobian(x) @ T
         e = (x - m(Y)).reshape(-1)
@@ -332,11 +332,19 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
                 cn = cost_of(xn, rn, m, P)
                 if cn <= cost:
                     break
-            mu *= 10
+            mu, nu = mu * nu, nu * 2
             if mu > 1e12:
                 break
         if dy is None or cn > cost:
             break
+        # Nielsen's damping update from the gain ratio (actual over predicted
+        # decrease; predicted: -g.dy + mu scale |dy|^2 for the damped model):
+        # the old /10 on success, *10 on failure was rejected at about every
+        # other step and crept along at mu 0.1-1 (86 steps, 176 solves on the
+        # planar shell's crown); this takes 3.3x less time over bench_peers'
+        # 45 cases for the same results (docs/benchmarks.md).
+        rho = (cost - cn) / max(-(g @ dy) + mu * scale * (dy @ dy), 1e-300)
+        mu_next, nu = mu * max(1 / 3, 1 - (2 * min(rho, 1.0) - 1) ** 3), 2.0
         # The closed-form best motion lowers the pulls further; it does not
         # see the turns' term, which depends on it, so it is kept only where
         # the whole cost falls.
@@ -347,7 +355,7 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
             m, P, cn = m2, P2, c2
         done = cost - cn <= tol * max(cost, 1e-300) or np.abs(dy).max() <= 1e-15 * (1 + np.abs(x).max())
         x, r, cost = xn, rn, cn
-        mu = max(mu / 10, 1e-12)
+        mu = max(mu_next, 1e-12)
         if done:
             break
     return Projection(V=x, motion=m, iterations=it, feature_rms=float(np.sqrt((r[:nfeat] @ r[:nfeat]) / nfeat)))
