@@ -61,16 +61,28 @@ ANCHOR_HELD = 1e-2
 # whose raised crowns stretched to a median 1.08/1.18/1.42 (ShapeOp
 # 1.02/1.03/1.10), the grid smooth 0.1-100, edges 0-10000, folds 0-300 gave
 # 1.018/1.033/1.095 with folds 3.7/8.3/24.4 degrees (ShapeOp 7.6/15.3/21.4).
-# Heavier folds (100) fold less (22.0) but stretch more (1.120); none met both.
+# Heavier folds (100) fold less (22.0) but stretch more (1.120); none met both
+# with the fold term quadratic. With FOLD_SOFT below (and EDGES 6000):
+# 1.013/1.025/1.091 with folds 3.8/8.2/18.7.
 SMOOTH = 10.0
 # Weight of a term that keeps the mesh's own edges (face sides) at their
 # lengths, beside the features (whose lengths include face diagonals and
 # lengths across two faces, which resist bending as much as stretching).
-EDGES = 3000.0
+# 6000 with FOLD_SOFT (3000 with a quadratic fold term).
+EDGES = 6000.0
 # Weight of a term that keeps every fold (both diagonal splits of every quad,
 # and every edge between two quads: what the verdict measures) at its angle,
 # in length units as the features' angles are.
 FOLDS = 60.0
+# The fold term's residual is ``d sqrt(1 + (d / FOLD_SOFT)^2)`` for a fold
+# change ``d`` (its energy ``d^2 + d^4 / FOLD_SOFT^2``): quadratic for small
+# folds, quartic beyond FOLD_SOFT (radians of 20 degrees), so the largest
+# folds (a raised crown's cone at its top; what the verdict measures) cost
+# more than many small ones. On bench_peers' 45 cases (docs/benchmarks.md):
+# the 20% crown's median fold 24.4 -> 18.7 degrees (ShapeOp 21.4) at
+# stretch 1.091 (ShapeOp 1.103); weighting the hinges by their length or by
+# discrete shells' |e| / sqrt(area) instead moved it by under 1.2 degrees.
+FOLD_SOFT = np.radians(20.0)
 # Weight of the change's turn (its least-squares rigid turn, in length units,
 # against the features' weight 1 and the edges' EDGES): large, so that what
 # the motion does not allow does not happen (issue 24's tipping cases: tilt
@@ -210,9 +222,9 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
     edges : float, optional
         Weight of ``sum_e (|e| - |e|_Y)^2`` over the mesh's edges (default ``EDGES``).
     folds : float, optional
-        Weight of ``sum_h (w (theta_h - theta_h(Y)))^2`` over every fold
-        (:func:`~shapemesh.constrain.distortion.fold_hinges`; ``w`` the
-        features' angle weight), default ``FOLDS``.
+        Weight of ``sum_h w^2 (d_h^2 + d_h^4 / FOLD_SOFT^2)``, ``d_h = theta_h - theta_h(Y)``,
+        over every fold (:func:`~shapemesh.constrain.distortion.fold_hinges`;
+        ``w`` the features' angle weight), default ``FOLDS``.
 
     Returns
     -------
@@ -242,7 +254,8 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
         if ew:
             r.append(np.sqrt(ew) * (np.linalg.norm(x[E[:, 1]] - x[E[:, 0]], axis=1) - E0))
         if fw:
-            r.append(fscale * wrap_angle(fold_terms(x, False)[0] - theta0))
+            d = wrap_angle(fold_terms(x, False)[0] - theta0)
+            r.append(fscale * d * np.sqrt(1 + (d / FOLD_SOFT) ** 2))
         return np.concatenate(r)
 
     def jacobian(x):
@@ -254,7 +267,9 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
             blocks.append(sp.csr_matrix((np.c_[-u, u].ravel(), (np.repeat(np.arange(len(E)), 6), cols.ravel())),
                                         shape=(len(E), 3 * nv)))
         if fw:
-            G = fold_terms(x, True)[1]                       # (4 corners, 3, h)
+            theta, G = fold_terms(x, True)                   # (4 corners, 3, h)
+            q = (wrap_angle(theta - theta0) / FOLD_SOFT) ** 2
+            G = G * ((1 + 2 * q) / np.sqrt(1 + q))           # d/dd of d sqrt(1 + d^2 / soft^2)
             cols = 3 * Hf.T[:, None, :] + np.arange(3)[None, :, None]
             rows = np.broadcast_to(np.arange(len(Hf)), G.shape)
             blocks.append(sp.csr_matrix(((fscale * G).ravel(), (rows.ravel(), cols.ravel())),
