@@ -34,6 +34,7 @@ raised crown down).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
@@ -230,17 +231,18 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
     -------
     Projection
     """
-    layout = layout or feature_layout(F)
+    topo = _topology(np.ascontiguousarray(F, dtype=np.int64).tobytes(), len(F))
+    layout = layout or topo[0]
     Y = np.asarray(V0, dtype=np.float64)
     nv = len(Y)
     X = compute_features(Y, layout) if target is None else np.asarray(target, float)
     w = angle_weights(X[None], layout)
     ew = float(EDGES if edges is None else edges)
-    E = _edges(F) if ew else np.zeros((0, 2), np.int64)
+    E = topo[1] if ew else np.zeros((0, 2), np.int64)
     E0 = np.linalg.norm(Y[E[:, 1]] - Y[E[:, 0]], axis=1)
     nfeat = len(X)
     fw = float(FOLDS if folds is None else folds)
-    Hf = fold_hinges(F)[0] if fw else np.zeros((0, 4), np.int64)
+    Hf = topo[2] if fw else np.zeros((0, 4), np.int64)
     fscale = np.sqrt(fw) * float(w[0])
 
     def fold_terms(x, grad):
@@ -399,6 +401,19 @@ def _refuse_collapsed(x: np.ndarray, F: np.ndarray, Y: np.ndarray, constraints: 
                          + (f" ({', '.join(repr(t) for t in labels)})" if labels else "")
                          + f": {len(bad)} edge{'s' * (len(bad) > 1)} of the mesh collapse where the constraints meet "
                          f"it; constrain fewer vertices onto one plane, or planes that cross the rows{held}")
+
+
+@lru_cache(maxsize=16)
+def _topology(faces: bytes, m: int) -> tuple[FeatureLayout, np.ndarray, np.ndarray]:
+    """``F``'s feature layout, edges and fold hinges, kept for the next call on the same faces.
+
+    A drag in the live service projects one mesh many times; at 16x16 these
+    took 17 ms of a warm step's ~100.
+    """
+    F = np.frombuffer(faces, dtype=np.int64).reshape(m, 4)
+    E, Hf = _edges(F), fold_hinges(F)[0]
+    E.flags.writeable = Hf.flags.writeable = False
+    return feature_layout(F), E, Hf
 
 
 def _edges(F: np.ndarray) -> np.ndarray:
