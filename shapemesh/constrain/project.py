@@ -83,6 +83,10 @@ FOLDS = 60.0
 # the 20% crown's median fold 24.4 -> 18.7 degrees (ShapeOp 21.4) at
 # stretch 1.091 (ShapeOp 1.103); weighting the hinges by their length or by
 # discrete shells' |e| / sqrt(area) instead moved it by under 1.2 degrees.
+# A continuation: the solve runs with the quadratic fold term until it stops,
+# then goes on with the soft one from there. Soft from the start crumpled
+# some cases (a fold of 140 degrees on the planar COMPAS shell's 20% crown,
+# 65 with the quadratic term, 75 with the continuation).
 FOLD_SOFT = np.radians(20.0)
 # Weight of the change's turn (its least-squares rigid turn, in length units,
 # against the features' weight 1 and the edges' EDGES): large, so that what
@@ -250,6 +254,7 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
         return theta, G
 
     theta0 = fold_terms(Y, False)[0]
+    soft = [np.inf]  # the fold term's FOLD_SOFT: quadratic first (the module notes at FOLD_SOFT)
 
     def resid(x):
         r = [residuals(x[None], X[None], layout, w)[0]]
@@ -257,7 +262,7 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
             r.append(np.sqrt(ew) * (np.linalg.norm(x[E[:, 1]] - x[E[:, 0]], axis=1) - E0))
         if fw:
             d = wrap_angle(fold_terms(x, False)[0] - theta0)
-            r.append(fscale * d * np.sqrt(1 + (d / FOLD_SOFT) ** 2))
+            r.append(fscale * d * np.sqrt(1 + (d / soft[0]) ** 2))
         return np.concatenate(r)
 
     def jacobian(x):
@@ -270,7 +275,7 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
                                         shape=(len(E), 3 * nv)))
         if fw:
             theta, G = fold_terms(x, True)                   # (4 corners, 3, h)
-            q = (wrap_angle(theta - theta0) / FOLD_SOFT) ** 2
+            q = (wrap_angle(theta - theta0) / soft[0]) ** 2
             G = G * ((1 + 2 * q) / np.sqrt(1 + q))           # d/dd of d sqrt(1 + d^2 / soft^2)
             cols = 3 * Hf.T[:, None, :] + np.arange(3)[None, :, None]
             rows = np.broadcast_to(np.arange(len(Hf)), G.shape)
@@ -373,6 +378,11 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
         done = cost - cn <= tol * max(cost, 1e-300) or np.abs(dy).max() <= 1e-15 * (1 + np.abs(x).max())
         x, r, cost = xn, rn, cn
         mu = max(mu_next, 1e-12)
+        if done and soft[0] != FOLD_SOFT and fw:
+            soft[0] = FOLD_SOFT
+            r = resid(x)
+            cost = cost_of(x, r, m, P)
+            done = False
         if done:
             break
     return Projection(V=x, motion=m, iterations=it, feature_rms=float(np.sqrt((r[:nfeat] @ r[:nfeat]) / nfeat)))
