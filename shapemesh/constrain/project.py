@@ -84,10 +84,17 @@ FOLDS = 60.0
 # stretch 1.091 (ShapeOp 1.103); weighting the hinges by their length or by
 # discrete shells' |e| / sqrt(area) instead moved it by under 1.2 degrees.
 # A continuation: the solve runs with the quadratic fold term until it stops,
-# then goes on with the soft one from there. Soft from the start crumpled
-# some cases (a fold of 140 degrees on the planar COMPAS shell's 20% crown,
-# 65 with the quadratic term, 75 with the continuation).
+# then goes on with the soft one from there (FOLD_START_TOL). Soft from the
+# start crumpled some cases (a fold of 140 degrees on the planar COMPAS
+# shell's 20% crown, 65 with the quadratic term alone).
 FOLD_SOFT = np.radians(20.0)
+# The quadratic start stops where a step lowers its cost by under this
+# fraction (not the solve's tol): run to tol, the soft term then took 1789
+# steps over the 45 cases against 1204 with the quadratic term alone, and
+# the planar shell's 20% crown folded 75 degrees; from 1e-3 1420 steps, the
+# largest fold of the 45 38 degrees (65 with the quadratic term alone), the
+# crowns as above.
+FOLD_START_TOL = 1e-3
 # Weight of the change's turn (its least-squares rigid turn, in length units,
 # against the features' weight 1 and the edges' EDGES): large, so that what
 # the motion does not allow does not happen (issue 24's tipping cases: tilt
@@ -363,8 +370,9 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
         # decrease; predicted: -g.dy + mu scale |dy|^2 for the damped model):
         # the old /10 on success, *10 on failure was rejected at about every
         # other step and crept along at mu 0.1-1 (86 steps, 176 solves on the
-        # planar shell's crown); this takes 3.3x less time over bench_peers'
-        # 45 cases for the same results (docs/benchmarks.md).
+        # planar shell's crown). Measured in CPU time it saves only 4% a step
+        # over bench_peers' 45 cases (the same number of steps); results within
+        # 0.7 degrees of fold (docs/benchmarks.md).
         rho = (cost - cn) / max(-(g @ dy) + mu * scale * (dy @ dy), 1e-300)
         mu_next, nu = mu * max(1 / 3, 1 - (2 * min(rho, 1.0) - 1) ** 3), 2.0
         # The closed-form best motion lowers the pulls further; it does not
@@ -375,7 +383,8 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
         c2 = cost_of(xn, rn, m2, P2)
         if c2 <= cn:
             m, P, cn = m2, P2, c2
-        done = cost - cn <= tol * max(cost, 1e-300) or np.abs(dy).max() <= 1e-15 * (1 + np.abs(x).max())
+        stop = tol if soft[0] == FOLD_SOFT or not fw else FOLD_START_TOL
+        done = cost - cn <= stop * max(cost, 1e-300) or np.abs(dy).max() <= 1e-15 * (1 + np.abs(x).max())
         x, r, cost = xn, rn, cn
         mu = max(mu_next, 1e-12)
         if done and soft[0] != FOLD_SOFT and fw:
