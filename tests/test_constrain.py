@@ -364,7 +364,7 @@ def test_distorting_result_is_written_and_exits_3(tmp_path):
     assert report["residual_max_over_diagonal"] == 0 and out.exists()
     i, j = report["distortion"]["worst_edge"]
     assert f"edge {i}-{j}" in r.output
-    # Looser tolerances accept it (the fold limit too: the crown creases by 96 degrees).
+    # Looser tolerances accept it (the fold limit too: the crown creases by 38 degrees).
     r = run("constrain", DATA / "hypar.obj", *pts, "--move-point", f"{mid}=0,0,3", "-o", out, "--max-stretch", 3,
             "--report", rep)
     assert r.exit_code == 3 and "changed by " in r.output and "(limit 20)" in r.output, r.output

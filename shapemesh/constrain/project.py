@@ -63,18 +63,21 @@ ANCHOR_HELD = 1e-2
 # 1.02/1.03/1.10), the grid smooth 0.1-100, edges 0-10000, folds 0-300 gave
 # 1.018/1.033/1.095 with folds 3.7/8.3/24.4 degrees (ShapeOp 7.6/15.3/21.4).
 # Heavier folds (100) fold less (22.0) but stretch more (1.120); none met both
-# with the fold term quadratic. With FOLD_SOFT below (and EDGES 6000):
-# 1.013/1.025/1.091 with folds 3.8/8.2/18.7.
+# with the fold term quadratic. With FOLD_SOFT below (and FOLDS 30):
+# 1.016/1.026/1.092 with folds 3.9/8.4/18.7.
 SMOOTH = 10.0
 # Weight of a term that keeps the mesh's own edges (face sides) at their
 # lengths, beside the features (whose lengths include face diagonals and
 # lengths across two faces, which resist bending as much as stretching).
-# 6000 with FOLD_SOFT (3000 with a quadratic fold term).
-EDGES = 6000.0
+# 6000 with FOLD_SOFT and FOLDS 60 met the crowns as well (1.013/1.025/1.091,
+# folds 3.8/8.2/18.7), but crumpled the hypar's crown raised 3 m (edge
+# ratios 0.61..1.41, fold 96 degrees; here 0.997..1.418, 38).
+EDGES = 3000.0
 # Weight of a term that keeps every fold (both diagonal splits of every quad,
 # and every edge between two quads: what the verdict measures) at its angle,
-# in length units as the features' angles are.
-FOLDS = 60.0
+# in length units as the features' angles are. 30 with FOLD_SOFT (60 with
+# the fold term quadratic).
+FOLDS = 30.0
 # The fold term's residual is ``d sqrt(1 + (d / FOLD_SOFT)^2)`` for a fold
 # change ``d`` (its energy ``d^2 + d^4 / FOLD_SOFT^2``): quadratic for small
 # folds, quartic beyond FOLD_SOFT (radians of 20 degrees), so the largest
