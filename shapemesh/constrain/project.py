@@ -84,7 +84,7 @@ FOLDS = 30.0
 # folds (a raised crown's cone at its top; what the verdict measures) cost
 # more than many small ones. On bench_peers' 45 cases (docs/benchmarks.md):
 # the 20% crown's median fold 24.4 -> 18.7 degrees (ShapeOp 21.4) at
-# stretch 1.091 (ShapeOp 1.103); weighting the hinges by their length or by
+# stretch 1.092 (ShapeOp 1.103); weighting the hinges by their length or by
 # discrete shells' |e| / sqrt(area) instead moved it by under 1.2 degrees.
 # A continuation: the solve runs with the quadratic fold term until it stops,
 # then goes on with the soft one from there (FOLD_START_TOL). Soft from the
@@ -96,7 +96,8 @@ FOLD_SOFT = np.radians(20.0)
 # steps over the 45 cases against 1204 with the quadratic term alone, and
 # the planar shell's 20% crown folded 75 degrees; from 1e-3 1420 steps, the
 # largest fold of the 45 38 degrees (65 with the quadratic term alone), the
-# crowns as above.
+# crowns as above (those with EDGES 6000, FOLDS 60; the defaults: 1251 steps,
+# largest fold 38).
 FOLD_START_TOL = 1e-3
 # Weight of the change's turn (its least-squares rigid turn, in length units,
 # against the features' weight 1 and the edges' EDGES): large, so that what
