@@ -54,7 +54,7 @@ import scipy.sparse.linalg as sla
 from shapemesh.constrain.distortion import distortion, fold_hinges, mesh_edges
 from shapemesh.constrain.guided import NEWTON_ITER, ROUNDOFF
 from shapemesh.constrain.kinds import Design
-from shapemesh.constrain.project import ANCHOR, EDGES, FOLDS, SMOOTH, second_differences
+from shapemesh.constrain.project import ANCHOR, EDGES, FOLDS_QUADRATIC, SMOOTH, second_differences
 from shapemesh.constrain.rigid import MOTION
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import kabsch
@@ -164,7 +164,7 @@ def reduced_rows(design: Design, x0: np.ndarray, length: float) -> np.ndarray:
 
 
 def shape_hessian(x0: np.ndarray, F: np.ndarray, grid: GridMap, *, smooth: float = SMOOTH,
-                  anchor: float = ANCHOR, edges: float = EDGES, folds: float = FOLDS) -> sp.csr_matrix:
+                  anchor: float = ANCHOR, edges: float = EDGES, folds: float = FOLDS_QUADRATIC) -> sp.csr_matrix:
     """The projection's shape-keeping energy's Gauss-Newton Hessian at ``x0`` (3 nv, 3 nv), sparse::
 
         J_r^T J_r + edges J_e^T J_e + folds w^2 J_f^T J_f + smooth D2^T D2 + anchor I

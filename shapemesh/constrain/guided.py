@@ -38,7 +38,7 @@ import scipy.sparse.linalg as sla
 from shapemesh.constrain.distortion import mesh_edges
 from shapemesh.constrain.kinds import Design
 from shapemesh.constrain.distortion import fold_hinges
-from shapemesh.constrain.project import (ANCHOR, EDGES, FOLDS, HOLD, TURN_DAMP, Projection, pinned_turn,
+from shapemesh.constrain.project import (ANCHOR, EDGES, FOLDS_QUADRATIC, HOLD, TURN_DAMP, Projection, pinned_turn,
                                          second_differences, turn_modes)
 from shapemesh.constrain.rigid import UP, procrustes, up_vector
 from shapemesh.geometry.features import FeatureLayout, compute_features, feature_layout, wrap_angle
@@ -189,7 +189,7 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
     ew = float(EDGES if edges is None else edges)
     Es = mesh_edges(F) if ew else np.zeros((0, 2), np.int64)
     E0 = np.linalg.norm(Y[Es[:, 1]] - Y[Es[:, 0]], axis=1)
-    fw = float(FOLDS if folds is None else folds)
+    fw = float(FOLDS_QUADRATIC if folds is None else folds)
     Hf = fold_hinges(F)[0] if fw else np.zeros((0, 4), np.int64)
     fscale = np.sqrt(fw) * float(w[0])
     theta0 = hinge_terms(*(Y[Hf[:, k]].T for k in range(4)), grad=False)[0] if fw else np.zeros(0)

@@ -34,6 +34,7 @@ raised crown down).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
@@ -61,16 +62,47 @@ ANCHOR_HELD = 1e-2
 # whose raised crowns stretched to a median 1.08/1.18/1.42 (ShapeOp
 # 1.02/1.03/1.10), the grid smooth 0.1-100, edges 0-10000, folds 0-300 gave
 # 1.018/1.033/1.095 with folds 3.7/8.3/24.4 degrees (ShapeOp 7.6/15.3/21.4).
-# Heavier folds (100) fold less (22.0) but stretch more (1.120); none met both.
+# Heavier folds (100) fold less (22.0) but stretch more (1.120); none met both
+# with the fold term quadratic. With FOLD_SOFT below (and FOLDS 30):
+# 1.016/1.026/1.092 with folds 3.9/8.4/18.7.
 SMOOTH = 10.0
 # Weight of a term that keeps the mesh's own edges (face sides) at their
 # lengths, beside the features (whose lengths include face diagonals and
 # lengths across two faces, which resist bending as much as stretching).
+# 6000 with FOLD_SOFT and FOLDS 60 met the crowns as well (1.013/1.025/1.091,
+# folds 3.8/8.2/18.7), but crumpled the hypar's crown raised 3 m (edge
+# ratios 0.61..1.41, fold 96 degrees; here 0.997..1.418, 38).
 EDGES = 3000.0
 # Weight of a term that keeps every fold (both diagonal splits of every quad,
 # and every edge between two quads: what the verdict measures) at its angle,
-# in length units as the features' angles are.
-FOLDS = 60.0
+# in length units as the features' angles are. 30 with FOLD_SOFT (60 with
+# the fold term quadratic).
+FOLDS = 30.0
+# The weight of the fold term where it stays quadratic: the guided
+# projection (constrain's nonlinear kinds) and explore's shape energy, both
+# chosen and measured with it (docs/benchmarks.md).
+FOLDS_QUADRATIC = 60.0
+# The fold term's residual is ``d sqrt(1 + (d / FOLD_SOFT)^2)`` for a fold
+# change ``d`` (its energy ``d^2 + d^4 / FOLD_SOFT^2``): quadratic for small
+# folds, quartic beyond FOLD_SOFT (radians of 20 degrees), so the largest
+# folds (a raised crown's cone at its top; what the verdict measures) cost
+# more than many small ones. On bench_peers' 45 cases (docs/benchmarks.md):
+# the 20% crown's median fold 24.4 -> 18.7 degrees (ShapeOp 21.4) at
+# stretch 1.092 (ShapeOp 1.103); weighting the hinges by their length or by
+# discrete shells' |e| / sqrt(area) instead moved it by under 1.2 degrees.
+# A continuation: the solve runs with the quadratic fold term until it stops,
+# then goes on with the soft one from there (FOLD_START_TOL). Soft from the
+# start crumpled some cases (a fold of 140 degrees on the planar COMPAS
+# shell's 20% crown, 65 with the quadratic term alone).
+FOLD_SOFT = np.radians(20.0)
+# The quadratic start stops where a step lowers its cost by under this
+# fraction (not the solve's tol): run to tol, the soft term then took 1789
+# steps over the 45 cases against 1204 with the quadratic term alone, and
+# the planar shell's 20% crown folded 75 degrees; from 1e-3 1420 steps, the
+# largest fold of the 45 38 degrees (65 with the quadratic term alone), the
+# crowns as above (those with EDGES 6000, FOLDS 60; the defaults: 1251 steps,
+# largest fold 38).
+FOLD_START_TOL = 1e-3
 # Weight of the change's turn (its least-squares rigid turn, in length units,
 # against the features' weight 1 and the edges' EDGES): large, so that what
 # the motion does not allow does not happen (issue 24's tipping cases: tilt
@@ -215,25 +247,26 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
     edges : float, optional
         Weight of ``sum_e (|e| - |e|_Y)^2`` over the mesh's edges (default ``EDGES``).
     folds : float, optional
-        Weight of ``sum_h (w (theta_h - theta_h(Y)))^2`` over every fold
-        (:func:`~shapemesh.constrain.distortion.fold_hinges`; ``w`` the
-        features' angle weight), default ``FOLDS``.
+        Weight of ``sum_h w^2 (d_h^2 + d_h^4 / FOLD_SOFT^2)``, ``d_h = theta_h - theta_h(Y)``,
+        over every fold (:func:`~shapemesh.constrain.distortion.fold_hinges`;
+        ``w`` the features' angle weight), default ``FOLDS``.
 
     Returns
     -------
     Projection
     """
-    layout = layout or feature_layout(F)
+    topo = _topology(np.ascontiguousarray(F, dtype=np.int64).tobytes(), len(F))
+    layout = layout or topo[0]
     Y = np.asarray(V0, dtype=np.float64)
     nv = len(Y)
     X = compute_features(Y, layout) if target is None else np.asarray(target, float)
     w = angle_weights(X[None], layout)
     ew = float(EDGES if edges is None else edges)
-    E = _edges(F) if ew else np.zeros((0, 2), np.int64)
+    E = topo[1] if ew else np.zeros((0, 2), np.int64)
     E0 = np.linalg.norm(Y[E[:, 1]] - Y[E[:, 0]], axis=1)
     nfeat = len(X)
     fw = float(FOLDS if folds is None else folds)
-    Hf = fold_hinges(F)[0] if fw else np.zeros((0, 4), np.int64)
+    Hf = topo[2] if fw else np.zeros((0, 4), np.int64)
     fscale = np.sqrt(fw) * float(w[0])
 
     def fold_terms(x, grad):
@@ -241,13 +274,15 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
         return theta, G
 
     theta0 = fold_terms(Y, False)[0]
+    soft = [np.inf]  # the fold term's FOLD_SOFT: quadratic first (the module notes at FOLD_SOFT)
 
     def resid(x):
         r = [residuals(x[None], X[None], layout, w)[0]]
         if ew:
             r.append(np.sqrt(ew) * (np.linalg.norm(x[E[:, 1]] - x[E[:, 0]], axis=1) - E0))
         if fw:
-            r.append(fscale * wrap_angle(fold_terms(x, False)[0] - theta0))
+            d = wrap_angle(fold_terms(x, False)[0] - theta0)
+            r.append(fscale * d * np.sqrt(1 + (d / soft[0]) ** 2))
         return np.concatenate(r)
 
     def jacobian(x):
@@ -259,7 +294,9 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
             blocks.append(sp.csr_matrix((np.c_[-u, u].ravel(), (np.repeat(np.arange(len(E)), 6), cols.ravel())),
                                         shape=(len(E), 3 * nv)))
         if fw:
-            G = fold_terms(x, True)[1]                       # (4 corners, 3, h)
+            theta, G = fold_terms(x, True)                   # (4 corners, 3, h)
+            q = (wrap_angle(theta - theta0) / soft[0]) ** 2
+            G = G * ((1 + 2 * q) / np.sqrt(1 + q))           # d/dd of d sqrt(1 + d^2 / soft^2)
             cols = 3 * Hf.T[:, None, :] + np.arange(3)[None, :, None]
             rows = np.broadcast_to(np.arange(len(Hf)), G.shape)
             blocks.append(sp.csr_matrix(((fscale * G).ravel(), (rows.ravel(), cols.ravel())),
@@ -317,7 +354,7 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
     cost = cost_of(x, r, m, P)
     # A warm start measures a step's gain against the cost it started from, not the cost left.
     floor = tol * cost if start is not None else 0.0
-    mu, it, solver = 1e-6, 0, None
+    mu, nu, it, solver = 1e-6, 2.0, 0, None
     for it in range(1, max_iter + 1):
         J = jacobian(x) @ T
         e = (x - m(Y)).reshape(-1)
@@ -339,11 +376,20 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
                 cn = cost_of(xn, rn, m, P)
                 if cn <= cost:
                     break
-            mu *= 10
+            mu, nu = mu * nu, nu * 2
             if mu > 1e12:
                 break
         if dy is None or cn > cost:
             break
+        # Nielsen's damping update from the gain ratio (actual over predicted
+        # decrease; predicted: -g.dy + mu scale |dy|^2 for the damped model):
+        # the old /10 on success, *10 on failure was rejected at about every
+        # other step and crept along at mu 0.1-1 (86 steps, 176 solves on the
+        # planar shell's crown). Measured in CPU time it saves only 4% a step
+        # over bench_peers' 45 cases (the same number of steps); results within
+        # 0.7 degrees of fold (docs/benchmarks.md).
+        rho = (cost - cn) / max(-(g @ dy) + mu * scale * (dy @ dy), 1e-300)
+        mu_next, nu = mu * max(1 / 3, 1 - (2 * min(rho, 1.0) - 1) ** 3), 2.0
         # The closed-form best motion lowers the pulls further; it does not
         # see the turns' term, which depends on it, so it is kept only where
         # the whole cost falls.
@@ -352,9 +398,15 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
         c2 = cost_of(xn, rn, m2, P2)
         if c2 <= cn:
             m, P, cn = m2, P2, c2
-        done = cost - cn <= max(tol * cost, floor, 1e-300) or np.abs(dy).max() <= 1e-15 * (1 + np.abs(x).max())
+        stop = tol if soft[0] == FOLD_SOFT or not fw else FOLD_START_TOL
+        done = cost - cn <= max(stop * cost, floor, 1e-300) or np.abs(dy).max() <= 1e-15 * (1 + np.abs(x).max())
         x, r, cost = xn, rn, cn
-        mu = max(mu / 10, 1e-12)
+        mu = max(mu_next, 1e-12)
+        if done and soft[0] != FOLD_SOFT and fw:
+            soft[0] = FOLD_SOFT
+            r = resid(x)
+            cost = cost_of(x, r, m, P)
+            done = False
         if done:
             break
     return Projection(V=x, motion=m, iterations=it, feature_rms=float(np.sqrt((r[:nfeat] @ r[:nfeat]) / nfeat)))
@@ -383,6 +435,19 @@ def _refuse_collapsed(x: np.ndarray, F: np.ndarray, Y: np.ndarray, constraints: 
                          + (f" ({', '.join(repr(t) for t in labels)})" if labels else "")
                          + f": {len(bad)} edge{'s' * (len(bad) > 1)} of the mesh collapse where the constraints meet "
                          f"it; constrain fewer vertices onto one plane, or planes that cross the rows{held}")
+
+
+@lru_cache(maxsize=16)
+def _topology(faces: bytes, m: int) -> tuple[FeatureLayout, np.ndarray, np.ndarray]:
+    """``F``'s feature layout, edges and fold hinges, kept for the next call on the same faces.
+
+    A drag in the live service projects one mesh many times; at 16x16 these
+    took 17 ms of a warm step's ~100.
+    """
+    F = np.frombuffer(faces, dtype=np.int64).reshape(m, 4)
+    E, Hf = _edges(F), fold_hinges(F)[0]
+    E.flags.writeable = Hf.flags.writeable = False
+    return feature_layout(F), E, Hf
 
 
 def _edges(F: np.ndarray) -> np.ndarray:
