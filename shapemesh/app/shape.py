@@ -722,8 +722,8 @@ def explore_alternatives(src, out, *, k: int = 8, basis: str = "tangent", seed: 
     if centre.status == "infeasible":
         from shapemesh.constrain import Infeasible
 
-        raise Infeasible(centre.r.verdict().replace("; the output is written, see the report's 'residuals', or "
-                                                    "drop a constraint", "") + ": nothing to explore around")
+        line = centre.r.verdict()  # constrain's line, less what it says of constrain's output
+        raise Infeasible(line.split("; the output is written")[0] + ": nothing to explore around")
     per_step = max(1, -(-candidates // 4))
     vertical = np.eye(3)["xyz".index(rest.up or "z")]
     alt = explore_design(user.V, centre.V, user.F, centre.design, grid, basis=basis, k=k, seed=seed,
@@ -740,7 +740,9 @@ def explore_alternatives(src, out, *, k: int = 8, basis: str = "tangent", seed: 
               f"({centre.status})")
     for i, (name, V) in enumerate(zip(names, alt.V)):
         write_obj(out / name, V, user.F, header=f"shapemesh explore {src.name}: alternative {i + 1} ({basis})")
-    summary = {"source": str(src), "basis": basis, "k": k, "seed": seed, "directions": directions,
+    # "written_by" first: the mark that lets a later run replace this file (fileio.made_by).
+    summary = {"written_by": "shapemesh explore", "source": str(src), "basis": basis, "k": k, "seed": seed,
+               "directions": directions,
                "model": None if basis == "tangent" else str(model or "model store"),
                "constraints_document": constraint_set(
                    constraints=constraints, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
