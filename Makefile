@@ -12,7 +12,7 @@ DEMO    := demo-out
 
 help:
 	@echo "make demo    set up .venv and run the whole pipeline on a small 4x4 case (outputs in $(DEMO)/)"
-	@echo "make test    set up .venv and run the whole test suite (15:36 measured on 2 loaded cores)"
+	@echo "make test    set up .venv and run the whole test suite (1048 tests: 11:50 from a fresh clone, install included, on 2 quiet cores)"
 	@echo "make test-fast  the same without the tests marked slow (end-to-end runs, long trainings): about a minute (55 s on 2 quiet cores)"
 	@echo "make install set up .venv only (puts the shapemesh command at .venv/bin/shapemesh)"
 	@echo "make bench   run the benchmarks in benchmarks/ (prints figures for docs/benchmarks.md)"
