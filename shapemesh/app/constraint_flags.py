@@ -29,7 +29,7 @@ import re
 
 import numpy as np
 
-from shapemesh.constrain.constraints import AXES, parse_fix_plane, parse_fix_point, parse_vertices
+from shapemesh.constrain.constraints import AXES, parse_fix_plane, parse_fix_point, select_loose_planes
 from shapemesh.constrain.document import (Boundary, CloseTo, ConstraintSet, EdgeLength, Fairness, Mirror, OnCurve,
                                           Planar, Plane, Point, Selection)
 from shapemesh.errors import ShapemeshError
@@ -134,21 +134,7 @@ def flags_to_set(*, fix_point=(), move_point=(), fix_plane=(), row=None, column=
         i, d = parse_fix_point(text, option="--move-point")
         items.append(Point(Selection(vertices=(i,)), move=tuple(float(v) for v in d), label=f"--move-point {text}"))
     specs = [parse_fix_plane(t) for t in fix_plane or ()]
-    loose = [s for s in specs if s.select is None]
-    given = [(name, k) for name, k in (("row", row), ("column", column)) if k is not None]
-    if vertices is not None:
-        given.append(("vertices", parse_vertices(vertices)))
-    if loose:
-        if len(loose) > 1:
-            raise ShapemeshError(f"{len(loose)} --fix-plane options have no selection of their own; write each "
-                                 "as AXIS=VALUE:row=R (or :column=C, :vertices=I,J,...)")
-        if len(given) != 1:
-            raise ShapemeshError("--fix-plane needs exactly one of --row R, --column C or --vertices I,J,... "
-                                 "(or its own, as --fix-plane x=0.3:row=0)")
-        loose[0].select = given[0]
-    elif given:
-        raise ShapemeshError("--row, --column and --vertices go with a --fix-plane AXIS=VALUE that has no "
-                             "selection of its own")
+    select_loose_planes(specs, row, column, vertices)
     for s in specs:
         kind, k = s.select
         sel = Selection(vertices=tuple(int(v) for v in k)) if kind == "vertices" else Selection(**{kind: int(k)})

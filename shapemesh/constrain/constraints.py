@@ -377,6 +377,29 @@ def parse_vertices(text: str) -> np.ndarray:
     return np.array([_vertex(t.strip(), "--vertices", text) for t in text.split(",")], dtype=np.int64)
 
 
+def select_loose_planes(specs: list, row=None, column=None, vertices: str | None = None) -> None:
+    """Give the one ``--fix-plane`` without a selection of its own the ``--row``/``--column``/``--vertices`` given.
+
+    ``specs`` are :class:`PlaneSpec` s (changed in place); more than one without a selection, or a
+    selection with none to take it, is refused in one line.
+    """
+    loose = [s for s in specs if s.select is None]
+    given = [(name, k) for name, k in (("row", row), ("column", column)) if k is not None]
+    if vertices is not None:
+        given.append(("vertices", parse_vertices(vertices)))
+    if loose:
+        if len(loose) > 1:
+            raise ShapemeshError(f"{len(loose)} --fix-plane options have no selection of their own; write each "
+                                 "as AXIS=VALUE:row=R (or :column=C, :vertices=I,J,...)")
+        if len(given) != 1:
+            raise ShapemeshError("--fix-plane needs exactly one of --row R, --column C or --vertices I,J,... "
+                                 "(or its own, as --fix-plane x=0.3:row=0)")
+        loose[0].select = given[0]
+    elif given:
+        raise ShapemeshError("--row, --column and --vertices go with a --fix-plane AXIS=VALUE that has no "
+                             "selection of its own")
+
+
 def build_constraints(V: np.ndarray, grid, *, fix_point=(), move_point=(), fix_plane=(), row=None, column=None,
                       vertices=None) -> Constraints:
     """The constraints of a ``constrain`` command line, checked against the mesh.
@@ -403,21 +426,7 @@ def build_constraints(V: np.ndarray, grid, *, fix_point=(), move_point=(), fix_p
             raise ShapemeshError(f"--move-point {text}: vertex {i} is out of range (the mesh has {nv})")
         C.add_point(i, V[i] + d, f"--move-point {text}")
     specs = [parse_fix_plane(t) for t in fix_plane or []]
-    loose = [s for s in specs if s.select is None]
-    given = [(name, k) for name, k in (("row", row), ("column", column)) if k is not None]
-    if vertices is not None:
-        given.append(("vertices", parse_vertices(vertices)))
-    if loose:
-        if len(loose) > 1:
-            raise ShapemeshError(f"{len(loose)} --fix-plane options have no selection of their own; write each "
-                                 "as AXIS=VALUE:row=R (or :column=C, :vertices=I,J,...)")
-        if len(given) != 1:
-            raise ShapemeshError("--fix-plane needs exactly one of --row R, --column C or --vertices I,J,... "
-                                 "(or its own, as --fix-plane x=0.3:row=0)")
-        loose[0].select = given[0]
-    elif given:
-        raise ShapemeshError("--row, --column and --vertices go with a --fix-plane AXIS=VALUE that has no "
-                             "selection of its own")
+    select_loose_planes(specs, row, column, vertices)
     for s in specs:
         kind, k = s.select
         if kind == "vertices":
