@@ -13,7 +13,7 @@ DEMO    := demo-out
 help:
 	@echo "make demo    set up .venv and run the whole pipeline on a small 4x4 case (outputs in $(DEMO)/)"
 	@echo "make test    set up .venv and run the whole test suite (1048 tests: 11:50 from a fresh clone, install included, on 2 quiet cores)"
-	@echo "make test-fast  the same without the tests marked slow (end-to-end runs, long trainings): about a minute (55 s on 2 quiet cores)"
+	@echo "make test-fast  the same without the tests marked slow (end-to-end runs, long trainings): 996 tests, 2:12 on 2 quiet cores"
 	@echo "make install set up .venv only (puts the shapemesh command at .venv/bin/shapemesh)"
 	@echo "make bench   run the benchmarks in benchmarks/ (prints figures for docs/benchmarks.md)"
 	@echo "make reproduce        the thesis's experiments at 4x4, 8x8, 16x16 -> docs/results.md (316 min measured with make -j2 on 2 cores)"
