@@ -39,7 +39,7 @@ from shapemesh.constrain.distortion import mesh_edges
 from shapemesh.constrain.kinds import Design
 from shapemesh.constrain.distortion import fold_hinges
 from shapemesh.constrain.project import (ANCHOR, EDGES, FOLDS_QUADRATIC, HOLD, TURN_DAMP, Projection, pinned_turn,
-                                         second_differences, turn_modes)
+                                         second_differences, turn_modes, woodbury_solve)
 from shapemesh.constrain.rigid import UP, procrustes, up_vector
 from shapemesh.geometry.features import FeatureLayout, compute_features, feature_layout, wrap_angle
 from shapemesh.integrate.residuals import BatchJacobian, angle_weights, hinge_terms, residuals
@@ -95,26 +95,6 @@ class _Basis:
         out = np.zeros(self.T.shape[0])
         out[self.sel] = dy
         return out
-
-
-def _solve(solver: BandedSPD, S, diagonal: np.ndarray, rhs: np.ndarray, U: np.ndarray, weight: np.ndarray):
-    """``(S + U diag(weight) U^T) x = rhs`` (``S``'s diagonal replaced), by Woodbury over the banded solve.
-
-    None where the matrix is not positive definite.
-    """
-    use = weight > 0
-    U, weight = U[:, use], weight[use]
-    if U.shape[1] == 0:
-        return solver.solve(S, diagonal, rhs)
-    Z = solver.solve(S, diagonal, np.column_stack([rhs, U]))
-    if Z is None:
-        return None
-    z0, ZU = Z[:, 0], Z[:, 1:]
-    K = np.diag(1 / weight) + U.T @ ZU
-    try:
-        return z0 - ZU @ np.linalg.solve(K, U.T @ z0)
-    except np.linalg.LinAlgError:
-        return None
 
 
 def face_index(F: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -368,7 +348,7 @@ def project_design(V0: np.ndarray, F: np.ndarray, design: Design, *, target=None
                     else:
                         S, Wga = Hx.tocoo(), 0.0
                     solver = solver or BandedSPD(S)
-                    dv = _solve(solver, S, S.diagonal() + mu * sv, -gv + Wga, U, P[1])
+                    dv = woodbury_solve(solver, S, S.diagonal() + mu * sv, -gv + Wga, U, P[1])
                     if dv is None:  # not positive definite: more damping
                         mu *= 10
                         continue

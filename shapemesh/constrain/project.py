@@ -369,7 +369,7 @@ def project(V0: np.ndarray, F: np.ndarray, constraints: Constraints, *, target=N
         diag = H.diagonal() + a
         scale = diag.mean()
         while True:
-            dy = _solve(solver, H, diag + mu * scale, -g, U, P[1])
+            dy = woodbury_solve(solver, H, diag + mu * scale, -g, U, P[1])
             if dy is not None:
                 xn = constraints.meet(x + (T @ dy).reshape(nv, 3))
                 rn = resid(xn)
@@ -457,10 +457,13 @@ def _edges(F: np.ndarray) -> np.ndarray:
     return np.unique(np.sort(E, axis=1), axis=0)
 
 
-def _solve(solver: BandedSPD, H, diagonal: np.ndarray, rhs: np.ndarray, U: np.ndarray, weight: np.ndarray):
+def woodbury_solve(solver: BandedSPD, H, diagonal: np.ndarray, rhs: np.ndarray, U: np.ndarray,
+                   weight: np.ndarray):
     """``(H + U diag(weight) U^T) x = rhs`` (``H``'s diagonal replaced), by Woodbury over the banded solve.
 
-    None where the matrix is not positive definite.
+    ``U`` (n, k) is the low-rank part (the turns' term), ``weight`` (k,) its weights. None where the
+    matrix is not positive definite, so the caller damps more. Shared by this projection and the
+    guided one (:mod:`shapemesh.constrain.guided`).
     """
     use = weight > 0
     U, weight = U[:, use], weight[use]
@@ -471,4 +474,7 @@ def _solve(solver: BandedSPD, H, diagonal: np.ndarray, rhs: np.ndarray, U: np.nd
         return None
     z, ZU = Z[:, 0], Z[:, 1:]
     S = np.diag(1 / weight) + U.T @ ZU
-    return z - ZU @ np.linalg.solve(S, U.T @ z)
+    try:
+        return z - ZU @ np.linalg.solve(S, U.T @ z)
+    except np.linalg.LinAlgError:
+        return None
