@@ -39,7 +39,7 @@ test: $(STAMP)
 test-fast: $(STAMP)
 	$(PY) -m pytest -m "not slow"
 
-# The whole pipeline on a small 4x4 case (a couple of minutes on 2 cores).
+# The whole pipeline on a small 4x4 case (about a minute on 2 cores: 55 s measured).
 demo: $(STAMP)
 	@mkdir -p $(DEMO)
 	$(SM) gen --size 4 -n 1000 --seed 0 -o $(DEMO)/grids4.h5
@@ -68,9 +68,10 @@ clean:
 
 # ---------------------------------------------------------------------------
 # make reproduce: the thesis's workflow (Chapter 6) for each grid size, as
-# file targets, so a re-run redoes only what is missing or out of date. Only
-# shapemesh commands run; `shapemesh report` (shapemesh/report.py, which also
-# documents this folder's layout) writes the results page and its figures.
+# file targets, so a re-run redoes only what is missing or out of date. Every
+# step is a shapemesh command but one: the design scenarios run
+# benchmarks/bench_constrain.py. `shapemesh report` (shapemesh/report.py, which
+# also documents this folder's layout) writes the results page and its figures.
 
 R          ?= reproduce
 SIZES      ?= 4 8 16

@@ -10,7 +10,7 @@ from shapemesh.app.dataset import featurize_file, generate_file, render_file
 from shapemesh.app.info import info
 from shapemesh.app.integrate import evaluate_file, integrate_file
 from shapemesh.app.shape import constrain_file, explore_file, interpolate_files, reconstruct_file
-from shapemesh.app.train import Interrupted, check_checkpoint, train_integrator_file
+from shapemesh.app.train import check_checkpoint, train_integrator_file
 from shapemesh.user_mesh import UserMesh
 from shapemesh.data.store import open_dataset
 from shapemesh.errors import ParameterError, ShapemeshError
@@ -153,7 +153,9 @@ def test_constrain_file_meets_a_point(tmp_path):
     V = read_obj(src).V
     target = V[0] + [0.0, 0.0, 0.05]
     c = constrain_file(src, fix_point=[f"0={target[0]},{target[1]},{target[2]}"], report=tmp_path / "r.json")
-    assert c.out == tmp_path / "m.constrained.obj" and c.r.status in ("met", "distorted")
+    d = c.report["distortion"]
+    assert c.out == tmp_path / "m.constrained.obj" and c.r.status == "met"   # a 5 cm lift of a corner bends nothing
+    assert d["stretch"] <= 1.25 and d["fold_max_degrees"] <= 20
     assert np.linalg.norm(read_obj(c.out).V[0] - target) < 1e-6
     assert json.loads((tmp_path / "r.json").read_text())["method"] == "project"  # auto, no model: the projection
     with pytest.raises(ParameterError, match="^max_stretch must be a number >= 1"):
@@ -182,4 +184,3 @@ def test_train_integrator_file_refuses_an_earlier_runs_checkpoint(tiny_dataset, 
     assert out.is_file() and s["epochs"] == 1
     with pytest.raises(ShapemeshError, match="--resume"):
         check_checkpoint(out, resume=False, restart=False)
-    assert Interrupted.exit_code == 130

@@ -543,7 +543,12 @@ def test_tolerances_do_not_depend_on_where_the_mesh_sits(tmp_path):
     # A general plane on a mesh far off the origin is met (round-off there is not "approximate").
     U = V * 1e-3 + 3e7
     C = Constraints().add_plane(row_vertices(4, 0), [1, 2, 3], float(np.array([1, 2, 3]) @ U[0]), "plane")
-    assert constrain_mesh(U, F, None, C).status in ("met", "distorted")
+    r = constrain_mesh(U, F, None, C)
+    normal = np.array([1, 2, 3]) / np.linalg.norm([1, 2, 3])
+    on_plane = (r.V[row_vertices(4, 0)] - U[0]) @ normal          # signed distances to the plane
+    assert r.status == "met" and r.report["residual_max_over_diagonal"] < 1e-12
+    # on the plane to the round-off of coordinates of 3e7 (a few of their last bits), and not bent for it
+    assert np.abs(on_plane).max() < 16 * np.spacing(np.abs(U).max()) and r.report["distortion"]["stretch"] < 1.01
 
 
 def test_planes_beyond_any_coordinate_and_tiny_normals():
