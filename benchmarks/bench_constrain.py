@@ -122,7 +122,7 @@ def measure(V, F, model, C, pipeline: str) -> dict:
 
 def examples(n: int) -> list[Path]:
     """The Rhino exports of grid size n (tests/data and shared/examples)."""
-    from shapemesh.data.featurize import load_quad_mesh
+    from shapemesh.mesh.quad import load_quad_mesh
     from shapemesh.mesh.topology import recognise_grid
 
     out = []
@@ -197,7 +197,7 @@ def main():
         if k == 0:
             jobs += [(name, V, F, s, c, C) for s, c, C in thesis_cases(V, n)]
     if not a.no_examples:
-        from shapemesh.data.featurize import load_quad_mesh
+        from shapemesh.mesh.quad import load_quad_mesh
         from shapemesh.mesh.topology import recognise_grid
 
         for p in examples(n):

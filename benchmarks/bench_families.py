@@ -59,7 +59,7 @@ def main(argv=None) -> int:
     a.home.mkdir(parents=True, exist_ok=True)
 
     from bench_constrain import design_cases, examples, measure, user_frame
-    from shapemesh.data.featurize import load_quad_mesh
+    from shapemesh.mesh.quad import load_quad_mesh
     from shapemesh.data.store import open_dataset
     from shapemesh.mesh.grid import grid_faces
     from shapemesh.mesh.topology import recognise_grid

@@ -47,7 +47,7 @@ from shapemesh.constrain import Constraints, constrain_mesh, fold_change, mesh_e
 from shapemesh.constrain.distortion import bending_energy
 from shapemesh.constrain.pipeline import rigid_part
 from shapemesh.constrain.rigid import tilt_degrees
-from shapemesh.data.featurize import load_quad_mesh
+from shapemesh.mesh.quad import load_quad_mesh
 from shapemesh.mesh.topology import recognise_grid
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -7,7 +7,7 @@ as a grid once; :meth:`UserMesh.fit` (or :func:`fit_user_grid`) gives a
 :class:`UserGrid`, the similarity that takes it into a model's frame, and its
 inverse, so results go back to the user's coordinates and vertex order.
 
-It sits above errors, mesh, geometry and data and below the library's
+It sits above errors, mesh and geometry (it reads no dataset: no h5py) and below the library's
 functions over a user's mesh (:mod:`shapemesh.interp`,
 :mod:`shapemesh.shape_space`, :mod:`shapemesh.constrain`) and the
 application layer (:mod:`shapemesh.app`), which all map meshes with it.
@@ -20,11 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
-from shapemesh.data.featurize import load_quad_mesh
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import canonical_frame, similarity
 from shapemesh.geometry.features import FeatureLayout, edge_lengths
 from shapemesh.mesh.grid import flat_grid
+from shapemesh.mesh.quad import load_quad_mesh
 from shapemesh.mesh.topology import GridMap, recognise_grid
 
 
@@ -65,7 +65,7 @@ class UserMesh:
 
     @classmethod
     def read(cls, path, weld: float | None = None) -> "UserMesh":
-        """Read an OBJ quad mesh (:func:`~shapemesh.data.featurize.load_quad_mesh`'s checks; ``weld`` merges
+        """Read an OBJ quad mesh (:func:`~shapemesh.mesh.quad.load_quad_mesh`'s checks; ``weld`` merges
         vertices closer than this first)."""
         mesh, F = load_quad_mesh(path, weld)
         return cls.from_arrays(mesh.V, F, source=str(Path(path)))

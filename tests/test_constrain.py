@@ -11,10 +11,10 @@ from shapemesh.constrain import (Constraints, build_constraints, constrain_mesh,
                                  parse_fix_plane, parse_fix_point, parse_vertices, project)
 from shapemesh.constrain.distortion import bending_energy, mesh_edges
 from shapemesh.constrain.rigid import rotation
-from shapemesh.data.featurize import load_quad_mesh
 from shapemesh.errors import ShapemeshError
 from shapemesh.mesh.grid import flat_grid, grid_faces, line_triples, row_vertices
 from shapemesh.mesh.obj import read_obj, write_obj
+from shapemesh.mesh.quad import load_quad_mesh
 from shapemesh.mesh.topology import recognise_grid
 from shapemesh.nn.checkpoint import load_model
 from tests.conftest import DATA, picture, random_rotation, smooth_grid

@@ -112,8 +112,8 @@ def mutate(rng: random.Random, data: bytes) -> bytes:
 
 def pipeline(data: bytes) -> str:
     """What featurize and info do with an OBJ; returns how far it got (or raises what is not ours)."""
-    from shapemesh.data.featurize import _check_faces_not_collapsed, mesh_features
-    from shapemesh.geometry.features import feature_layout
+    from shapemesh.geometry.features import feature_layout, mesh_features
+    from shapemesh.mesh.quad import check_faces_not_collapsed
     from shapemesh.mesh.topology import check_quad_mesh, recognise_grid
 
     try:
@@ -122,7 +122,7 @@ def pipeline(data: bytes) -> str:
         return "refused by the reader"
     try:
         F = check_quad_mesh(mesh.quads(), len(mesh.V))
-        _check_faces_not_collapsed(mesh.V, F, "fuzz.obj")
+        check_faces_not_collapsed(mesh.V, F, "fuzz.obj")
         mesh_features(mesh.V, feature_layout(F), "fuzz.obj")
     except ShapemeshError:
         return "read, refused as a quad mesh"

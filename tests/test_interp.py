@@ -108,7 +108,7 @@ def _renumbered(V, F, seed):
 
 def test_the_same_mesh_renumbered_interpolates_to_itself():
     """hypar.obj against itself in another vertex order: every step is A (it morphed into a flip, 3 m off)."""
-    from shapemesh.data.featurize import load_quad_mesh
+    from shapemesh.mesh.quad import load_quad_mesh
     from tests.conftest import DATA
 
     m, F = load_quad_mesh(DATA / "hypar.obj")
@@ -211,7 +211,7 @@ def test_symmetric_mesh_against_a_renumbered_copy_is_the_identity(seed):
     """The hypar (symmetric: several grid symmetries give its features, one a rigid half turn) against a
     renumbered copy of itself: the correspondence is the true one, every step is A vertex for vertex (steps 2-4
     came out as A renumbered, and interp.json said the worst step was 1.00x the median)."""
-    from shapemesh.data.featurize import load_quad_mesh
+    from shapemesh.mesh.quad import load_quad_mesh
     from shapemesh.interp import jump_ratio
     from tests.conftest import DATA
 
@@ -228,7 +228,7 @@ def test_symmetric_mesh_against_a_renumbered_copy_is_the_identity(seed):
 def test_renumbered_and_moved_pair_is_matched_and_ends_on_b(seed):
     """B another mesh, renumbered and moved 5 m: B is found by its geometry and the last step is B (matched)."""
     from tests.conftest import DATA
-    from shapemesh.data.featurize import load_quad_mesh
+    from shapemesh.mesh.quad import load_quad_mesh
 
     m, F = load_quad_mesh(DATA / "hypar.obj")
     W = m.V.copy()

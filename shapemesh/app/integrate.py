@@ -10,11 +10,10 @@ import numpy as np
 
 from shapemesh.app.common import Progress, cap_workers, check_output, no_progress, silent, weld_for, write_json
 from shapemesh.user_mesh import UserMesh
-from shapemesh.data.featurize import mesh_features
 from shapemesh.data.store import DatasetWriter, open_dataset, write_meshes
 from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.fileio import existing_file
-from shapemesh.geometry.features import feature_layout
+from shapemesh.geometry.features import feature_layout, mesh_features
 from shapemesh.integrate.api import METHODS, integrate
 from shapemesh.integrate.evaluate import MethodScore, evaluate, scores_json
 from shapemesh.mesh.grid import grid_faces

@@ -9,9 +9,9 @@ import numpy as np
 
 from shapemesh.data.store import block_meshes, open_dataset, write_features
 from shapemesh.errors import ShapemeshError
-from shapemesh.geometry.features import FeatureLayout, compute_features, feature_layout
-from shapemesh.mesh.obj import ObjMesh, read_obj
-from shapemesh.mesh.topology import GridMap, check_quad_mesh, recognise_grid
+from shapemesh.geometry.features import FeatureLayout, compute_features, feature_layout, mesh_features
+from shapemesh.mesh.quad import load_quad_mesh
+from shapemesh.mesh.topology import GridMap, recognise_grid
 
 
 def featurize_dataset(src, dst=None, *, progress=None, float64: bool = False) -> FeatureLayout:
@@ -133,60 +133,9 @@ class MeshFeatures:
     grid: GridMap | None
 
 
-def load_quad_mesh(path, weld: float | None = None) -> tuple[ObjMesh, np.ndarray]:
-    """Read an OBJ and check it is a manifold quad mesh: ``(mesh, F (m, 4))``.
-
-    ``weld``: merge vertices closer than this first (:func:`~shapemesh.mesh.obj.weld_vertices`).
-
-    Raises
-    ------
-    ShapemeshError
-        Besides :func:`~shapemesh.mesh.obj.read_obj`'s and
-        :func:`~shapemesh.mesh.topology.check_quad_mesh`'s errors: two corners
-        of a face that coincide (a dihedral angle there is undefined).
-    """
-    mesh = read_obj(path, weld)
-    try:
-        F = check_quad_mesh(mesh.quads(), len(mesh.V))
-    except ShapemeshError as e:
-        msg = str(e)
-        # Name the file (interp reads two): quads() already did, check_quad_mesh cannot.
-        raise ShapemeshError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
-    _check_faces_not_collapsed(mesh.V, F, path)
-    return mesh, F
-
-
-def _check_faces_not_collapsed(V: np.ndarray, F: np.ndarray, source) -> None:
-    """Refuse a face with two coinciding corners (to 1e-12 of the mesh's size)."""
-    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
-    Q = V[F]  # (m, 4, 3)
-    a, b = np.array([0, 1, 2, 3, 0, 1]), np.array([1, 2, 3, 0, 2, 3])  # sides, then diagonals
-    d = np.linalg.norm(Q[:, a] - Q[:, b], axis=2)  # (m, 6)
-    f, k = np.unravel_index(np.argmin(d), d.shape)
-    if d[f, k] <= 1e-12 * diag:
-        raise ShapemeshError(f"{source}: the mesh is degenerate: vertices {F[f, a[k]]} and {F[f, b[k]]} of face "
-                             f"{f + 1} coincide (0-based vertex indices)")
-
-
-def mesh_features(V: np.ndarray, layout: FeatureLayout, source="the mesh") -> np.ndarray:
-    """:func:`compute_features` of one mesh, refusing a degenerate one.
-
-    Raises
-    ------
-    ShapemeshError
-        If a feature is not finite (coincident vertices across two faces).
-    """
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        X = compute_features(V, layout)
-    bad = np.flatnonzero(~np.isfinite(X))
-    if bad.size:
-        raise ShapemeshError(f"{source}: the mesh is degenerate (coincident vertices, or coordinates too large): "
-                             f"feature {bad[0]} is undefined")
-    return X
-
-
 def featurize_obj(path, weld: float | None = None) -> MeshFeatures:
-    """Features of an OBJ quad mesh (any manifold quad mesh, not only grids); ``weld`` as :func:`load_quad_mesh`'s."""
+    """Features of an OBJ quad mesh (any manifold quad mesh, not only grids); ``weld`` as
+    :func:`~shapemesh.mesh.quad.load_quad_mesh`'s."""
     mesh, F = load_quad_mesh(path, weld)
     try:
         grid = recognise_grid(F, len(mesh.V))

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shapemesh.errors import ShapemeshError
 from shapemesh.mesh.topology import interior_edge_faces, orient_faces
 
 
@@ -217,6 +218,23 @@ def compute_features(V, layout: FeatureLayout):
     xp = _xp(V)
     return xp.concatenate([edge_lengths(V, layout.pairs), dihedral_angles(V, layout.hinges)], -1) \
         if xp is np else xp.cat([edge_lengths(V, layout.pairs), dihedral_angles(V, layout.hinges)], -1)
+
+
+def mesh_features(V: np.ndarray, layout: FeatureLayout, source="the mesh") -> np.ndarray:
+    """:func:`compute_features` of one mesh, refusing a degenerate one.
+
+    Raises
+    ------
+    ShapemeshError
+        If a feature is not finite (coincident vertices across two faces).
+    """
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        X = compute_features(V, layout)
+    bad = np.flatnonzero(~np.isfinite(X))
+    if bad.size:
+        raise ShapemeshError(f"{source}: the mesh is degenerate (coincident vertices, or coordinates too large): "
+                             f"feature {bad[0]} is undefined")
+    return X
 
 
 def wrap_angle(a):
