@@ -42,11 +42,14 @@ from pathlib import Path
 
 import numpy as np
 
+from shapemesh.cli.common import one_blas_thread
 from shapemesh.constrain import Constraints, constrain_mesh
 from shapemesh.data.store import open_dataset
 from shapemesh.geometry.align import random_rotation
 from shapemesh.mesh.grid import column_vertices, grid_faces, row_vertices, vertex_index
 from shapemesh.nn.checkpoint import load_model
+
+one_blas_thread()  # numpy's BLAS on one thread, as the shapemesh command runs it (import shapemesh does not)
 
 PIPELINES = {
     "project": dict(method="project"),

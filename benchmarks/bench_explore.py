@@ -31,11 +31,14 @@ from pathlib import Path
 import numpy as np
 
 from shapemesh.app.shape import solve
+from shapemesh.cli.common import one_blas_thread
 from shapemesh.constrain.explore import explore_design
 from shapemesh.data.store import open_dataset
 from shapemesh.mesh.topology import recognise_grid
 from shapemesh.nn.checkpoint import load_model
 from shapemesh.user_mesh import UserMesh
+
+one_blas_thread()  # numpy's BLAS on one thread, as the shapemesh command runs it (import shapemesh does not)
 
 HERE = Path(__file__).resolve().parent
 EXAMPLES = [HERE.parent / "tests" / "data" / "hypar.obj", Path("/work/shared/examples/quadmesh.obj"),

@@ -20,9 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
+from shapemesh.cli.common import one_blas_thread
 from shapemesh.interp import interpolate, jump_ratio, length_deviation
 from shapemesh.mesh.obj import read_obj, write_obj
 from shapemesh.nn.checkpoint import load_model
+
+one_blas_thread()  # numpy's BLAS on one thread, as the shapemesh command runs it (import shapemesh does not)
 
 
 def quick_inputs(folder: Path):

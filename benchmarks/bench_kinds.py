@@ -30,11 +30,14 @@ from pathlib import Path
 import numpy as np
 
 from shapemesh.app.shape import solve
+from shapemesh.cli.common import one_blas_thread
 from shapemesh.constrain.distortion import mesh_edges
 from shapemesh.constrain.kinds import planarity
 from shapemesh.mesh.grid import flat_grid, grid_faces, vertex_index
 from shapemesh.mesh.topology import recognise_grid
 from shapemesh.user_mesh import UserMesh
+
+one_blas_thread()  # numpy's BLAS on one thread, as the shapemesh command runs it (import shapemesh does not)
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -10,8 +10,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from shapemesh.cli.common import one_blas_thread  # noqa: E402
 from shapemesh.geometry.laplacian import DENSE_MAX_VERTICES, polygon_laplacian, smooth_modes  # noqa: E402
 from shapemesh.mesh.grid import flat_grid, grid_faces  # noqa: E402
+
+one_blas_thread()  # numpy's BLAS on one thread, as the shapemesh command runs it (import shapemesh does not)
 
 
 def best_of(repeats, fn):

@@ -43,12 +43,15 @@ from pathlib import Path
 
 import numpy as np
 
+from shapemesh.cli.common import one_blas_thread
 from shapemesh.constrain import Constraints, constrain_mesh, fold_change, mesh_edges
 from shapemesh.constrain.distortion import bending_energy
 from shapemesh.constrain.pipeline import rigid_part
 from shapemesh.constrain.rigid import tilt_degrees
 from shapemesh.mesh.quad import load_quad_mesh
 from shapemesh.mesh.topology import recognise_grid
+
+one_blas_thread()  # numpy's BLAS on one thread, as the shapemesh command runs it (import shapemesh does not)
 
 ROOT = Path(__file__).resolve().parent.parent
 # ../shared/examples beside the checkout (the COMPAS shells); a worktree sits one level deeper

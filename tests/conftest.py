@@ -15,9 +15,14 @@ import torch
 from typer.testing import CliRunner
 
 from shapemesh.cli import app
+from shapemesh.cli.common import one_blas_thread
 from shapemesh.geometry.align import random_rotation  # noqa: F401 (the tests import it from here)
 
 DATA = Path(__file__).parent / "data"
+
+# The suite runs the library as a command does: numpy's BLAS on one thread (import shapemesh no longer
+# sets it, and on the 2 shared cores a threaded BLAS made the solvers several times slower).
+one_blas_thread()
 
 
 def smooth_grid(n, seed: int = 0, amp: float = 0.3) -> np.ndarray:
@@ -44,6 +49,71 @@ def picture(path) -> np.ndarray:
     colours = np.unique(img.reshape(-1, img.shape[2]), axis=0)
     assert len(colours) > 1, f"{path} is blank: one colour, {colours[0]}"
     return img
+
+
+# A fresh Python runs the real entry point (shapemesh.cli.main, as the console script does, or
+# `python -m shapemesh`'s module) and, at its exit, writes what the process held to a JSON file.
+_CLI_REPORT = """
+import atexit, ctypes, glob, json, os, sys
+
+def _report():
+    modules = sorted({m.split('.')[0] for m in list(sys.modules)})
+    import numpy
+    libs = glob.glob(os.path.join(os.path.dirname(numpy.__file__), '..', 'numpy.libs', '*openblas*'))
+    get = getattr(ctypes.CDLL(libs[0]), 'scipy_openblas_get_num_threads64_', None) if libs else None
+    with open(REPORT, 'w') as f:
+        json.dump({'modules': modules, 'openblas_threads': None if get is None else get(),
+                   'environ': {k: os.environ.get(k) for k in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS')}}, f)
+
+atexit.register(_report)
+exec(BEFORE)
+sys.argv = ['shapemesh', *ARGS]
+if ENTRY == 'module':
+    import runpy
+    runpy.run_module('shapemesh', run_name='__main__', alter_sys=True)
+else:
+    from shapemesh.cli import main
+    main()
+"""
+
+
+def cli_process(args: list[str], tmp_path: Path, *, entry: str = "main", before: str = "",
+                env: dict[str, str] | None = None, timeout: float = 300):
+    """Run ``shapemesh ARGS`` through its real entry point in a fresh process; what the process held at exit.
+
+    Parameters
+    ----------
+    args : list of str
+        The command line after ``shapemesh``.
+    tmp_path : Path
+        Where the report file goes.
+    entry : {'main', 'module'}
+        The console script's ``shapemesh.cli.main``, or ``python -m shapemesh``'s ``__main__``.
+    before : str
+        Python run first, in the same process (``"import numpy"``: numpy loaded before shapemesh).
+    env : dict, optional
+        The environment (default: this one, less the thread variables, as a user's shell has it).
+
+    Returns
+    -------
+    (subprocess.CompletedProcess, dict)
+        The process (text stdout, stderr, returncode) and its report at exit: ``modules`` (the top-level
+        names in ``sys.modules``, e.g. no ``'torch'``), ``openblas_threads`` (numpy's OpenBLAS's thread
+        count, None where numpy bundles no scipy-openblas) and ``environ`` (the thread variables).
+    """
+    import json
+    import subprocess
+    import sys
+
+    report = tmp_path / "cli_report.json"
+    if env is None:
+        env = {k: v for k, v in os.environ.items()
+               if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    code = f"REPORT, ARGS, ENTRY, BEFORE = {str(report)!r}, {list(args)!r}, {entry!r}, {before!r}\n" + _CLI_REPORT
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=timeout,
+                       cwd=Path(__file__).resolve().parents[1])
+    assert report.exists(), f"the process wrote no report (exit {r.returncode}): {r.stderr}"
+    return r, json.loads(report.read_text())
 
 
 @pytest.fixture(scope="session")

@@ -266,21 +266,3 @@ def test_gn_does_not_import_torch():
             "print('torch' in sys.modules)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
-
-
-def test_blas_on_one_thread_even_when_numpy_came_first():
-    """OPENBLAS_NUM_THREADS only counts before numpy loads; shapemesh asks numpy's OpenBLAS when it came first."""
-    import subprocess
-    import sys
-
-    code = ("import ctypes, glob, os, numpy\n"
-            "libs = glob.glob(os.path.join(os.path.dirname(numpy.__file__), '..', 'numpy.libs', '*openblas*'))\n"
-            "get = getattr(ctypes.CDLL(libs[0]), 'scipy_openblas_get_num_threads64_', None) if libs else None\n"
-            "import shapemesh\n"
-            "print(-1 if get is None else get())\n")
-    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
-    threads = int(out.stdout.strip())
-    if threads == -1:
-        pytest.skip("numpy here does not bundle scipy-openblas")
-    assert threads == 1

@@ -10,7 +10,7 @@ from __future__ import annotations
 import typer
 
 from shapemesh import __version__
-from shapemesh.cli.common import Group, exit_codes_help
+from shapemesh.cli.common import Group, exit_codes_help, one_blas_thread
 
 app = typer.Typer(
     name="shapemesh",
@@ -56,6 +56,8 @@ def main():
     import importlib
     import sys
     from types import SimpleNamespace
+
+    one_blas_thread()  # before any command's BLAS (each command's wrapper asks again: tests call those alone)
 
     # typer before 0.20 runs on click; later ones carry their own copy, and click may be installed beside it
     # (another package's dependency): catch the exceptions of both, or a usage error is a traceback.

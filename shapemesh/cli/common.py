@@ -116,6 +116,42 @@ def choose_threads() -> int | None:
 _chose_threads: list[int] = []  # non-empty once choose_threads set OMP_NUM_THREADS itself (not the user)
 
 
+def one_blas_thread() -> None:
+    """numpy's BLAS on one thread, unless the user says otherwise: run at the CLI's entry, never at import.
+
+    Our BLAS calls are small (batched 3x3 SVDs, banded solves of a few hundred
+    unknowns), where threads cost more than they give; on a busy machine a
+    threaded banded Cholesky of 16x16 constraint projection took 40 times
+    longer. ``OPENBLAS_NUM_THREADS`` only counts before numpy loads, so it is
+    set when numpy has not loaded yet (and for the worker processes either way);
+    once numpy is in (``shapemesh.cli`` loads it, as most programs do), OpenBLAS's own
+    default holds, and on busy cores the solvers then ran several times slower
+    (64x64 gn: 3.5 s against 0.7 s): so the OpenBLAS that numpy bundles is asked,
+    by name. The user's ``OPENBLAS_NUM_THREADS`` or ``OMP_NUM_THREADS`` wins;
+    torch's threads are :func:`choose_threads`'s. A library user's process is
+    theirs: ``import shapemesh`` does none of this.
+    """
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    users_omp = "OMP_NUM_THREADS" in os.environ and not _chose_threads and os.environ["OMP_NUM_THREADS"] != "1"
+    if "numpy" not in sys.modules or os.environ["OPENBLAS_NUM_THREADS"] != "1" or users_omp:
+        return
+    import ctypes
+    import glob
+
+    libs = os.path.join(os.path.dirname(sys.modules["numpy"].__file__), "..", "numpy.libs")
+    try:
+        for path in glob.glob(os.path.join(libs, "*openblas*")):
+            lib = ctypes.CDLL(path)
+            for name in ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads",
+                         "openblas_set_num_threads64_", "openblas_set_num_threads"):
+                fn = getattr(lib, name, None)
+                if fn is not None:
+                    fn(1)
+                    return
+    except OSError:  # not numpy's OpenBLAS wheel (a system BLAS, MKL): leave it as it is
+        return
+
+
 def command(app: typer.Typer, name: str | None = None, flags: dict[str, str] | None = None,
             exit_codes: dict[int, str] | None = None, **kwargs):
     """Register a command whose user-caused errors become one line and exit 2.
@@ -133,6 +169,7 @@ def command(app: typer.Typer, name: str | None = None, flags: dict[str, str] | N
         @functools.wraps(fn)
         def wrapper(*args, **kw):
             try:
+                one_blas_thread()  # first: it reads whether OMP_NUM_THREADS is the user's
                 choose_threads()
                 with _signals_as_exceptions(), watched_outputs():
                     return fn(*args, **kw)
