@@ -72,7 +72,7 @@ def throughput(model_path: Path, data: Path, batch: int = 10_000, repeats: int =
     out = {"meshes_per_s": batch / best, "batch_s": best, "latency_ms_median": 1e3 * lat[len(lat) // 2],
            "latency_ms_p90": 1e3 * lat[int(0.9 * len(lat))]}
     try:  # the whole library path of 'integrate --method net' (float64 in, re-canonicalised out)
-        from shapemesh.integrate.api import integrate
+        from shapemesh.integration import integrate
     except ImportError:
         return out
     nv = len(m.faces) and int(m.faces.max()) + 1

@@ -37,7 +37,7 @@ import numpy as np
 from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.geometry.align import kabsch
 from shapemesh.geometry.features import compute_features, edge_lengths, feature_layout
-from shapemesh.integrate.api import integrate
+from shapemesh.integration import integrate
 from shapemesh.integrate.residuals import default_angle_weight
 from shapemesh.mesh.grid import grid_faces, grid_vertex_count, size_label, symmetry_perms
 from shapemesh.mesh.topology import GridMap, recognise_grid

@@ -253,7 +253,7 @@ def _cells(row: dict):
 
 def _comparison(run: Path, n: int, lm_row: dict, path: Path) -> None:
     from shapemesh.data.store import open_dataset
-    from shapemesh.integrate.api import integrate
+    from shapemesh.integration import integrate
     from shapemesh.nn.checkpoint import load_model
     from shapemesh.render import render_comparison
 

@@ -29,7 +29,7 @@ import torch
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import kabsch, relative_rms
 from shapemesh.geometry.features import compute_features
-from shapemesh.integrate.api import integrate
+from shapemesh.integration import integrate
 from shapemesh.mesh.grid import symmetry_perms
 from shapemesh.mesh.topology import GridMap, recognise_grid
 from shapemesh.user_mesh import UserGrid, fit_user_grid

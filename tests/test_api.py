@@ -1,10 +1,10 @@
-"""Features -> vertices by any method (shapemesh/integrate/api.py): dispatch, frames and errors.
+"""Features -> vertices by an exact solver (shapemesh/integrate/api.py): frames, starts and errors.
 
 Facts checked: gn and lm-thesis give back a mesh from its exact features, in
-the canonical frame the dataset uses; net is the network's batched answer
-untouched; net+gn starts there and ends exact; one feature vector is a batch
-of one; progress counts every mesh; unknown methods and a method without what
-it needs are refused with a message that says so.
+the canonical frame the dataset uses; gn from a given start ends exact; one
+feature vector is a batch of one; progress counts every mesh; the networks'
+methods are not this module's, and lm-thesis without a grid is refused with a
+message that says so. The four methods' dispatch: tests/test_integration.py.
 """
 
 from __future__ import annotations
@@ -17,10 +17,8 @@ import pytest
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import canonical_frame, kabsch, pca_align
 from shapemesh.geometry.features import compute_features, feature_layout
-from shapemesh.integrate.api import METHODS, Integration, integrate
+from shapemesh.integrate.api import SOLVERS, Integration, integrate
 from shapemesh.mesh.grid import flat_grid, grid_faces
-from shapemesh.nn.checkpoint import load_model
-from shapemesh.nn.integrator import predict_vertices
 from tests.conftest import smooth_grid
 
 N = 4
@@ -34,8 +32,8 @@ def meshes():
     return V, compute_features(V, layout), layout
 
 
-def test_methods_are_the_four():
-    assert METHODS == ("gn", "lm-thesis", "net", "net+gn")
+def test_the_solvers_are_the_exact_two():
+    assert SOLVERS == ("gn", "lm-thesis")
 
 
 @pytest.mark.parametrize("method", ["gn", "lm-thesis"])
@@ -72,33 +70,17 @@ def test_pca_frame_for_any_mesh(meshes):
     assert np.abs(kabsch(r.V, V) - V).max() < 1e-8
 
 
-def test_net_is_the_networks_answer_and_net_gn_ends_exact(tiny_dataset, tiny_models):
-    from shapemesh.data.store import open_dataset
-
-    model = load_model(tiny_models[0])
-    with open_dataset(tiny_dataset) as ds:
-        idx = ds.split("val")[:3]
-        X, T, layout = ds.features(idx), ds.vertices(idx), ds.layout()
-    done = []
-    net = integrate(X, layout, 25, method="net", size=N, model=model, progress=done.append)
-    assert net.residual is None and sum(done) == 3
-    assert np.array_equal(net.V, predict_vertices(model, X))  # the batched forward pass, not realigned
-    refined = integrate(X, layout, 25, method="net+gn", size=N, model=model)
-    assert refined.residual is not None and refined.residual.max() < 1e-4
-    assert np.abs(refined.V - T).max() < 1e-4 * np.abs(T).max()  # exact (to float32 features), in T's frame
-    assert np.abs(refined.V - T).max() < np.abs(net.V - T).max()
-
-
-def test_unknown_method_and_missing_needs_are_refused(meshes, tiny_models):
+def test_gn_from_a_given_start_ends_exact(meshes):
+    """A start near the mesh (the network's answer, for net+gn) ends at the mesh, in the grid frame."""
     V, X, layout = meshes
-    with pytest.raises(ShapemeshError, match=r"unknown method 'magic'; choose one of gn, lm-thesis, net, net\+gn"):
-        integrate(X, layout, 25, method="magic", size=N)
-    for method in ("net", "net+gn"):
-        with pytest.raises(ShapemeshError, match=rf"--method {re.escape(method)} needs an integration network: pass --model INT.pt"):
-            integrate(X, layout, 25, method=method, size=N)
+    rng = np.random.default_rng(0)
+    r = integrate(X, layout, V.shape[1], size=N, start=V + 0.02 * rng.normal(size=V.shape))
+    assert r.method == "gn" and r.residual.max() < 1e-8 and np.abs(r.V - V).max() < 1e-8
+
+
+def test_the_networks_methods_and_lm_thesis_without_a_grid_are_refused(meshes):
+    V, X, layout = meshes
+    with pytest.raises(ShapemeshError, match=r"unknown method 'net'; choose one of gn, lm-thesis$"):
+        integrate(X, layout, 25, method="net", size=N)  # shapemesh.integration's, above the networks
     with pytest.raises(ShapemeshError, match="lm-thesis starts from the flat grid, so it needs a grid mesh"):
         integrate(X, layout, 25, method="lm-thesis")  # no size: not known to be a grid
-    layout3 = feature_layout(grid_faces(3))
-    X3 = compute_features(smooth_grid(3)[None], layout3)
-    with pytest.raises(ShapemeshError, match="model was trained on 4x4 grids"):
-        integrate(X3, layout3, 16, method="net", size=3, model=load_model(tiny_models[0]))

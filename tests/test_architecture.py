@@ -2,7 +2,7 @@
 
 Every import between shapemesh's packages, at the top of a file or inside a
 function, goes from a higher layer to a lower one; no module imports another
-module's private names; training imports no matplotlib.
+module's private names; the exact solver (integrate/) imports no network; training imports no matplotlib.
 """
 
 from __future__ import annotations
@@ -22,9 +22,11 @@ LAYERS = [
     {"fileio"},                         # atomic writes, file checks
     {"mesh"},                           # grid numbering, topology and recognition, OBJ
     {"geometry"},                       # Laplacian, features, alignment
+    {"integrate"},                      # features -> vertices, exactly: gn, lm-thesis
     {"data", "render"},                 # datasets (generate, HDF5 store, featurize); figures
     {"nn"},                             # networks, the training loop, model files
-    {"integrate"},                      # features -> vertices: gn, lm-thesis, net, net+gn
+    {"integration"},                    # features -> vertices by any of the four methods (net, net+gn over nn)
+    {"evaluation"},                     # the methods' scores on a dataset
     {"user_mesh"},                      # a user's mesh at the boundary: numbering, frame, scale
     {"shape_space", "interp"},          # the learned space: reconstruct, explore; interpolation
     {"constrain"},                      # constraints: projection, latent search, distortion
@@ -68,6 +70,14 @@ def test_imports_go_down_the_layers():
     upward = [(a, b) for a, b, _ in _imports()
               if _package(a) != _package(b) and LEVEL[_package(b)] >= LEVEL[_package(a)]]
     assert not upward, f"imports against the layers: {upward}"
+
+
+def test_integrate_needs_only_geometry_and_mesh():
+    """The exact solver below the networks: integrate/ imports nothing from nn (nor data, nor anything above)."""
+    allowed = {"shapemesh", "errors", "fileio", "mesh", "geometry", "integrate"}
+    found = {(a, b) for a, b, _ in _imports() if _package(a) == "integrate"}
+    assert found and not [(a, b) for a, b in found if _package(b) not in allowed]
+    assert not [(a, b) for a, b in found if _package(b) == "nn"]
 
 
 def test_no_private_names_across_modules():

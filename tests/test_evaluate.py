@@ -1,4 +1,4 @@
-"""Integration error per method (shapemesh/integrate/evaluate.py): the scores and the evaluation of a split.
+"""Integration error per method (shapemesh/evaluation.py): the scores and the evaluation of a split.
 
 Facts checked: the exact vertices score zero; the aligned scores do not see a
 rigid motion while the canonical-frame MSE does; an outlier is a mesh off by
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from shapemesh.errors import ShapemeshError
-from shapemesh.integrate.evaluate import OUTLIER_SHARE, MethodScore, evaluate, score, scores_json
+from shapemesh.evaluation import OUTLIER_SHARE, MethodScore, evaluate, score, scores_json
 from tests.conftest import random_rotation, smooth_grid
 
 

@@ -14,8 +14,8 @@ from shapemesh.data.store import DatasetWriter, open_dataset, write_meshes
 from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.fileio import existing_file
 from shapemesh.geometry.features import feature_layout, mesh_features
-from shapemesh.integrate.api import METHODS, integrate
-from shapemesh.integrate.evaluate import MethodScore, evaluate, scores_json
+from shapemesh.integration import METHODS, integrate
+from shapemesh.evaluation import MethodScore, evaluate, scores_json
 from shapemesh.mesh.grid import grid_faces
 from shapemesh.mesh.obj import write_obj
 from shapemesh.mesh.topology import GridMap
@@ -57,7 +57,7 @@ def unused_model(model: Path | None) -> None:
 
 
 def check_method(method: str) -> str:
-    """``method`` if it is one of :data:`~shapemesh.integrate.api.METHODS`."""
+    """``method`` if it is one of :data:`~shapemesh.integration.METHODS`."""
     if method not in METHODS:
         raise ShapemeshError(f"unknown --method {method!r}; choose one of {', '.join(METHODS)}")
     return method
@@ -98,7 +98,7 @@ def integrate_file(src, out, *, method: str = "gn", model=None, split: str = "al
     out : path
         .h5 (all meshes, with ``source_index`` and ``residual``) or .obj (one mesh).
     method : str
-        One of :data:`~shapemesh.integrate.api.METHODS`.
+        One of :data:`~shapemesh.integration.METHODS`.
     model : path, optional
         Integration network for net and net+gn [default: the model store's for the grid size].
     split, index, limit
@@ -235,7 +235,7 @@ def evaluate_file(data, methods, *, model=None, split: str = "val", limit: int |
     data : path
         A featurized dataset (.h5).
     methods : list of str
-        From :data:`~shapemesh.integrate.api.METHODS`.
+        From :data:`~shapemesh.integration.METHODS`.
     model : path, optional
         Integration network, for net and net+gn.
     split, limit

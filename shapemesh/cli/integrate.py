@@ -13,7 +13,7 @@ import typer
 
 from shapemesh.cli import app
 from shapemesh.cli.common import WELD_HELP, command, out_console, progress_bar, result, say
-from shapemesh.integrate.api import METHODS
+from shapemesh.integration import METHODS
 
 
 @command(app)

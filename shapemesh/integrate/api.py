@@ -1,9 +1,11 @@
-"""Features -> vertices by any method, in the canonical frame: what the CLI calls.
+"""Features -> vertices by an exact solver, in the canonical frame.
 
 ``gn``: sparse Gauss-Newton from a constructive layout (exact on consistent
-features); ``lm-thesis``: the thesis's Levenberg-Marquardt from the flat grid;
-``net``: the integration network, one batched forward pass; ``net+gn``: the
-network's output as the start of Gauss-Newton.
+features), or from given starts; ``lm-thesis``: the thesis's
+Levenberg-Marquardt from the flat grid. The networks' methods (``net``, and
+``net+gn``, the network's output as the start of Gauss-Newton) are
+:mod:`shapemesh.integration`'s, which sits above both this package and
+:mod:`shapemesh.nn`: integrate/ needs no network.
 """
 
 from __future__ import annotations
@@ -18,11 +20,11 @@ from shapemesh.geometry.align import canonical_frame, pca_align
 from shapemesh.geometry.features import FeatureLayout
 from shapemesh.mesh.grid import flat_grid
 
-# The solvers and the network are imported where a method needs them: the CLI
-# imports this module for METHODS on every start, and shapemesh.integrate.gn
-# (scipy) took 0.37 s to import here, the network's torch 1.1-1.4 s, while
+# The solvers are imported where a method needs them: the CLI imports
+# shapemesh.integration for its METHODS on every start, and
+# shapemesh.integrate.gn (scipy) took 0.37 s to import here, while
 # `import shapemesh.cli` takes 0.38 s in all.
-METHODS = ("gn", "lm-thesis", "net", "net+gn")
+SOLVERS = ("gn", "lm-thesis")
 
 
 @dataclass
@@ -60,9 +62,9 @@ def _as_total(advance):
 
 
 def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", size: int = 0,
-              align: str = "grid", model=None, workers: int = 1, progress=None,
+              align: str = "grid", start: np.ndarray | None = None, workers: int = 1, progress=None,
               inconsistent: bool = False) -> Integration:
-    """Integrate a batch of feature vectors.
+    """Integrate a batch of feature vectors by an exact solver.
 
     Parameters
     ----------
@@ -72,15 +74,15 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
     layout : FeatureLayout
     nv : int
         Number of vertices.
-    method : {'gn', 'lm-thesis', 'net', 'net+gn'}
+    method : {'gn', 'lm-thesis'}
     size : int
         Grid size n when the layout is the canonical n x n grid's, else 0.
     align : str
         Canonical frame of the output ('grid' needs ``size``; 'pca' works for
         any mesh).
-    model : LoadedModel, optional
-        An integrator, for 'net' and 'net+gn'; must have been trained on
-        ``layout``.
+    start : (N, nv, 3) array, optional
+        For 'gn': start each mesh here (the network's answer, for ``net+gn``)
+        instead of from the constructive layout.
     workers : int
         Processes for Gauss-Newton (2 uses both cores here).
     progress : callable(k), optional
@@ -94,8 +96,8 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
     -------
     Integration
     """
-    if method not in METHODS:
-        raise ShapemeshError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    if method not in SOLVERS:
+        raise ShapemeshError(f"unknown method {method!r}; choose one of {', '.join(SOLVERS)}")
     progress_done = _as_total(progress)
     X = np.asarray(features)
     # Stored features are float32: a noise floor of ~1e-7 of each length.
@@ -110,45 +112,25 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
         # the constructive layout and the network's answer.
         gn_opts = {"ftol": 1e-6, "corners": False, "float32_floor": X.dtype == np.float32}
     X = X[None] if X.ndim == 1 else X
-    if method != "net":  # the network takes float32 as it is; a float64 copy would cost more than it
-        X = X.astype(np.float64)
+    X = X.astype(np.float64)
     flat = flat_grid(size) if size else None
     t0 = time.perf_counter()
-    residual = None
-    if method in ("net", "net+gn"):
-        if model is None:
-            raise ShapemeshError(f"--method {method} needs an integration network: pass --model INT.pt")
-        from shapemesh.nn.checkpoint import check_layout
-        from shapemesh.nn.integrator import predict_vertices
-
-        check_layout(model, layout, size or None)
-        V = predict_vertices(model, X)
-        if method == "net":
-            if progress:
-                progress(len(X))
-        else:
-            from shapemesh.integrate.gn import integrate_gn
-
-            r = integrate_gn(X, layout, nv, starts=[V], flat=flat, workers=workers, progress=progress_done, **gn_opts)
-            V, residual = r.V, r.residual
-    elif method == "gn":
+    if method == "gn":
         from shapemesh.integrate.gn import integrate_gn
 
-        r = integrate_gn(X, layout, nv, flat=flat, workers=workers, progress=progress_done, **gn_opts)
-        V, residual = r.V, r.residual
+        r = integrate_gn(X, layout, nv, starts=None if start is None else [start], flat=flat, workers=workers,
+                         progress=progress_done, **gn_opts)
     else:
         from shapemesh.integrate.gn import integrate_lm_thesis
 
         if flat is None:
             raise ShapemeshError("--method lm-thesis starts from the flat grid, so it needs a grid mesh")
         r = integrate_lm_thesis(X, layout, flat)
-        V, residual = r.V, r.residual
         if progress:
             progress(len(X))
-    if method != "net":  # the network already answers in its training data's canonical frame
-        if align == "grid" and flat is not None:
-            V = canonical_frame(V, "grid", reference=flat)
-        else:
-            V = pca_align(V)
+    if align == "grid" and flat is not None:
+        V = canonical_frame(r.V, "grid", reference=flat)
+    else:
+        V = pca_align(r.V)
     seconds = time.perf_counter() - t0
-    return Integration(V=V, residual=residual, seconds=seconds, method=method)
+    return Integration(V=V, residual=r.residual, seconds=seconds, method=method)

@@ -23,7 +23,7 @@ from shapemesh.data.featurize import check_stored_features
 from shapemesh.data.store import open_dataset
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import kabsch, relative_rms, vertex_mse
-from shapemesh.integrate.api import METHODS, integrate
+from shapemesh.integration import METHODS, integrate
 
 OUTLIER_SHARE = 0.01
 
@@ -60,7 +60,7 @@ def evaluate(data_path, methods=("gn", "lm-thesis"), *, model=None, split: str =
     data_path : path
         A featurized dataset.
     methods : sequence of str
-        Any of :data:`shapemesh.integrate.api.METHODS`.
+        Any of :data:`shapemesh.integration.METHODS`.
     model : LoadedModel, optional
         Needed for 'net' and 'net+gn'.
     split : str
