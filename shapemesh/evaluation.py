@@ -19,8 +19,6 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from shapemesh.data.featurize import check_stored_features
-from shapemesh.data.store import open_dataset
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import kabsch, relative_rms, vertex_mse
 from shapemesh.integration import METHODS, integrate
@@ -73,6 +71,10 @@ def evaluate(data_path, methods=("gn", "lm-thesis"), *, model=None, split: str =
     -------
     list of MethodScore
     """
+    # h5py only to read the dataset: `integrate one.obj` imports this module (MethodScore) and needs none
+    from shapemesh.data.featurize import check_stored_features
+    from shapemesh.data.store import open_dataset
+
     for m in methods:
         if m not in METHODS:
             raise ShapemeshError(f"unknown method {m!r}; choose from {', '.join(METHODS)}")

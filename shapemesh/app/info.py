@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 
 from shapemesh.app.common import file_kind, weld_for
-from shapemesh.data.store import SCHEMA_VERSION, open_dataset
 from shapemesh.errors import ShapemeshError
 from shapemesh.mesh.grid import size_label
 from shapemesh.mesh.obj import read_obj
@@ -43,6 +42,8 @@ def info(file, *, weld: float | None = None) -> list[tuple[str, str]]:
 
 
 def _dataset_rows(file: Path) -> list[tuple[str, str]]:
+    from shapemesh.data.store import SCHEMA_VERSION, open_dataset  # h5py: only for a dataset
+
     rows = []
     with open_dataset(file) as ds:
         rows.append(("kind", "shapemesh dataset (schema version %d)" % SCHEMA_VERSION))

@@ -10,7 +10,6 @@ import numpy as np
 
 from shapemesh.app.common import Progress, cap_workers, check_output, no_progress, silent, weld_for, write_json
 from shapemesh.user_mesh import UserMesh
-from shapemesh.data.store import DatasetWriter, open_dataset, write_meshes
 from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.fileio import existing_file
 from shapemesh.geometry.features import feature_layout, mesh_features
@@ -166,6 +165,8 @@ def _integrate_obj(src: Path, out: Path, *, method, net, workers, device, weld, 
     if out.suffix.lower() in (".obj", ".3dm"):
         write_obj(out, V[0], F, header=f"shapemesh integrate --method {method} {src.name}")
     else:
+        from shapemesh.data.store import write_meshes  # h5py: only for an .h5 output
+
         write_meshes(out, V, F, size=size if perm is None else 0, settings={"integrated_from": str(src),
                      "method": method, "align": align}, source_index=np.arange(1), residual=r.residual)
     return Integrated(out=out, count=1, seconds=r.seconds, residual=r.residual)
@@ -173,6 +174,8 @@ def _integrate_obj(src: Path, out: Path, *, method, net, workers, device, weld, 
 
 def _integrate_dataset(src: Path, out: Path, *, method, net, split, index, limit, workers, device, progress, say,
                        block: int) -> Integrated:
+    from shapemesh.data.store import DatasetWriter, open_dataset  # h5py: only for a dataset (not one OBJ)
+
     want_obj = out.suffix.lower() in (".obj", ".3dm")
     with open_dataset(src) as ds:
         idx = ds.split(split)
@@ -260,6 +263,8 @@ def evaluate_file(data, methods, *, model=None, split: str = "val", limit: int |
     net = load_integrator(model, device) if {"net", "net+gn"} & set(names) else unused_model(model)
     if net is None and {"net", "net+gn"} & set(names):
         raise ShapemeshError("methods net and net+gn need --model INT.pt")
+    from shapemesh.data.store import open_dataset  # h5py: only for a dataset (not integrate one.obj)
+
     with open_dataset(data) as ds:
         n = len(ds.split(split)) if limit is None else min(limit, len(ds.split(split)))
     workers = cap_workers(workers, n, say) or auto_workers(n)
