@@ -7,6 +7,7 @@ import errno as _errno
 import os
 import re
 import shutil
+import stat
 import tempfile
 from pathlib import Path
 
@@ -221,8 +222,6 @@ def existing_file(path: str | os.PathLike, what: str = "file") -> Path:
 
 def _special_kind(p: Path) -> str:
     """What a path that is no regular file is, in words."""
-    import stat
-
     try:
         mode = p.stat().st_mode
     except OSError:

@@ -25,7 +25,8 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.colors import LinearSegmentedColormap, to_rgb
+from matplotlib.cm import ScalarMappable
+from matplotlib.colors import LinearSegmentedColormap, Normalize, to_rgb
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
@@ -898,10 +899,7 @@ def render_strip(meshes, F, path, *, titles=None, rows=None, row_labels=None,
             contents.append(V)
         _row_label(fig, rects[r][0], labels[r], label_w)
     if bar_w:
-        from matplotlib.cm import ScalarMappable
-        from matplotlib.colors import Normalize, LinearSegmentedColormap as _L
-
-        bar_cmap = _L.from_list("bar", cmap(np.linspace(0.1, 1.0, 64)))
+        bar_cmap = LinearSegmentedColormap.from_list("bar", cmap(np.linspace(0.1, 1.0, 64)))
         W = size[0]
         cax = fig.add_axes([1 - 0.72 * bar_w / W, 0.15, 0.12 * bar_w / W, 0.7 * (1 - head / size[1])])
         cb = fig.colorbar(ScalarMappable(Normalize(0, vmax), bar_cmap), cax=cax)

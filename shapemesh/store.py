@@ -37,6 +37,7 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from shapemesh import __version__
 from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.mesh.grid import grid_shape, grid_size, plain_size, read_size, size_label
 
@@ -298,8 +299,6 @@ def build(size, *, family: str = FAMILY, recipe: BuildRecipe | None = None, seed
                 if f.suffix in (".h5", ".ckpt", ".csv") or f.name.startswith("."):
                     f.unlink()
             import torch
-
-            from shapemesh import __version__
 
             info = {"name": final.name, "size": plain_size(size), "family": family, "seed": seed, "recipe": asdict(recipe),
                     "integrator": {"val_mse": si["val_mse"], "val_mse_rigid": si["val_mse_rigid"],

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Callable, ContextManager
 
 from shapemesh.errors import ParameterError, ShapemeshError
-from shapemesh.fileio import atomic_path, check_writable, existing_file
+from shapemesh.fileio import atomic_path, check_writable, existing_file, human_size
 
 # A progress callback: ``progress(total, description)`` opens a context that yields ``advance(k=1)``.
 Progress = Callable[[int, str], ContextManager[Callable[..., None]]]
@@ -127,8 +127,6 @@ def check_count(param: str, value: int, meshes: int, nv: int, per: int = 1) -> N
     ------
     ParameterError
     """
-    from shapemesh.fileio import human_size
-
     need, free = meshes * nv * BYTES_PER_VERTEX, available_memory()
     if meshes > MAX_FILES:
         why = f"it makes {meshes} meshes, one OBJ file each (at most {MAX_FILES})"

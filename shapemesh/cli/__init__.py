@@ -7,6 +7,11 @@ one line on stderr with exit code 2 (see :func:`shapemesh.cli.common.command`).
 
 from __future__ import annotations
 
+import importlib
+import os
+import sys
+from types import SimpleNamespace
+
 import typer
 
 from shapemesh import __version__
@@ -53,10 +58,6 @@ from shapemesh.cli import serve  # noqa: E402,F401
 
 def main():
     """The console script: typer's own usage errors come out as one line too."""
-    import importlib
-    import sys
-    from types import SimpleNamespace
-
     one_blas_thread()  # before any command's BLAS (each command's wrapper asks again: tests call those alone)
 
     # typer before 0.20 runs on click; later ones carry their own copy, and click may be installed beside it
@@ -95,9 +96,6 @@ def _exit(code: int):
     time, as it does when the process ends, is a segmentation fault. The
     one-line error is out by then, and the temporary file removed.
     """
-    import os
-    import sys
-
     store = sys.modules.get("shapemesh.data.store")
     if store is not None and store.close_failed():
         sys.stdout.flush()

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import functools
+import inspect
 import os
 import signal
 import sys
 import threading
+import time
 
 import typer
 from rich.console import Console
@@ -47,8 +50,6 @@ def help_text(doc: str | None, extra_codes: dict[int, str] | None = None) -> str
     typer's rich help keeps a docstring's own line breaks after its first
     paragraph, and then wraps again, which broke lines mid-sentence.
     """
-    import inspect
-
     paragraphs = [" ".join(p.split()) for p in inspect.cleandoc(doc or "").split("\n\n") if p.strip()]
     return "\n\n".join(paragraphs + [exit_codes_help(extra_codes)])
 
@@ -135,7 +136,6 @@ def one_blas_thread() -> None:
     users_omp = "OMP_NUM_THREADS" in os.environ and not _chose_threads and os.environ["OMP_NUM_THREADS"] != "1"
     if "numpy" not in sys.modules or os.environ["OPENBLAS_NUM_THREADS"] != "1" or users_omp:
         return
-    import ctypes
     import glob
 
     libs = os.path.join(os.path.dirname(sys.modules["numpy"].__file__), "..", "numpy.libs")
@@ -282,8 +282,6 @@ def _progress_log(total: int, description: str, every: float = 5.0):
     """:func:`progress_bar` for a stderr that is no terminal: a line at each tenth (at most one per ``every``
     seconds) and one when the stage ends. None before the first tenth, so an input refused at the start
     still gives its one line alone."""
-    import time
-
     start = time.perf_counter()
     done, shown = [0], [0, start]
 

@@ -20,6 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shapemesh.constrain.constraints import Constraints
+from shapemesh.constrain.rigid import Motion, fit_motion
+
 # The thesis's w in C_point and C_plane; it gives no value. On the 8x8
 # experiments w = 100 leaves 5-10% of the mesh's diagonal unmet, w = 1e4
 # 0.3-1% (at about the same time).
@@ -86,9 +89,6 @@ def latent_search(decode, z0: np.ndarray, V_in: np.ndarray, index: np.ndarray, n
     """
     import torch
     from scipy.optimize import minimize
-
-    from shapemesh.constrain.constraints import Constraints
-    from shapemesh.constrain.rigid import Motion, fit_motion
 
     rows = Constraints(vertex=np.asarray(index, np.int64), normal=np.asarray(normal, float),
                        offset=np.asarray(offset, float), item=np.arange(len(index)),

@@ -12,6 +12,10 @@ from __future__ import annotations
 import atexit
 import multiprocessing
 import os
+import signal
+import sys
+import threading
+import time
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 
@@ -57,10 +61,6 @@ def _tie_to_parent(parent: int) -> None:
     systems, and a parent that died before the call).
     """
     import ctypes
-    import signal
-    import sys
-    import threading
-    import time
 
     if sys.platform.startswith("linux"):
         try:

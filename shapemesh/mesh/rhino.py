@@ -12,6 +12,8 @@ one clear error, not an import failure of shapemesh.
 from __future__ import annotations
 
 import os
+import tempfile
+from pathlib import Path
 
 import numpy as np
 
@@ -106,9 +108,6 @@ def write_3dm(path: str | os.PathLike, V: np.ndarray, F: np.ndarray, *, name: st
 
 def mesh_bytes(V: np.ndarray, F: np.ndarray, *, name: str | None = None) -> bytes:
     """The bytes of :func:`write_3dm`'s file (for a download)."""
-    import tempfile
-    from pathlib import Path
-
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "mesh.3dm"
         write_3dm(p, V, F, name=name)

@@ -8,6 +8,7 @@ and, for augmentation, the grid's symmetries); :func:`feature_statistics` and
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -62,8 +63,6 @@ class TrainingData:
     def fingerprint(self) -> str:
         """A digest of the meshes, their features and the split: what a resumed run must train on again
         (another dataset of the same shape and size has another)."""
-        import hashlib
-
         h = hashlib.blake2b(digest_size=16)
         for a in (self.X, self.V, self.train_idx, self.val_idx):
             h.update(np.ascontiguousarray(a).data)
