@@ -42,11 +42,14 @@ from pathlib import Path
 
 import numpy as np
 
+from shapemesh.cli.common import one_blas_thread
 from shapemesh.constrain import Constraints, constrain_mesh
 from shapemesh.data.store import open_dataset
 from shapemesh.geometry.align import random_rotation
 from shapemesh.mesh.grid import column_vertices, grid_faces, row_vertices, vertex_index
 from shapemesh.nn.checkpoint import load_model
+
+one_blas_thread()  # numpy's BLAS on one thread, as the shapemesh command runs it (import shapemesh does not)
 
 PIPELINES = {
     "project": dict(method="project"),
@@ -122,7 +125,7 @@ def measure(V, F, model, C, pipeline: str) -> dict:
 
 def examples(n: int) -> list[Path]:
     """The Rhino exports of grid size n (tests/data and shared/examples)."""
-    from shapemesh.data.featurize import load_quad_mesh
+    from shapemesh.mesh.quad import load_quad_mesh
     from shapemesh.mesh.topology import recognise_grid
 
     out = []
@@ -197,7 +200,7 @@ def main():
         if k == 0:
             jobs += [(name, V, F, s, c, C) for s, c, C in thesis_cases(V, n)]
     if not a.no_examples:
-        from shapemesh.data.featurize import load_quad_mesh
+        from shapemesh.mesh.quad import load_quad_mesh
         from shapemesh.mesh.topology import recognise_grid
 
         for p in examples(n):

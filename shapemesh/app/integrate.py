@@ -10,13 +10,11 @@ import numpy as np
 
 from shapemesh.app.common import Progress, cap_workers, check_output, no_progress, silent, weld_for, write_json
 from shapemesh.user_mesh import UserMesh
-from shapemesh.data.featurize import mesh_features
-from shapemesh.data.store import DatasetWriter, open_dataset, write_meshes
 from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.fileio import existing_file
-from shapemesh.geometry.features import feature_layout
-from shapemesh.integrate.api import METHODS, integrate
-from shapemesh.integrate.evaluate import MethodScore, evaluate, scores_json
+from shapemesh.geometry.features import feature_layout, mesh_features
+from shapemesh.integration import METHODS, integrate
+from shapemesh.evaluation import MethodScore, evaluate, scores_json
 from shapemesh.mesh.grid import grid_faces
 from shapemesh.mesh.obj import write_obj
 from shapemesh.mesh.topology import GridMap
@@ -58,7 +56,7 @@ def unused_model(model: Path | None) -> None:
 
 
 def check_method(method: str) -> str:
-    """``method`` if it is one of :data:`~shapemesh.integrate.api.METHODS`."""
+    """``method`` if it is one of :data:`~shapemesh.integration.METHODS`."""
     if method not in METHODS:
         raise ShapemeshError(f"unknown --method {method!r}; choose one of {', '.join(METHODS)}")
     return method
@@ -99,7 +97,7 @@ def integrate_file(src, out, *, method: str = "gn", model=None, split: str = "al
     out : path
         .h5 (all meshes, with ``source_index`` and ``residual``) or .obj (one mesh).
     method : str
-        One of :data:`~shapemesh.integrate.api.METHODS`.
+        One of :data:`~shapemesh.integration.METHODS`.
     model : path, optional
         Integration network for net and net+gn [default: the model store's for the grid size].
     split, index, limit
@@ -167,6 +165,8 @@ def _integrate_obj(src: Path, out: Path, *, method, net, workers, device, weld, 
     if out.suffix.lower() in (".obj", ".3dm"):
         write_obj(out, V[0], F, header=f"shapemesh integrate --method {method} {src.name}")
     else:
+        from shapemesh.data.store import write_meshes  # h5py: only for an .h5 output
+
         write_meshes(out, V, F, size=size if perm is None else 0, settings={"integrated_from": str(src),
                      "method": method, "align": align}, source_index=np.arange(1), residual=r.residual)
     return Integrated(out=out, count=1, seconds=r.seconds, residual=r.residual)
@@ -174,6 +174,8 @@ def _integrate_obj(src: Path, out: Path, *, method, net, workers, device, weld, 
 
 def _integrate_dataset(src: Path, out: Path, *, method, net, split, index, limit, workers, device, progress, say,
                        block: int) -> Integrated:
+    from shapemesh.data.store import DatasetWriter, open_dataset  # h5py: only for a dataset (not one OBJ)
+
     want_obj = out.suffix.lower() in (".obj", ".3dm")
     with open_dataset(src) as ds:
         idx = ds.split(split)
@@ -236,7 +238,7 @@ def evaluate_file(data, methods, *, model=None, split: str = "val", limit: int |
     data : path
         A featurized dataset (.h5).
     methods : list of str
-        From :data:`~shapemesh.integrate.api.METHODS`.
+        From :data:`~shapemesh.integration.METHODS`.
     model : path, optional
         Integration network, for net and net+gn.
     split, limit
@@ -261,6 +263,8 @@ def evaluate_file(data, methods, *, model=None, split: str = "val", limit: int |
     net = load_integrator(model, device) if {"net", "net+gn"} & set(names) else unused_model(model)
     if net is None and {"net", "net+gn"} & set(names):
         raise ShapemeshError("methods net and net+gn need --model INT.pt")
+    from shapemesh.data.store import open_dataset  # h5py: only for a dataset (not integrate one.obj)
+
     with open_dataset(data) as ds:
         n = len(ds.split(split)) if limit is None else min(limit, len(ds.split(split)))
     workers = cap_workers(workers, n, say) or auto_workers(n)
