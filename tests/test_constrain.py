@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from shapemesh.app.constraint_flags import flags_to_constraints
 from shapemesh.cli import app
-from shapemesh.constrain import (Constraints, build_constraints, constrain_mesh, distortion, fit_motion,
-                                 parse_fix_plane, parse_fix_point, parse_vertices, project)
+from shapemesh.constrain import Constraints, constrain_mesh, distortion, fit_motion, linear_constraints, project
+from shapemesh.constrain.document import Plane, Point, Selection
 from shapemesh.constrain.distortion import bending_energy, mesh_edges
 from shapemesh.constrain.rigid import rotation
 from shapemesh.data.featurize import load_quad_mesh
-from shapemesh.errors import ShapemeshError
+from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.mesh.grid import flat_grid, grid_faces, line_triples, row_vertices
 from shapemesh.mesh.obj import read_obj, write_obj
 from shapemesh.mesh.topology import recognise_grid
@@ -44,32 +45,7 @@ def user_copy(V, F, seed, scale=5.0):
     return U, perm[F], perm
 
 
-# -- parsing and the constraint set ------------------------------------------------------------
-
-
-def test_parsers():
-    assert parse_fix_point("12=1.5,0,-2e-1")[0] == 12
-    assert np.allclose(parse_fix_point(" 3 = .5 , -1 , 2 ")[1], [0.5, -1, 2])
-    p = parse_fix_plane("Z=-0.25")
-    assert np.array_equal(p.normal, [0, 0, 1]) and p.offset == -0.25 and p.select is None
-    p = parse_fix_plane("x=0:row=3")
-    assert p.select == ("row", 3)
-    p = parse_fix_plane("1,1,0=2.5:vertices=0,4")
-    assert np.array_equal(p.normal, [1, 1, 0]) and p.offset == 2.5 and list(p.select[1]) == [0, 4]
-    assert list(parse_vertices("1, 2,5")) == [1, 2, 5]
-    for bad in ["12", "a=1,2,3", "1=1,2", "1=1,2,3,4"]:
-        with pytest.raises(ShapemeshError, match="expected I=x,y,z"):
-            parse_fix_point(bad)
-    with pytest.raises(ShapemeshError, match="unknown axis 'w'"):
-        parse_fix_plane("w=1")
-    with pytest.raises(ShapemeshError, match="expected AXIS=VALUE or A,B,C=D"):
-        parse_fix_plane("x<1")
-    with pytest.raises(ShapemeshError, match="normal .* must not be zero"):
-        parse_fix_plane("0,0,0=1")
-    with pytest.raises(ShapemeshError, match="after ':' expected row=R"):
-        parse_fix_plane("x=1:line=2")
-    with pytest.raises(ShapemeshError, match="comma-separated"):
-        parse_vertices("1;2")
+# -- the constraint set ------------------------------------------------------------
 
 
 def test_contradictions_and_ranges():
@@ -84,6 +60,34 @@ def test_contradictions_and_ranges():
         Constraints().add_point(30, [0, 0, 0], "a").check(25)
     # Consistent repeats are fine: the same point twice, a point on a plane through it.
     Constraints().add_point(1, [1, 2, 3], "a").add_point(1, [1, 2, 3], "b").add_plane(1, [0, 0, 2], 6, "c").check(4)
+
+
+def test_linear_constraints_from_typed_points_and_planes():
+    """Typed entries become rows on the mesh: a point at a target, one moved from where it is, a plane on a row."""
+    V, F = smooth_grid(4, seed=0), grid_faces(4)
+    g = recognise_grid(F, len(V))
+    C = linear_constraints(V, g, [Point(Selection(vertices=(12,)), at=(1.0, 2.0, 3.0), label="at"),
+                                  Point(Selection(vertices=(7, 8)), move=(0.0, 0.0, 0.5), label="moved"),
+                                  Plane(Selection(row=0), (0.0, 0.0, 2.0), 1.0, None, label="plane")])
+    assert [it["label"] for it in C.items] == ["at", "moved", "moved"] + ["plane"] * 5
+    assert np.array_equal(C.points[1], [[1, 2, 3], V[7] + [0, 0, 0.5], V[8] + [0, 0, 0.5]])
+    assert np.array_equal(C.index[3:], g.row(0)) and len(C.planes) == 1
+    n, d = C.planes[0]
+    assert np.array_equal(n, [0, 0, 1]) and d == 0.5          # the normal made a unit, the offset with it
+    held = linear_constraints(V, g, [Point(Selection(column=4), label="held")])
+    assert np.array_equal(held.points[0], g.column(4)) and np.array_equal(held.points[1], V[g.column(4)])
+    # errors name the selection's field (the CLI says the flag) or the entry
+    with pytest.raises(ParameterError, match=r"^row 5 is out of range: the mesh has rows 0..4$") as e:
+        linear_constraints(V, g, [Plane(Selection(row=5), (1.0, 0.0, 0.0), 0.0, "x", label="p")])
+    assert e.value.param == "row"
+    with pytest.raises(ParameterError, match="^column 9 is out of range"):
+        linear_constraints(V, g, [Point(Selection(column=9), at=(0.0, 0.0, 0.0), label="q")])
+    with pytest.raises(ShapemeshError, match=r"^m: vertex 25 is out of range \(the mesh has 25\)$"):
+        linear_constraints(V, g, [Point(Selection(vertices=(25,)), move=(0.0, 0.0, 1.0), label="m")])
+    with pytest.raises(ShapemeshError, match=r"^vertex 25 is out of range: the mesh has 25 vertices \(0..24\)$"):
+        linear_constraints(V, g, [Point(Selection(vertices=(25,)), at=(0.0, 0.0, 1.0), label="a")])
+    with pytest.raises(ParameterError, match="^items must select vertices, a row or a column"):
+        linear_constraints(V, g, [Point(Selection(rows=(0, 1)), at=(0.0, 0.0, 1.0), label="r")])
 
 
 def test_meet_and_free_directions():
@@ -207,7 +211,7 @@ def _hypar():
 def test_hypar_constraints_a_motion_meets_give_that_motion(kw):
     """The issue's cases: a translation meets them, so edge lengths are kept (they were 0.12 to 422x)."""
     V, F, g = _hypar()
-    r = constrain_mesh(V, F, None, build_constraints(V, g, **kw))
+    r = constrain_mesh(V, F, None, flags_to_constraints(V, g, **kw))
     assert r.status == "met" and r.report["residual_max_over_diagonal"] == 0
     assert np.abs(edge_ratios(V, r.V, F) - 1).max() < 1e-6
     assert r.report["rigid_motion"]["rotation_degrees"] < 1e-6
@@ -514,7 +518,7 @@ def test_shell_edge_to_the_ground_tips_or_bends_but_never_crumples():
     """
     mesh, F = load_quad_mesh(DATA / "quadmesh.obj")
     V, g = mesh.V, recognise_grid(F, len(mesh.V))
-    C = build_constraints(V, g, fix_plane=["z=0"], row=0)
+    C = flags_to_constraints(V, g, fix_plane=["z=0"], row=0)
     upright = constrain_mesh(V, F, None, C)
     assert upright.report["rigid_motion"]["tilt_degrees"] < 1 and upright.status == "met"
     assert upright.report["distortion"]["stretch"] < 1.25 and np.abs(upright.V[g.row(0), 2]).max() == 0
@@ -522,8 +526,8 @@ def test_shell_edge_to_the_ground_tips_or_bends_but_never_crumples():
     assert alone.status == "met" and np.abs(edge_ratios(V, alone.V, F) - 1).max() < 1e-6
     assert alone.report["rigid_motion"]["rotation_degrees"] > 30
     far = g.row(g.n)
-    held = build_constraints(V, g, fix_plane=["z=0:row=0"],
-                             fix_point=[f"{i}={V[i][0]},{V[i][1]},{V[i][2]}" for i in (far[0], far[-1])])
+    held = flags_to_constraints(V, g, fix_plane=["z=0:row=0"],
+                                fix_point=[f"{i}={V[i][0]},{V[i][1]},{V[i][2]}" for i in (far[0], far[-1])])
     r = constrain_mesh(V, F, None, held)
     d = r.report["distortion"]
     assert r.status == "met" and np.abs(r.V[g.row(0), 2]).max() == 0
@@ -586,7 +590,7 @@ def test_upright_default_never_tips_the_mesh(path, planes):
     'distorted' with the worst edge or fold named; --motion rigid still tips where that keeps the shape."""
     mesh, F = load_quad_mesh(path)
     V, g = mesh.V, recognise_grid(F, len(mesh.V))
-    C = build_constraints(V, g, fix_plane=planes)
+    C = flags_to_constraints(V, g, fix_plane=planes)
     r = constrain_mesh(V, F, None, C, method="project")
     d = r.report["distortion"]
     assert r.report["rigid_motion"]["tilt_degrees"] < 1 and r.report["motion"] == "upright"
@@ -603,7 +607,7 @@ def test_motion_none_moves_nothing_rigidly():
     """--motion none on the hypar (row 0 to the ground): it turned 36 degrees; now neither the free motion nor
     the projection's refit moves it, and the result has no turn of its own."""
     V, F, g = _hypar()
-    C = build_constraints(V, g, fix_plane=["z=0.0:row=0"])
+    C = flags_to_constraints(V, g, fix_plane=["z=0.0:row=0"])
     assert np.allclose(fit_motion(V, C, kind="none").R, np.eye(3))
     P = project(V, F, C, motion="none", anchor=1e-2, smooth=1.0, lines=g.perm[line_triples(g.size)])
     assert np.array_equal(P.motion.R, np.eye(3)) and np.array_equal(P.motion.t, np.zeros(3))
@@ -612,7 +616,7 @@ def test_motion_none_moves_nothing_rigidly():
     # The vault's sagging footing levelled (5 cm): held where it is, the rest of the vault does not move.
     mesh, F = load_quad_mesh(DATA / "vault_20x6.obj")
     g = recognise_grid(F, len(mesh.V))
-    C = build_constraints(mesh.V, g, fix_plane=["z=1.089577:column=0"])
+    C = flags_to_constraints(mesh.V, g, fix_plane=["z=1.089577:column=0"])
     r = constrain_mesh(mesh.V, F, None, C, method="project", motion="none")
     asked = np.abs(r.V[g.column(0)] - mesh.V[g.column(0)]).max()
     assert r.report["rigid_motion"]["rotation_degrees"] < 0.01 and r.status == "met"
@@ -699,7 +703,7 @@ def test_crown_case_reports_its_true_fold_and_creases_are_flagged(tmp_path):
     # the old energy (features and smoothing only, no held turn): the issue's figures, the folds the old measure
     # missed: 14.6 where it read 2.0 (smooth 1), 35.5 where it read 1.0 (smooth 0)
     V, F, g = _hypar()
-    C = build_constraints(V, g, fix_point=pts, move_point=["40=0,0,0.7681"])
+    C = flags_to_constraints(V, g, fix_point=pts, move_point=["40=0,0,0.7681"])
     for smooth, lo, hi in ((1.0, 7, 16), (0.0, 28, 40)):
         old = project(V, F, C, smooth=smooth, edges=0, folds=0, motion="rigid", hold=0,
                       lines=g.perm[line_triples(g.size)])

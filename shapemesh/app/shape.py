@@ -14,9 +14,10 @@ import numpy as np
 
 from shapemesh.app.common import (Progress, cap_workers, check_count, check_output, check_panels, no_progress,
                                   weld_for, write_json)
+from shapemesh.app.constraint_flags import flags_to_constraints
 from shapemesh.user_mesh import UserMesh
 from shapemesh.constrain import METHODS as CONSTRAIN_METHODS
-from shapemesh.constrain import MAX_FOLD, MOTION, MOTIONS, SMOOTH, Constraints, build_constraints, constrain_mesh
+from shapemesh.constrain import MAX_FOLD, MOTION, MOTIONS, SMOOTH, Constraints, constrain_mesh
 from shapemesh.constrain.document import CloseTo, ConstraintSet, dump_constraints, load_constraints, read_document
 from shapemesh.constrain.kinds import resolve
 from shapemesh.data.store import open_dataset, write_meshes
@@ -330,7 +331,7 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
         The mesh (.obj grid, any numbering and frame).
     fix_point, move_point, fix_plane : list of str, optional
         The constraints as text (``I=x,y,z``, ``I=dx,dy,dz``, ``x=0:row=0``; see
-        :func:`~shapemesh.constrain.build_constraints`), with ``row``, ``column``, ``vertices``.
+        :func:`~shapemesh.app.constraint_flags.points_and_planes`), with ``row``, ``column``, ``vertices``.
     constraints : path, optional
         A constraints file (docs/formats.md), joined with the flags.
     hold, planar, edge_length, edge_ratio, on_curve, keep_boundary, mirror, close_to, fairness
@@ -379,8 +380,8 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
         check_output(png, src, force_suffix=(".png",))
     user = UserMesh.read(src, weld_for(src, weld))
     grid = user.require_grid()
-    C = build_constraints(user.V, grid, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
-                          column=column, vertices=vertices)
+    C = flags_to_constraints(user.V, grid, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane,
+                             row=row, column=column, vertices=vertices)
     autoencoder = autoencoder_for(model, method, grid.size, device)
     c = solve(user.V, user.F, rest, model=autoencoder, method=method, grid=grid, max_stretch=max_stretch,
               motion=motion, smooth=smooth, weight=weight, allow_scale=allow_scale, keep_detail=not no_detail,
@@ -709,8 +710,8 @@ def explore_alternatives(src, out, *, k: int = 8, basis: str = "tangent", seed: 
                           close_to=close_to, fairness=fairness, up=up)
     user = UserMesh.read(src, weld_for(src, weld))
     grid = user.require_grid()
-    C = build_constraints(user.V, grid, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
-                          column=column, vertices=vertices)
+    C = flags_to_constraints(user.V, grid, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane,
+                             row=row, column=column, vertices=vertices)
     net = None
     if basis != "tangent":
         net = checked_autoencoder(model, grid.size, device, f"explore --basis {basis}")

@@ -3,8 +3,7 @@
 The pipeline reads in the order of its modules:
 
 - :mod:`~shapemesh.constrain.document`: the constraints document, typed entries of every kind;
-- :mod:`~shapemesh.constrain.constraints`: points and planes as linear rows, and the
-  command line's spellings of them;
+- :mod:`~shapemesh.constrain.constraints`: points and planes as linear rows;
 - :mod:`~shapemesh.constrain.kinds`: every other kind on a mesh, as equations at most quadratic;
 - :mod:`~shapemesh.constrain.rigid`: the free rigid motion;
 - :mod:`~shapemesh.constrain.latent`: the thesis's latent-space search;
@@ -14,8 +13,7 @@ The pipeline reads in the order of its modules:
 - :mod:`~shapemesh.constrain.pipeline`: the whole job, :func:`constrain_mesh`.
 """
 
-from shapemesh.constrain.constraints import (AXES, Constraints, PlaneSpec, build_constraints, parse_fix_plane,
-                                             parse_fix_point, parse_vertices)
+from shapemesh.constrain.constraints import AXES, Constraints, linear_constraints
 from shapemesh.constrain.distortion import (MAX_FOLD, MAX_STRETCH, bending_energy, distortion, fold_change,
                                            fold_hinges, mesh_edges)
 from shapemesh.constrain.latent import WEIGHT, LatentSearch, latent_search
@@ -26,7 +24,6 @@ from shapemesh.constrain.rigid import MOTION, MOTIONS, UP, Motion, fit_motion, t
 
 __all__ = ["AXES", "ANCHOR", "ANCHOR_HELD", "HOLD", "MAX_FOLD", "MOTION", "UP", "fold_change", "fold_hinges",
            "tilt_degrees", "BandedSPD", "ConstrainResult", "Constraints", "Distorted", "Infeasible", "LatentSearch",
-           "MAX_STRETCH", "METHOD", "METHODS", "MOTIONS", "Motion", "PlaneSpec", "Projection", "SMOOTH", "WEIGHT",
-           "bending_energy", "best_numbering", "build_constraints", "constrain_mesh", "distortion", "fit_motion",
-           "latent_search", "mesh_edges", "parse_fix_plane", "parse_fix_point", "parse_vertices", "project",
-           "roughness"]
+           "MAX_STRETCH", "METHOD", "METHODS", "MOTIONS", "Motion", "Projection", "SMOOTH", "WEIGHT",
+           "bending_energy", "best_numbering", "constrain_mesh", "distortion", "fit_motion",
+           "latent_search", "linear_constraints", "mesh_edges", "project", "roughness"]

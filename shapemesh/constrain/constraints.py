@@ -1,36 +1,28 @@
-"""Constraints as linear equations on vertices, and how users write them.
+"""Constraints as linear equations on vertices.
 
-Every constraint a user can give is linear in the vertex positions: a fixed
+Every point and plane constraint is linear in the vertex positions: a fixed
 point is three equations ``e_c . v = p_c``, a plane one equation ``n . v = d``
 per vertex on it. :class:`Constraints` stores them as rows
 ``(vertex, unit normal, offset)``, so points, axis planes and general planes
 are one kind of thing for the solvers, and keeps, per row, which *item*
 (one vertex of one constraint as the user wrote it) it belongs to, for reports.
-
-The command-line spellings parsed here:
-
-``--fix-point I=x,y,z``
-    vertex I at (x, y, z).
-``--fix-plane x=0.3`` (with ``--row R``, ``--column C`` or ``--vertices I,J``)
-    the thesis's axis plane; the selection may also follow the plane after a
-    colon, so several planes fit in one call: ``--fix-plane x=0:row=0
-    --fix-plane y=8:column=8``.
-``--fix-plane 1,1,0=2.5:vertices=0,1,2``
-    a general plane ``a x + b y + c z = d``.
+:func:`linear_constraints` builds them from the typed entries of
+:mod:`shapemesh.constrain.document` (:class:`~shapemesh.constrain.document.Point`,
+:class:`~shapemesh.constrain.document.Plane`); their spellings on the command line
+are parsed by the app (:mod:`shapemesh.app.constraint_flags`).
 """
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from shapemesh.errors import ShapemeshError
+from shapemesh.constrain.document import Plane, Point, Selection
+from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.mesh.obj import MAX_COORDINATE
 
 AXES = {"x": 0, "y": 1, "z": 2}
-_NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 # Rows of one vertex that a least-squares solve leaves further than this
 # fraction of the mesh's size from their offsets (beyond the offsets' own
 # round-off) contradict each other.
@@ -289,156 +281,62 @@ class Constraints:
 
 
 # --------------------------------------------------------------------------
-# parsing what users type
+# typed points and planes on one mesh
 
 
-def parse_fix_point(text: str, option: str = "--fix-point") -> tuple[int, np.ndarray]:
-    """``'12=1.5,0,-2'`` -> (12, [1.5, 0, -2]); ``option`` names the flag in the error."""
-    m = re.fullmatch(rf"\s*(\d+)\s*=\s*({_NUM})\s*,\s*({_NUM})\s*,\s*({_NUM})\s*", text)
-    if not m:
-        raise ShapemeshError(f"{option} {text!r}: expected I=x,y,z, e.g. {option} 12=0.5,1.0,0.2")
-    return _vertex(m.group(1), option, text), np.array([_value(m.group(k), option, text) for k in (2, 3, 4)])
+def linear_constraints(V: np.ndarray, grid, items) -> Constraints:
+    """Points and planes (typed entries of a constraints document) as rows on one mesh, checked.
 
-
-def _vertex(digits: str, option: str, text: str) -> int:
-    i = int(digits)
-    if i >= 2 ** 62:  # beyond any mesh, and beyond int64 arithmetic
-        raise ShapemeshError(f"{option} {text!r}: vertex {digits} is out of range")
-    return i
-
-
-def _value(number: str, option: str, text: str) -> float:
-    """A coordinate, finite and within what an OBJ file may hold."""
-    v = float(number)
-    if not abs(v) <= MAX_COORDINATE:
-        raise ShapemeshError(f"{option} {text!r}: {number} is out of range (coordinates up to "
-                             f"{MAX_COORDINATE:g} in magnitude)")
-    return v
-
-
-@dataclass
-class PlaneSpec:
-    """One ``--fix-plane`` as parsed: the plane and, if written after it, the selection.
-
-    Attributes
-    ----------
-    normal : (3,) array, offset : float
-        ``normal . v = offset`` (an axis plane: a unit axis).
-    select : tuple (kind, value) or None
-        ('row', R), ('column', C) or ('vertices', array); None when the
-        selection comes from ``--row``/``--column``/``--vertices``.
-    text : str
-    """
-
-    normal: np.ndarray
-    offset: float
-    select: tuple | None
-    text: str
-
-
-def parse_fix_plane(text: str) -> PlaneSpec:
-    """``'x=0.3'``, ``'x=0.3:row=0'``, ``'1,1,0=2.5:vertices=0,4'`` -> :class:`PlaneSpec`."""
-    plane, _, selection = text.partition(":")
-    m = re.fullmatch(rf"\s*([A-Za-z]+|{_NUM}\s*,\s*{_NUM}\s*,\s*{_NUM})\s*=\s*({_NUM})\s*", plane)
-    if not m:
-        raise ShapemeshError(f"--fix-plane {text!r}: expected AXIS=VALUE or A,B,C=D (the plane A x + B y + C z = "
-                             "D), optionally followed by :row=R, :column=C or :vertices=I,J,..., "
-                             "e.g. --fix-plane x=0.3:row=0")
-    lhs = m.group(1)
-    if "," in lhs:
-        normal = np.array([_value(s, "--fix-plane", text) for s in lhs.split(",")])
-        if not np.linalg.norm(normal) > 0:
-            raise ShapemeshError(f"--fix-plane {text!r}: the normal (A, B, C) must not be zero")
-    else:
-        axis = lhs.lower()
-        if axis not in AXES:
-            raise ShapemeshError(f"--fix-plane {text!r}: unknown axis {lhs!r}; use x, y or z, or A,B,C=D for a "
-                                 "general plane")
-        normal = np.eye(3)[AXES[axis]]
-    offset = _value(m.group(2), "--fix-plane", text)
-    select = None
-    if selection.strip():
-        s = re.fullmatch(r"\s*(row|column|vertices)\s*=\s*(.+?)\s*", selection)
-        if not s:
-            raise ShapemeshError(f"--fix-plane {text!r}: after ':' expected row=R, column=C or vertices=I,J,...")
-        if s.group(1) == "vertices":
-            select = ("vertices", parse_vertices(s.group(2)))
-        else:
-            if not re.fullmatch(r"\d+", s.group(2)):
-                raise ShapemeshError(f"--fix-plane {text!r}: {s.group(1)} must be a whole number")
-            select = (s.group(1), _vertex(s.group(2), "--fix-plane", text))
-    return PlaneSpec(normal=normal, offset=offset, select=select, text=text)
-
-
-def parse_vertices(text: str) -> np.ndarray:
-    """``'1,2,5'`` -> [1, 2, 5]."""
-    if not re.fullmatch(r"\s*\d+\s*(,\s*\d+\s*)*", text or ""):
-        raise ShapemeshError(f"--vertices {text!r}: expected comma-separated vertex indices, e.g. 0,1,2")
-    return np.array([_vertex(t.strip(), "--vertices", text) for t in text.split(",")], dtype=np.int64)
-
-
-def select_loose_planes(specs: list, row=None, column=None, vertices: str | None = None) -> None:
-    """Give the one ``--fix-plane`` without a selection of its own the ``--row``/``--column``/``--vertices`` given.
-
-    ``specs`` are :class:`PlaneSpec` s (changed in place); more than one without a selection, or a
-    selection with none to take it, is refused in one line.
-    """
-    loose = [s for s in specs if s.select is None]
-    given = [(name, k) for name, k in (("row", row), ("column", column)) if k is not None]
-    if vertices is not None:
-        given.append(("vertices", parse_vertices(vertices)))
-    if loose:
-        if len(loose) > 1:
-            raise ShapemeshError(f"{len(loose)} --fix-plane options have no selection of their own; write each "
-                                 "as AXIS=VALUE:row=R (or :column=C, :vertices=I,J,...)")
-        if len(given) != 1:
-            raise ShapemeshError("--fix-plane needs exactly one of --row R, --column C or --vertices I,J,... "
-                                 "(or its own, as --fix-plane x=0.3:row=0)")
-        loose[0].select = given[0]
-    elif given:
-        raise ShapemeshError("--row, --column and --vertices go with a --fix-plane AXIS=VALUE that has no "
-                             "selection of its own")
-
-
-def build_constraints(V: np.ndarray, grid, *, fix_point=(), move_point=(), fix_plane=(), row=None, column=None,
-                      vertices=None) -> Constraints:
-    """The constraints of a ``constrain`` command line, checked against the mesh.
+    The command line's points and planes come here (:func:`shapemesh.app.constraint_flags.flags_to_constraints`
+    parses them); a constraints file's are resolved with every other kind by
+    :func:`shapemesh.constrain.kinds.resolve`, whose errors name the entry. Here a
+    grid line out of range is a :class:`~shapemesh.errors.ParameterError` of the
+    selection's field (``row``, ``column``), a moved vertex out of range names the
+    entry's label, and any other vertex out of range or a contradiction is
+    :meth:`Constraints.check`'s.
 
     Parameters
     ----------
     V : (nv, 3) array
-        The input mesh (for ``--move-point``, relative to where a vertex is).
+        The input mesh (a ``move`` is relative to where a vertex is).
     grid : GridMap
         Its grid numbering (rows and columns as ``shapemesh info`` prints them).
-    fix_point, move_point, fix_plane : lists of str
-        As typed.
-    row, column : int or None, vertices : str or None
-        The selection for the one ``--fix-plane`` written without its own.
+    items : iterable of Point and Plane
+        :class:`~shapemesh.constrain.document.Point` (``at``, ``move``, or held) and
+        :class:`~shapemesh.constrain.document.Plane` entries, selecting ``vertices``,
+        a ``row`` or a ``column``; rows are added in their order.
+
+    Returns
+    -------
+    Constraints
     """
     nv = len(V)
     C = Constraints()
-    for text in fix_point or []:
-        i, p = parse_fix_point(text)
-        C.add_point(i, p, f"--fix-point {text}")
-    for text in move_point or []:
-        i, d = parse_fix_point(text, option="--move-point")
-        if not 0 <= i < nv:
-            raise ShapemeshError(f"--move-point {text}: vertex {i} is out of range (the mesh has {nv})")
-        C.add_point(i, V[i] + d, f"--move-point {text}")
-    specs = [parse_fix_plane(t) for t in fix_plane or []]
-    select_loose_planes(specs, row, column, vertices)
-    for s in specs:
-        kind, k = s.select
-        if kind == "vertices":
-            idx = k
+    for c in items:
+        if isinstance(c, Point) and c.at is not None:
+            C.add_point(_selected(c.select, grid), c.at, c.label)
+        elif isinstance(c, Point):  # moved by ``move``, or held where it is
+            idx = _selected(c.select, grid)
+            bad = idx[(idx < 0) | (idx >= nv)]
+            if len(bad):
+                raise ShapemeshError(f"{c.label}: vertex {bad[0]} is out of range (the mesh has {nv})")
+            for i in idx:  # per vertex: its own target (one row each, few vertices)
+                C.add_point(int(i), V[i] + (np.asarray(c.move, float) if c.move is not None else 0.0), c.label)
+        elif isinstance(c, Plane):
+            C.add_plane(_selected(c.select, grid), c.normal, c.offset, c.label)
         else:
+            raise ParameterError("items", f"must be points and planes (got {c!r})")
+    return C.check(nv, float(np.linalg.norm(V.max(0) - V.min(0))) if nv else 1.0)
+
+
+def _selected(s: Selection, grid) -> np.ndarray:
+    """The vertices of ``s.vertices``, ``s.row`` or ``s.column`` (file's numbering); a line out of range refused."""
+    for kind, k in (("row", s.row), ("column", s.column)):
+        if k is not None:
             last = grid.shape[0] if kind == "row" else grid.shape[1]  # vertex rows 0..M, columns 0..N
             if not 0 <= k <= last:
-                raise ShapemeshError(f"--{kind} {k} is out of range: the mesh has {kind}s 0..{last}")
-            idx = grid.row(k) if kind == "row" else grid.column(k)
-        if ":" in s.text:
-            label = f"--fix-plane {s.text}"
-        else:
-            label = f"--fix-plane {s.text} --{kind} " + (vertices if kind == "vertices" else str(k))
-        C.add_plane(idx, s.normal, s.offset, label)
-    return C.check(nv, float(np.linalg.norm(V.max(0) - V.min(0))) if nv else 1.0)
+                raise ParameterError(kind, f"{k} is out of range: the mesh has {kind}s 0..{last}")
+            return grid.row(k) if kind == "row" else grid.column(k)
+    if s.vertices is None:
+        raise ParameterError("items", f"must select vertices, a row or a column (got {s!r})")
+    return np.asarray(s.vertices, np.int64)
