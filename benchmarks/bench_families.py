@@ -61,6 +61,7 @@ def main(argv=None) -> int:
     from bench_constrain import design_cases, examples, measure, user_frame
     from shapemesh.data.featurize import load_quad_mesh
     from shapemesh.data.store import open_dataset
+    from shapemesh.errors import spelled
     from shapemesh.mesh.grid import grid_faces
     from shapemesh.mesh.topology import recognise_grid
     from shapemesh.nn.checkpoint import load_model
@@ -73,7 +74,7 @@ def main(argv=None) -> int:
     results = {}
     for family in a.families:
         t0 = time.perf_counter()
-        build(n, family=family, progress=False, say=lambda s: print(f"  [{family}] {s}", flush=True))
+        build(n, family=family, progress=False, say=lambda s: print(f"  [{family}] {spelled(s)}", flush=True))
         ae = load_model(entry_path(n, family) / "autoencoder.pt")
         res = {"build_seconds": time.perf_counter() - t0}
         for name, path in sets.items():

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from shapemesh.errors import ParameterError, ShapemeshError
+from shapemesh.errors import ParameterError, ShapemeshError, mention
 from shapemesh.geometry.align import kabsch
 from shapemesh.geometry.features import compute_features, edge_lengths, feature_layout
 from shapemesh.integrate.api import integrate
@@ -227,7 +227,7 @@ def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", meth
     if steps < 2:
         raise ParameterError("steps", f"must be at least 2 (A and B themselves), got {steps}")
     if space not in SPACES:
-        raise ShapemeshError(f"unknown --space {space!r}; choose one of {', '.join(SPACES)}")
+        raise ShapemeshError(f"unknown {mention('space')} {space!r}; choose one of {', '.join(SPACES)}")
     if method not in ("gn", "net", "net+gn"):
         raise ParameterError("method", f"must be gn, net or net+gn for interpolation (got {method!r})")
     if method == "net+gn":
@@ -241,7 +241,8 @@ def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", meth
 
         model = integrator_of(model)
     if method != "gn" and model is None:
-        raise ShapemeshError(f"--method {method} needs --model (an integration network or autoencoder)")
+        raise ShapemeshError(f"{mention('method')} {method} needs {mention('model')} (an integration network or "
+                             "autoencoder)")
     VA, VB = np.asarray(VA, float), np.asarray(VB, float)
     known_A, known_B = grids or (None, None)
     found_A = known_A if known_A is not None else recognise_grid(FA, len(VA), VA)

@@ -45,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-from shapemesh.errors import ShapemeshError
+from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.fileio import atomic_path
 
 # The thesis's Figure 6.2 ("error per data set", MSE over 200 validation meshes).
@@ -637,7 +637,7 @@ def write_report(run, sizes, out, figures, *, progress=None, rects=()) -> Path:
     if not run.is_dir():
         raise ShapemeshError(f"{run} is not a folder: run `make reproduce` first")
     if not sizes:
-        raise ShapemeshError("--sizes is empty")
+        raise ParameterError("sizes", "is empty")
     say = progress or (lambda s: None)
     figs = _Figures(figures, out)
     from shapemesh.data.store import open_dataset

@@ -37,7 +37,7 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from shapemesh.errors import ParameterError, ShapemeshError
+from shapemesh.errors import ParameterError, ShapemeshError, mention
 from shapemesh.mesh.grid import grid_shape, grid_size, plain_size, read_size, size_label
 
 
@@ -197,12 +197,12 @@ def default_autoencoder(size, family: str | None = None, root: Path | None = Non
 
     ``family`` None: the default family's if built, else another built family's (:func:`find_entry`).
     """
-    return _default(size, family, root, "autoencoder.pt", "--model AE.pt")
+    return _default(size, family, root, "autoencoder.pt", f"{mention('model')} AE.pt")
 
 
 def default_integrator(size, family: str | None = None, root: Path | None = None) -> Path:
     """The store's integration network for grids of ``size`` (either orientation), or a one-line error."""
-    return _default(size, family, root, "integrator.pt", "--model INT.pt")
+    return _default(size, family, root, "integrator.pt", f"{mention('model')} INT.pt")
 
 
 @contextlib.contextmanager
@@ -276,7 +276,7 @@ def build(size, *, family: str = FAMILY, recipe: BuildRecipe | None = None, seed
             shutil.rmtree(stale, ignore_errors=True)
         built = [e for e in entries(root) if e["path"] == str(final)]
         if built and not force:
-            say(f"{final.name} is already built ({final}); --force rebuilds it")
+            say(f"{final.name} is already built ({final}); {mention('force')} rebuilds it")
             return built[0]
         tmp = final.parent / f".build-{final.name}-{os.getpid()}"
         shutil.rmtree(tmp, ignore_errors=True)

@@ -94,7 +94,8 @@ def test_unknown_method_and_missing_needs_are_refused(meshes, tiny_models):
     with pytest.raises(ShapemeshError, match=r"unknown method 'magic'; choose one of gn, lm-thesis, net, net\+gn"):
         integrate(X, layout, 25, method="magic", size=N)
     for method in ("net", "net+gn"):
-        with pytest.raises(ShapemeshError, match=rf"--method {re.escape(method)} needs an integration network: pass --model INT.pt"):
+        with pytest.raises(ShapemeshError,
+                           match=rf"^method {re.escape(method)} needs an integration network: pass model INT.pt$"):
             integrate(X, layout, 25, method=method, size=N)
     with pytest.raises(ShapemeshError, match="lm-thesis starts from the flat grid, so it needs a grid mesh"):
         integrate(X, layout, 25, method="lm-thesis")  # no size: not known to be a grid

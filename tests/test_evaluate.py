@@ -78,5 +78,5 @@ def test_unknown_methods_empty_splits_and_a_missing_model_are_refused(tiny_datas
         evaluate(tiny_dataset, ["gn", "best"])
     with pytest.raises(ShapemeshError, match="split 'val' is empty"):
         evaluate(tiny_dataset, ["gn"], limit=0)
-    with pytest.raises(ShapemeshError, match="--method net needs an integration network"):
+    with pytest.raises(ShapemeshError, match="^method net needs an integration network: pass model INT.pt$"):
         evaluate(tiny_dataset, ["net"], limit=1)

@@ -51,7 +51,7 @@ def test_bad_requests():
     V = smooth_grid(3)
     with pytest.raises(ShapemeshError, match="^steps must be at least 2"):
         interpolate(V, F, V, F, steps=1, method="gn")
-    with pytest.raises(ShapemeshError, match="needs --model"):
+    with pytest.raises(ShapemeshError, match=r"^method net needs model \(an integration network or autoencoder\)$"):
         interpolate(V, F, V, F, steps=3, method="net")
     with pytest.raises(ShapemeshError, match="latent needs an autoencoder"):
         interpolate(V, F, V, F, steps=3, space="latent", method="gn")

@@ -160,7 +160,7 @@ def test_scenario_table_and_the_words_follow_the_figures(run):
 def test_missing_and_damaged_files_are_one_error_each(run, tmp_path):
     with pytest.raises(ShapemeshError, match="is not a folder: run `make reproduce` first"):
         write_report(tmp_path / "nothing", [N], tmp_path / "r.md", tmp_path / "f")
-    with pytest.raises(ShapemeshError, match="--sizes is empty"):
+    with pytest.raises(ShapemeshError, match="^sizes is empty$"):
         write_report(run, [], tmp_path / "r.md", tmp_path / "f")
     with pytest.raises(ShapemeshError, match=r"grids4.h5 is missing: run `make reproduce` \(or the step that makes it\)"):
         write_report(run, [N], tmp_path / "r.md", tmp_path / "f")

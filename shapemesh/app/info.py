@@ -39,7 +39,12 @@ def info(file, *, weld: float | None = None) -> list[tuple[str, str]]:
         return _obj_rows(file, weld)
     from shapemesh.nn.checkpoint import describe_checkpoint, describe_model  # torch: only for a model file
 
-    return [(k, str(v)) for k, v in (describe_checkpoint(file) if kind == "ckpt" else describe_model(file)).items()]
+    if kind == "ckpt":  # and how to go on, on the command line
+        rows = {**describe_checkpoint(file),
+                "continue": "run the same 'shapemesh train' command with --resume (or --restart to start over)"}
+    else:
+        rows = describe_model(file)
+    return [(k, str(v)) for k, v in rows.items()]
 
 
 def _dataset_rows(file: Path) -> list[tuple[str, str]]:
@@ -76,5 +81,5 @@ def _obj_rows(file: Path, weld: float | None) -> list[tuple[str, str]]:
         rows.append(("row 0 (input indices)", " ".join(map(str, g.row(0)))))
         rows.append(("column 0 (input indices)", " ".join(map(str, g.column(0)))))
     except ShapemeshError as e:
-        rows.append(("grid", f"no: {e}"))
+        rows.append(("grid", f"no: {e.spelled()}"))
     return rows

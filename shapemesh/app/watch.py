@@ -62,7 +62,7 @@ def watch(paths, solve_once: Callable[[], str], say: Callable[[str], None], *, p
         try:
             say(solve_once())
         except ShapemeshError as e:
-            say(f"error: {e} (watching on)")
+            say(f"error: {e.spelled()} (watching on)")
 
     seen = signature(paths)
     once()

@@ -16,7 +16,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from shapemesh.app import common as app_common
 from shapemesh.app.common import MAKES, check_output, weld_for  # noqa: F401  (the commands' checks, one home)
-from shapemesh.errors import ParameterError, ShapemeshError
+from shapemesh.errors import ShapemeshError, spelled
 from shapemesh.fileio import watched_outputs
 
 err_console = Console(stderr=True)
@@ -124,7 +124,8 @@ def command(app: typer.Typer, name: str | None = None, flags: dict[str, str] | N
     input, and Ctrl-C says that nothing was written (writers are atomic).
     ``flags`` maps library parameter names to this command's flags where they
     differ from ``--name-with-dashes`` (e.g. ``{"count": "-n"}``), for
-    :class:`~shapemesh.errors.ParameterError`'s messages. The help is the
+    :class:`~shapemesh.errors.ParameterError`'s messages and the parameters any
+    error mentions (:func:`~shapemesh.errors.mention`). The help is the
     docstring, a line per paragraph, and the exit codes (:data:`EXIT_CODES`,
     with the command's own ``exit_codes``).
     """
@@ -136,10 +137,8 @@ def command(app: typer.Typer, name: str | None = None, flags: dict[str, str] | N
                 choose_threads()
                 with _signals_as_exceptions(), watched_outputs():
                     return fn(*args, **kw)
-            except ParameterError as e:
+            except ShapemeshError as e:  # a ParameterError says its flag; every error, the flags it mentions
                 fail(e.as_flag(flags), e.exit_code)
-            except ShapemeshError as e:
-                fail(str(e), e.exit_code)
             except Terminated:
                 fail("terminated; no output file was written or changed", 143)
             except KeyboardInterrupt:
@@ -271,8 +270,12 @@ def _print(message: str, stream) -> None:
 
 
 def say(message: str) -> None:
-    """A diagnostic on stderr (progress, a warning, what a step is doing), so stdout stays clean for results."""
-    _print(message, sys.stderr)
+    """A diagnostic on stderr (progress, a warning, what a step is doing), so stdout stays clean for results.
+
+    The library's progress may :func:`~shapemesh.errors.mention` a parameter (the model store's
+    "--force rebuilds it"): said as its flag.
+    """
+    _print(spelled(message), sys.stderr)
 
 
 def result(message: str) -> None:

@@ -40,7 +40,7 @@ from shapemesh.constrain.kinds import Design
 from shapemesh.constrain.latent import WEIGHT, latent_search
 from shapemesh.constrain.project import ANCHOR, ANCHOR_HELD, SMOOTH, project
 from shapemesh.constrain.rigid import MOTION, MOTIONS, UP, Motion, fit_motion, tilt_degrees, up_vector
-from shapemesh.errors import ShapemeshError
+from shapemesh.errors import ShapemeshError, mention
 from shapemesh.geometry.align import proper_rotation
 from shapemesh.geometry.features import compute_features
 from shapemesh.mesh.grid import grid_faces, line_triples
@@ -123,10 +123,10 @@ class ConstrainResult:
             if self.report.get("stretch_tried", {}).get("latent", 0) is None:
                 n = self.report["mesh"]["grid"]
                 hint = (f"; the learned space was not tried: no {n} model (shapemesh models build --size {n}, "
-                        "or --model AE.pt)")
+                        f"or {mention('model')} AE.pt)")
             return (f"constraints met only by distorting the mesh: {' and '.join(what)}; the output is written; "
                     + (f"{report}'s 'distortion' has every measure" if report else
-                       "--report FILE writes every measure")
+                       f"{mention('report')} FILE writes every measure")
                     + f"; or relax the constraints{hint}")
         if self.status == "infeasible":
             f = self.report["infeasible"]
@@ -134,7 +134,7 @@ class ConstrainResult:
                               for k, v in f["where"].items())
             return (f"infeasible: the constraints cannot all hold; '{f['kind']}' is left at {f['residual']:.3g} "
                     f"({f['residual_over_mean_edge']:.2e} of the mean edge, at {where}); the output is written; "
-                    + (f"{report}'s 'residuals' has every kind's" if report else "--report FILE writes every kind's")
+                    + (f"{report}'s 'residuals' has every kind's" if report else f"{mention('report')} FILE writes every kind's")
                     + "; or drop a constraint")
         if self.status == "approximate":
             return (f"constraints met only approximately: residual up to "

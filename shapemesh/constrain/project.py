@@ -44,7 +44,7 @@ from shapemesh.constrain.rigid import UP, Motion, procrustes, rotation, turn_axe
 from shapemesh.geometry.align import proper_rotation
 from shapemesh.geometry.features import FeatureLayout, compute_features, feature_layout, wrap_angle
 from shapemesh.constrain.distortion import fold_hinges
-from shapemesh.errors import ShapemeshError
+from shapemesh.errors import ShapemeshError, mention
 from shapemesh.integrate.residuals import BatchJacobian, angle_weights, hinge_terms, residuals
 from shapemesh.integrate.sparse import BandedSPD
 
@@ -429,7 +429,7 @@ def _refuse_collapsed(x: np.ndarray, F: np.ndarray, Y: np.ndarray, constraints: 
     i, j = (int(v) for v in E[bad[0]])
     labels = sorted({constraints.items[k]["label"] for k in constraints.item[np.isin(constraints.vertex, [i, j])]
                      if "label" in constraints.items[k]})
-    held = (f"; with motion '{motion}' the mesh cannot turn to meet them, let it (--motion upright or rigid)"
+    held = (f"; with motion '{motion}' the mesh cannot turn to meet them, let it ({mention('motion')} upright or rigid)"
             if motion in ("none", "translation") else "")
     raise ShapemeshError(f"the constraints put both ends of edge {i}-{j} at one point"
                          + (f" ({', '.join(repr(t) for t in labels)})" if labels else "")

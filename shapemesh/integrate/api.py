@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shapemesh.errors import ShapemeshError
+from shapemesh.errors import ShapemeshError, mention
 from shapemesh.geometry.align import canonical_frame, pca_align
 from shapemesh.geometry.features import FeatureLayout
 from shapemesh.mesh.grid import flat_grid
@@ -117,7 +117,8 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
     residual = None
     if method in ("net", "net+gn"):
         if model is None:
-            raise ShapemeshError(f"--method {method} needs an integration network: pass --model INT.pt")
+            raise ShapemeshError(f"{mention('method')} {method} needs an integration network: pass "
+                                 f"{mention('model')} INT.pt")
         from shapemesh.nn.checkpoint import check_layout
         from shapemesh.nn.integrator import predict_vertices
 
@@ -140,7 +141,7 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
         from shapemesh.integrate.gn import integrate_lm_thesis
 
         if flat is None:
-            raise ShapemeshError("--method lm-thesis starts from the flat grid, so it needs a grid mesh")
+            raise ShapemeshError(f"{mention('method')} lm-thesis starts from the flat grid, so it needs a grid mesh")
         r = integrate_lm_thesis(X, layout, flat)
         V, residual = r.V, r.residual
         if progress:

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from shapemesh.errors import ParameterError, ShapemeshError
+from shapemesh.errors import ParameterError, ShapemeshError, mention
 from shapemesh.fileio import atomic_path, existing_file
 
 _MAX_INDEX = 2 ** 62
@@ -293,7 +293,7 @@ def weld_vertices(mesh: ObjMesh, tol: float) -> ObjMesh:
     for k, f in enumerate(faces):
         if np.unique(f).size != f.size:
             where = f"{mesh.source}:{mesh.face_lines[k]}: " if mesh.source and mesh.face_lines else ""
-            raise ShapemeshError(f"{where}with --weld {tol:g}, face {k + 1} loses a corner (two of its vertices "
+            raise ShapemeshError(f"{where}with {mention('weld')} {tol:g}, face {k + 1} loses a corner (two of its vertices "
                                  "merge): give a smaller tolerance")
     return ObjMesh(V=mesh.V[np.sort(first)], faces=faces, source=mesh.source, face_lines=mesh.face_lines)
 
@@ -312,7 +312,7 @@ def unwelded_hint(V: np.ndarray) -> str:
         return ""
     k = len(np.unique(pairs.max(axis=1)))
     return (f" ({k} vertices coincide with another: the file looks unwelded, each face with its own corners, as some "
-            f"CAD exports write it; --weld {tol:.2g} merges vertices closer than that)")
+            f"CAD exports write it; {mention('weld')} {tol:.2g} merges vertices closer than that)")
 
 
 def _show(text: str, limit: int = 60) -> str:

@@ -28,7 +28,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from shapemesh.errors import ShapemeshError
+from shapemesh.errors import ShapemeshError, mention
 from shapemesh.geometry.align import relative_rms
 from shapemesh.mesh.grid import size_label
 from shapemesh.nn.augment import SymmetryAugment
@@ -171,7 +171,7 @@ def train_autoencoder(data_path, integrator_path, out_path, *, recipe: str | Aut
                     lr=recipe.lr if lr is None else lr, seed=seed,
                     **(recipe.fit | ({"schedule": schedule} if schedule else {}))).check()
     if latent < 1 or hidden < 1 or layers < 1:
-        raise ShapemeshError("--latent, --hidden and --layers must be at least 1")
+        raise ShapemeshError(f"{mention('latent')}, {mention('hidden')} and {mention('layers')} must be at least 1")
     out_path = writable_model_path(out_path)
     integrator = load_model(integrator_path, dev, kind="integrator")
     data = load_training_data(data_path, augment=recipe.augment, integrator=integrator)

@@ -31,7 +31,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from shapemesh.errors import ShapemeshError
+from shapemesh.errors import ShapemeshError, mention
 from shapemesh.fileio import atomic_path, existing_file
 from shapemesh.geometry.features import FeatureLayout
 from shapemesh.mesh.grid import grid_face_count, grid_vertex_count, plain_size, read_size, size_label
@@ -476,7 +476,7 @@ def read_checkpoint(path) -> dict:
 
     def damaged(why: str):
         return ShapemeshError(f"{path} is a damaged training checkpoint ({why}): remove it, or train with "
-                              "--restart to start over")
+                              f"{mention('restart')} to start over")
 
     missing = [k for k in ("epoch", "model", "optimizer", "rng", "fit", "run", "history") if k not in d]
     if missing:
@@ -529,7 +529,6 @@ def describe_checkpoint(path) -> dict[str, str]:
         rows["data"] = f"{run.get('count')} meshes ({run['n_train']} train, {run.get('n_val')} val)"
     rows["settings"] = (f"batch {fit.get('batch_size')}, lr {fit.get('lr')} ({fit.get('schedule')}), "
                         f"seed {fit.get('seed')}")
-    rows["continue"] = "run the same 'shapemesh train' command with --resume (or --restart to start over)"
     return rows
 
 

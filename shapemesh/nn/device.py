@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from shapemesh.errors import ParameterError, ShapemeshError
+from shapemesh.errors import ParameterError, ShapemeshError, mention
 from shapemesh.nn.distributed import launched, local_rank
 
 DEVICE_CHOICES = ("auto", "cpu", "cuda")
@@ -31,7 +31,7 @@ def resolve_device(name: str = "auto") -> torch.device:
         if local_rank() >= torch.cuda.device_count():
             raise ParameterError("device", f"cuda: torchrun's process {local_rank()} on this machine has no GPU of "
                                  f"its own (this machine has {torch.cuda.device_count()}): start at most that "
-                                 "many processes per machine (--nproc-per-node)")
+                                 f"many processes per machine ({mention('nproc_per_node')})")
         name = f"cuda:{local_rank()}"
     if name == "cpu":
         return torch.device("cpu")
@@ -39,7 +39,7 @@ def resolve_device(name: str = "auto") -> torch.device:
         if not torch.cuda.is_available():
             raise ParameterError("device", f"{name}: CUDA is not available on this machine "
                                  f"(torch {torch.__version__}, built with CUDA {torch.version.cuda or 'no'}); "
-                                 "use --device cpu or auto")
+                                 f"use {mention('device')} cpu or auto")
         index = name.partition(":")[2]
         if index and (not index.isdigit() or int(index) >= torch.cuda.device_count()):
             raise ParameterError("device", f"{name}: this machine has {torch.cuda.device_count()} CUDA device(s)")

@@ -38,7 +38,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from torch import nn
 
-from shapemesh.errors import ParameterError, ShapemeshError
+from shapemesh.errors import ParameterError, ShapemeshError, mention
 from shapemesh.fileio import atomic_path
 from shapemesh.nn import distributed
 from shapemesh.nn.checkpoint import CHECKPOINT_FORMAT, check_optimizer_state, read_checkpoint, save_plain
@@ -198,12 +198,13 @@ def _restore(ckpt_path: Path, run: dict, cfg: FitConfig, model, optimiser,
                and (k != "data" or k in ckpt["run"])]
     if "data" in differ:
         raise ShapemeshError(f"{ckpt_path} belongs to a run on another dataset (its meshes or features differ from "
-                             "these): train without --resume to start over on this one, or give the run's dataset")
+                             f"these): train without {mention('resume')} to start over on this one, or give the run's "
+                             "dataset")
     if differ:
         raise ShapemeshError(f"{ckpt_path} belongs to a run with other settings ({', '.join(differ)} differ); "
-                             "train without --resume to start over, or give the same settings")
+                             f"train without {mention('resume')} to start over, or give the same settings")
     if ckpt["epoch"] > cfg.epochs:
-        raise ShapemeshError(f"{ckpt_path} is at epoch {ckpt['epoch']}, past --epochs {cfg.epochs}")
+        raise ShapemeshError(f"{ckpt_path} is at epoch {ckpt['epoch']}, past {mention('epochs')} {cfg.epochs}")
     try:
         model.load_state_dict(ckpt["model"])
         optimiser.load_state_dict(ckpt["optimizer"])
@@ -219,7 +220,7 @@ def _restore(ckpt_path: Path, run: dict, cfg: FitConfig, model, optimiser,
         return int(ckpt["epoch"]), History(**ckpt["history"]), best
     except (RuntimeError, ValueError, KeyError, TypeError, IndexError) as e:
         raise ShapemeshError(f"{ckpt_path} is a damaged training checkpoint ({str(e).splitlines()[0][:200]}): "
-                             "remove it, or train with --restart to start over") from None
+                             f"remove it, or train with {mention('restart')} to start over") from None
 
 
 def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitConfig, *, out,
@@ -342,7 +343,7 @@ def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitC
             if not all(math.isfinite(x) for x in (history.train_loss[-1], val_loss) if x is not None):
                 val = "" if val_loss is None else f", validation loss {val_loss:.3g}"
                 raise ShapemeshError(f"training diverged at epoch {epoch + 1} (train loss "
-                                     f"{history.train_loss[-1]:.3g}{val}); try a smaller --lr")
+                                     f"{history.train_loss[-1]:.3g}{val}); try a smaller {mention('lr')}")
             if val_loss is not None and (history.best_val is None or val_loss < history.best_val):
                 history.best_epoch, history.best_val = epoch + 1, val_loss
                 if cfg.keep_best:

@@ -83,7 +83,7 @@ def create_app(mesh: tuple[np.ndarray, np.ndarray, str] | None = None, model=Non
     async def shapemesh_error(request: Request, e: ShapemeshError):
         status = 404 if isinstance(e, NotFound) else 413 if isinstance(e, TooLarge) else \
             429 if isinstance(e, TooMany) else 409 if isinstance(e, Conflict) else 400
-        return _error(status, str(e))
+        return _error(status, e.spelled())  # the flags it mentions, as the command line says them
 
     @app.exception_handler(RequestValidationError)
     async def invalid(request: Request, e: RequestValidationError):
