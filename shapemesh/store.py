@@ -184,11 +184,11 @@ def read_entry(d: Path) -> tuple[dict | None, str | None]:
     return (meta, None) if why is None else (None, why)
 
 
-def _default(size, family: str | None, root: Path | None, filename: str, flag: str) -> Path:
+def _default(size, family: str | None, root: Path | None, filename: str, other: str) -> Path:
     p = find_entry(size, family, root)
     if p is None:
         raise ShapemeshError(f"no {size_label(store_size(size))} model in the model store ({(root or home()) / 'models'}): build one "
-                             f"with '{build_command(size)}' (a few minutes), or give {flag}")
+                             f"with '{build_command(size)}' (a few minutes), or give {other}")
     return p / filename
 
 

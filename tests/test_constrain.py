@@ -386,6 +386,16 @@ def test_points_pulled_apart_beyond_reach_are_not_success(tmp_path):
             "-o", tmp_path / "o.obj")
     assert r.exit_code == 3 and "met only by distorting" in r.output
     assert "the learned space was not tried: no 8x8 model (shapemesh models build --size 8" in r.output
+    assert "; the output is written; --report FILE writes every measure; or relax the constraints;" in r.output
+    assert r.output.rstrip().endswith(", or --model AE.pt)")
+    # the library's result names the parameters; its error, as the CLI says it, the flags
+    res = constrain_mesh(V, F, None, flags_to_constraints(V, g, fix_point=[f"{a}=-20,-20,0", f"{b}=20,20,0"]))
+    line = res.verdict()
+    assert "; report FILE writes every measure;" in line and line.endswith(", or model AE.pt)")
+    e = res.failure()
+    assert type(e).__name__ == "Distorted" and e.exit_code == 3 and str(e) == line
+    assert e.as_flag() == line.replace("; report FILE", "; --report FILE").replace("or model AE", "or --model AE")
+    assert constrain_mesh(V, F, None, Constraints()).failure() is None
 
 
 def test_auto_tries_the_learned_space_only_when_the_projection_distorts(tiny_models, tiny_dataset):

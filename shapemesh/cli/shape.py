@@ -161,7 +161,6 @@ def constrain(
     closeness and fairness; hard constraints met exactly (to 1e-9 of the mean edge).
     """
     from shapemesh.app.shape import constrain_file, constraint_set, print_constraints as write_constraints
-    from shapemesh.constrain import Distorted, Infeasible
 
     kinds = dict(hold=hold, planar=planar, edge_length=edge_length, edge_ratio=edge_ratio, on_curve=on_curve,
                  keep_boundary=keep_boundary, mirror=mirror, close_to=close_to, fairness=fairness)
@@ -188,11 +187,9 @@ def constrain(
     result(summary_line(c.out, r) + (f"; {report}" if report else "") + (f"; {c.png}" if png else "")
            + ("" if len(c.constraints) or (c.design is not None and c.design.nonlinear) else
               " (no constraints given: the output is the input)"))
-    verdict = r.verdict(str(report) if report else None)
-    if r.status == "distorted":
-        raise Distorted(verdict)
-    if r.status == "infeasible":
-        raise Infeasible(verdict)
+    failure = r.failure(str(report) if report else None)  # Distorted or Infeasible: exit 3
+    if failure is not None:
+        raise failure
 
 
 def _watch(run, paths):

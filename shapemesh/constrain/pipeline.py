@@ -40,7 +40,7 @@ from shapemesh.constrain.kinds import Design
 from shapemesh.constrain.latent import WEIGHT, latent_search
 from shapemesh.constrain.project import ANCHOR, ANCHOR_HELD, SMOOTH, project
 from shapemesh.constrain.rigid import MOTION, MOTIONS, UP, Motion, fit_motion, tilt_degrees, up_vector
-from shapemesh.errors import ShapemeshError, mention
+from shapemesh.errors import ShapemeshError, mention, plain
 from shapemesh.geometry.align import proper_rotation
 from shapemesh.geometry.features import compute_features
 from shapemesh.mesh.grid import grid_faces, line_triples
@@ -104,8 +104,22 @@ class ConstrainResult:
     def verdict(self, report: str | None = None) -> str | None:
         """One line on what is wrong with the result, or None when it is met within tolerance.
 
-        ``report`` is the JSON report's path, when one was written: the line points to it.
+        ``report`` is the JSON report's path, when one was written: the line points to it. Parameters
+        it names are named (``report FILE writes every measure``); :meth:`failure`'s error says them
+        as flags on the command line.
         """
+        line = self._line(report)
+        return None if line is None else plain(line)
+
+    def failure(self, report: str | None = None) -> ShapemeshError | None:
+        """A distorted or infeasible result's error (:class:`Distorted`, :class:`Infeasible`; exit 3), else None.
+
+        Its message is the :meth:`verdict`.
+        """
+        error = {"distorted": Distorted, "infeasible": Infeasible}.get(self.status)
+        return None if error is None else error(self._line(report))
+
+    def _line(self, report: str | None) -> str | None:
         d = self.report["distortion"]
         if self.status == "distorted":
             i, j = d["worst_edge"]
@@ -134,7 +148,8 @@ class ConstrainResult:
                               for k, v in f["where"].items())
             return (f"infeasible: the constraints cannot all hold; '{f['kind']}' is left at {f['residual']:.3g} "
                     f"({f['residual_over_mean_edge']:.2e} of the mean edge, at {where}); the output is written; "
-                    + (f"{report}'s 'residuals' has every kind's" if report else f"{mention('report')} FILE writes every kind's")
+                    + (f"{report}'s 'residuals' has every kind's" if report else
+                       f"{mention('report')} FILE writes every kind's")
                     + "; or drop a constraint")
         if self.status == "approximate":
             return (f"constraints met only approximately: residual up to "

@@ -299,7 +299,11 @@ def weld_vertices(mesh: ObjMesh, tol: float) -> ObjMesh:
 
 
 def unwelded_hint(V: np.ndarray) -> str:
-    """' (k vertices coincide with another: ...)' when some do, else ''; for a 'not a grid' message."""
+    """' (k vertices coincide with another: ...)' when some do, else ''; for a 'not a grid' message.
+
+    It :func:`~shapemesh.errors.mention` s ``weld``: a part of a :class:`~shapemesh.errors.ShapemeshError`'s
+    message, not text to print on its own.
+    """
     V = np.asarray(V, dtype=np.float64)
     if len(V) < 2:
         return ""
