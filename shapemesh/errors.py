@@ -93,6 +93,9 @@ class ParameterError(ShapemeshError):
         self.param, self.message = param, message
         super().__init__(f"{param} {message}")
 
+    def __reduce__(self):  # pickled as its two arguments (an error crossing from a worker process)
+        return type(self), (self.param, self.message)
+
     def as_flag(self, flags: dict[str, str] | None = None) -> str:
         """The message with the command-line flag for ``param`` (:func:`flag_of`), and for those it mentions."""
         return f"{flag_of(self.param, flags)} {spelled(self.message, flags)}"

@@ -38,3 +38,5 @@ def test_a_mention_survives_pickling_and_re_raising():
     e = pickle.loads(pickle.dumps(ShapemeshError(f"with {mention('weld')} 0.01, face 3 loses a corner")))
     assert str(e) == "with weld 0.01, face 3 loses a corner"
     assert e.as_flag() == "with --weld 0.01, face 3 loses a corner"
+    e = pickle.loads(pickle.dumps(ParameterError("method", f"net needs {mention('model')}")))
+    assert str(e) == "method net needs model" and e.as_flag() == "--method net needs --model"
