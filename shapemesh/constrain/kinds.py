@@ -424,7 +424,8 @@ def resolve(cs: ConstraintSet, V: np.ndarray, F: np.ndarray, grid: GridMap, line
     grid : GridMap
         Its grid numbering.
     linear : Constraints, optional
-        Points and planes already built (the command line's, with its own messages): the
+        Points and planes already built (the command line's, by
+        :func:`~shapemesh.constrain.constraints.linear_constraints`, with its own messages): the
         set's are added to them.
     """
     V = np.asarray(V, float)
