@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from shapemesh.errors import ShapemeshError
+from shapemesh.errors import ShapemeshError, mention
 from shapemesh.geometry.features import FeatureLayout
 from shapemesh.integrate.api import SOLVERS, Integration
 from shapemesh.integrate.api import integrate as solve_exactly
@@ -64,7 +64,8 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
         return solve_exactly(features, layout, nv, method=method, size=size, align=align, workers=workers,
                              progress=progress, inconsistent=inconsistent)
     if model is None:
-        raise ShapemeshError(f"--method {method} needs an integration network: pass --model INT.pt")
+        raise ShapemeshError(f"{mention('method')} {method} needs an integration network: pass "
+                             f"{mention('model')} INT.pt")
     from shapemesh.nn.checkpoint import check_layout
     from shapemesh.nn.integrator import predict_vertices
 

@@ -38,7 +38,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from shapemesh import __version__
-from shapemesh.errors import ParameterError, ShapemeshError
+from shapemesh.errors import ParameterError, ShapemeshError, mention
 from shapemesh.mesh.grid import grid_shape, grid_size, plain_size, read_size, size_label
 
 
@@ -185,11 +185,11 @@ def read_entry(d: Path) -> tuple[dict | None, str | None]:
     return (meta, None) if why is None else (None, why)
 
 
-def _default(size, family: str | None, root: Path | None, filename: str, flag: str) -> Path:
+def _default(size, family: str | None, root: Path | None, filename: str, other: str) -> Path:
     p = find_entry(size, family, root)
     if p is None:
         raise ShapemeshError(f"no {size_label(store_size(size))} model in the model store ({(root or home()) / 'models'}): build one "
-                             f"with '{build_command(size)}' (a few minutes), or give {flag}")
+                             f"with '{build_command(size)}' (a few minutes), or give {other}")
     return p / filename
 
 
@@ -198,12 +198,12 @@ def default_autoencoder(size, family: str | None = None, root: Path | None = Non
 
     ``family`` None: the default family's if built, else another built family's (:func:`find_entry`).
     """
-    return _default(size, family, root, "autoencoder.pt", "--model AE.pt")
+    return _default(size, family, root, "autoencoder.pt", f"{mention('model')} AE.pt")
 
 
 def default_integrator(size, family: str | None = None, root: Path | None = None) -> Path:
     """The store's integration network for grids of ``size`` (either orientation), or a one-line error."""
-    return _default(size, family, root, "integrator.pt", "--model INT.pt")
+    return _default(size, family, root, "integrator.pt", f"{mention('model')} INT.pt")
 
 
 @contextlib.contextmanager
@@ -277,7 +277,7 @@ def build(size, *, family: str = FAMILY, recipe: BuildRecipe | None = None, seed
             shutil.rmtree(stale, ignore_errors=True)
         built = [e for e in entries(root) if e["path"] == str(final)]
         if built and not force:
-            say(f"{final.name} is already built ({final}); --force rebuilds it")
+            say(f"{final.name} is already built ({final}); {mention('force')} rebuilds it")
             return built[0]
         tmp = final.parent / f".build-{final.name}-{os.getpid()}"
         shutil.rmtree(tmp, ignore_errors=True)

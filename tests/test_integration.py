@@ -71,7 +71,8 @@ def test_unknown_method_and_missing_needs_are_refused(meshes, tiny_models):
     with pytest.raises(ShapemeshError, match=r"unknown method 'magic'; choose one of gn, lm-thesis, net, net\+gn"):
         integrate(X, layout, 25, method="magic", size=N)
     for method in ("net", "net+gn"):
-        with pytest.raises(ShapemeshError, match=rf"--method {re.escape(method)} needs an integration network: pass --model INT.pt"):
+        with pytest.raises(ShapemeshError,
+                           match=rf"^method {re.escape(method)} needs an integration network: pass model INT.pt$"):
             integrate(X, layout, 25, method=method, size=N)
     layout3 = feature_layout(grid_faces(3))
     X3 = compute_features(smooth_grid(3)[None], layout3)

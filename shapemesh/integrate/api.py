@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shapemesh.errors import ShapemeshError
+from shapemesh.errors import ShapemeshError, mention
 from shapemesh.geometry.align import canonical_frame, pca_align
 from shapemesh.geometry.features import FeatureLayout
 from shapemesh.mesh.grid import flat_grid
@@ -124,7 +124,7 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
         from shapemesh.integrate.gn import integrate_lm_thesis
 
         if flat is None:
-            raise ShapemeshError("--method lm-thesis starts from the flat grid, so it needs a grid mesh")
+            raise ShapemeshError(f"{mention('method')} lm-thesis starts from the flat grid, so it needs a grid mesh")
         r = integrate_lm_thesis(X, layout, flat)
         if progress:
             progress(len(X))
