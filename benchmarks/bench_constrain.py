@@ -52,7 +52,7 @@ PIPELINES = {
     "project": dict(method="project"),
     "thesis": dict(method="latent", keep_detail=False, weight=100.0, motion="none", project_exactly=False),
     "latent": dict(method="latent"),
-    "auto": dict(method="auto"),
+    "auto": None,  # the command's default, the app's over the two pipelines (shapemesh.app.shape.solve_auto)
 }
 HERE = Path(__file__).resolve().parent
 
@@ -108,7 +108,13 @@ def thesis_cases(V: np.ndarray, n: int):
 
 def measure(V, F, model, C, pipeline: str) -> dict:
     t = time.perf_counter()
-    r = constrain_mesh(V, F, model, C, **PIPELINES[pipeline])
+    if pipeline == "auto":
+        from shapemesh.app.shape import solve_auto
+        from shapemesh.mesh.topology import recognise_grid
+
+        r = solve_auto(V, F, model, C, grid=recognise_grid(F, len(V), V))
+    else:
+        r = constrain_mesh(V, F, model, C, **PIPELINES[pipeline])
     seconds = time.perf_counter() - t
     rep, d = r.report, r.report["distortion"]
     stage = rep["projection"] if "projection" in rep else rep["latent"]

@@ -9,7 +9,8 @@ import pytest
 from shapemesh.app.dataset import featurize_file, generate_file, render_file
 from shapemesh.app.info import info
 from shapemesh.app.integrate import evaluate_file, integrate_file
-from shapemesh.app.shape import constrain_file, explore_file, interpolate_files, reconstruct_file
+from shapemesh.app.shape import (ConstrainOptions, ConstraintFlags, ExploreOptions, InterpOptions, ReconstructOptions,
+                                 SolveOptions, constrain_file, explore_file, interpolate_files, reconstruct_file)
 from shapemesh.app.train import Interrupted, check_checkpoint, train_integrator_file
 from shapemesh.user_mesh import UserMesh
 from shapemesh.data.store import open_dataset
@@ -139,41 +140,45 @@ def test_user_mesh_recognises_once_and_fits_a_frame(tmp_path):
 
 def test_interpolate_files_writes_the_steps(tmp_path):
     a, b = user_obj(tmp_path / "a.obj", seed=1), user_obj(tmp_path / "b.obj", seed=2)
-    i = interpolate_files(a, b, tmp_path / "out", steps=3)
+    i = interpolate_files(InterpOptions(a, b, tmp_path / "out", steps=3))
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["interp.json", "step_000.obj", "step_001.obj",
                                                                    "step_002.obj"]
     assert np.array_equal(read_obj(tmp_path / "out" / "step_000.obj").V, read_obj(a).V)
-    assert json.loads((tmp_path / "out" / "interp.json").read_text()) == i.summary
+    assert json.loads((tmp_path / "out" / "interp.json").read_text()) == i.record
+    assert i.summary().startswith(f"wrote 3 steps to {tmp_path / 'out'}/ in ")
     with pytest.raises(ParameterError, match="^steps must be at least 2"):
-        interpolate_files(a, b, tmp_path / "out2", steps=1)
+        interpolate_files(InterpOptions(a, b, tmp_path / "out2", steps=1))
 
 
 def test_constrain_file_meets_a_point(tmp_path):
     src = user_obj(tmp_path / "m.obj")
     V = read_obj(src).V
     target = V[0] + [0.0, 0.0, 0.05]
-    c = constrain_file(src, fix_point=[f"0={target[0]},{target[1]},{target[2]}"], report=tmp_path / "r.json")
+    point = ConstraintFlags(fix_point=(f"0={target[0]},{target[1]},{target[2]}",))
+    c = constrain_file(ConstrainOptions(src, flags=point, report=tmp_path / "r.json"))
     assert c.out == tmp_path / "m.constrained.obj" and c.r.status in ("met", "distorted")
     assert np.linalg.norm(read_obj(c.out).V[0] - target) < 1e-6
     assert json.loads((tmp_path / "r.json").read_text())["method"] == "project"  # auto, no model: the projection
     with pytest.raises(ParameterError, match="^max_stretch must be a number >= 1"):
-        constrain_file(src, max_stretch=0.5)
+        constrain_file(ConstrainOptions(src, solver=SolveOptions(max_stretch=0.5)))
 
 
 def test_reconstruct_and_explore_files(tiny_models, tiny_dataset, tmp_path):
     _, ae = tiny_models
-    rc = reconstruct_file(tiny_dataset, model=ae, limit=4, out=tmp_path / "rec.h5", json_path=tmp_path / "rec.json")
-    assert rc.error.shape == (4,) and rc.summary["meshes"] == 4
+    rc = reconstruct_file(ReconstructOptions(tiny_dataset, model=ae, limit=4, out=tmp_path / "rec.h5",
+                                             json_path=tmp_path / "rec.json"))
+    assert rc.error.shape == (4,) and rc.record["meshes"] == 4
+    assert json.loads((tmp_path / "rec.json").read_text()) == rc.record
     with open_dataset(tmp_path / "rec.h5") as ds:
         assert np.allclose(ds.h5["error"][()], rc.error)
     src = user_obj(tmp_path / "m.obj")
-    rm = reconstruct_file(src, model=ae)
-    assert rm.mesh is not None and rm.summary["error"] == [rm.mesh.error]
-    e = explore_file(src, tmp_path / "walk", model=ae, directions=2, steps=1)
+    rm = reconstruct_file(ReconstructOptions(src, model=ae))
+    assert rm.mesh is not None and rm.record["error"] == [rm.mesh.error]
+    e = explore_file(ExploreOptions(src, tmp_path / "walk", model=ae, directions=2, steps=1))
     assert e.names == [["d1_-1.obj", "d1_+0.obj", "d1_+1.obj"], ["d2_-1.obj", "d2_+0.obj", "d2_+1.obj"]]
     assert all((tmp_path / "walk" / n).is_file() for row in e.names for n in row)
     with pytest.raises(ParameterError, match="^directions must be below the model's latent size"):
-        explore_file(src, tmp_path / "walk2", model=ae, directions=99)
+        explore_file(ExploreOptions(src, tmp_path / "walk2", model=ae, directions=99))
 
 
 def test_train_integrator_file_refuses_an_earlier_runs_checkpoint(tiny_dataset, tmp_path):

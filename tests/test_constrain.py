@@ -384,23 +384,29 @@ def test_points_pulled_apart_beyond_reach_are_not_success(tmp_path):
     assert "the learned space was not tried: no 8x8 model (shapemesh models build --size 8" in r.output
 
 
-def test_auto_tries_the_learned_space_only_when_the_projection_distorts(tiny_models, tiny_dataset):
+def test_auto_tries_the_learned_space_only_when_the_projection_distorts(tiny_models, tiny_dataset, monkeypatch):
+    """'auto' is the app's (shapemesh.app.shape.solve): the store's model is loaded only where the projection
+    distorts, and the less stretched of the two pipelines' results is kept."""
+    from shapemesh.app.shape import StoreModel, solve
     from shapemesh.data.store import open_dataset
 
     ae = load_model(tiny_models[1])
     calls = []
 
-    def loader():
+    def load(self):
         calls.append(1)
         return ae
 
+    monkeypatch.setattr(StoreModel, "load", load)
     with open_dataset(tiny_dataset) as ds:
         V = ds.vertices([ds.split("val")[0]])[0]
     F = grid_faces(4)
-    easy = constrain_mesh(V, F, loader, Constraints().add_point(0, V[0] + [1, 2, 3], "moved"))
+    none = {"version": 1, "constraints": []}
+    easy = solve(V, F, none, model=StoreModel(4), linear=Constraints().add_point(0, V[0] + [1, 2, 3], "moved"))
     assert easy.report["method"] == "project" and easy.status == "met" and not calls
+    assert easy.report["stretch_tried"].keys() == {"project"}
     hard = Constraints().add_point(0, V[0] + [0.6, 0.6, 0], "a").add_point(24, V[24] - [0.6, 0.6, 0], "b")
-    r = constrain_mesh(V, F, loader, hard, max_stretch=1.01)
+    r = solve(V, F, none, model=StoreModel(4), linear=hard, max_stretch=1.01)
     assert calls and set(r.report["stretch_tried"]) == {"project", "latent"}
     assert r.report["distortion"]["stretch"] == min(r.report["stretch_tried"].values())
 

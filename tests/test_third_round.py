@@ -288,18 +288,20 @@ def test_pools_are_capped_at_the_cores():
 
 def test_reconstruct_with_100000_workers_uses_the_cores(tiny_dataset, tiny_models, monkeypatch):
     """It started one process per mesh."""
+    from shapemesh import shape_space
     from shapemesh.app import shape
     from shapemesh.integrate.pool import cores
 
     seen = []
-    real = shape.reconstruct_dataset
+    real = shape_space.reconstruct_dataset
 
     def spy(V, X, model, *, workers=1, **k):
         seen.append(workers)
         return real(V, X, model, workers=1, **k)
 
-    monkeypatch.setattr(shape, "reconstruct_dataset", spy)
-    shape.reconstruct_file(tiny_dataset, model=tiny_models[1], limit=3, workers=100_000, method="net", device="cpu")
+    monkeypatch.setattr(shape_space, "reconstruct_dataset", spy)  # the app imports it where it is used
+    shape.reconstruct_file(shape.ReconstructOptions(tiny_dataset, model=tiny_models[1], limit=3, workers=100_000,
+                                                    method="net", device="cpu"))
     assert seen == [min(cores(), 3)]
 
 

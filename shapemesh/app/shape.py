@@ -1,42 +1,51 @@
 """interp, constrain, reconstruct and explore: new shapes from a user's meshes and the learned shape space.
 
-Each function reads the user's mesh once (:class:`~shapemesh.user_mesh.UserMesh`: its grid recognised
-once), finds the model (``model`` or the model store's for the grid size), calls the library and writes
-the outputs in the user's frame and numbering.
+Each command has a frozen options dataclass (checked once, :meth:`~shapemesh.app.types.Options.check`) and
+a result dataclass (``summary()``, the line the CLI prints; ``to_json()``). Each function reads the user's
+mesh once (:class:`~shapemesh.user_mesh.UserMesh`: its grid recognised once), resolves the model (``model``
+or the model store's for the grid size: the library receives a loaded model, or None), calls the library
+and writes the outputs in the user's frame and numbering.
+
+torch and h5py are imported where a model or a dataset is used (the learned space, the model files, the
+HDF5 store), so ``constrain --method project`` and ``explore --basis tangent`` load neither.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+import time
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
 
 from shapemesh.app.common import (Progress, cap_workers, check_count, check_output, check_panels, no_progress,
                                   weld_for, write_json)
+from shapemesh.app.types import Options, Result, jsonable
 from shapemesh.user_mesh import UserMesh
-from shapemesh.constrain import METHODS as CONSTRAIN_METHODS
-from shapemesh.constrain import MAX_FOLD, MOTION, MOTIONS, SMOOTH, Constraints, build_constraints, constrain_mesh
+from shapemesh.constrain import (MAX_FOLD, MAX_STRETCH, MOTION, MOTIONS, PIPELINES, SMOOTH, WEIGHT, Constraints,
+                                 Distorted, Infeasible, better, build_constraints, constrain_mesh)
 from shapemesh.constrain.document import CloseTo, ConstraintSet, dump_constraints, load_constraints, read_document
 from shapemesh.constrain.kinds import resolve
-from shapemesh.data.store import open_dataset, write_meshes
 from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.fileio import check_writable, existing_file, made_by, refuse_replacing_unmade
 from shapemesh.interp import Interpolation, interpolate, jump_ratio, length_deviation
 from shapemesh.mesh.grid import grid_shape, size_label
 from shapemesh.mesh.obj import read_obj, write_obj
 from shapemesh.mesh.topology import recognise_grid
-from shapemesh.nn.checkpoint import check_layout, load_model
-from shapemesh.nn.device import resolve_device
-from shapemesh.shape_space import BASES, reconstruct_dataset, reconstruct_mesh
-from shapemesh.shape_space import explore as walk
 from shapemesh.store import default_autoencoder, default_integrator, find_entry
+
+# constrain's methods: the library's two pipelines, and 'auto' (the default: the projection, and where it
+# distorts and a model is at hand the latent pipeline too, keeping the better; :func:`solve`).
+METHODS = ("auto", *PIPELINES)
 
 
 def load_any_model(path: Path | None, device: str):
     """An integrator or an autoencoder model file (a LoadedModel), or None."""
     if path is None:
         return None
+    from shapemesh.nn.checkpoint import load_model  # torch: only where a model is used
+    from shapemesh.nn.device import resolve_device
+
     return load_model(path, resolve_device(device))
 
 
@@ -59,18 +68,18 @@ def checked_autoencoder(model: Path | None, size, device: str, needed_by: str):
     return net
 
 
-def autoencoder_for(model: Path | None, method: str, size, device: str):
-    """What ``constrain_mesh`` takes as its model: a loaded autoencoder, or a loader called only when needed.
+@dataclass(frozen=True)
+class StoreModel:
+    """The model store's autoencoder for grids of ``size``, as 'auto' finds it: loaded (and checked) only where
+    the projection distorts, and None where the store has none (the projection alone then)."""
 
-    ``method`` 'latent' (or a ``model`` given) loads and checks it now, before any work; 'auto' without
-    a model loads the store's only if the projection distorts, and does without when the store has none.
-    """
-    def load():
-        if model is None and method == "auto" and find_entry(size) is None:
-            return None  # auto without a model: the projection alone
-        return checked_autoencoder(model, size, device, f"--method {method}")
+    size: object
+    device: str = "auto"
 
-    return load() if method == "latent" or model is not None else load
+    def load(self):
+        if find_entry(self.size) is None:
+            return None
+        return checked_autoencoder(None, self.size, self.device, "--method auto")
 
 
 def refuse_overwriting_inputs(out: Path, names: list[str], command: str, *inputs) -> None:
@@ -97,25 +106,11 @@ def _output_folder(out: Path) -> None:
         raise ShapemeshError(f"-o {out} exists and is not a folder")
 
 
-@dataclass
-class Interpolated:
-    """What :func:`interpolate_files` wrote into ``out``: the steps (``r``), the summary (interp.json)."""
+@dataclass(frozen=True)
+class InterpOptions(Options):
+    """``interp``: from mesh ``a`` to mesh ``b`` in ``steps`` steps, written into the folder ``out``.
 
-    out: Path
-    r: Interpolation
-    summary: dict
-    deviation: np.ndarray
-    jumps: dict
-    png: Path | None
-
-
-def interpolate_files(a, b, out, *, model=None, steps: int = 8, space: str = "features", method: str = "gn",
-                      match: str = "auto", png: bool = False, device: str = "auto",
-                      weld: float | None = None) -> Interpolated:
-    """Interpolate from mesh A to mesh B; write OUT/step_000.obj ... (A's numbering), OUT/interp.json and,
-    with ``png``, OUT/strip.png.
-
-    Parameters
+    Attributes
     ----------
     a, b : path
         The two meshes (.obj grids of the same size, in any numbering and frame).
@@ -126,14 +121,70 @@ def interpolate_files(a, b, out, *, model=None, steps: int = 8, space: str = "fe
         ``method`` 'net' or ``space`` 'latent' needs one].
     steps, space, method, match
         As :func:`shapemesh.interp.interpolate`'s ('net+gn' without a model is 'gn').
+    png : bool
+        Also draw OUT/strip.png.
+    device : str
+    weld : float, optional
+        The welding tolerance [default: none for an OBJ].
+    """
+
+    a: Path
+    b: Path
+    out: Path
+    model: Path | None = None
+    steps: int = 8
+    space: str = "features"
+    method: str = "gn"
+    match: str = "auto"
+    png: bool = False
+    device: str = "auto"
+    weld: float | None = None
+
+    def check(self):
+        if self.steps < 2:
+            raise ParameterError("steps", f"must be at least 2 (A and B themselves), got {self.steps}")
+        return self
+
+
+@dataclass
+class Interpolated(Result):
+    """What :func:`interpolate_files` wrote into ``out``: the steps (``r``), interp.json (``record``)."""
+
+    out: Path
+    r: Interpolation
+    record: dict
+    deviation: np.ndarray
+    jumps: dict
+    png: Path | None
+
+    def summary(self) -> str:
+        steps, r = self.record["steps"], self.r
+        return (f"wrote {steps} steps to {self.out}/ in {r.seconds:.2f} s ({1e3 * r.seconds / steps:.1f} ms per "
+                f"step); max length deviation from the straight line {self.deviation.max():.2e} of the mean "
+                f"length; worst step {self.jumps['ours']:.2f} x the mean (vertex blend "
+                f"{self.jumps['vertex_blend']:.2f})" + (f"; {self.png}" if self.png else ""))
+
+    def to_json(self) -> dict:
+        """interp.json's record, and the files written."""
+        return jsonable({**self.record, "out": self.out, "png": self.png})
+
+
+def interpolate_files(options: InterpOptions) -> Interpolated:
+    """Interpolate from mesh A to mesh B; write OUT/step_000.obj ... (A's numbering), OUT/interp.json and,
+    with ``png``, OUT/strip.png.
+
+    Parameters
+    ----------
+    options : InterpOptions
 
     Returns
     -------
     Interpolated
     """
-    a, b, out = Path(a), Path(b), Path(out)
-    if steps < 2:
-        raise ParameterError("steps", f"must be at least 2 (A and B themselves), got {steps}")
+    o = options.check()
+    a, b, out = Path(o.a), Path(o.b), Path(o.out)
+    steps, space, method, match, png, model, device, weld = (o.steps, o.space, o.method, o.match, o.png, o.model,
+                                                             o.device, o.weld)
     _output_folder(out)
     check_count("steps", steps, steps, 0)  # the files, before their names are listed (1e8 of them: 20 s, 1.5 GB)
     if png:
@@ -176,12 +227,173 @@ def interpolate_files(a, b, out, *, model=None, steps: int = 8, space: str = "fe
                      row_labels=[f"{space} ({method})", "vertex blend (thesis)"],
                      titles=[f"t = {x:.2f}" for x in r.t], differences=[None, apart],
                      difference_label="distance from the row above\n(% of the diagonal)")
-    return Interpolated(out=out, r=r, summary=summary, deviation=dev, jumps=jumps,
+    return Interpolated(out=out, r=r, record=summary, deviation=dev, jumps=jumps,
                         png=out / "strip.png" if png else None)
 
 
+@dataclass(frozen=True)
+class SolveOptions(Options):
+    """How a mesh is constrained: constrain's solver options (the service's and explore's too).
+
+    Attributes
+    ----------
+    method : {'auto', 'project', 'latent'}
+        'project' and 'latent' are the library's pipelines (:func:`~shapemesh.constrain.constrain_mesh`);
+        'auto' runs the projection and, where it distorts and a model is at hand, the latent one too,
+        keeping the better (:func:`~shapemesh.constrain.better`).
+    motion : {'upright', 'rigid', 'translation', 'none'}
+        What the mesh may do for free.
+    up : {'x', 'y', 'z'}, optional
+        The vertical [default: the constraints document's ``up``].
+    allow_scale : bool
+        Also a free uniform scale.
+    max_stretch, max_fold : float
+        The verdict's limits (an edge-length ratio >= 1; degrees of fold change >= 0).
+    weight : float
+        The latent search's ``w`` (> 0).
+    smooth : float
+        The projection's weight of a smooth change (>= 0).
+    keep_detail, project_exactly : bool
+        The latent pipeline's (the command's ``--no-detail``, ``--no-project`` negate them).
+    """
+
+    method: str = "auto"
+    motion: str = MOTION
+    up: str | None = None
+    allow_scale: bool = False
+    max_stretch: float = MAX_STRETCH
+    max_fold: float = MAX_FOLD
+    weight: float = WEIGHT
+    smooth: float = SMOOTH
+    keep_detail: bool = True
+    project_exactly: bool = True
+
+    def check(self):
+        if self.method not in METHODS:
+            raise ParameterError("method", f"must be one of {', '.join(METHODS)} (got {self.method!r})")
+        if self.motion not in MOTIONS:
+            raise ParameterError("motion", f"must be one of {', '.join(MOTIONS)} (got {self.motion!r})")
+        for name, ok, what in (("weight", self.weight > 0, "a positive number"),
+                               ("smooth", self.smooth >= 0, "a number >= 0"),
+                               ("max_stretch", self.max_stretch >= 1, "a number >= 1"),
+                               ("max_fold", self.max_fold >= 0, "a number of degrees >= 0")):
+            value = getattr(self, name)
+            if not (ok and np.isfinite(value)):
+                raise ParameterError(name, f"must be {what} (got {value})")
+        if self.up is not None and self.up not in ("x", "y", "z"):
+            raise ParameterError("up", f"must be one of x, y, z (got {self.up!r})")
+        return self
+
+
+@dataclass(frozen=True)
+class ConstraintFlags:
+    """The constraints as the command line gives them (constrain's and explore's): a constraints file and
+    the flags' text, in their spellings (:mod:`shapemesh.app.constraint_flags` reads them).
+
+    Attributes
+    ----------
+    constraints : path, optional
+        A constraints file (docs/formats.md), joined with the flags (the file's entries first).
+    fix_point, move_point, fix_plane : tuple of str
+        ``I=x,y,z``, ``I=dx,dy,dz``, ``x=0:row=0`` (:func:`~shapemesh.constrain.build_constraints`), with
+        ``row``, ``column``, ``vertices`` for a plane without its own selection.
+    hold, planar, edge_length, edge_ratio, on_curve, keep_boundary, mirror, close_to, fairness
+        The other kinds (:func:`~shapemesh.app.constraint_flags.flags_to_set`).
+    """
+
+    constraints: Path | None = None
+    fix_point: tuple[str, ...] = ()
+    move_point: tuple[str, ...] = ()
+    fix_plane: tuple[str, ...] = ()
+    row: int | None = None
+    column: int | None = None
+    vertices: str | None = None
+    hold: tuple[str, ...] = ()
+    planar: tuple[str, ...] = ()
+    edge_length: tuple[str, ...] = ()
+    edge_ratio: tuple[str, ...] = ()
+    on_curve: tuple[str, ...] = ()
+    keep_boundary: bool = False
+    mirror: tuple[str, ...] = ()
+    close_to: tuple[str, ...] = ()
+    fairness: float | None = None
+
+    @property
+    def given(self) -> bool:
+        """Whether any constraint is given (a file or a flag)."""
+        return any(getattr(self, f.name) not in (None, False, (), []) for f in fields(self))
+
+    def document(self, up: str | None = None) -> ConstraintSet:
+        """Every entry, the file's first (``up``: the set's vertical, else the file's, else z)."""
+        return constraint_set(**self._kinds(), up=up)
+
+    def rest(self, up: str | None = None) -> ConstraintSet:
+        """The file's entries and the flags' beyond points and planes (those keep their own messages:
+        :meth:`linear`)."""
+        kinds = self._kinds()
+        for name in ("fix_point", "move_point", "fix_plane", "row", "column", "vertices"):
+            kinds.pop(name)
+        return constraint_set(**kinds, up=up)
+
+    def linear(self, V: np.ndarray, grid) -> Constraints:
+        """The flags' points and planes on the mesh ``V`` (its grid ``grid``), as linear rows."""
+        f = self
+        return build_constraints(V, grid, fix_point=f.fix_point, move_point=f.move_point, fix_plane=f.fix_plane, row=f.row, column=f.column, vertices=f.vertices)
+
+    def title(self) -> str:
+        """The points and planes as a reader says them (a picture's title)."""
+        return constraints_title(self.fix_point, self.move_point, self.fix_plane, self.row, self.column,
+                                 self.vertices)
+
+    def _kinds(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+@dataclass(frozen=True)
+class ConstrainOptions(Options):
+    """``constrain``: the mesh, its constraints, how to solve, what to write.
+
+    Attributes
+    ----------
+    src : path
+        The mesh (.obj grid, any numbering and frame).
+    flags : ConstraintFlags
+        The constraints.
+    solver : SolveOptions
+        The method and its settings.
+    model : path, optional
+        Autoencoder for 'latent' and 'auto' [default: the model store's for the grid size].
+    out : path, optional
+        The output OBJ [default: SRC.constrained.obj].
+    report : path, optional
+        Where to write the JSON report.
+    png : path or bool
+        Where to draw the stages; True: beside ``out``, with .png.
+    device : str
+    weld : float, optional
+    """
+
+    src: Path
+    flags: ConstraintFlags = ConstraintFlags()
+    solver: SolveOptions = SolveOptions()
+    model: Path | None = None
+    out: Path | None = None
+    report: Path | None = None
+    png: Path | bool | None = None
+    device: str = "auto"
+    weld: float | None = None
+
+    def check(self):
+        s = self.solver.check()
+        if s.method != "latent" and not (s.keep_detail and s.project_exactly):
+            raise ShapemeshError("--no-detail and --no-project go with --method latent")
+        if s.method == "project" and self.model is not None:
+            raise ShapemeshError("--model goes with --method latent or auto; --method project uses no model")
+        return self
+
+
 @dataclass
-class Constrained:
+class Constrained(Result):
     """A constrained mesh: the result ``r`` (a ConstrainResult) and, from :func:`constrain_file`, what it wrote.
 
     ``V`` (nv, 3) is in the mesh's own numbering and frame, ``status`` one of 'met', 'distorted',
@@ -207,6 +419,41 @@ class Constrained:
     def report(self) -> dict:
         return self.r.report
 
+    def line(self) -> str:
+        """What was met, how the shape fared, the rigid motion taken (a ``--watch`` solve's line)."""
+        rep = self.report
+        d, m = rep["distortion"], rep["rigid_motion"]
+        moved = (f"translation {np.linalg.norm(m['translation']):.3g}, rotation {m['rotation_degrees']:.1f} deg, "
+                 f"tilt {m['tilt_degrees']:.1f} deg")
+        kinds = rep.get("residuals") or {}
+        residual = (f"residual {rep['residual_max_over_diagonal']:.1e} of the diagonal"
+                    if set(kinds) <= {"point", "plane"} else
+                    "residuals " + ", ".join(f"{k} {v['max_over_mean_edge']:.1e}" for k, v in kinds.items())
+                    + " of the mean edge")
+        return (f"wrote {self.out}: {self.status} ({rep['method']}); {residual}; edge ratios "
+                f"{d['edge_ratio_min']:.3f}..{d['edge_ratio_max']:.3f}, fold change up to "
+                f"{d['fold_max_degrees']:.1f} deg, bending energy {d['bending_energy_before']:.3g} -> "
+                f"{d['bending_energy_after']:.3g}; rigid motion: {moved}; {rep['seconds']:.2f} s")
+
+    def summary(self) -> str:
+        given = len(self.constraints) or (self.design is not None and self.design.nonlinear)
+        return (self.line() + (f"; {self.report_path}" if self.report_path else "")
+                + (f"; {self.png}" if self.png else "")
+                + ("" if given else " (no constraints given: the output is the input)"))
+
+    def verdict_error(self) -> ShapemeshError | None:
+        """The verdict as the error the command exits with (code 3): distorted or infeasible; None if met."""
+        line = self.r.verdict(str(self.report_path) if self.report_path else None)
+        if self.status == "distorted":
+            return Distorted(line)
+        if self.status == "infeasible":
+            return Infeasible(line)
+        return None
+
+    def to_json(self) -> dict:
+        return jsonable({"out": self.out, "status": self.status, "report_path": self.report_path, "png": self.png,
+                         "report": self.report})
+
 
 def with_references(cs: ConstraintSet, nv: int) -> ConstraintSet:
     """``cs`` with every ``close-to`` reference file read into its vertices (checked: the same vertex count)."""
@@ -222,23 +469,8 @@ def with_references(cs: ConstraintSet, nv: int) -> ConstraintSet:
     return ConstraintSet(up=cs.up, items=items)
 
 
-def _check_options(method, motion, weight, smooth, max_stretch, max_fold):
-    if method not in CONSTRAIN_METHODS:
-        raise ParameterError("method", f"must be one of {', '.join(CONSTRAIN_METHODS)} (got {method!r})")
-    if motion not in MOTIONS:
-        raise ParameterError("motion", f"must be one of {', '.join(MOTIONS)} (got {motion!r})")
-    for name, value, ok, what in (("weight", weight, weight > 0, "a positive number"),
-                                  ("smooth", smooth, smooth >= 0, "a number >= 0"),
-                                  ("max_stretch", max_stretch, max_stretch >= 1, "a number >= 1"),
-                                  ("max_fold", max_fold, max_fold >= 0, "a number of degrees >= 0")):
-        if not (ok and np.isfinite(value)):
-            raise ParameterError(name, f"must be {what} (got {value})")
-
-
-def solve(V, F, document, *, model=None, method: str = "auto", start=None, grid=None, max_stretch: float = 1.25,
-          max_fold: float = MAX_FOLD, motion: str = MOTION, up: str | None = None, smooth: float = SMOOTH,
-          weight: float = 1e4, allow_scale: bool = False, keep_detail: bool = True, project_exactly: bool = True,
-          linear: Constraints | None = None, tol: float | None = None) -> Constrained:
+def solve(V, F, document, options: SolveOptions | None = None, *, model=None, start=None, grid=None,
+          linear: Constraints | None = None, tol: float | None = None, **settings) -> Constrained:
     """Constrain a mesh by a constraints document: the one call the CLI and the service share.
 
     Parameters
@@ -249,21 +481,19 @@ def solve(V, F, document, *, model=None, method: str = "auto", start=None, grid=
         A constraints document (docs/formats.md, "Constraints file"); ``close-to`` references are
         read here (paths relative to the working folder; :func:`~shapemesh.constrain.document.load_constraints`
         makes a file's relative to the file).
-    model : LoadedModel, callable() -> LoadedModel, or None
-        An autoencoder for 'latent' and 'auto' (a callable is called only when needed).
-    method : {'auto', 'project', 'latent'}
+    options : SolveOptions, optional
+        The method and its settings [default: ``SolveOptions()``, 'auto'].
+    **settings
+        Fields of :class:`SolveOptions` to change (``method="project"``, ``motion="rigid"``, ...).
+    model : LoadedModel, StoreModel or None
+        An autoencoder for 'latent' and 'auto'; a :class:`StoreModel` is loaded only where it is used
+        ('auto': only where the projection distorts).
     start : (nv, 3) array, optional
         A warm start (a drag step from the previous solution).
     tol : float, optional
         The projection's stop, for a live drag's intermediate steps (:func:`constrain_mesh`'s).
     grid : GridMap, optional
         The mesh's grid, if already recognised.
-    max_stretch, max_fold : float
-        The verdict's limits (an edge-length ratio; degrees of fold change).
-    up : {'x', 'y', 'z'}, optional
-        The vertical [default: the document's ``up``].
-    motion, smooth, weight, allow_scale, keep_detail, project_exactly
-        As :func:`~shapemesh.constrain.constrain_mesh`'s.
     linear : Constraints, optional
         Points and planes already built (the command line's), joined to the document's.
 
@@ -272,24 +502,50 @@ def solve(V, F, document, *, model=None, method: str = "auto", start=None, grid=
     Constrained
         ``.V``, ``.status`` ('met', 'distorted', 'infeasible'), ``.report``.
     """
-    _check_options(method, motion, weight, smooth, max_stretch, max_fold)
+    o = (options or SolveOptions()).replace(**settings)
     cs = read_document(document)
-    if up is not None and up not in ("x", "y", "z"):
-        raise ParameterError("up", f"must be one of x, y, z (got {up!r})")
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F)
     if grid is None:
         grid = recognise_grid(F, len(V), V)
     design = resolve(with_references(cs, len(V)), V, F, grid, linear=linear)
-    r = constrain_mesh(V, F, model, design.linear, method=method, weight=weight, smooth=smooth,
-                       project_exactly=project_exactly, keep_detail=keep_detail, motion=motion,
-                       allow_scale=allow_scale, max_stretch=max_stretch, max_fold=max_fold, grid=grid,
-                       up=up or cs.up, design=design, start=start, tol=tol)
+    kw = dict(weight=o.weight, smooth=o.smooth, project_exactly=o.project_exactly, keep_detail=o.keep_detail,
+              motion=o.motion, allow_scale=o.allow_scale, max_stretch=o.max_stretch, max_fold=o.max_fold, grid=grid,
+              up=o.up or cs.up, design=design, start=start, tol=tol)
+    if o.method == "auto":
+        r = solve_auto(V, F, model, design.linear, **kw)
+    else:
+        net = (model.load() if isinstance(model, StoreModel) else model) if o.method == "latent" else None
+        r = constrain_mesh(V, F, net, design.linear, method=o.method, **kw)
     if not np.isfinite(r.V).all():
         raise ShapemeshError("the constrained mesh came out with non-finite coordinates: the targets are too far "
                              "from the mesh for the model; move them closer")
     r.report["constraints_document"] = cs.to_document()
     return Constrained(out=None, r=r, constraints=design.linear, design=design)
+
+
+def solve_auto(V, F, model, constraints: Constraints, *, grid, **kw):
+    """'auto': the projection; only where it distorts and a model is at hand, the latent pipeline too, keeping
+    :func:`~shapemesh.constrain.better` of the two.
+
+    ``model`` is a LoadedModel, a :class:`StoreModel` (loaded here, only then) or None; one for another grid
+    size than the mesh's is not tried. The report adds ``method_asked`` ('auto') and ``stretch_tried`` (each
+    pipeline's stretch; ``latent`` None where no model was at hand), and ``seconds`` counts both.
+    """
+    t_all = time.perf_counter()
+    first = constrain_mesh(V, F, None, constraints, method="project", grid=grid, **kw)
+    tried = {"project": first.report["distortion"]["stretch"]}
+    best = first
+    if first.status == "distorted":
+        net = model.load() if isinstance(model, StoreModel) else model
+        if net is not None and net.kind == "autoencoder" and grid.oriented(net.size) is not None:
+            second = constrain_mesh(V, F, net, constraints, method="latent", grid=grid, **kw)
+            tried["latent"] = second.report["distortion"]["stretch"]
+            best = better(first, second)
+        else:
+            tried["latent"] = None  # no model for this grid: the learned space was not tried
+    best.report.update(method_asked="auto", stretch_tried=tried, seconds=time.perf_counter() - t_all)
+    return best
 
 
 def constraint_set(*, constraints=None, fix_point=None, move_point=None, fix_plane=None, row=None, column=None,
@@ -306,69 +562,51 @@ def constraint_set(*, constraints=None, fix_point=None, move_point=None, fix_pla
     return ConstraintSet(up=up or "z", items=cs.items)
 
 
-def print_constraints(cs: ConstraintSet, path=None) -> str:
-    """``--print-constraints``: the document's JSON text, written to ``path`` ('-' or None: returned only)."""
+@dataclass
+class PrintedConstraints(Result):
+    """``--print-constraints``: the constraints document's JSON ``text``, written to ``path`` (as given; None:
+    stdout's)."""
+
+    text: str
+    path: str | None
+
+    def summary(self) -> str:
+        return f"wrote {self.path}"
+
+
+def print_constraints(flags: ConstraintFlags, path=None, up: str | None = None) -> PrintedConstraints:
+    """``--print-constraints``: the document of the constraints given, written to ``path`` ('-' or None: returned
+    only). Nothing else is checked: the flags alone make the document."""
+    cs = flags.document(up)
     if path not in (None, "-"):
         check_output(path, force_suffix=(".json",))
-    return dump_constraints(cs, None if path in (None, "-") else path)
+    text = dump_constraints(cs, None if path in (None, "-") else path)
+    return PrintedConstraints(text=text, path=None if path in (None, "-") else str(path))
 
 
-def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row: int | None = None,
-                   column: int | None = None, vertices: str | None = None, constraints=None, hold=None,
-                   planar=None, edge_length=None, edge_ratio=None, on_curve=None, keep_boundary: bool = False,
-                   mirror=None, close_to=None, fairness: float | None = None, method: str = "auto", model=None,
-                   motion: str = MOTION, allow_scale: bool = False, max_stretch: float = 1.25,
-                   weight: float = 1e4, smooth: float = SMOOTH, no_detail: bool = False, no_project: bool = False,
-                   out=None, report=None, png=None, device: str = "auto",
-                   weld: float | None = None, up: str | None = None, max_fold: float = MAX_FOLD) -> Constrained:
+def constrain_file(options: ConstrainOptions) -> Constrained:
     """Constrain a mesh file (points, planes, planar faces, edge bounds, curves, symmetry, soft terms); write the
     OBJ (and a JSON report, a PNG).
 
     Parameters
     ----------
-    src : path
-        The mesh (.obj grid, any numbering and frame).
-    fix_point, move_point, fix_plane : list of str, optional
-        The constraints as text (``I=x,y,z``, ``I=dx,dy,dz``, ``x=0:row=0``; see
-        :func:`~shapemesh.constrain.build_constraints`), with ``row``, ``column``, ``vertices``.
-    constraints : path, optional
-        A constraints file (docs/formats.md), joined with the flags.
-    hold, planar, edge_length, edge_ratio, on_curve, keep_boundary, mirror, close_to, fairness
-        The other kinds as typed (:mod:`shapemesh.app.constraint_flags`).
-    up : {'x', 'y', 'z'}, optional
-        The vertical [default: the constraints file's ``up``, else z].
-    method, motion, allow_scale, max_stretch, max_fold, weight, smooth
-        As :func:`~shapemesh.constrain.constrain_mesh`'s; ``no_detail``, ``no_project`` negate its
-        ``keep_detail`` and ``project_exactly``.
-    model : path, optional
-        Autoencoder for 'latent' and 'auto' [default: the model store's for the grid size].
-    out : path, optional
-        The output OBJ [default: SRC.constrained.obj].
-    report : path, optional
-        Where to write the JSON report.
-    png : path or True, optional
-        Where to draw the stages; True: beside ``out``, with .png.
+    options : ConstrainOptions
 
     Returns
     -------
     Constrained
         Its ``status`` is 'distorted' when the constraints were met only by distorting beyond
-        ``max_stretch``, 'infeasible' when some kind could not be met (the outputs are written all the same).
+        ``max_stretch``, 'infeasible' when some kind could not be met (the outputs are written all the same);
+        :meth:`Constrained.verdict_error` is then the error the command exits with.
     """
-    src = Path(src)
-    _check_options(method, motion, weight, smooth, max_stretch, max_fold)
-    if up is not None and up not in ("x", "y", "z"):
-        raise ParameterError("up", f"must be one of x, y, z (got {up!r})")
-    if method != "latent" and (no_detail or no_project):
-        raise ShapemeshError("--no-detail and --no-project go with --method latent")
-    if method == "project" and model is not None:
-        raise ShapemeshError("--model goes with --method latent or auto; --method project uses no model")
+    o = options.check()
+    src, s, flags, model, report, png = Path(o.src), o.solver, o.flags, o.model, o.report, o.png
     # Points and planes of the flags keep their own messages; every other entry is resolved with the file's.
-    rest = constraint_set(constraints=constraints, hold=hold, planar=planar, edge_length=edge_length,
-                          edge_ratio=edge_ratio, on_curve=on_curve, keep_boundary=keep_boundary, mirror=mirror,
-                          close_to=close_to, fairness=fairness, up=up)
-    if out is None:  # a default name: it may replace only an earlier constrain's output
+    rest = flags.rest(s.up)
+    if o.out is None:  # a default name: it may replace only an earlier constrain's output
         out = refuse_replacing_unmade(src.with_name(src.stem + ".constrained.obj"), "constrain", "give -o OUT.obj")
+    else:
+        out = o.out
     out = Path(out)
     check_output(out, src, force_suffix=(".obj", ".3dm"))
     if png is True:
@@ -377,20 +615,18 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
         check_output(report, src, force_suffix=(".json",))
     if png:
         check_output(png, src, force_suffix=(".png",))
-    user = UserMesh.read(src, weld_for(src, weld))
+    user = UserMesh.read(src, weld_for(src, o.weld))
     grid = user.require_grid()
-    C = build_constraints(user.V, grid, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
-                          column=column, vertices=vertices)
-    autoencoder = autoencoder_for(model, method, grid.size, device)
-    c = solve(user.V, user.F, rest, model=autoencoder, method=method, grid=grid, max_stretch=max_stretch,
-              motion=motion, smooth=smooth, weight=weight, allow_scale=allow_scale, keep_detail=not no_detail,
-              project_exactly=not no_project, linear=C, max_fold=max_fold)
+    C = flags.linear(user.V, grid)
+    # The model, resolved here: the file (or the store's) loaded and checked now, before any work, where
+    # 'latent' needs it or one was named; 'auto' without one loads the store's only if the projection distorts.
+    if s.method == "latent" or model is not None:
+        net = checked_autoencoder(model, grid.size, o.device, f"--method {s.method}")
+    else:
+        net = StoreModel(grid.size, o.device) if s.method == "auto" else None
+    c = solve(user.V, user.F, rest, s, model=net, grid=grid, linear=C)
     r = c.r
-    r.report["constraints_document"] = constraint_set(
-        constraints=constraints, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
-        column=column, vertices=vertices, hold=hold, planar=planar, edge_length=edge_length, edge_ratio=edge_ratio,
-        on_curve=on_curve, keep_boundary=keep_boundary, mirror=mirror, close_to=close_to,
-        fairness=fairness, up=up).to_document()
+    r.report["constraints_document"] = flags.document(s.up).to_document()
     if model is not None or r.report["method"] == "latent":
         r.report["model"] = str(model) if model is not None else "model store"
     write_obj(out, r.V, user.F, header=f"shapemesh constrain {src.name} ({r.status})")
@@ -404,11 +640,11 @@ def constrain_file(src, *, fix_point=None, move_point=None, fix_plane=None, row:
         stages = {"input": user.V}
         if r.V_latent is not None:
             stages["latent search"] = r.V_latent
-        if r.V_latent is None or not no_project:
+        if r.V_latent is None or s.project_exactly:
             stages[f"result ({r.status})"] = r.V
         render_constrained(stages, user.F, png, index=C.index, targets=targets if len(targets) else None,
                            points_index=index, planes=[_drawn_plane(n, d) for n, d in C.planes] or None,
-                           title=constraints_title(fix_point, move_point, fix_plane, row, column, vertices))
+                           title=flags.title())
     return Constrained(out=out, r=r, constraints=c.constraints, report_path=report, png=png, design=c.design)
 
 
@@ -460,23 +696,11 @@ def _drawn_plane(normal: np.ndarray, offset: float):
     return ("xyz"[k[0]], offset * normal[k[0]]) if len(k) else (tuple(normal), offset)
 
 
-@dataclass
-class Reconstructed:
-    """What :func:`reconstruct_file` measured (``summary``, as in its JSON) and wrote (``out``, ``json_path``)."""
+@dataclass(frozen=True)
+class ReconstructOptions(Options):
+    """``reconstruct``: meshes sent through the learned shape space.
 
-    summary: dict
-    error: np.ndarray
-    out: Path | None = None
-    json_path: Path | None = None
-    mesh: object = field(default=None)  # the MeshReconstruction of an OBJ input
-
-
-def reconstruct_file(src, *, model=None, out=None, split: str = "val", limit: int | None = None,
-                     method: str = "net+gn", json_path=None, workers: int = 1, device: str = "auto",
-                     weld: float | None = None, progress: Progress = no_progress) -> Reconstructed:
-    """Send meshes through the learned shape space (encode, decode, integrate) and measure how far they come back.
-
-    Parameters
+    Attributes
     ----------
     src : path
         A featurized dataset (.h5) or a grid mesh (.obj, any numbering and frame).
@@ -484,26 +708,94 @@ def reconstruct_file(src, *, model=None, out=None, split: str = "val", limit: in
         Autoencoder [default: the model store's for the grid size].
     out : path, optional
         Write the reconstructions: .obj for a mesh, .h5 for a dataset (with ``error`` per mesh).
-    split, limit
+    split : {'val', 'train', 'all'}, limit : int, optional
         A dataset's meshes.
     method : {'net+gn', 'net'}
     json_path : path, optional
         Write the summary (errors per mesh) as JSON.
+    workers : int
+        Processes for Gauss-Newton (at most the cores and the meshes).
+    device : str
+    weld : float, optional
+    """
+
+    src: Path
+    model: Path | None = None
+    out: Path | None = None
+    split: str = "val"
+    limit: int | None = None
+    method: str = "net+gn"
+    json_path: Path | None = None
+    workers: int = 1
+    device: str = "auto"
+    weld: float | None = None
+
+    @property
+    def is_obj(self) -> bool:
+        return Path(self.src).suffix.lower() == ".obj"
+
+    def check(self):
+        if self.method not in ("net+gn", "net"):
+            raise ParameterError("method", f"must be net+gn or net (got {self.method!r})")
+        if self.limit is not None and self.limit < 1:
+            raise ParameterError("limit", f"must be at least 1 (got {self.limit})")
+        if self.workers < 1:
+            raise ParameterError("workers", f"must be at least 1 (got {self.workers})")
+        if not self.is_obj and self.split not in ("val", "train", "all"):  # a mesh has no split
+            raise ParameterError("split", f"must be val, train or all (got {self.split!r})")
+        return self
+
+
+@dataclass
+class Reconstructed(Result):
+    """What :func:`reconstruct_file` measured (``record``, as in its JSON) and wrote (``out``, ``json_path``)."""
+
+    record: dict
+    error: np.ndarray
+    src: Path
+    split: str | None = None
+    out: Path | None = None
+    json_path: Path | None = None
+    mesh: object = field(default=None)  # the MeshReconstruction of an OBJ input
+
+    def summary(self) -> str:
+        if self.mesh is not None:
+            r = self.mesh
+            line = (f"{self.src.name}: reconstruction error {100 * r.error:.2f}% of the diagonal (RMS {r.rms:.3g}, "
+                    f"largest vertex distance {r.max_distance:.3g}, in the file's units)")
+        else:
+            err, s = self.error, self.record
+            line = (f"{s['meshes']} meshes of {self.src.name} ({self.split}): reconstruction error mean "
+                    f"{100 * err.mean():.2f}%, median {100 * np.median(err):.2f}%, max {100 * err.max():.2f}% of the "
+                    f"diagonal; {s['over_0.5%']} over 0.5%")
+        return line + (f"; wrote {self.out}" if self.out else "") + (f"; {self.json_path}" if self.json_path else "")
+
+    def to_json(self) -> dict:
+        """The JSON record (``--json``'s), and the files written."""
+        return jsonable({**self.record, "out": self.out, "json_path": self.json_path})
+
+
+def reconstruct_file(options: ReconstructOptions, progress: Progress = no_progress) -> Reconstructed:
+    """Send meshes through the learned shape space (encode, decode, integrate) and measure how far they come back.
+
+    Parameters
+    ----------
+    options : ReconstructOptions
+    progress : Progress
+        The meshes' progress bar (a dataset's).
 
     Returns
     -------
     Reconstructed
         ``error``: (meshes,) RMS vertex distance after the best rigid alignment over the bounding-box diagonal.
     """
-    src = Path(src)
-    if method not in ("net+gn", "net"):
-        raise ParameterError("method", f"must be net+gn or net (got {method!r})")
-    if limit is not None and limit < 1:
-        raise ParameterError("limit", f"must be at least 1 (got {limit})")
-    if workers < 1:
-        raise ParameterError("workers", f"must be at least 1 (got {workers})")
-    is_obj = src.suffix.lower() == ".obj"
-    weld = weld_for(src, weld)
+    from shapemesh.shape_space import reconstruct_dataset, reconstruct_mesh  # torch: the learned space
+
+    o = options.check()
+    src, model, out, split, limit, method, json_path = (Path(o.src), o.model, o.out, o.split, o.limit, o.method,
+                                                        o.json_path)
+    device, workers, is_obj = o.device, o.workers, o.is_obj
+    weld = weld_for(src, o.weld)
     if out is not None:
         check_output(out, src, *([model] if model else []), force_suffix=(".obj",) if is_obj else (".h5", ".hdf5"))
     if json_path is not None:
@@ -520,8 +812,9 @@ def reconstruct_file(src, *, model=None, out=None, split: str = "val", limit: in
                       "of the diagonal")
         err = np.array([mesh.error])
     else:
-        if split not in ("val", "train", "all"):
-            raise ParameterError("split", f"must be val, train or all (got {split!r})")
+        from shapemesh.data.store import open_dataset, write_meshes  # h5py: a dataset's
+        from shapemesh.nn.checkpoint import check_layout
+
         with open_dataset(src) as ds:
             idx = ds.split(split)[:limit]
             if len(idx) == 0:
@@ -544,57 +837,204 @@ def reconstruct_file(src, *, model=None, out=None, split: str = "val", limit: in
                    "over_1%": int((err > 0.01).sum())}
     if json_path is not None:
         write_json(json_path, summary)
-    return Reconstructed(summary=summary, error=err, out=None if out is None else Path(out),
+    return Reconstructed(record=summary, error=err, src=src, split=None if is_obj else split,
+                         out=None if out is None else Path(out),
                          json_path=None if json_path is None else Path(json_path), mesh=mesh)
 
 
-@dataclass
-class Explored:
-    """What :func:`explore_file` wrote into ``out``: ``names[k][j]``, direction k's step j; the walk ``r``."""
-
-    out: Path
-    r: object
-    names: list[list[str]]
-    summary: dict
-    png: Path | None
+EXPLORE_BASES = ("data", "jacobian", "tangent")
 
 
-def explore_file(src, out, *, model=None, directions: int = 4, steps: int = 3, extent: float = 2.0,
-                 basis: str = "data", png: bool = False, device: str = "auto",
-                 weld: float | None = None) -> Explored:
-    """Walk the main directions of the learned shape space around a design; write OUT/dK_+S.obj, explore.json
-    (and, with ``png``, explore.png).
+@dataclass(frozen=True)
+class ExploreOptions(Options):
+    """``explore``: K alternatives that all meet the constraints (:attr:`alternatives`: with ``k``, any
+    constraint or ``basis`` 'tangent'), or a walk along the main directions of the learned shape space.
 
-    Parameters
+    Attributes
     ----------
     src : path
         The design (.obj grid, any numbering and frame).
     out : path
         The output folder.
+    k : int, optional
+        How many alternatives [default 8 where :attr:`alternatives`].
+    basis : {'tangent', 'data', 'jacobian'}, optional
+        'tangent': the least shape-energy directions inside the constraints' tangent space (no model, the
+        alternatives' default); 'data', 'jacobian': the learned space's
+        (:func:`shapemesh.shape_space.latent_directions`; 'data' the walk's default).
+    seed : int
+        The random combinations' seed (alternatives).
+    candidates : int
+        How many random combinations to project and choose from (spread over four step sizes).
+    max_stretch, max_fold : float
+        Drop candidates that stretch or shrink an edge of the design by more than this factor, or turn a
+        hinge by more than this many degrees.
+    flags : ConstraintFlags
+        The constraints, as constrain takes them.
+    motion, up, smooth
+        As constrain's (the free motions, the vertical, the shape energy's smoothness weight).
     model : path, optional
-        Autoencoder [default: the model store's for the grid size].
-    directions, steps, extent, basis
-        As :func:`shapemesh.shape_space.explore`'s (``directions`` below the model's latent size).
-
-    Returns
-    -------
-    Explored
+        Autoencoder for the learned bases [default: the model store's for the grid size].
+    directions : int, optional
+        How many directions to walk [default 4] or to combine [default 8] (below the model's latent size).
+    steps, extent
+        The walk's steps each way and its last step (:func:`shapemesh.shape_space.explore`'s).
+    png : bool
+        The walk's picture (the alternatives' is always drawn).
+    device : str
+    weld : float, optional
     """
-    src, out = Path(src), Path(out)
-    if basis not in BASES:
-        raise ParameterError("basis", f"must be one of {', '.join(BASES)} (got {basis!r})")
-    if directions < 1:
-        raise ParameterError("directions", f"must be at least 1 (got {directions})")
-    if steps < 1:
-        raise ParameterError("steps", f"must be at least 1 (got {steps})")
-    if not (np.isfinite(extent) and extent > 0):
-        raise ParameterError("extent", f"must be a positive number (got {extent})")
-    _output_folder(out)
-    user = UserMesh.read(src, weld_for(src, weld))
-    net = checked_autoencoder(model, user.require_grid(hint=False).size, device, "explore")
+
+    src: Path
+    out: Path
+    k: int | None = None
+    basis: str | None = None
+    seed: int = 0
+    candidates: int = 32
+    max_stretch: float = MAX_STRETCH
+    max_fold: float = MAX_FOLD
+    flags: ConstraintFlags = ConstraintFlags()
+    motion: str = MOTION
+    up: str | None = None
+    smooth: float = SMOOTH
+    model: Path | None = None
+    directions: int | None = None
+    steps: int = 3
+    extent: float = 2.0
+    png: bool = False
+    device: str = "auto"
+    weld: float | None = None
+
+    @property
+    def alternatives(self) -> bool:
+        """K alternatives (with ``k``, constraints or the tangent basis), else the walk."""
+        return self.k is not None or self.flags.given or self.basis == "tangent"
+
+    @property
+    def settings(self) -> dict:
+        """``k``, ``basis`` and ``directions`` with the mode's defaults."""
+        if self.alternatives:
+            return {"k": 8 if self.k is None else self.k, "basis": self.basis or "tangent",
+                    "directions": 8 if self.directions is None else self.directions}
+        return {"k": None, "basis": self.basis or "data", "directions": 4 if self.directions is None
+                else self.directions}
+
+    @property
+    def solver(self) -> SolveOptions:
+        """The centre's solve: constrain's projection with these limits and free motions."""
+        return SolveOptions(method="project", motion=self.motion, up=self.up, max_stretch=self.max_stretch,
+                            max_fold=self.max_fold, smooth=self.smooth)
+
+    def check(self):
+        d = self.settings
+        basis, k, directions = d["basis"], d["k"], d["directions"]
+        if self.alternatives:
+            if basis not in EXPLORE_BASES:
+                raise ParameterError("basis", f"must be one of {', '.join(EXPLORE_BASES)} (got {basis!r})")
+        elif basis not in EXPLORE_BASES[:2]:  # the walk is the learned space's
+            raise ParameterError("basis", f"must be one of {', '.join(EXPLORE_BASES[:2])} (got {basis!r})")
+        for name, value in (("k", k), ("directions", directions)) if self.alternatives else (("directions", directions),):
+            if value < 1:
+                raise ParameterError(name, f"must be at least 1 (got {value})")
+        if not self.alternatives:
+            if self.steps < 1:
+                raise ParameterError("steps", f"must be at least 1 (got {self.steps})")
+            if not (np.isfinite(self.extent) and self.extent > 0):
+                raise ParameterError("extent", f"must be a positive number (got {self.extent})")
+            return self
+        if self.candidates < k:
+            raise ParameterError("candidates", f"must be at least k = {k} (got {self.candidates})")
+        if not (np.isfinite(self.max_stretch) and self.max_stretch >= 1):
+            raise ParameterError("max_stretch", f"must be a number >= 1 (got {self.max_stretch})")
+        if basis == "tangent" and self.model is not None:
+            raise ShapemeshError("--model goes with --basis data or jacobian; --basis tangent uses no model")
+        self.solver.check()
+        return self
+
+
+def check_latent_directions(directions: int, net) -> None:
+    """``directions`` below the model's latent size (both modes of explore)."""
     if directions >= net.config.latent:
         raise ParameterError("directions", f"must be below the model's latent size {net.config.latent} (got "
                              f"{directions})")
+
+
+@dataclass
+class Explored(Result):
+    """What the walk of :func:`explore_file` wrote into ``out``: ``names[k][j]``, direction k's step j; the walk
+    ``r``; explore.json's ``record``."""
+
+    out: Path
+    r: object
+    names: list[list[str]]
+    record: dict
+    png: Path | None
+
+    def summary(self) -> str:
+        r, n = self.r, self.record["directions"]
+        return (f"wrote {n} x {len(r.t)} meshes to {self.out}/ in {r.seconds:.2f} s; the last steps move the design "
+                "by " + ", ".join(f"{100 * r.displacement[k, -1]:.1f}%" for k in range(n))
+                + f" of its diagonal (the design's own reconstruction error: {100 * r.reconstruction_error:.2f}%)"
+                + (f"; {self.png}" if self.png else ""))
+
+    def to_json(self) -> dict:
+        return jsonable({**self.record, "out": self.out, "png": self.png})
+
+
+@dataclass
+class ExploredAlternatives(Result):
+    """What :func:`explore_file` wrote into ``out`` for K alternatives: alt_01.obj ... (``names``), design.obj,
+    explore.json (``record``), explore.png; ``alternatives`` the library's result, ``centre`` the constrained
+    design."""
+
+    out: Path
+    alternatives: object
+    centre: Constrained
+    names: list[str]
+    record: dict
+    png: Path | None
+
+    def summary(self) -> str:
+        s = self.record
+        stretch = max(r["change"]["stretch"] for r in s["alternatives"])
+        worst = max(max((v["max_over_mean_edge"] for v in r["residuals"].values()), default=0.0)
+                    for r in s["alternatives"])
+        return (f"wrote {len(self.names)} alternatives ({s['basis']}) to {self.out}/ in {s['seconds']['total']:.2f} s: "
+                f"diversity {100 * s['diversity']:.2f}% of the diagonal, stretch against the design up to "
+                f"{stretch:.3f}, residuals up to {worst:.1e} of the mean edge; {s['feasible']} of {s['candidates']} "
+                f"candidates feasible within the limits ({s['failed']} failed); {self.out / 'explore.png'}")
+
+    def to_json(self) -> dict:
+        return jsonable({**self.record, "out": self.out, "png": self.png})
+
+
+def explore_file(options: ExploreOptions) -> Explored | ExploredAlternatives:
+    """Explore around a design: K alternatives that all meet its hard constraints (OUT/alt_01.obj ...,
+    OUT/design.obj: the design constrained, the centre; OUT/explore.json: each one's distortion report;
+    OUT/explore.png), or a walk along the main directions of the learned shape space (OUT/dK_+S.obj,
+    explore.json and, with ``png``, explore.png).
+
+    Parameters
+    ----------
+    options : ExploreOptions
+
+    Returns
+    -------
+    ExploredAlternatives (:attr:`ExploreOptions.alternatives`) or Explored
+    """
+    o = options.check()
+    return _alternatives(o) if o.alternatives else _walk(o)
+
+
+def _walk(o: ExploreOptions) -> Explored:
+    from shapemesh.shape_space import explore as walk  # torch: the learned space
+
+    src, out, model = Path(o.src), Path(o.out), o.model
+    directions, steps, extent, basis, png = o.settings["directions"], o.steps, o.extent, o.settings["basis"], o.png
+    _output_folder(out)
+    user = UserMesh.read(src, weld_for(src, o.weld))
+    net = checked_autoencoder(model, user.require_grid(hint=False).size, o.device, "explore")
+    check_latent_directions(directions, net)
     check_count("steps", steps, directions * (2 * steps + 1), len(user.V), per=2 * directions)
     if png:
         check_panels("steps", steps, directions * (2 * steps + 1))
@@ -622,106 +1062,30 @@ def explore_file(src, out, *, model=None, directions: int = 4, steps: int = 3, e
                      title=f"{src.name}: the shape space around it, steps in "
                            + ("standard deviations of the training data along each direction" if basis == "data"
                               else "% of the grid's side of vertex motion"))
-    return Explored(out=out, r=r, names=names, summary=summary, png=out / "explore.png" if png else None)
+    return Explored(out=out, r=r, names=names, record=summary, png=out / "explore.png" if png else None)
 
 
-@dataclass
-class ExploredAlternatives:
-    """What :func:`explore_alternatives` wrote into ``out``: alt_01.obj ... (``names``), design.obj, explore.json,
-    explore.png; ``alternatives`` the library's result, ``centre`` the constrained design."""
-
-    out: Path
-    alternatives: object
-    centre: Constrained
-    names: list[str]
-    summary: dict
-    png: Path | None
-
-
-EXPLORE_BASES = ("data", "jacobian", "tangent")
-
-
-def explore_alternatives(src, out, *, k: int = 8, basis: str = "tangent", seed: int = 0, directions: int = 8,
-                         candidates: int = 32, max_stretch: float = 1.25, max_fold: float = 20.0, constraints=None, fix_point=None,
-                         move_point=None, fix_plane=None, row: int | None = None, column: int | None = None,
-                         vertices: str | None = None, hold=None, planar=None, edge_length=None, edge_ratio=None,
-                         on_curve=None, keep_boundary: bool = False, mirror=None, close_to=None,
-                         fairness: float | None = None, motion: str = MOTION, up: str | None = None,
-                         smooth: float = SMOOTH, model=None,
-                         png: bool = True, device: str = "auto", weld: float | None = None) -> ExploredAlternatives:
-    """K alternatives around a design that all meet its hard constraints; write OUT/alt_01.obj ..., OUT/design.obj
-    (the design constrained: the centre), OUT/explore.json (each one's distortion report) and OUT/explore.png.
-
-    Parameters
-    ----------
-    src : path
-        The design (.obj grid, any numbering and frame).
-    out : path
-        The output folder.
-    k : int
-        How many alternatives.
-    basis : {'tangent', 'data', 'jacobian'}
-        'tangent': the least shape-energy directions inside the constraints' tangent space (no model);
-        'data', 'jacobian': the learned space's (:func:`shapemesh.shape_space.latent_directions`).
-    seed : int
-        The random combinations' seed.
-    directions : int
-        How many directions to combine.
-    candidates : int
-        How many random combinations to project and choose from (spread over four step sizes).
-    max_stretch : float
-        Drop candidates that stretch or shrink an edge of the design by more than this factor.
-    max_fold : float
-        Drop candidates that turn a hinge of the design (a quad's diagonal fold, an edge between quads) by more
-        than this many degrees.
-    constraints, fix_point, ..., fairness
-        The constraints, as :func:`constrain_file` takes them.
-    motion, up, smooth
-        As :func:`constrain_file`'s (the free motions, the vertical, the shape energy's smoothness weight).
-    model : path, optional
-        Autoencoder for the learned bases [default: the model store's for the grid size].
-
-    Returns
-    -------
-    ExploredAlternatives
-    """
+def _alternatives(o: ExploreOptions) -> ExploredAlternatives:
     from shapemesh.constrain.explore import explore_design
 
-    src, out = Path(src), Path(out)
-    if basis not in EXPLORE_BASES:
-        raise ParameterError("basis", f"must be one of {', '.join(EXPLORE_BASES)} (got {basis!r})")
-    for name, value in (("k", k), ("directions", directions)):
-        if value < 1:
-            raise ParameterError(name, f"must be at least 1 (got {value})")
-    if candidates < k:
-        raise ParameterError("candidates", f"must be at least k = {k} (got {candidates})")
-    if not (np.isfinite(max_stretch) and max_stretch >= 1):
-        raise ParameterError("max_stretch", f"must be a number >= 1 (got {max_stretch})")
-    if basis == "tangent" and model is not None:
-        raise ShapemeshError("--model goes with --basis data or jacobian; --basis tangent uses no model")
-    _check_options("project", motion, 1e4, smooth, max_stretch, max_fold)
+    src, out, model, flags, png = Path(o.src), Path(o.out), o.model, o.flags, True
+    k, basis, directions = o.settings["k"], o.settings["basis"], o.settings["directions"]
+    seed, candidates, max_stretch, max_fold, motion, smooth = (o.seed, o.candidates, o.max_stretch, o.max_fold,
+                                                               o.motion, o.smooth)
     _output_folder(out)
     names = [f"alt_{i + 1:02d}.obj" for i in range(k)]
     refuse_overwriting_inputs(out, names + ["design.obj"] + (["explore.png"] if png else []) + ["explore.json"],
-                              "explore", src, model, constraints)
-    rest = constraint_set(constraints=constraints, hold=hold, planar=planar, edge_length=edge_length,
-                          edge_ratio=edge_ratio, on_curve=on_curve, keep_boundary=keep_boundary, mirror=mirror,
-                          close_to=close_to, fairness=fairness, up=up)
-    user = UserMesh.read(src, weld_for(src, weld))
+                              "explore", src, model, flags.constraints)
+    rest = flags.rest(o.up)
+    user = UserMesh.read(src, weld_for(src, o.weld))
     grid = user.require_grid()
-    C = build_constraints(user.V, grid, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
-                          column=column, vertices=vertices)
+    C = flags.linear(user.V, grid)
     net = None
     if basis != "tangent":
-        net = checked_autoencoder(model, grid.size, device, f"explore --basis {basis}")
-        if directions >= net.config.latent:
-            raise ParameterError("directions", f"must be below the model's latent size {net.config.latent} (got "
-                                 f"{directions})")
-    centre = solve(user.V, user.F, rest, method="project", grid=grid, max_stretch=max_stretch, max_fold=max_fold,
-                   motion=motion, up=rest.up, smooth=smooth, linear=C)
+        net = checked_autoencoder(model, grid.size, o.device, f"explore --basis {basis}")
+        check_latent_directions(directions, net)
+    centre = solve(user.V, user.F, rest, o.solver.replace(up=rest.up), grid=grid, linear=C)
     if centre.status == "infeasible":
-        from shapemesh.constrain import Infeasible
-
         line = centre.r.verdict()  # constrain's line, less what it says of constrain's output
         raise Infeasible(line.split("; the output is written")[0] + ": nothing to explore around")
     per_step = max(1, -(-candidates // 4))
@@ -744,11 +1108,7 @@ def explore_alternatives(src, out, *, k: int = 8, basis: str = "tangent", seed: 
     summary = {"written_by": "shapemesh explore", "source": str(src), "basis": basis, "k": k, "seed": seed,
                "directions": directions,
                "model": None if basis == "tangent" else str(model or "model store"),
-               "constraints_document": constraint_set(
-                   constraints=constraints, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
-                   column=column, vertices=vertices, hold=hold, planar=planar, edge_length=edge_length,
-                   edge_ratio=edge_ratio, on_curve=on_curve, keep_boundary=keep_boundary, mirror=mirror,
-                   close_to=close_to, fairness=fairness, up=up).to_document(),
+               "constraints_document": flags.document(o.up).to_document(),
                "design": {"file": "design.obj", "status": centre.status, "distortion": centre.report["distortion"],
                           "residuals": centre.report.get("residuals")},
                **{key: v for key, v in alt.summary.items() if key != "basis"},
@@ -765,5 +1125,5 @@ def explore_alternatives(src, out, *, k: int = 8, basis: str = "tangent", seed: 
         render_strip(None, user.F, out / "explore.png", rows=rows, titles=titles, row_labels=labels,
                      title=f"{src.name}: {len(alt.V)} alternatives ({basis}), diversity "
                      f"{100 * alt.summary['diversity']:.1f}% of the diagonal")
-    return ExploredAlternatives(out=out, alternatives=alt, centre=centre, names=names, summary=summary,
+    return ExploredAlternatives(out=out, alternatives=alt, centre=centre, names=names, record=summary,
                                 png=out / "explore.png" if png else None)

@@ -1,19 +1,86 @@
 """Commands that make new shapes: interp, constrain, reconstruct, explore (over :mod:`shapemesh.app.shape`).
 
-The app module is imported inside each command: it loads torch, which ``--help`` need not wait for.
+Each command builds its options (:mod:`shapemesh.app.shape`'s dataclasses) from its flags, calls one app
+function and prints the result's ``summary()``. The app module is imported inside each command, so that
+``--help`` does not wait for it.
 """
 
 from __future__ import annotations
 
+import functools
+import inspect
 from pathlib import Path
 
 import re
 
-import numpy as np
 import typer
 
 from shapemesh.cli import app
 from shapemesh.cli.common import WELD_HELP, Command, command, progress_bar, result, say
+
+# The constraint options constrain and explore share, declared once: each becomes a field of
+# shapemesh.app.shape.ConstraintFlags (the same name). ``with_constraint_flags`` puts them in a command's
+# signature in place of its ``flags`` parameter.
+CONSTRAINT_OPTIONS = {
+    "fix_point": (list[str], typer.Option(None, "--fix-point", help="I=x,y,z: vertex I (0-based, the OBJ's) to "
+                                          "the point (x, y, z) in the OBJ's coordinates. Repeatable.")),
+    "move_point": (list[str], typer.Option(None, "--move-point", help="I=dx,dy,dz: vertex I to where it is now "
+                                           "plus (dx, dy, dz), in the OBJ's coordinates. Repeatable.")),
+    "fix_plane": (list[str], typer.Option(None, "--fix-plane", help="A plane and the vertices to put on it: "
+                                          "AXIS=VALUE (e.g. x=0.3) or A,B,C=D (the plane A x + B y + C z = D), "
+                                          "then :row=R, :column=C or :vertices=I,J,... (e.g. x=0:row=0), or one "
+                                          "--fix-plane with --row/--column/--vertices. Repeatable.")),
+    "row": (int, typer.Option(None, "--row", help="Grid row for a --fix-plane without its own selection (rows "
+                              "as 'shapemesh info' numbers them).")),
+    "column": (int, typer.Option(None, "--column", help="Grid column for a --fix-plane without its own "
+                                 "selection.")),
+    "vertices": (str, typer.Option(None, "--vertices", help="I,J,...: vertices (the OBJ's indices) for a "
+                                   "--fix-plane without its own selection.")),
+    "constraints": (Path, typer.Option(None, "--constraints", help="A constraints file (JSON, docs/formats.md): "
+                                       "any mix of the kinds below; joined with the flags.")),
+    "hold": (list[str], typer.Option(None, "--hold", help="I,J,... or 'corners': vertices kept where they are. "
+                                     "Repeatable.")),
+    "planar": (list[str], typer.Option(None, "--planar", help="Planar faces: alone, every face; or rows=R,... / "
+                                       "columns=C,... (rows or columns of faces) or faces=F,... Repeatable.")),
+    "edge_length": (list[str], typer.Option(None, "--edge-length", help="MIN..MAX: every edge's length within "
+                                            "it, in the file's units (e.g. 0.9..1.1).")),
+    "edge_ratio": (list[str], typer.Option(None, "--edge-ratio", help="MIN..MAX: every edge's length within it "
+                                           "times its input length (e.g. 0.95..1.05; 0..1: none longer than "
+                                           "now).")),
+    "on_curve": (list[str], typer.Option(None, "--on-curve", help="row=R or column=C: the grid line slides on "
+                                         "its input polyline. Repeatable.")),
+    "keep_boundary": (bool, typer.Option(False, "--keep-boundary", help="All four sides slide on their input "
+                                         "curves (with --hold corners, the corners held too).")),
+    "mirror": (list[str], typer.Option(None, "--mirror", help="AXIS=VALUE or A,B,C=D: symmetric about the plane "
+                                       "(vertices paired by the grid symmetry closest to it). Repeatable.")),
+    "close_to": (list[str], typer.Option(None, "--close-to", help="REF.obj[:WEIGHT]: soft, close to a reference "
+                                         "mesh of the same grid, vertex to vertex (weight 1 by default).")),
+    "fairness": (float, typer.Option(None, "--fairness", help="Soft: weight of the result's own second "
+                                     "differences along grid lines (straight, even grid lines).")),
+}
+
+
+def with_constraint_flags(fn):
+    """Give ``fn`` the :data:`CONSTRAINT_OPTIONS` in place of its ``flags`` parameter, and call it with them
+    gathered into one ``flags`` (a ConstraintFlags: repeated options as tuples)."""
+    sig = inspect.signature(fn)
+    shared = [inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=option, annotation=kind)
+              for name, (kind, option) in CONSTRAINT_OPTIONS.items()]
+    params = []
+    for p in sig.parameters.values():
+        params += shared if p.name == "flags" else [p.replace(kind=inspect.Parameter.KEYWORD_ONLY)]
+
+    @functools.wraps(fn)
+    def wrapper(**kw):
+        from shapemesh.app.shape import ConstraintFlags
+
+        given = {name: kw.pop(name) for name in CONSTRAINT_OPTIONS}
+        flags = ConstraintFlags(**{k: tuple(v) if isinstance(v, list) else v for k, v in given.items()})
+        return fn(flags=flags, **kw)
+
+    wrapper.__signature__ = sig.replace(parameters=params)
+    wrapper.__annotations__ = {p.name: p.annotation for p in params}
+    return wrapper
 
 
 @command(app)
@@ -42,15 +109,10 @@ def interp(
     step's length deviation from the straight line between A's and B's lengths, the path's worst step over its
     mean step, and the same for a vertex blend).
     """
-    from shapemesh.app.shape import interpolate_files
+    from shapemesh.app.shape import InterpOptions, interpolate_files
 
-    i = interpolate_files(a, b, out, model=model, steps=steps, space=space, method=method, match=match, png=png,
-                          device=device, weld=weld)
-    r, jumps = i.r, i.jumps
-    result(f"wrote {steps} steps to {out}/ in {r.seconds:.2f} s ({1e3 * r.seconds / steps:.1f} ms per step); "
-        f"max length deviation from the straight line {i.deviation.max():.2e} of the mean length; worst step "
-        f"{jumps['ours']:.2f} x the mean (vertex blend {jumps['vertex_blend']:.2f})"
-        + (f"; {out / 'strip.png'}" if png else ""))
+    result(interpolate_files(InterpOptions(a, b, out, model=model, steps=steps, space=space, method=method,
+                                           match=match, png=png, device=device, weld=weld)).summary())
 
 
 class _OptionalValues(Command):
@@ -76,41 +138,10 @@ class _OptionalValues(Command):
 
 
 @command(app, cls=_OptionalValues, exit_codes={0: "met within --max-stretch and --max-fold", 3: "met only by distorting beyond --max-stretch or --max-fold, or infeasible: the constraints contradict each other (the output and report are written all the same)"})
+@with_constraint_flags
 def constrain(
     src: Path = typer.Argument(..., help="The mesh to constrain (.obj, an M x N quad grid in any numbering and frame)."),
-    fix_point: list[str] = typer.Option(None, "--fix-point", help="I=x,y,z: vertex I (0-based, the OBJ's) to "
-                                        "the point (x, y, z) in the OBJ's coordinates. Repeatable."),
-    move_point: list[str] = typer.Option(None, "--move-point", help="I=dx,dy,dz: vertex I to where it is now "
-                                         "plus (dx, dy, dz), in the OBJ's coordinates. Repeatable."),
-    fix_plane: list[str] = typer.Option(None, "--fix-plane", help="A plane and the vertices to put on it: "
-                                        "AXIS=VALUE (e.g. x=0.3) or A,B,C=D (the plane A x + B y + C z = D), "
-                                        "then :row=R, :column=C or :vertices=I,J,... (e.g. x=0:row=0), or one "
-                                        "--fix-plane with --row/--column/--vertices. Repeatable."),
-    row: int = typer.Option(None, "--row", help="Grid row for a --fix-plane without its own selection (rows "
-                            "as 'shapemesh info' numbers them)."),
-    column: int = typer.Option(None, "--column", help="Grid column for a --fix-plane without its own selection."),
-    vertices: str = typer.Option(None, "--vertices", help="I,J,...: vertices (the OBJ's indices) for a "
-                                 "--fix-plane without its own selection."),
-    constraints: Path = typer.Option(None, "--constraints", help="A constraints file (JSON, docs/formats.md): any "
-                                     "mix of the kinds below; joined with the flags."),
-    hold: list[str] = typer.Option(None, "--hold", help="I,J,... or 'corners': vertices kept where they are. "
-                                   "Repeatable."),
-    planar: list[str] = typer.Option(None, "--planar", help="Planar faces: alone, every face; or rows=R,... / "
-                                     "columns=C,... (rows or columns of faces) or faces=F,... Repeatable."),
-    edge_length: list[str] = typer.Option(None, "--edge-length", help="MIN..MAX: every edge's length within it, "
-                                          "in the file's units (e.g. 0.9..1.1)."),
-    edge_ratio: list[str] = typer.Option(None, "--edge-ratio", help="MIN..MAX: every edge's length within it times "
-                                         "its input length (e.g. 0.95..1.05; 0..1: none longer than now)."),
-    on_curve: list[str] = typer.Option(None, "--on-curve", help="row=R or column=C: the grid line slides on its "
-                                       "input polyline. Repeatable."),
-    keep_boundary: bool = typer.Option(False, "--keep-boundary", help="All four sides slide on their input curves "
-                                       "(with --hold corners, the corners held too)."),
-    mirror: list[str] = typer.Option(None, "--mirror", help="AXIS=VALUE or A,B,C=D: symmetric about the plane "
-                                     "(vertices paired by the grid symmetry closest to it). Repeatable."),
-    close_to: list[str] = typer.Option(None, "--close-to", help="REF.obj[:WEIGHT]: soft, close to a reference mesh "
-                                       "of the same grid, vertex to vertex (weight 1 by default)."),
-    fairness: float = typer.Option(None, "--fairness", help="Soft: weight of the result's own second differences "
-                                   "along grid lines (straight, even grid lines)."),
+    flags=None,  # the constraint options (CONSTRAINT_OPTIONS), from --fix-point to --fairness
     print_constraints: str = typer.Option(None, "--print-constraints", metavar="[PATH.json]", help="Write the "
                                           "constraints file of the flags given (to stdout, or PATH.json) and exit."),
     method: str = typer.Option("auto", "--method", help="How the shape changes: 'project' (keep the input's "
@@ -160,39 +191,28 @@ def constrain(
     """Constrain a mesh, keeping its shape: points, planes, planar faces, edge-length bounds, curves, symmetry,
     closeness and fairness; hard constraints met exactly (to 1e-9 of the mean edge).
     """
-    from shapemesh.app.shape import constrain_file, constraint_set, print_constraints as write_constraints
-    from shapemesh.constrain import Distorted, Infeasible
+    from shapemesh.app.shape import ConstrainOptions, SolveOptions, constrain_file, print_constraints as write_constraints
 
-    kinds = dict(hold=hold, planar=planar, edge_length=edge_length, edge_ratio=edge_ratio, on_curve=on_curve,
-                 keep_boundary=keep_boundary, mirror=mirror, close_to=close_to, fairness=fairness)
     if print_constraints is not None:
-        text = write_constraints(constraint_set(constraints=constraints, fix_point=fix_point, move_point=move_point,
-                                                fix_plane=fix_plane, row=row, column=column, vertices=vertices,
-                                                up=up, **kinds), print_constraints)
-        if print_constraints == "-":
-            typer.echo(text, nl=False)
+        printed = write_constraints(flags, print_constraints, up)
+        if printed.path is None:
+            typer.echo(printed.text, nl=False)
         else:
-            result(f"wrote {print_constraints}")
+            result(printed.summary())
         return
-    def run():
-        return constrain_file(src, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
-                              column=column, vertices=vertices, constraints=constraints, **kinds, method=method,
-                              model=model, motion=motion, allow_scale=allow_scale, max_stretch=max_stretch,
-                              max_fold=max_fold, up=up, weight=weight, smooth=smooth, no_detail=no_detail,
-                              no_project=no_project, out=out, report=report, png=png, device=device, weld=weld)
-
+    options = ConstrainOptions(src, flags=flags, model=model, out=out, report=report, png=png, device=device,
+                               weld=weld, solver=SolveOptions(method=method, motion=motion, up=up,
+                                                              allow_scale=allow_scale, max_stretch=max_stretch,
+                                                              max_fold=max_fold, weight=weight, smooth=smooth,
+                                                              keep_detail=not no_detail,
+                                                              project_exactly=not no_project))
     if watch:
-        _watch(run, [src] + ([constraints] if constraints else []))
-    c = run()
-    r = c.r
-    result(summary_line(c.out, r) + (f"; {report}" if report else "") + (f"; {c.png}" if png else "")
-           + ("" if len(c.constraints) or (c.design is not None and c.design.nonlinear) else
-              " (no constraints given: the output is the input)"))
-    verdict = r.verdict(str(report) if report else None)
-    if r.status == "distorted":
-        raise Distorted(verdict)
-    if r.status == "infeasible":
-        raise Infeasible(verdict)
+        _watch(lambda: constrain_file(options), [src] + ([flags.constraints] if flags.constraints else []))
+    c = constrain_file(options)
+    result(c.summary())
+    verdict = c.verdict_error()
+    if verdict is not None:
+        raise verdict
 
 
 def _watch(run, paths):
@@ -202,8 +222,7 @@ def _watch(run, paths):
     from shapemesh.app.watch import watch
 
     def once():
-        c = run()
-        return f"[{time.strftime('%H:%M:%S')}] " + summary_line(c.out, c.r)
+        return f"[{time.strftime('%H:%M:%S')}] " + run().line()
 
     say(f"watching {', '.join(map(str, paths))} (Ctrl-C to stop)")
     try:
@@ -212,22 +231,6 @@ def _watch(run, paths):
         say("stopped watching")
         raise typer.Exit(130)
     raise typer.Exit(0 if n else 1)  # pragma: no cover (watch returns only with solves=)
-
-
-def summary_line(out: Path, r) -> str:
-    """The one line ``constrain`` prints: what was met, how the shape fared, the rigid motion taken."""
-    d, m = r.report["distortion"], r.report["rigid_motion"]
-    moved = (f"translation {np.linalg.norm(m['translation']):.3g}, rotation {m['rotation_degrees']:.1f} deg, "
-             f"tilt {m['tilt_degrees']:.1f} deg")
-    kinds = r.report.get("residuals") or {}
-    residual = (f"residual {r.report['residual_max_over_diagonal']:.1e} of the diagonal"
-                if set(kinds) <= {"point", "plane"} else
-                "residuals " + ", ".join(f"{k} {v['max_over_mean_edge']:.1e}" for k, v in kinds.items())
-                + " of the mean edge")
-    return (f"wrote {out}: {r.status} ({r.report['method']}); {residual}; edge ratios "
-            f"{d['edge_ratio_min']:.3f}..{d['edge_ratio_max']:.3f}, fold change up to "
-            f"{d['fold_max_degrees']:.1f} deg, bending energy {d['bending_energy_before']:.3g} -> "
-            f"{d['bending_energy_after']:.3g}; rigid motion: {moved}; {r.report['seconds']:.2f} s")
 
 
 @command(app)
@@ -253,23 +256,15 @@ def reconstruct(
     The error is the RMS vertex distance after the best rigid alignment, over the bounding-box diagonal: how far
     a mesh lies from what the model can represent (under 0.5% is close).
     """
-    from shapemesh.app.shape import reconstruct_file
+    from shapemesh.app.shape import ReconstructOptions, reconstruct_file
 
-    rc = reconstruct_file(src, model=model, out=out, split=split, limit=limit, method=method, json_path=json_path,
-                          workers=workers, device=device, weld=weld, progress=progress_bar)
-    if rc.mesh is not None:
-        r = rc.mesh
-        line = (f"{src.name}: reconstruction error {100 * r.error:.2f}% of the diagonal (RMS {r.rms:.3g}, largest "
-                f"vertex distance {r.max_distance:.3g}, in the file's units)")
-    else:
-        err, summary = rc.error, rc.summary
-        line = (f"{summary['meshes']} meshes of {src.name} ({split}): reconstruction error mean "
-                f"{100 * err.mean():.2f}%, median {100 * np.median(err):.2f}%, max {100 * err.max():.2f}% of the "
-                f"diagonal; {summary['over_0.5%']} over 0.5%")
-    result(line + (f"; wrote {out}" if out else "") + (f"; {json_path}" if json_path else ""))
+    result(reconstruct_file(ReconstructOptions(src, model=model, out=out, split=split, limit=limit, method=method,
+                                               json_path=json_path, workers=workers, device=device, weld=weld),
+                            progress=progress_bar).summary())
 
 
 @command(app, cls=_OptionalValues, flags={"k": "-k"})
+@with_constraint_flags
 def explore(
     src: Path = typer.Argument(..., help="The design (.obj, an M x N quad grid in any numbering and frame)."),
     out: Path = typer.Option(..., "-o", "--out", help="Output folder: with -k or constraints alt_01.obj ... (the "
@@ -290,27 +285,7 @@ def explore(
     max_fold: float = typer.Option(20.0, "--max-fold", help="With -k: drop candidates that turn a hinge of the "
                                    "design (a quad's diagonal fold, an edge between quads) by more than this many "
                                    "degrees."),
-    constraints: Path = typer.Option(None, "--constraints", help="A constraints file (JSON, docs/formats.md), as "
-                                     "constrain takes it; implies -k."),
-    fix_point: list[str] = typer.Option(None, "--fix-point", help="As constrain's (I=x,y,z). Repeatable."),
-    move_point: list[str] = typer.Option(None, "--move-point", help="As constrain's (I=dx,dy,dz). Repeatable."),
-    fix_plane: list[str] = typer.Option(None, "--fix-plane", help="As constrain's (x=0:row=0). Repeatable."),
-    row: int = typer.Option(None, "--row", help="Grid row for a --fix-plane without its own selection."),
-    column: int = typer.Option(None, "--column", help="Grid column for a --fix-plane without its own selection."),
-    vertices: str = typer.Option(None, "--vertices", help="I,J,...: vertices for a --fix-plane without its own "
-                                 "selection."),
-    hold: list[str] = typer.Option(None, "--hold", help="I,J,... or 'corners': vertices kept where they are."),
-    planar: list[str] = typer.Option(None, "--planar", help="Planar faces: alone, every face; or rows=R,... / "
-                                     "columns=C,... / faces=F,..."),
-    edge_length: list[str] = typer.Option(None, "--edge-length", help="MIN..MAX: every edge's length within it."),
-    edge_ratio: list[str] = typer.Option(None, "--edge-ratio", help="MIN..MAX: every edge's length within it times "
-                                         "its input length."),
-    on_curve: list[str] = typer.Option(None, "--on-curve", help="row=R or column=C: the line slides on its input "
-                                       "polyline."),
-    keep_boundary: bool = typer.Option(False, "--keep-boundary", help="All four sides slide on their input curves."),
-    mirror: list[str] = typer.Option(None, "--mirror", help="AXIS=VALUE or A,B,C=D: symmetric about the plane."),
-    close_to: list[str] = typer.Option(None, "--close-to", help="REF.obj[:WEIGHT]: soft, close to a reference."),
-    fairness: float = typer.Option(None, "--fairness", help="Soft: weight of straight, even grid lines."),
+    flags=None,  # the constraint options (CONSTRAINT_OPTIONS), as constrain's; any of them implies -k
     motion: str = typer.Option("upright", "--motion", help="With -k: what the design may do for free (as "
                                "constrain's: upright, rigid, translation, none); free motions are not alternatives."),
     up: str = typer.Option(None, "--up", help="With -k: the vertical, x, y or z \\[default: the constraints file's, "
@@ -336,32 +311,9 @@ def explore(
 
     Exit codes: 0 written; 3 the constraints are infeasible (nothing to explore around); 2 bad input.
     """
-    from shapemesh.app.shape import explore_alternatives, explore_file
+    from shapemesh.app.shape import ExploreOptions, explore_file
 
-    kinds = dict(constraints=constraints, fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row,
-                 column=column, vertices=vertices, hold=hold, planar=planar, edge_length=edge_length,
-                 edge_ratio=edge_ratio, on_curve=on_curve, keep_boundary=keep_boundary, mirror=mirror,
-                 close_to=close_to, fairness=fairness)
-    constrained = any(v not in (None, False, []) for v in kinds.values())
-    if k is not None or constrained or basis == "tangent":
-        e = explore_alternatives(src, out, k=8 if k is None else k, basis=basis or "tangent", seed=seed,
-                                 directions=8 if directions is None else directions, candidates=candidates,
-                                 max_stretch=max_stretch, max_fold=max_fold, **kinds, motion=motion, up=up, smooth=smooth,
-                                 model=model,
-                                 device=device, weld=weld)
-        s = e.summary
-        stretch = max(r["change"]["stretch"] for r in s["alternatives"])
-        worst = max(max((v["max_over_mean_edge"] for v in r["residuals"].values()), default=0.0)
-                    for r in s["alternatives"])
-        result(f"wrote {len(e.names)} alternatives ({s['basis']}) to {out}/ in {s['seconds']['total']:.2f} s: diversity "
-            f"{100 * s['diversity']:.2f}% of the diagonal, stretch against the design up to {stretch:.3f}, residuals "
-            f"up to {worst:.1e} of the mean edge; {s['feasible']} of {s['candidates']} candidates feasible within "
-            f"the limits ({s['failed']} failed); {out / 'explore.png'}")
-        return
-    e = explore_file(src, out, model=model, directions=4 if directions is None else directions, steps=steps,
-                     extent=extent, basis=basis or "data", png=png, device=device, weld=weld)
-    r = e.r
-    result(f"wrote {e.summary['directions']} x {len(r.t)} meshes to {out}/ in {r.seconds:.2f} s; the last steps move "
-        "the design by " + ", ".join(f"{100 * r.displacement[k, -1]:.1f}%" for k in range(e.summary['directions']))
-        + f" of its diagonal (the design's own reconstruction error: {100 * r.reconstruction_error:.2f}%)"
-        + (f"; {out / 'explore.png'}" if png else ""))
+    result(explore_file(ExploreOptions(src, out, k=k, basis=basis, seed=seed, candidates=candidates,
+                                       max_stretch=max_stretch, max_fold=max_fold, flags=flags, motion=motion, up=up,
+                                       smooth=smooth, model=model, directions=directions, steps=steps, extent=extent,
+                                       png=png, device=device, weld=weld)).summary())

@@ -11,7 +11,8 @@ The pipeline reads in the order of its modules:
 - :mod:`~shapemesh.constrain.project`: the exact projection of points and planes;
 - :mod:`~shapemesh.constrain.guided`: the exact projection of every kind (guided projection);
 - :mod:`~shapemesh.constrain.distortion`: what the result did to the shape;
-- :mod:`~shapemesh.constrain.pipeline`: the whole job, :func:`constrain_mesh`.
+- :mod:`~shapemesh.constrain.pipeline`: the whole job, :func:`constrain_mesh` (the projection or the latent
+  pipeline; :func:`better` of two results).
 """
 
 from shapemesh.constrain.constraints import (AXES, Constraints, PlaneSpec, build_constraints, parse_fix_plane,
@@ -19,14 +20,14 @@ from shapemesh.constrain.constraints import (AXES, Constraints, PlaneSpec, build
 from shapemesh.constrain.distortion import (MAX_FOLD, MAX_STRETCH, bending_energy, distortion, fold_change,
                                            fold_hinges, mesh_edges)
 from shapemesh.constrain.latent import WEIGHT, LatentSearch, latent_search
-from shapemesh.constrain.pipeline import (METHOD, METHODS, ConstrainResult, Distorted, Infeasible, best_numbering,
-                                          constrain_mesh, roughness)
+from shapemesh.constrain.pipeline import (PIPELINES, ConstrainResult, Distorted, Infeasible, better, constrain_mesh,
+                                          roughness)
 from shapemesh.constrain.project import ANCHOR, ANCHOR_HELD, HOLD, SMOOTH, BandedSPD, Projection, project
 from shapemesh.constrain.rigid import MOTION, MOTIONS, UP, Motion, fit_motion, tilt_degrees
 
 __all__ = ["AXES", "ANCHOR", "ANCHOR_HELD", "HOLD", "MAX_FOLD", "MOTION", "UP", "fold_change", "fold_hinges",
            "tilt_degrees", "BandedSPD", "ConstrainResult", "Constraints", "Distorted", "Infeasible", "LatentSearch",
-           "MAX_STRETCH", "METHOD", "METHODS", "MOTIONS", "Motion", "PlaneSpec", "Projection", "SMOOTH", "WEIGHT",
-           "bending_energy", "best_numbering", "build_constraints", "constrain_mesh", "distortion", "fit_motion",
+           "MAX_STRETCH", "MOTIONS", "PIPELINES", "Motion", "PlaneSpec", "Projection", "SMOOTH", "WEIGHT",
+           "bending_energy", "better", "build_constraints", "constrain_mesh", "distortion", "fit_motion",
            "latent_search", "mesh_edges", "parse_fix_plane", "parse_fix_point", "parse_vertices", "project",
            "roughness"]

@@ -39,23 +39,20 @@ from shapemesh.constrain.guided import project_design
 from shapemesh.constrain.kinds import Design
 from shapemesh.constrain.latent import WEIGHT, latent_search
 from shapemesh.constrain.project import ANCHOR, ANCHOR_HELD, SMOOTH, project
-from shapemesh.constrain.rigid import MOTION, MOTIONS, UP, Motion, fit_motion, tilt_degrees, up_vector
-from shapemesh.errors import ShapemeshError
+from shapemesh.constrain.rigid import MOTION, UP, Motion, fit_motion, tilt_degrees, up_vector
+from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.geometry.align import proper_rotation
 from shapemesh.geometry.features import compute_features
 from shapemesh.mesh.grid import grid_faces, line_triples
 from shapemesh.mesh.topology import GridMap, recognise_grid
-from shapemesh.shape_space import best_numbering
 
-METHODS = ("auto", "project", "latent")
-# The default, from the scenario set of benchmarks/bench_constrain.py
-# (docs/results.md, "Does the learned space earn its place?"): the projection
-# from the input keeps the shape best on raised crowns, planes and sides, and
-# in 0.02-0.2 s; the learned space bends a squeezed mesh better (edge ratios
-# 0.87-1.02 where the projection stretched to 1.55). 'auto' runs the
-# projection and, only when that distorts and a model is at hand, the latent
-# search too, keeping the result with the smaller stretch.
-METHOD = "auto"
+# The two pipelines constrain_mesh runs. The command's 'auto' (the default, from the scenario set of
+# benchmarks/bench_constrain.py, docs/results.md, "Does the learned space earn its place?": the
+# projection from the input keeps the shape best on raised crowns, planes and sides, and in 0.02-0.2
+# s; the learned space bends a squeezed mesh better, edge ratios 0.87-1.02 where the projection
+# stretched to 1.55) is the application's: it runs the projection and, only when that distorts and a
+# model is at hand, the latent pipeline too, keeping :func:`better` of the two.
+PIPELINES = ("project", "latent")
 # A residual below this fraction of the bounding-box diagonal counts as met
 # (the projection gives round-off, ~1e-16).
 MET = 1e-9
@@ -210,7 +207,7 @@ def roughness(V: np.ndarray, size) -> float:
     return float(np.sqrt((d2 ** 2).sum(1).mean()) / h)
 
 
-def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints, *, method: str = METHOD,
+def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints, *, method: str = "project",
                    weight: float = WEIGHT, project_exactly: bool = True, anchor: float | None = None,
                    smooth: float = SMOOTH, keep_detail: bool = True, motion: str = MOTION,
                    allow_scale: bool = False, max_stretch: float = MAX_STRETCH, max_fold: float = MAX_FOLD,
@@ -222,17 +219,16 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     ----------
     V : (nv, 3) array, F : (m, 4) int array
         The input mesh, in the user's frame and numbering (an n x n grid).
-    model : LoadedModel, callable() -> LoadedModel, or None
-        An autoencoder (its integrator embedded); needed for ``method='latent'``,
-        used by 'auto' when there is one. A callable is called only when the
-        model is needed (loading takes a moment).
+    model : LoadedModel or None
+        An autoencoder (its integrator embedded), for ``method='latent'``; the
+        projection uses none.
     constraints : Constraints
         In the user's coordinates and numbering.
-    method : {'auto', 'project', 'latent'}
-        The shape change: the projection from the input; the latent search
-        followed by the projection; or 'auto', the projection and, when it
-        distorts beyond ``max_stretch`` and there is a model, the latent
-        search too, keeping the less stretched result.
+    method : {'project', 'latent'}
+        The shape change (:data:`PIPELINES`): the projection from the input;
+        or the latent search followed by the projection. (The command's
+        'auto', both where the first distorts, is the application's:
+        :func:`better` picks.)
     weight : float
         The latent search's ``w``.
     project_exactly : bool
@@ -273,45 +269,14 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
         and planes only, the guided projection keeps its own): a live drag's intermediate steps take a
         looser one (the constraints are met exactly all the same).
     """
-    if method not in METHODS:
-        raise ShapemeshError(f"method must be one of {', '.join(METHODS)} (got {method!r})")
-    if motion not in MOTIONS:
-        raise ShapemeshError(f"motion must be one of {', '.join(MOTIONS)} (got {motion!r})")
-    if not (weight > 0 and np.isfinite(weight)):
-        raise ShapemeshError(f"weight must be a positive number (got {weight})")
-    if not (smooth >= 0 and np.isfinite(smooth)):
-        raise ShapemeshError(f"smooth must be a number >= 0 (got {smooth})")
-    if not (max_stretch >= 1 and np.isfinite(max_stretch)):
-        raise ShapemeshError(f"max_stretch must be a number >= 1 (got {max_stretch})")
-    if not (max_fold >= 0 and np.isfinite(max_fold)):
-        raise ShapemeshError(f"max_fold must be a number of degrees >= 0 (got {max_fold})")
+    # The values themselves (weight, smooth, max_stretch, max_fold, motion) are checked once, by the
+    # caller's options (shapemesh.app.shape.SolveOptions); a method this function has no pipeline for
+    # would otherwise run the projection under another name.
+    if method not in PIPELINES:
+        raise ParameterError("method", f"must be one of {', '.join(PIPELINES)} (got {method!r})")
     up_vec = up_vector(up)
     if anchor is None:
         anchor = ANCHOR_HELD if motion == "none" else ANCHOR
-    kw = dict(weight=weight, project_exactly=project_exactly, anchor=anchor, smooth=smooth, keep_detail=keep_detail,
-              motion=motion, allow_scale=allow_scale, max_stretch=max_stretch, max_fold=max_fold, max_iter=max_iter,
-              grid=grid, up=up, design=design, start=start, tol=tol)
-    if method == "auto":
-        t_all = time.perf_counter()
-        first = constrain_mesh(V, F, None, constraints, method="project", **kw)
-        tried = {"project": first.report["distortion"]["stretch"]}
-        best = first
-        if first.status == "distorted":
-            net = model() if callable(model) else model
-            found = grid if grid is not None else recognise_grid(F, len(V), V)
-            if net is not None and net.kind == "autoencoder" and found.oriented(net.size) is not None:
-                second = constrain_mesh(V, F, net, constraints, method="latent", **kw)
-                tried["latent"] = second.report["distortion"]["stretch"]
-                # the better status first (met over distorted), then the less stretched
-                rank = {"met": 0, "distorted": 1, "approximate": 2, "infeasible": 3}
-                if (rank[second.status], tried["latent"]) < (rank[first.status], tried["project"]):
-                    best = second
-            else:
-                tried["latent"] = None  # no model for this grid: the learned space was not tried
-        best.report.update(method_asked="auto", stretch_tried=tried, seconds=time.perf_counter() - t_all)
-        return best
-    if callable(model):  # a loader, called only where the model is used: the projection needs none
-        model = model() if method == "latent" else None
     V = np.asarray(V, dtype=np.float64)
     diag = float(np.linalg.norm(V.max(0) - V.min(0)))
     if len(constraints):
@@ -384,6 +349,19 @@ def constrain_mesh(V: np.ndarray, F: np.ndarray, model, constraints: Constraints
     return ConstrainResult(V=V_out, V_latent=V_latent, report=report)
 
 
+# The order of the statuses when two results are compared: met over distorted, then the rest.
+RANK = {"met": 0, "distorted": 1, "approximate": 2, "infeasible": 3}
+
+
+def better(first: ConstrainResult, second: ConstrainResult) -> ConstrainResult:
+    """The better of two results of the same constraints: the better status first (:data:`RANK`: met over
+    distorted), then the smaller stretch; ``first`` where they tie."""
+    def key(r):
+        return RANK[r.status], r.report["distortion"]["stretch"]
+
+    return second if key(second) < key(first) else first
+
+
 def residuals_by_kind(design: Design, V: np.ndarray, F: np.ndarray) -> tuple[dict, dict | None]:
     """The largest residual of each hard kind, and the worst kind beyond :data:`MET_EDGE` (None if all hold).
 
@@ -414,6 +392,7 @@ def residuals_by_kind(design: Design, V: np.ndarray, F: np.ndarray) -> tuple[dic
 def _latent(V1, F, model, grid, constraints, *, weight, keep_detail, motion, up, max_iter):
     """The latent search from ``V1`` (user frame), back in the user's frame: (V, report)."""
     from shapemesh.nn.autoencoder import decoder_to_vertices, encode_features, integrator_of
+    from shapemesh.shape_space import best_numbering  # torch: only where a model is used
 
     t = time.perf_counter()
     ug = best_numbering(model, V1, F, grid)
