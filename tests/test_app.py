@@ -2,6 +2,7 @@
 
 import contextlib
 import json
+import re
 
 import numpy as np
 import pytest
@@ -161,6 +162,68 @@ def test_constrain_file_meets_a_point(tmp_path):
     assert json.loads((tmp_path / "r.json").read_text())["method"] == "project"  # auto, no model: the projection
     with pytest.raises(ParameterError, match="^max_stretch must be a number >= 1"):
         constrain_file(ConstrainOptions(src, solver=SolveOptions(max_stretch=0.5)))
+
+
+def test_constrain_result_is_what_the_command_prints_and_reports(tmp_path):
+    """The result's summary() is the command's line (the CLI prints it), its to_json() the report as written;
+    a distorted result's verdict_error() is the command's exit-3 error."""
+    from typer.testing import CliRunner
+
+    from shapemesh.cli import app
+
+    src = user_obj(tmp_path / "m.obj")
+    far = ConstraintFlags(fix_point=("0=40,40,40", "1=-40,-40,-40"))  # two vertices pulled far apart
+    c = constrain_file(ConstrainOptions(src, flags=far, out=tmp_path / "a.obj", report=tmp_path / "a.json",
+                                        solver=SolveOptions(method="project")))
+    assert c.status == "distorted" and c.verdict_error().exit_code == 3
+    assert json.loads(json.dumps(c.to_json()))["report"] == json.loads((tmp_path / "a.json").read_text())
+    r = CliRunner().invoke(app, ["constrain", str(src), "--fix-point", "0=40,40,40", "--fix-point", "1=-40,-40,-40",
+                                 "--method", "project", "-o",
+                                 str(tmp_path / "b.obj"), "--report", str(tmp_path / "a.json")])
+    assert r.exit_code == 3 and str(c.verdict_error()) in " ".join(r.output.split())
+
+    def timeless(line, out):  # the solve's seconds, the one figure that differs between two runs
+        return re.sub(r"; [0-9.]+ s; ", "; T s; ", line.replace(str(out), "OUT"))
+
+    assert timeless(c.summary(), tmp_path / "a.obj") == timeless(r.stdout.strip(), tmp_path / "b.obj")
+    assert " s; " in c.summary() and "; T s; " in timeless(c.summary(), tmp_path / "a.obj")
+    assert c.summary().endswith(f" s; {tmp_path / 'a.json'}")
+    empty = constrain_file(ConstrainOptions(src, out=tmp_path / "e.obj"))
+    assert empty.summary().endswith(" (no constraints given: the output is the input)")
+    assert empty.verdict_error() is None
+
+
+def test_the_shape_options_are_checked_once_naming_the_field(tmp_path):
+    """Each options dataclass checks its fields in check() (ParameterError naming the field); replace() checks
+    again; explore's two modes share one check of -k and the directions."""
+    with pytest.raises(ParameterError, match="^method must be one of auto, project, latent"):
+        SolveOptions(method="guess").check()
+    with pytest.raises(ParameterError, match="^max_fold must be a number of degrees >= 0"):
+        SolveOptions().replace(max_fold=-1.0)
+    with pytest.raises(ParameterError, match="^up must be one of x, y, z"):
+        SolveOptions(up="w").check()
+    with pytest.raises(ShapemeshError, match="go with --method latent"):
+        ConstrainOptions(tmp_path / "m.obj", solver=SolveOptions(method="project", keep_detail=False)).check()
+    with pytest.raises(ShapemeshError, match="--method project uses no model"):
+        ConstrainOptions(tmp_path / "m.obj", model=tmp_path / "ae.pt", solver=SolveOptions(method="project")).check()
+    walk = ExploreOptions(tmp_path / "m.obj", tmp_path / "o")
+    assert not walk.alternatives and walk.settings == {"k": None, "basis": "data", "directions": 4}
+    alt = walk.replace(flags=ConstraintFlags(hold=("corners",)))
+    assert alt.alternatives and alt.settings == {"k": 8, "basis": "tangent", "directions": 8}
+    for options in (walk, alt):
+        with pytest.raises(ParameterError, match="^directions must be at least 1"):
+            options.replace(directions=0)
+    with pytest.raises(ParameterError, match="^k must be at least 1"):
+        walk.replace(k=0)  # -k alone means alternatives
+    with pytest.raises(ParameterError, match="^basis must be one of data, jacobian \\(got 'foo'\\)"):
+        walk.replace(basis="foo")
+    with pytest.raises(ParameterError, match="^basis must be one of data, jacobian, tangent \\(got 'foo'\\)"):
+        walk.replace(basis="foo", k=2)
+    with pytest.raises(ParameterError, match="^steps must be at least 2"):
+        InterpOptions(tmp_path / "a.obj", tmp_path / "b.obj", tmp_path / "o", steps=1).check()
+    with pytest.raises(ParameterError, match="^split must be val, train or all"):
+        ReconstructOptions(tmp_path / "d.h5", split="test").check()
+    assert ReconstructOptions(tmp_path / "m.obj", split="test").check()  # a mesh has no split
 
 
 def test_reconstruct_and_explore_files(tiny_models, tiny_dataset, tmp_path):
