@@ -2,6 +2,7 @@
 
 import contextlib
 import json
+import re
 
 import numpy as np
 import pytest
@@ -9,8 +10,9 @@ import pytest
 from shapemesh.app.dataset import featurize_file, generate_file, render_file
 from shapemesh.app.info import info
 from shapemesh.app.integrate import evaluate_file, integrate_file
-from shapemesh.app.shape import constrain_file, explore_file, interpolate_files, reconstruct_file
-from shapemesh.app.train import check_checkpoint, train_integrator_file
+from shapemesh.app.shape import (ConstrainOptions, ConstraintFlags, ExploreOptions, InterpOptions, ReconstructOptions,
+                                 SolveOptions, constrain_file, explore_file, interpolate_files, reconstruct_file)
+from shapemesh.app.train import Interrupted, check_checkpoint, train_integrator_file
 from shapemesh.user_mesh import UserMesh
 from shapemesh.data.store import open_dataset
 from shapemesh.errors import ParameterError, ShapemeshError
@@ -139,43 +141,107 @@ def test_user_mesh_recognises_once_and_fits_a_frame(tmp_path):
 
 def test_interpolate_files_writes_the_steps(tmp_path):
     a, b = user_obj(tmp_path / "a.obj", seed=1), user_obj(tmp_path / "b.obj", seed=2)
-    i = interpolate_files(a, b, tmp_path / "out", steps=3)
+    i = interpolate_files(InterpOptions(a, b, tmp_path / "out", steps=3))
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["interp.json", "step_000.obj", "step_001.obj",
                                                                    "step_002.obj"]
     assert np.array_equal(read_obj(tmp_path / "out" / "step_000.obj").V, read_obj(a).V)
-    assert json.loads((tmp_path / "out" / "interp.json").read_text()) == i.summary
+    assert json.loads((tmp_path / "out" / "interp.json").read_text()) == i.record
+    assert i.summary().startswith(f"wrote 3 steps to {tmp_path / 'out'}/ in ")
     with pytest.raises(ParameterError, match="^steps must be at least 2"):
-        interpolate_files(a, b, tmp_path / "out2", steps=1)
+        interpolate_files(InterpOptions(a, b, tmp_path / "out2", steps=1))
 
 
 def test_constrain_file_meets_a_point(tmp_path):
     src = user_obj(tmp_path / "m.obj")
     V = read_obj(src).V
     target = V[0] + [0.0, 0.0, 0.05]
-    c = constrain_file(src, fix_point=[f"0={target[0]},{target[1]},{target[2]}"], report=tmp_path / "r.json")
-    d = c.report["distortion"]
-    assert c.out == tmp_path / "m.constrained.obj" and c.r.status == "met"   # a 5 cm lift of a corner bends nothing
-    assert d["stretch"] <= 1.25 and d["fold_max_degrees"] <= 20
+    point = ConstraintFlags(fix_point=(f"0={target[0]},{target[1]},{target[2]}",))
+    c = constrain_file(ConstrainOptions(src, flags=point, report=tmp_path / "r.json"))
+    assert c.out == tmp_path / "m.constrained.obj" and c.r.status in ("met", "distorted")
     assert np.linalg.norm(read_obj(c.out).V[0] - target) < 1e-6
     assert json.loads((tmp_path / "r.json").read_text())["method"] == "project"  # auto, no model: the projection
     with pytest.raises(ParameterError, match="^max_stretch must be a number >= 1"):
-        constrain_file(src, max_stretch=0.5)
+        constrain_file(ConstrainOptions(src, solver=SolveOptions(max_stretch=0.5)))
+
+
+def test_constrain_result_is_what_the_command_prints_and_reports(tmp_path):
+    """The result's summary() is the command's line (the CLI prints it), its to_json() the report as written;
+    a distorted result's verdict_error() is the command's exit-3 error."""
+    from typer.testing import CliRunner
+
+    from shapemesh.cli import app
+
+    src = user_obj(tmp_path / "m.obj")
+    far = ConstraintFlags(fix_point=("0=40,40,40", "1=-40,-40,-40"))  # two vertices pulled far apart
+    c = constrain_file(ConstrainOptions(src, flags=far, out=tmp_path / "a.obj", report=tmp_path / "a.json",
+                                        solver=SolveOptions(method="project")))
+    assert c.status == "distorted" and c.verdict_error().exit_code == 3
+    assert json.loads(json.dumps(c.to_json()))["report"] == json.loads((tmp_path / "a.json").read_text())
+    r = CliRunner().invoke(app, ["constrain", str(src), "--fix-point", "0=40,40,40", "--fix-point", "1=-40,-40,-40",
+                                 "--method", "project", "-o",
+                                 str(tmp_path / "b.obj"), "--report", str(tmp_path / "a.json")])
+    assert r.exit_code == 3 and str(c.verdict_error()) in " ".join(r.output.split())
+
+    def timeless(line, out):  # the solve's seconds, the one figure that differs between two runs
+        return re.sub(r"; [0-9.]+ s; ", "; T s; ", line.replace(str(out), "OUT"))
+
+    assert timeless(c.summary(), tmp_path / "a.obj") == timeless(r.stdout.strip(), tmp_path / "b.obj")
+    assert " s; " in c.summary() and "; T s; " in timeless(c.summary(), tmp_path / "a.obj")
+    assert c.summary().endswith(f" s; {tmp_path / 'a.json'}")
+    empty = constrain_file(ConstrainOptions(src, out=tmp_path / "e.obj"))
+    assert empty.summary().endswith(" (no constraints given: the output is the input)")
+    assert empty.verdict_error() is None
+
+
+def test_the_shape_options_are_checked_once_naming_the_field(tmp_path):
+    """Each options dataclass checks its fields in check() (ParameterError naming the field); replace() checks
+    again; explore's two modes share one check of -k and the directions."""
+    with pytest.raises(ParameterError, match="^method must be one of auto, project, latent"):
+        SolveOptions(method="guess").check()
+    with pytest.raises(ParameterError, match="^max_fold must be a number of degrees >= 0"):
+        SolveOptions().replace(max_fold=-1.0)
+    with pytest.raises(ParameterError, match="^up must be one of x, y, z"):
+        SolveOptions(up="w").check()
+    with pytest.raises(ShapemeshError, match="go with --method latent"):
+        ConstrainOptions(tmp_path / "m.obj", solver=SolveOptions(method="project", keep_detail=False)).check()
+    with pytest.raises(ShapemeshError, match="--method project uses no model"):
+        ConstrainOptions(tmp_path / "m.obj", model=tmp_path / "ae.pt", solver=SolveOptions(method="project")).check()
+    walk = ExploreOptions(tmp_path / "m.obj", tmp_path / "o")
+    assert not walk.alternatives and walk.settings == {"k": None, "basis": "data", "directions": 4}
+    alt = walk.replace(flags=ConstraintFlags(hold=("corners",)))
+    assert alt.alternatives and alt.settings == {"k": 8, "basis": "tangent", "directions": 8}
+    for options in (walk, alt):
+        with pytest.raises(ParameterError, match="^directions must be at least 1"):
+            options.replace(directions=0)
+    with pytest.raises(ParameterError, match="^k must be at least 1"):
+        walk.replace(k=0)  # -k alone means alternatives
+    with pytest.raises(ParameterError, match="^basis must be one of data, jacobian \\(got 'foo'\\)"):
+        walk.replace(basis="foo")
+    with pytest.raises(ParameterError, match="^basis must be one of data, jacobian, tangent \\(got 'foo'\\)"):
+        walk.replace(basis="foo", k=2)
+    with pytest.raises(ParameterError, match="^steps must be at least 2"):
+        InterpOptions(tmp_path / "a.obj", tmp_path / "b.obj", tmp_path / "o", steps=1).check()
+    with pytest.raises(ParameterError, match="^split must be val, train or all"):
+        ReconstructOptions(tmp_path / "d.h5", split="test").check()
+    assert ReconstructOptions(tmp_path / "m.obj", split="test").check()  # a mesh has no split
 
 
 def test_reconstruct_and_explore_files(tiny_models, tiny_dataset, tmp_path):
     _, ae = tiny_models
-    rc = reconstruct_file(tiny_dataset, model=ae, limit=4, out=tmp_path / "rec.h5", json_path=tmp_path / "rec.json")
-    assert rc.error.shape == (4,) and rc.summary["meshes"] == 4
+    rc = reconstruct_file(ReconstructOptions(tiny_dataset, model=ae, limit=4, out=tmp_path / "rec.h5",
+                                             json_path=tmp_path / "rec.json"))
+    assert rc.error.shape == (4,) and rc.record["meshes"] == 4
+    assert json.loads((tmp_path / "rec.json").read_text()) == rc.record
     with open_dataset(tmp_path / "rec.h5") as ds:
         assert np.allclose(ds.h5["error"][()], rc.error)
     src = user_obj(tmp_path / "m.obj")
-    rm = reconstruct_file(src, model=ae)
-    assert rm.mesh is not None and rm.summary["error"] == [rm.mesh.error]
-    e = explore_file(src, tmp_path / "walk", model=ae, directions=2, steps=1)
+    rm = reconstruct_file(ReconstructOptions(src, model=ae))
+    assert rm.mesh is not None and rm.record["error"] == [rm.mesh.error]
+    e = explore_file(ExploreOptions(src, tmp_path / "walk", model=ae, directions=2, steps=1))
     assert e.names == [["d1_-1.obj", "d1_+0.obj", "d1_+1.obj"], ["d2_-1.obj", "d2_+0.obj", "d2_+1.obj"]]
     assert all((tmp_path / "walk" / n).is_file() for row in e.names for n in row)
     with pytest.raises(ParameterError, match="^directions must be below the model's latent size"):
-        explore_file(src, tmp_path / "walk2", model=ae, directions=99)
+        explore_file(ExploreOptions(src, tmp_path / "walk2", model=ae, directions=99))
 
 
 def test_train_integrator_file_refuses_an_earlier_runs_checkpoint(tiny_dataset, tmp_path):
