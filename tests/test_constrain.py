@@ -391,10 +391,11 @@ def test_points_pulled_apart_beyond_reach_are_not_success(tmp_path):
     # the library's result names the parameters; its error, as the CLI says it, the flags
     res = constrain_mesh(V, F, None, flags_to_constraints(V, g, fix_point=[f"{a}=-20,-20,0", f"{b}=20,20,0"]))
     line = res.verdict()
-    assert "; report FILE writes every measure;" in line and line.endswith(", or model AE.pt)")
+    # (the projection alone: the hint on the learned space is the app's 'auto', which tried it)
+    assert line.endswith("; the output is written; report FILE writes every measure; or relax the constraints")
     e = res.failure()
     assert type(e).__name__ == "Distorted" and e.exit_code == 3 and str(e) == line
-    assert e.as_flag() == line.replace("; report FILE", "; --report FILE").replace("or model AE", "or --model AE")
+    assert e.as_flag() == line.replace("; report FILE", "; --report FILE")
     assert constrain_mesh(V, F, None, Constraints()).failure() is None
 
 
