@@ -185,7 +185,7 @@ def main():
     elif not (a.model and a.data):
         ap.error("--model and --data are needed (or --quick)")
     model = load_model(a.model)
-    n = model.size
+    n = model.size.rows  # a square model: n x n
     F = grid_faces(n)
     with open_dataset(a.data) as ds:
         val = ds.split("val")[: 1 if a.quick else a.meshes]

@@ -58,9 +58,7 @@ def scenarios(V: np.ndarray, grid) -> dict:
 
 def grid_rows(grid) -> int:
     """The last row's number."""
-    from shapemesh.mesh.grid import grid_shape
-
-    return grid_shape(grid.size)[0]
+    return grid.size.rows
 
 
 def measure(V, c, F, grid, basis, model, max_stretch, directions=8, seed=0):
@@ -170,7 +168,7 @@ def main():
     figure = {}
     for name, V, F in meshes(data, args.per):
         grid = recognise_grid(F, len(V), V)
-        n = grid.size if isinstance(grid.size, int) else grid.size[0]
+        n = grid.size.rows
         for scen, doc in scenarios(V, grid).items():
             c = solve(V, F, {"version": 1, "constraints": doc}, method="project", grid=grid, motion="rigid")
             if c.status == "infeasible":
@@ -195,10 +193,9 @@ def main():
     latent_rows = []
     lat = {L: load_model(Path(f)) for L, f in parse_map(args.latent_models).items()}
     if lat:
-        n = next(iter(lat.values())).size
-        n = n if isinstance(n, int) else n[0]
+        n = next(iter(lat.values())).size.rows
         picks = [(name, V, F) for name, V, F in meshes({n: data[n]} if n in data else {}, args.latent_meshes)
-                 if recognise_grid(F, len(V), V).size == n][:args.latent_meshes + 1]
+                 if recognise_grid(F, len(V), V).size == (n, n)][:args.latent_meshes + 1]
         big = max(lat)
         runs = [(f"latent {L}, trained", lat[L], 8) for L in sorted(lat)]
         runs += [(f"latent {big} through its first {k}", lat[big], k) for k in sorted(lat) if k < big]

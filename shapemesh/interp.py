@@ -39,7 +39,7 @@ from shapemesh.geometry.align import kabsch
 from shapemesh.geometry.features import compute_features, edge_lengths, feature_layout
 from shapemesh.integrate.api import integrate
 from shapemesh.integrate.residuals import default_angle_weight
-from shapemesh.mesh.grid import grid_faces, grid_vertex_count, size_label, symmetry_perms
+from shapemesh.mesh.grid import grid_faces, grid_vertex_count, symmetry_perms
 from shapemesh.mesh.topology import GridMap, recognise_grid
 from shapemesh.user_mesh import fit_user_grid
 
@@ -250,7 +250,7 @@ def interpolate(VA, FA, VB, FB, *, steps: int = 8, space: str = "features", meth
     found_B = known_B if known_B is not None else recognise_grid(FB, len(VB), VB)
     gB = found_B.oriented(n)  # an N x M B is read with its rows as A's columns
     if gB is None:
-        raise ShapemeshError(f"B is a {found_B.label} grid but A (and the model) are {size_label(n)}")
+        raise ShapemeshError(f"B is a {found_B.label} grid but A (and the model) are {n.label}")
     layout = model.layout if model is not None else feature_layout(grid_faces(n))
     align = model.align if model is not None else "grid"
     same = same_numbering(FA, FB, len(VA), len(VB))

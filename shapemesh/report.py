@@ -551,8 +551,6 @@ def _run_time(run: Path) -> str:
 
 def _rect_section(run: Path, rects: list[str], figs: _Figures) -> list[str]:
     """The rectangular grids: the same integration, reconstruction and constraint figures, one table each."""
-    from shapemesh.mesh.grid import size_label
-
     out = ["## Rectangular grids", "",
            "The same workflow on a rectangular grid (`gen --size 12x7`: 7 rows of 12 quads, the longer side "
            "along x, square quads, 6000 meshes as above; the improved recipes; the 4 symmetries of a rectangle "
@@ -561,7 +559,7 @@ def _rect_section(run: Path, rects: list[str], figs: _Figures) -> list[str]:
     rows, recon, cons, pictures, trained = [], [], [], [], []
     for r in rects:
         with _open(run / f"grids{r}.h5") as ds:
-            label = f"{r} ({size_label(ds.size)} quads)"
+            label = f"{r} ({ds.size.label} quads)"
         ev = _by_method(_load_json(run / f"eval{r}.json"))
         for method in ("lm-thesis", "net", "gn", "net+gn"):
             if method in ev:

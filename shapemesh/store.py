@@ -38,7 +38,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from shapemesh.errors import ParameterError, ShapemeshError
-from shapemesh.mesh.grid import grid_shape, grid_size, plain_size, read_size, size_label
+from shapemesh.mesh.grid import GridSize
 
 
 
@@ -87,22 +87,25 @@ FAMILY = "mix"
 FAMILY_ORDER = ("mix", "eigen", "shells")
 
 
-def store_size(size):
-    """The size an entry is built and named for: a rectangle with its longer side along x, as ``gen`` makes it."""
-    m, n = grid_shape(size)
-    return grid_size((min(m, n), max(m, n)))
+def store_size(size: GridSize) -> GridSize:
+    """The size an entry is built and named for: a rectangle with its longer side along x, as ``gen`` makes it.
+
+    ``size`` may be an int ``n`` or a pair too (:meth:`GridSize.of`), as in every function here that takes one;
+    None (meshes that are no grid) names the 0x0 entry, which is never built: the look-up's one-line error.
+    """
+    return GridSize.of(size).landscape() if size is not None else GridSize(0, 0)
 
 
-def entry_name(size, family: str = FAMILY) -> str:
+def entry_name(size: GridSize, family: str = FAMILY) -> str:
     """``8x8-mix``, ``7x12-mix`` (for a 12 x 7 or a 7 x 12 grid: one entry serves both)."""
-    return f"{size_label(store_size(size))}-{family}"
+    return f"{store_size(size).label}-{family}"
 
 
-def entry_path(size, family: str = FAMILY, root: Path | None = None) -> Path:
+def entry_path(size: GridSize, family: str = FAMILY, root: Path | None = None) -> Path:
     return (root or home()) / "models" / entry_name(size, family)
 
 
-def find_entry(size, family: str | None = None, root: Path | None = None) -> Path | None:
+def find_entry(size: GridSize, family: str | None = None, root: Path | None = None) -> Path | None:
     """The built entry for ``size`` (``family``'s, or the first built of :data:`FAMILY_ORDER`), or None."""
     for f in (family,) if family else FAMILY_ORDER:
         p = entry_path(size, f, root)
@@ -111,9 +114,8 @@ def find_entry(size, family: str | None = None, root: Path | None = None) -> Pat
     return None
 
 
-def build_command(size) -> str:
-    m, n = grid_shape(store_size(size))
-    return f"shapemesh models build --size {m if m == n else size_label((m, n))}"
+def build_command(size: GridSize) -> str:
+    return f"shapemesh models build --size {store_size(size).short}"
 
 
 def entries(root: Path | None = None, damaged: list | None = None) -> list[dict]:
@@ -165,7 +167,7 @@ def entry_problem(meta, keys=INFO_KEYS, where: str = "") -> str | None:
     if where:
         return None
     try:
-        read_size(meta["size"])
+        GridSize.from_file(meta["size"])
     except (TypeError, ValueError):
         return f"info.json's 'size' is {json.dumps(meta['size'])[:40]}"
     return None
@@ -184,15 +186,15 @@ def read_entry(d: Path) -> tuple[dict | None, str | None]:
     return (meta, None) if why is None else (None, why)
 
 
-def _default(size, family: str | None, root: Path | None, filename: str, flag: str) -> Path:
+def _default(size: GridSize, family: str | None, root: Path | None, filename: str, flag: str) -> Path:
     p = find_entry(size, family, root)
     if p is None:
-        raise ShapemeshError(f"no {size_label(store_size(size))} model in the model store ({(root or home()) / 'models'}): build one "
+        raise ShapemeshError(f"no {store_size(size).label} model in the model store ({(root or home()) / 'models'}): build one "
                              f"with '{build_command(size)}' (a few minutes), or give {flag}")
     return p / filename
 
 
-def default_autoencoder(size, family: str | None = None, root: Path | None = None) -> Path:
+def default_autoencoder(size: GridSize, family: str | None = None, root: Path | None = None) -> Path:
     """The store's autoencoder for grids of ``size`` (either orientation), or a one-line error naming the build command.
 
     ``family`` None: the default family's if built, else another built family's (:func:`find_entry`).
@@ -200,7 +202,7 @@ def default_autoencoder(size, family: str | None = None, root: Path | None = Non
     return _default(size, family, root, "autoencoder.pt", "--model AE.pt")
 
 
-def default_integrator(size, family: str | None = None, root: Path | None = None) -> Path:
+def default_integrator(size: GridSize, family: str | None = None, root: Path | None = None) -> Path:
     """The store's integration network for grids of ``size`` (either orientation), or a one-line error."""
     return _default(size, family, root, "integrator.pt", "--model INT.pt")
 
@@ -221,15 +223,15 @@ def _lock(path: Path, on_wait=None):
             fcntl.flock(f, fcntl.LOCK_UN)
 
 
-def build(size, *, family: str = FAMILY, recipe: BuildRecipe | None = None, seed: int = 0,
+def build(size: GridSize, *, family: str = FAMILY, recipe: BuildRecipe | None = None, seed: int = 0,
           device: str = "auto", force: bool = False, progress: bool = True, root: Path | None = None,
           say=None) -> dict:
     """Build the store's model for grids of ``size`` (data, integrator, autoencoder).
 
     Parameters
     ----------
-    size : int or (int, int)
-        ``n`` or ``(M, N)``; a rectangle is built with its longer side along x.
+    size : GridSize
+        ``(M, N)`` (or an int ``n`` or a pair, :meth:`GridSize.of`); a rectangle is built with its longer side along x.
     family : str
         The dataset family (``gen --family``'s): 'eigen', 'shells' or 'mix'.
     recipe : BuildRecipe, optional
@@ -254,8 +256,8 @@ def build(size, *, family: str = FAMILY, recipe: BuildRecipe | None = None, seed
     if family not in FAMILIES:
         raise ShapemeshError(f"unknown family {family!r}; the store builds {', '.join(FAMILIES)}")
     size = store_size(size)
-    if not (1 <= min(grid_shape(size)) and 2 <= max(grid_shape(size)) <= 64):
-        raise ParameterError("size", f"must be between 2 and 64 for the store's recipe (got {size_label(size)})")
+    if not (1 <= min(size) and 2 <= max(size) <= 64):
+        raise ParameterError("size", f"must be between 2 and 64 for the store's recipe (got {size.label})")
     recipe = recipe or BuildRecipe()
     say = say or (lambda s: None)
     final = entry_path(size, family, root)
@@ -284,7 +286,7 @@ def build(size, *, family: str = FAMILY, recipe: BuildRecipe | None = None, seed
         t0 = time.perf_counter()
         try:
             data = tmp / "data.h5"
-            say(f"[1/3] {recipe.count} {size_label(size)} grids of family {family} and their features")
+            say(f"[1/3] {recipe.count} {size.label} grids of family {family} and their features")
             write_dataset(data, GenSettings(size=size, count=recipe.count, val=recipe.val, seed=seed, family=family))
             featurize_dataset(data)
             say(f"[2/3] integration network, improved recipe, {recipe.int_epochs} epochs")
@@ -301,7 +303,7 @@ def build(size, *, family: str = FAMILY, recipe: BuildRecipe | None = None, seed
 
             from shapemesh import __version__
 
-            info = {"name": final.name, "size": plain_size(size), "family": family, "seed": seed, "recipe": asdict(recipe),
+            info = {"name": final.name, "size": size.to_file(), "family": family, "seed": seed, "recipe": asdict(recipe),
                     "integrator": {"val_mse": si["val_mse"], "val_mse_rigid": si["val_mse_rigid"],
                                    "mean_shape_mse": si["mean_shape_mse"], "seconds": si["seconds"]},
                     "autoencoder": {"val_feature_mse": sa["val_feature_mse"],

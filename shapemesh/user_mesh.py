@@ -24,7 +24,7 @@ from shapemesh.data.featurize import load_quad_mesh
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import canonical_frame, similarity
 from shapemesh.geometry.features import FeatureLayout, edge_lengths
-from shapemesh.mesh.grid import flat_grid
+from shapemesh.mesh.grid import GridSize, flat_grid
 from shapemesh.mesh.topology import GridMap, recognise_grid
 
 
@@ -84,11 +84,11 @@ class UserMesh:
         return self.grid
 
     @property
-    def size(self):
-        """The grid size as recognised (``n`` or ``(M, N)``), or 0 for a mesh that is no grid."""
-        return self.grid.size if self.grid is not None else 0
+    def size(self) -> GridSize | None:
+        """The grid size as recognised, or None for a mesh that is no grid."""
+        return self.grid.size if self.grid is not None else None
 
-    def fit(self, *, size, layout: FeatureLayout, mean_length: float, align: str = "grid",
+    def fit(self, *, size: GridSize, layout: FeatureLayout, mean_length: float, align: str = "grid",
             grid: GridMap | None = None) -> "UserGrid":
         """This mesh in a model's frame: :func:`fit_user_grid` with the recognised numbering (or ``grid``)."""
         return fit_user_grid(self.V, self.F, size=size, layout=layout, mean_length=mean_length, align=align,
@@ -119,8 +119,8 @@ class UserGrid:
     t: np.ndarray
 
     @property
-    def size(self):
-        """The grid size, in the model's orientation (normal form: ``n`` or ``(M, N)``)."""
+    def size(self) -> GridSize:
+        """The grid size, in the model's orientation."""
         return self.grid.size
 
     @property
@@ -149,7 +149,7 @@ class UserGrid:
         return self.grid.inverse[np.asarray(user_index)]
 
 
-def fit_user_grid(V: np.ndarray, F: np.ndarray, *, size, layout: FeatureLayout,
+def fit_user_grid(V: np.ndarray, F: np.ndarray, *, size: GridSize, layout: FeatureLayout,
                   mean_length: float, align: str = "grid", grid: GridMap | None = None) -> UserGrid:
     """Recognise ``(V, F)`` as a grid of ``size`` and fit it into a model's frame.
 
@@ -159,8 +159,8 @@ def fit_user_grid(V: np.ndarray, F: np.ndarray, *, size, layout: FeatureLayout,
     Parameters
     ----------
     V : (nv, 3) float array, F : (m, 4) int array
-    size : int or (int, int)
-        The model's grid size. An M x N model takes an N x M mesh too, its
+    size : GridSize
+        The model's grid size (an int or a pair is read by :meth:`GridSize.of`). An M x N model takes an N x M mesh too, its
         rows read as the model's columns (:meth:`GridMap.oriented`).
     layout : FeatureLayout
         The model's (canonical) feature layout.

@@ -62,7 +62,7 @@ def test_generate_and_featurize_a_dataset(tmp_path):
 def test_featurize_an_obj_keeps_its_numbering(tmp_path):
     src = user_obj(tmp_path / "m.obj")
     f = featurize_file(src)
-    assert f.out == tmp_path / "m.h5" and f.count == 1 and f.mesh.grid.size == 4
+    assert f.out == tmp_path / "m.h5" and f.count == 1 and f.mesh.grid.size == (4, 4)
     with open_dataset(f.out) as ds:
         assert np.array_equal(ds.h5["grid/perm"][()], f.mesh.grid.perm)
         assert np.allclose(ds.vertices()[0], read_obj(src).V)
@@ -123,7 +123,7 @@ def test_render_file(tiny_dataset, tmp_path):
 
 def test_user_mesh_recognises_once_and_fits_a_frame(tmp_path):
     u = UserMesh.read(user_obj(tmp_path / "m.obj"))
-    assert u.size == 4 and u.require_grid() is u.grid
+    assert u.size == (4, 4) and u.require_grid() is u.grid
     from shapemesh.geometry.features import feature_layout
 
     fit = u.fit(size=4, layout=feature_layout(grid_faces(4)), mean_length=0.5)
@@ -132,7 +132,7 @@ def test_user_mesh_recognises_once_and_fits_a_frame(tmp_path):
                                  [1, 4, 5, 2], [4, 6, 7, 5], [6, 8, 9, 7]]))
     assert strip.grid is not None and strip.size == (1, 4)
     ring = UserMesh.from_arrays(smooth_grid(4), np.delete(grid_faces(4), 5, axis=0))  # a hole
-    assert ring.grid is None and ring.size == 0
+    assert ring.grid is None and ring.size is None
     with pytest.raises(ShapemeshError, match="not an M x N quad grid"):
         ring.require_grid()
 

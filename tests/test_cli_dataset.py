@@ -46,7 +46,7 @@ def test_featurize_obj_and_info_of_rhino_meshes(tmp_path):
     r = run("featurize", DATA / "quadmesh.obj", "-o", out)
     assert r.exit_code == 0, r.output
     with open_dataset(out) as ds:
-        assert ds.size == 9 and ds.features().shape == (1, 1240)
+        assert ds.size == (9, 9) and ds.features().shape == (1, 1240)
         assert np.array_equal(ds.vertices()[0], __import__("shapemesh.mesh.obj", fromlist=["x"]).read_obj(
             DATA / "quadmesh.obj").V)
     r = run("info", DATA / "hypar.obj")

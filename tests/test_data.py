@@ -82,7 +82,7 @@ def test_featurize_in_place_matches_direct_computation(tmp_path):
         assert X.dtype == np.float32
         assert ds.layout().equals(layout) and layout.equals(feature_layout(grid_faces(3)))
         assert np.abs(X - compute_features(ds.vertices(), layout)).max() < 1e-6
-        assert ds.h5.attrs["schema_version"] == SCHEMA_VERSION and ds.size == 3
+        assert ds.h5.attrs["schema_version"] == SCHEMA_VERSION and ds.size == (3, 3)
 
 
 def test_bad_dataset_files(tmp_path):

@@ -196,7 +196,7 @@ def test_model_file_round_trips(trained, data4):
     assert not m.module.training
     with open_dataset(data4) as ds:
         assert m.layout.equals(ds.layout()) and np.array_equal(m.faces, ds.faces)
-        assert m.size == 4 and m.align == ds.settings["align"]
+        assert m.size == (4, 4) and m.align == ds.settings["align"]
         X, V, val = ds.features(), ds.vertices(), ds.split("val")
     P = predict_vertices(m, X[val])
     assert P.shape == (len(val), 25, 3) and P.dtype == np.float64

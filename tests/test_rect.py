@@ -22,8 +22,7 @@ from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import kabsch
 from shapemesh.geometry.features import compute_features, feature_layout
 from shapemesh.integrate.gn import integrate_gn
-from shapemesh.mesh.grid import (flat_grid, grid_faces, grid_shape, grid_size, line_triples,
-                                 parse_size, read_size, size_label, symmetry_perms, transpose_perm)
+from shapemesh.mesh.grid import GridSize, flat_grid, grid_faces, line_triples, symmetry_perms, transpose_perm
 from shapemesh.mesh.obj import read_obj, write_obj
 from shapemesh.mesh.topology import recognise_grid
 from shapemesh.nn.augment import grid_symmetries
@@ -40,7 +39,7 @@ def run(*args):
 def transposed_file(V, size):
     """The same mesh numbered with rows and columns exchanged: (V', F') of size (N, M)."""
     t = transpose_perm(size)  # vertex v of the (N, M) grid is vertex t[v] of the (M, N) one
-    m, n = grid_shape(size)
+    m, n = GridSize.of(size)
     return V[t], grid_faces((n, m))
 
 
@@ -63,21 +62,22 @@ def diagonal(V):
 
 
 def test_sizes_parse_label_and_store():
-    assert parse_size("8") == 8 and parse_size("8x8") == 8 and parse_size("12x7") == (12, 7)
-    assert parse_size(" 7 X 12 ") == (7, 12)
+    assert GridSize.parse("8") == (8, 8) == GridSize.parse("8x8") and GridSize.parse("12x7") == (12, 7)
+    assert GridSize.parse(" 7 X 12 ") == (7, 12)
     for bad in ("", "x7", "12x", "12x7x2", "-3", "1.5", "eight"):
         with pytest.raises(ValueError, match="MxN"):
-            parse_size(bad)
-    assert grid_size((5, 5)) == 5 and grid_size((3, 5)) == (3, 5) and size_label(4) == "4x4"
-    assert read_size(0) == 0 and read_size(np.array([7, 12])) == (7, 12) and read_size([6, 6]) == 6
+            GridSize.parse(bad)
+    assert GridSize(5, 5).to_file() == 5 and GridSize(3, 5).to_file() == [3, 5] and GridSize.of(4).label == "4x4"
+    assert GridSize.from_file(0) is None and GridSize.from_file(np.array([7, 12])) == (7, 12)
+    assert GridSize.from_file([6, 6]).to_file() == 6
     for bad in (-1, 2.0, [1, 2, 3], [0, 4]):
         with pytest.raises(ValueError):
-            read_size(bad)
+            GridSize.from_file(bad)
 
 
 @pytest.mark.parametrize("size", [(1, 5), (3, 5), (7, 12), (12, 7)])
 def test_grid_numbering_and_start_grid(size):
-    m, n = grid_shape(size)
+    m, n = GridSize.of(size)
     V, F = flat_grid(size), grid_faces(size)
     assert V.shape == ((m + 1) * (n + 1), 3) and F.shape == (m * n, 4)
     # vertex (i, j) is i (N+1) + j, columns along x, rows along y
@@ -121,7 +121,7 @@ def brute_force_counts(F):
 
 @pytest.mark.parametrize("size", [(1, 1), (1, 4), (2, 3), (3, 5), (4, 4), (5, 2)])
 def test_feature_counts_match_the_formulas_and_a_brute_force_count(size):
-    m, n = grid_shape(size)
+    m, n = GridSize.of(size)
     L = feature_layout(grid_faces(size))
     assert (L.n_lengths, L.n_angles) == feature_counts(m, n) == brute_force_counts(grid_faces(size))
     if m == n:  # SPEC's n x n formulas
@@ -137,9 +137,9 @@ def test_recognition_in_any_numbering_winding_and_frame(size):
     V, F = bent(size, 1), grid_faces(size)
     U, FU, perm = scrambled(V, F, seed=2)
     g = recognise_grid(FU, len(U), U)
-    assert sorted(g.shape) == sorted(grid_shape(size)) and g.label in (size_label(size), size_label(size[::-1]))
+    assert sorted(g.shape) == sorted(size) and g.label in (GridSize.of(size).label, GridSize.of(size).transposed().label)
     o = g.oriented(size)
-    assert o.shape == grid_shape(size) and g.oriented((99, 2)) is None
+    assert o.shape == size and g.oriented((99, 2)) is None
     with pytest.raises(ShapemeshError, match=rf"^A is a {g.label} grid but the model was trained on 99x2 grids$"):
         g.oriented_for((99, 2), "A")
     # the recognised numbering is the original up to one of the rectangle's 4 symmetries

@@ -65,7 +65,7 @@ def test_preamble_reads_the_split_and_the_symmetries(tiny_dataset):
     with open_dataset(tiny_dataset) as ds:
         assert np.array_equal(plain.train_idx, ds.split("train")) and np.array_equal(plain.val_idx, ds.split("val"))
         assert np.array_equal(plain.X, ds.features()) and plain.count == ds.count == 60
-    assert plain.sym is None and plain.size == 4 and plain.align == "grid"
+    assert plain.sym is None and plain.size == (4, 4) and plain.align == "grid"
     sym = load_training_data(tiny_dataset, augment=True).sym
     assert np.array_equal(sym.feature_index, grid_symmetries(4, plain.layout).feature_index)
 

@@ -14,7 +14,7 @@ from shapemesh.data.store import open_dataset, write_features, write_meshes
 from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.fileio import WriteError, atomic_path
 from shapemesh.geometry.features import FeatureLayout
-from shapemesh.mesh.grid import grid_shape, size_label
+from shapemesh.mesh.grid import GridSize
 from shapemesh.mesh.obj import MAX_COORDINATE, read_obj
 
 
@@ -27,10 +27,9 @@ class Generated:
     label: str
 
 
-def default_dataset_name(size) -> Path:
+def default_dataset_name(size: GridSize) -> Path:
     """gen's output without -o: ``grids16.h5`` for 16 x 16 quads, ``grids7x12.h5`` for a rectangle (as labelled)."""
-    m, n = grid_shape(size)
-    return Path(f"grids{m}.h5" if m == n else f"grids{size_label(size)}.h5")
+    return Path(f"grids{GridSize.of(size).short}.h5")
 
 
 def _refuse_replacing_another_dataset(dst: Path) -> None:
@@ -56,8 +55,8 @@ def generate_file(out=None, *, size, count: int, progress: Progress = no_progres
     out : path, optional
         The dataset (.h5) [default: :func:`default_dataset_name`, in the working folder, which may replace
         only a dataset gen made].
-    size : int or (int, int)
-        Grid size: ``n`` or ``(M, N)`` (generated with the longer side along x).
+    size : GridSize
+        Grid size (or ``n``, ``(M, N)``, :meth:`GridSize.of`; generated with the longer side along x).
     count : int
         Number of meshes.
     progress : Progress
@@ -75,7 +74,7 @@ def generate_file(out=None, *, size, count: int, progress: Progress = no_progres
         _refuse_replacing_another_dataset(out)
     out = Path(out)
     check_output(out, force_suffix=(".h5", ".hdf5"), makes="dataset")
-    label = size_label(s.size)  # the longer side along x: 7x12 for size (12, 7)
+    label = s.size.label  # the longer side along x: 7x12 for size (12, 7)
     with progress(count, f"gen {label}") as advance:
         write_dataset(out, s, progress=advance)
     return Generated(out=out, settings=s, label=label)
@@ -169,7 +168,7 @@ def write_obj_features(dst, m: MeshFeatures, src, float64: bool = False) -> None
     with atomic_path(dst) as tmp:
         tmp_h5 = tmp.with_name(tmp.name + ".h5")
         try:
-            write_meshes(tmp_h5, m.V[None], m.F, size=m.grid.size if m.grid else 0,
+            write_meshes(tmp_h5, m.V[None], m.F, size=m.grid.size if m.grid else None,
                          settings={"source": str(src)}, grid_perm=m.grid.perm if m.grid else None)
             dtype = np.float64 if float64 else np.float32
             write_features(tmp_h5, tmp, m.layout, [(0, m.features[None].astype(dtype))], dtype=dtype)

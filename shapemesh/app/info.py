@@ -9,7 +9,6 @@ import numpy as np
 from shapemesh.app.common import file_kind, weld_for
 from shapemesh.data.store import SCHEMA_VERSION, open_dataset
 from shapemesh.errors import ShapemeshError
-from shapemesh.mesh.grid import size_label
 from shapemesh.mesh.obj import read_obj
 from shapemesh.mesh.topology import recognise_grid
 
@@ -47,7 +46,7 @@ def _dataset_rows(file: Path) -> list[tuple[str, str]]:
     with open_dataset(file) as ds:
         rows.append(("kind", "shapemesh dataset (schema version %d)" % SCHEMA_VERSION))
         rows.append(("meshes", str(ds.count)))
-        rows.append(("grid", f"{size_label(ds.size)} quads (rows x columns)" if ds.size else "not a grid"))
+        rows.append(("grid", f"{ds.size.label} quads (rows x columns)" if ds.size else "not a grid"))
         rows.append(("vertices / faces", f"{ds.n_vertices} / {len(ds.faces)}"))
         rows.append(("split", ", ".join(f"{k} {len(ds.h5['split'][k])}" for k in ds.h5.get("split", {}))))
         if ds.has_features:

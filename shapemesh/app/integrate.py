@@ -17,7 +17,7 @@ from shapemesh.fileio import existing_file
 from shapemesh.geometry.features import feature_layout
 from shapemesh.integrate.api import METHODS, integrate
 from shapemesh.integrate.evaluate import MethodScore, evaluate, scores_json
-from shapemesh.mesh.grid import grid_faces
+from shapemesh.mesh.grid import GridSize, grid_faces
 from shapemesh.mesh.obj import write_obj
 from shapemesh.mesh.topology import GridMap
 from shapemesh.store import default_integrator
@@ -41,7 +41,7 @@ def load_integrator(model: Path | None, device: str):
     return load_model(model, resolve_device(device), kind="integrator")
 
 
-def store_integrator(method: str, net, size, device: str):
+def store_integrator(method: str, net, size: GridSize | None, device: str):
     """``net``, or for net and net+gn without a model the model store's integrator for grids of ``size``."""
     if net is not None or method not in ("net", "net+gn"):
         return net
@@ -148,7 +148,7 @@ def _integrate_obj(src: Path, out: Path, *, method, net, workers, device, weld, 
         size, align, perm = grid.size, "grid", grid.perm
         layout, V0 = feature_layout(grid_faces(size)), grid.to_canonical(user.V)
     else:
-        size, align, perm = 0, "pca", None
+        size, align, perm = None, "pca", None
         layout, V0 = feature_layout(F), user.V
     X = mesh_features(V0, layout, src)[None]
     scale = 1.0
@@ -167,7 +167,7 @@ def _integrate_obj(src: Path, out: Path, *, method, net, workers, device, weld, 
     if out.suffix.lower() in (".obj", ".3dm"):
         write_obj(out, V[0], F, header=f"shapemesh integrate --method {method} {src.name}")
     else:
-        write_meshes(out, V, F, size=size if perm is None else 0, settings={"integrated_from": str(src),
+        write_meshes(out, V, F, size=size if perm is None else None, settings={"integrated_from": str(src),
                      "method": method, "align": align}, source_index=np.arange(1), residual=r.residual)
     return Integrated(out=out, count=1, seconds=r.seconds, residual=r.residual)
 
@@ -190,7 +190,7 @@ def _integrate_dataset(src: Path, out: Path, *, method, net, split, index, limit
         layout, F, nv = ds.layout(), ds.faces, ds.n_vertices
         size, align = ds.size, ds.align
         if ds.grid_perm is not None:  # a featurized OBJ: features in the file's own numbering
-            size, align = 0, "pca"
+            size, align = None, "pca"
         net = store_integrator(method, net, size, device)
         workers = cap_workers(workers, len(idx), say) or auto_workers(len(idx))
 

@@ -23,7 +23,7 @@ from shapemesh.data.store import open_dataset, write_meshes
 from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.fileio import check_writable, existing_file, made_by, refuse_replacing_unmade
 from shapemesh.interp import Interpolation, interpolate, jump_ratio, length_deviation
-from shapemesh.mesh.grid import grid_shape, size_label
+from shapemesh.mesh.grid import GridSize
 from shapemesh.mesh.obj import read_obj, write_obj
 from shapemesh.mesh.topology import recognise_grid
 from shapemesh.nn.checkpoint import check_layout, load_model
@@ -40,12 +40,12 @@ def load_any_model(path: Path | None, device: str):
     return load_model(path, resolve_device(device))
 
 
-def default_model(size, device: str):
+def default_model(size: GridSize | None, device: str):
     """The model store's autoencoder for grids of ``size`` (a one-line error if there is none)."""
     return load_any_model(default_autoencoder(size), device)
 
 
-def checked_autoencoder(model: Path | None, size, device: str, needed_by: str):
+def checked_autoencoder(model: Path | None, size: GridSize | None, device: str, needed_by: str):
     """``model`` (or the store's for grids of ``size``), checked to be an autoencoder for that size
     (or its transpose: an M x N model reads an N x M mesh with rows and columns exchanged)."""
     net = load_any_model(model, device) if model is not None else default_model(size, device)
@@ -53,13 +53,13 @@ def checked_autoencoder(model: Path | None, size, device: str, needed_by: str):
         raise ShapemeshError(f"{model if model is not None else net.path} is an {net.kind} model; {needed_by} needs "
                              "an autoencoder "
                              "(shapemesh train autoencoder DATA.h5 --integrator INT.pt -o AE.pt)")
-    if grid_shape(net.size) not in (grid_shape(size), grid_shape(size)[::-1]):
-        raise ShapemeshError(f"the mesh is a {size_label(size)} grid but the model was trained on "
-                             f"{size_label(net.size)} grids")
+    if net.size != size and (size is None or not size.fits(net.size)):
+        raise ShapemeshError(f"the mesh is a {GridSize.label_of(size)} grid but the model was trained on "
+                             f"{GridSize.label_of(net.size)} grids")
     return net
 
 
-def autoencoder_for(model: Path | None, method: str, size, device: str):
+def autoencoder_for(model: Path | None, method: str, size: GridSize, device: str):
     """What ``constrain_mesh`` takes as its model: a loaded autoencoder, or a loader called only when needed.
 
     ``method`` 'latent' (or a ``model`` given) loads and checks it now, before any work; 'auto' without

@@ -290,12 +290,12 @@ WELD_HELP = ("Merge the OBJ's vertices closer than TOL (its units) first: for ex
 
 
 def grid_size_option(value: str | None):
-    """typer callback for ``--size N|MxN``: the size (``n`` or ``(M, N)``), or typer's usage error."""
-    from shapemesh.mesh.grid import parse_size
+    """typer callback for ``--size N|MxN``: the size (a GridSize), or typer's usage error."""
+    from shapemesh.mesh.grid import GridSize
 
     if value is None:
         return None
     try:
-        return parse_size(value)
+        return GridSize.parse(value)
     except ValueError as e:
         raise typer.BadParameter(str(e)) from None

@@ -15,11 +15,11 @@ models_app = typer.Typer(help="The model store: default models built here, used 
 
 
 def parse_size(text: str):
-    """``'8'``, ``'8x8'`` -> 8; ``'12x7'`` -> (12, 7) (built as 7 x 12, the longer side along x)."""
-    from shapemesh.mesh.grid import parse_size as parse
+    """``'8'``, ``'8x8'`` -> GridSize(8, 8); ``'12x7'`` -> GridSize(12, 7) (built as 7 x 12, the longer side along x)."""
+    from shapemesh.mesh.grid import GridSize
 
     try:
-        return parse(text)
+        return GridSize.parse(text)
     except ValueError:
         raise ShapemeshError(f"--size {text!r}: expected N or MxN, e.g. --size 8 or --size 12x7") from None
 
@@ -45,7 +45,7 @@ def list_models(as_json: str = typer.Option(None, "--json", metavar="PATH", help
     from rich.table import Table
 
     from shapemesh.cli.common import out_console
-    from shapemesh.mesh.grid import read_size, size_label
+    from shapemesh.mesh.grid import GridSize
     from shapemesh.store import entries, home
 
     damaged: list = []
@@ -71,7 +71,7 @@ def list_models(as_json: str = typer.Option(None, "--json", metavar="PATH", help
         t.add_column(c)
     for e in es:
         r = e["recipe"]
-        t.add_row(e["name"], size_label(read_size(e["size"])), f"{r['count']} {e['family']}, seed {e['seed']}",
+        t.add_row(e["name"], GridSize.label_of(GridSize.from_file(e["size"])), f"{r['count']} {e['family']}, seed {e['seed']}",
                   *accuracy(e), f"{e['bytes'] / 2 ** 20:.1f} MiB", f"{e['seconds']:.0f} s", e["built"])
     out_console.print(t)
 

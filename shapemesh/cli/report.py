@@ -31,12 +31,12 @@ def report(
         raise ShapemeshError(f"--sizes {sizes!r}: expected grid sizes such as '4 8 16'") from None
     if any(n < 2 for n in ns):
         raise ShapemeshError(f"--sizes {sizes!r}: grid sizes are at least 2")
-    from shapemesh.mesh.grid import parse_size
+    from shapemesh.mesh.grid import GridSize
 
     rects = rect.replace(",", " ").split()
     for r in rects:
         try:
-            parse_size(r)
+            GridSize.parse(r)
         except ValueError:
             raise ShapemeshError(f"--rect {r!r}: expected MxN, e.g. 12x7") from None
     check_output(out, run, force_suffix=(".md",))

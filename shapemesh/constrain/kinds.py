@@ -41,7 +41,7 @@ from shapemesh.constrain.distortion import mesh_edges
 from shapemesh.constrain.document import (Boundary, CloseTo, ConstraintSet, EdgeLength, Fairness, Mirror, OnCurve,
                                           Planar, Plane, Point, Selection)
 from shapemesh.errors import ShapemeshError
-from shapemesh.mesh.grid import grid_faces, grid_shape, symmetry_perms
+from shapemesh.mesh.grid import grid_faces, symmetry_perms
 from shapemesh.mesh.topology import GridMap
 
 HARD_KINDS = ("point", "plane", "planar", "edge-length", "on-curve", "mirror")
@@ -322,7 +322,7 @@ def closest_on_polylines(x: np.ndarray, a: np.ndarray, b: np.ndarray):
 
 def select_vertices(s: Selection, grid: GridMap, nv: int, what: str) -> np.ndarray:
     """The vertex indices (file's numbering) a selection names; range errors name ``what``."""
-    m, n = grid_shape(grid.size)
+    m, n = grid.size
     if s.vertices is not None:
         idx = np.asarray(s.vertices, np.int64)
         bad = idx[(idx < 0) | (idx >= nv)]
@@ -347,7 +347,7 @@ def select_vertices(s: Selection, grid: GridMap, nv: int, what: str) -> np.ndarr
 
 def _planar_faces(c: Planar, F: np.ndarray, grid: GridMap) -> np.ndarray:
     s = c.select
-    m, n = grid_shape(grid.size)
+    m, n = grid.size
     if s.faces == "all" or not s.given:
         return np.asarray(F, np.int64)
     if s.faces is not None:
@@ -434,7 +434,7 @@ def resolve(cs: ConstraintSet, V: np.ndarray, F: np.ndarray, grid: GridMap, line
     des = Design(nv=nv, linear=lin)
     labels: dict = {}
     faces, bounds, curves, mirrors = [], [], [], []
-    m, n = grid_shape(grid.size)
+    m, n = grid.size
     for c in cs.items:
         labels.setdefault(c.kind, []).append(c.label)
         if isinstance(c, Point):

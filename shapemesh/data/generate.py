@@ -39,7 +39,7 @@ import numpy as np
 from shapemesh.errors import ParameterError
 from shapemesh.geometry.align import ALIGN_CHOICES, canonical_frame
 from shapemesh.geometry.laplacian import smooth_modes
-from shapemesh.mesh.grid import flat_grid, grid_faces, grid_shape, grid_size, size_label
+from shapemesh.mesh.grid import GridSize, flat_grid, grid_faces
 
 FAMILIES = ("eigen", "shells", "mix")
 SHELLS = ("hypar", "barrel", "dome", "saddle", "translational", "ruled")
@@ -51,11 +51,11 @@ class GenSettings:
 
     Attributes
     ----------
-    size : int or (int, int)
-        Grid size: ``n`` (n x n quads, (n+1)^2 vertices) or ``(M, N)`` (M rows
-        and N columns of quads). Generated grids have their longer side along
+    size : GridSize
+        Grid size: M rows and N columns of quads (``n`` or ``(M, N)`` are read
+        by :meth:`GridSize.of`: n x n quads, (n+1)^2 vertices). Generated grids have their longer side along
         x: ``(12, 7)`` and ``(7, 12)`` both mean 7 rows of 12 quads (stored as
-        ``(7, 12)``). Each side at least 1 quad, the longer at least 2.
+        ``GridSize(7, 12)``; the settings JSON holds its file form). Each side at least 1 quad, the longer at least 2.
     count : int
         Number of meshes.
     val : int or None
@@ -82,7 +82,7 @@ class GenSettings:
         For shells: the eigenmode detail's amplitude relative to eigen's.
     """
 
-    size: int | tuple[int, int]
+    size: GridSize
     count: int
     val: int | None = None
     seed: int = 0
@@ -97,17 +97,17 @@ class GenSettings:
 
     def __post_init__(self):
         try:
-            m, n = grid_shape(self.size)
+            size = GridSize.of(self.size)
         except ValueError:
             raise ParameterError("size", f"must be N or MxN (got {self.size!r})") from None
-        object.__setattr__(self, "size", grid_size((min(m, n), max(m, n))))  # the longer side along x
+        object.__setattr__(self, "size", size.landscape())
         if self.val is None:
             object.__setattr__(self, "val", min(200, self.count // 5))
 
     def check(self) -> "GenSettings":
-        m, n = grid_shape(self.size)
+        m, n = self.size
         if m < 1 or n < 2:
-            raise ParameterError("size", f"must be at least 2 (or MxN with sides at least 1 and 2; got {size_label(self.size)})")
+            raise ParameterError("size", f"must be at least 2 (or MxN with sides at least 1 and 2; got {self.size.label})")
         if self.count < 1:
             raise ParameterError("count", f"must be at least 1 (got {self.count})")
         if not 0 <= self.val <= self.count:
@@ -269,7 +269,7 @@ def write_dataset(path, settings: GenSettings, *, block: int | None = None, prog
 
     g = Generator(settings)
     block = block or block_meshes(len(g.start) * 24)  # float64 vertices
-    meta = asdict(settings) | {"n_modes_used": int(len(g.sigma))}
+    meta = asdict(settings) | {"size": settings.size.to_file(), "n_modes_used": int(len(g.sigma))}
     kinds = np.empty(settings.count, np.int8)
     with DatasetWriter(path, settings.count, g.faces, size=settings.size, settings=meta) as w:
         for start in range(0, settings.count, block):

@@ -31,7 +31,7 @@ import numpy as np
 from shapemesh.errors import ShapemeshError
 from shapemesh.fileio import atomic_path, existing_file, human_size, reserve_space
 from shapemesh.geometry.features import FeatureLayout
-from shapemesh.mesh.grid import grid_face_count, grid_shape, grid_vertex_count, plain_size, read_size, size_label
+from shapemesh.mesh.grid import GridSize
 from shapemesh.mesh.topology import check_quad_mesh
 
 SCHEMA_VERSION = 1
@@ -129,9 +129,9 @@ class Dataset:
         return int(self.h5["vertices"].shape[1])
 
     @property
-    def size(self) -> int | tuple[int, int]:
-        """Grid size in normal form (``n`` or ``(M, N)``), 0 for a mesh that is not a grid."""
-        return read_size(self.h5.attrs["size"])
+    def size(self) -> GridSize | None:
+        """Grid size, None for a mesh that is not a grid (the attribute's 0)."""
+        return GridSize.from_file(self.h5.attrs["size"])
 
     @property
     def faces(self) -> np.ndarray:
@@ -293,11 +293,11 @@ def _validate(path: Path, h5: h5py.File, check_features: bool = True) -> None:
     if "size" not in h5.attrs:
         raise bad("no 'size' attribute")
     try:
-        size = read_size(h5.attrs["size"])
+        size = GridSize.from_file(h5.attrs["size"])
     except ValueError:
         raise bad(f"its 'size' attribute {h5.attrs['size']!r} is not n, [M, N] or 0") from None
-    if size and (min(grid_shape(size)) < 1 or nv != grid_vertex_count(size) or F.shape[0] != grid_face_count(size)):
-        raise bad(f"size {size_label(size)} but {nv} vertices and {F.shape[0]} faces")
+    if size and (min(size) < 1 or nv != size.n_vertices or F.shape[0] != size.n_faces):
+        raise bad(f"size {size.label} but {nv} vertices and {F.shape[0]} faces")
     try:
         settings = json.loads(h5.attrs.get("settings", "{}"))
     except (json.JSONDecodeError, TypeError):
@@ -417,11 +417,11 @@ class DatasetWriter:
     The file appears at ``path`` only when the block exits without error.
     """
 
-    def __init__(self, path, count: int, faces: np.ndarray, *, size, settings: dict):
+    def __init__(self, path, count: int, faces: np.ndarray, *, size: GridSize | None, settings: dict):
         self.path = Path(path)
         self.count = count
         self.faces = np.asarray(faces, dtype=np.int32)
-        self.size = size
+        self.size = GridSize.optional(size)  # an int n or a pair too; None or 0: no grid
         self.settings = settings
         self._ctx = None
 
@@ -436,7 +436,7 @@ class DatasetWriter:
             self._file = _writing(tmp, "w")
             self.h5 = self._file.__enter__()
             self.h5.attrs["schema_version"] = SCHEMA_VERSION
-            self.h5.attrs["size"] = plain_size(self.size)
+            self.h5.attrs["size"] = GridSize.file_form(self.size)
             self.h5.attrs["settings"] = json.dumps(self.settings, sort_keys=True)
             self.h5["faces"] = self.faces
             self.vertices = self.h5.create_dataset(
@@ -525,7 +525,7 @@ def write_features(src, dst, layout: FeatureLayout, blocks, dtype=np.float32) ->
                 raise RuntimeError(f"wrote features for {written} of {count} meshes")
 
 
-def write_meshes(path, V: np.ndarray, faces: np.ndarray, *, size=0, settings: dict | None = None,
+def write_meshes(path, V: np.ndarray, faces: np.ndarray, *, size: GridSize | None = None, settings: dict | None = None,
                  **per_mesh) -> None:
     """Write a small batch of meshes (e.g. integration results) as a dataset file.
 
@@ -533,6 +533,8 @@ def write_meshes(path, V: np.ndarray, faces: np.ndarray, *, size=0, settings: di
     ----------
     V : (N, nv, 3) array
     faces : (F, 4) int array
+    size : GridSize, optional
+        The grid size (an int or a pair too, :meth:`GridSize.of`); None or 0 for meshes that are no grid.
     **per_mesh
         ``source_index``, ``residual``, ``error`` ((N,) arrays) and ``grid_perm``
         (:meth:`DatasetWriter.set_per_mesh`), stored beside ``vertices``.

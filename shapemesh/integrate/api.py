@@ -16,7 +16,7 @@ import numpy as np
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import canonical_frame, pca_align
 from shapemesh.geometry.features import FeatureLayout
-from shapemesh.mesh.grid import flat_grid
+from shapemesh.mesh.grid import GridSize, flat_grid
 
 # The solvers and the network are imported where a method needs them: the CLI
 # imports this module for METHODS on every start, and shapemesh.integrate.gn
@@ -59,7 +59,7 @@ def _as_total(advance):
     return total
 
 
-def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", size: int = 0,
+def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", size: GridSize | None = None,
               align: str = "grid", model=None, workers: int = 1, progress=None,
               inconsistent: bool = False) -> Integration:
     """Integrate a batch of feature vectors.
@@ -73,8 +73,9 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
     nv : int
         Number of vertices.
     method : {'gn', 'lm-thesis', 'net', 'net+gn'}
-    size : int
-        Grid size n when the layout is the canonical n x n grid's, else 0.
+    size : GridSize, optional
+        Grid size when the layout is the canonical M x N grid's, else None (an
+        int ``n``, a pair or 0 are read by :meth:`GridSize.optional`).
     align : str
         Canonical frame of the output ('grid' needs ``size``; 'pca' works for
         any mesh).
@@ -112,6 +113,7 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
     X = X[None] if X.ndim == 1 else X
     if method != "net":  # the network takes float32 as it is; a float64 copy would cost more than it
         X = X.astype(np.float64)
+    size = GridSize.optional(size)
     flat = flat_grid(size) if size else None
     t0 = time.perf_counter()
     residual = None

@@ -8,8 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from shapemesh.errors import ShapemeshError
-from shapemesh.mesh.grid import (column_vertices, grid_faces, grid_shape, grid_size, row_vertices, size_label,
-                                 transpose_perm, transpose_size)
+from shapemesh.mesh.grid import GridSize, column_vertices, grid_faces, row_vertices, transpose_perm
 
 
 def _half_edges(F: np.ndarray):
@@ -149,22 +148,25 @@ class GridMap:
 
     Attributes
     ----------
-    size : int or (int, int)
-        Grid size, normal form (:func:`shapemesh.mesh.grid.grid_size`): ``n``
-        for n x n quads, ``(M, N)`` for M rows and N columns.
+    size : GridSize
+        Grid size: M rows and N columns of quads (an int ``n`` or a pair given
+        here is read by :meth:`GridSize.of`).
     perm : ((M+1)(N+1),) int64 array
         ``perm[c]`` is the input index of canonical vertex ``c``; so
         ``V_input[perm]`` is in canonical numbering and
         ``V_canonical[inverse]`` is back in the input's.
     """
 
-    size: int | tuple[int, int]
+    size: GridSize
     perm: np.ndarray
 
+    def __post_init__(self):
+        object.__setattr__(self, "size", GridSize.of(self.size))
+
     @property
-    def shape(self) -> tuple[int, int]:
-        """(rows, cols) of quads."""
-        return grid_shape(self.size)
+    def shape(self) -> GridSize:
+        """(rows, cols) of quads: the size."""
+        return self.size
 
     @property
     def n(self) -> int:
@@ -176,7 +178,7 @@ class GridMap:
 
     @property
     def label(self) -> str:
-        return size_label(self.size)
+        return self.size.label
 
     @property
     def inverse(self) -> np.ndarray:
@@ -206,23 +208,23 @@ class GridMap:
 
     def transposed(self) -> "GridMap":
         """The same mesh with rows and columns exchanged: an N x M grid map."""
-        return GridMap(size=transpose_size(self.size), perm=self.perm[transpose_perm(self.size)])
+        return GridMap(size=self.size.transposed(), perm=self.perm[transpose_perm(self.size)])
 
-    def oriented(self, size) -> "GridMap | None":
-        """This map for a grid of ``size``: itself, its transpose, or None if neither fits."""
-        want = grid_shape(size)
+    def oriented(self, size: GridSize | None) -> "GridMap | None":
+        """This map for a grid of ``size``: itself, its transpose, or None if neither fits (or ``size`` is None)."""
+        want = GridSize.optional(size)
         if self.shape == want:
             return self
         if self.shape[::-1] == want:
             return self.transposed()
         return None
 
-    def oriented_for(self, size, what: str = "the mesh") -> "GridMap":
+    def oriented_for(self, size: GridSize | None, what: str = "the mesh") -> "GridMap":
         """:meth:`oriented`, or the one-line error that names both sizes ("the mesh is a 4x4 grid but the
         model was trained on 3x5 grids")."""
         g = self.oriented(size)
         if g is None:
-            raise ShapemeshError(f"{what} is a {self.label} grid but the model was trained on {size_label(size)} "
+            raise ShapemeshError(f"{what} is a {self.label} grid but the model was trained on {GridSize.label_of(GridSize.optional(size))} "
                                  "grids")
         return g
 
@@ -339,7 +341,7 @@ def recognise_grid(F: np.ndarray, nv: int, V: np.ndarray | None = None) -> GridM
     perm = grid.ravel()
     if np.unique(perm).size != nv or perm.min() < 0:
         raise ShapemeshError("not a quad grid: the rows do not cover every vertex once")
-    size = grid_size((rows, cols))
+    size = GridSize(rows, cols)
     # The canonical faces, renumbered, must be the input's faces as vertex sets.
     want = np.sort(perm[grid_faces(size)], axis=1)
     have = np.sort(F, axis=1)

@@ -21,7 +21,7 @@ import torch
 
 from shapemesh.geometry.align import canonical_frame
 from shapemesh.geometry.features import FeatureLayout, compute_features
-from shapemesh.mesh.grid import flat_grid, grid_size, size_label, symmetry_perms
+from shapemesh.mesh.grid import GridSize, flat_grid, symmetry_perms
 
 
 @dataclass
@@ -30,7 +30,7 @@ class GridSymmetries:
 
     Attributes
     ----------
-    size : int or (int, int)
+    size : GridSize
         The grid's size.
     perms : (T, nv) int64 array
         Vertex ``v`` of the new mesh is vertex ``perms[t, v]`` of the old one.
@@ -40,7 +40,7 @@ class GridSymmetries:
         ``X_new = X[:, feature_index[t]] * feature_sign[t]``.
     """
 
-    size: int | tuple[int, int]
+    size: GridSize
     perms: np.ndarray
     M: np.ndarray
     feature_index: np.ndarray
@@ -56,13 +56,13 @@ class GridSymmetries:
                         axis=1)
 
 
-def grid_symmetries(n, layout: FeatureLayout) -> GridSymmetries:
+def grid_symmetries(n: GridSize, layout: FeatureLayout) -> GridSymmetries:
     """The grid's symmetries, each with and without a mirror in z, as maps of features.
 
     Parameters
     ----------
-    n : int or (int, int)
-        Grid size (:mod:`shapemesh.mesh.grid`).
+    n : GridSize
+        Grid size (an int or a pair too, :meth:`GridSize.of`).
     layout : FeatureLayout
         The layout of the grid's features (must be the grid's own).
 
@@ -71,6 +71,7 @@ def grid_symmetries(n, layout: FeatureLayout) -> GridSymmetries:
     ValueError
         The layout is not that of the grid in the canonical numbering.
     """
+    n = GridSize.of(n)
     G = flat_grid(n)
     Z = np.diag([1.0, 1.0, -1.0])
     pair_code = {(int(a), int(b)): k for k, (a, b) in enumerate(layout.pairs)}
@@ -87,7 +88,7 @@ def grid_symmetries(n, layout: FeatureLayout) -> GridSymmetries:
             h = perm[layout.hinges]
             hi = [hinge_code.get((frozenset(x[:2].tolist()), frozenset(x[2:].tolist()))) for x in h]
             if None in li or None in hi:
-                raise ValueError(f"the layout is not that of a {size_label(n)} grid in the canonical numbering")
+                raise ValueError(f"the layout is not that of a {n.label} grid in the canonical numbering")
             index = np.array(li + [layout.n_lengths + k for k in hi])
             Xn = compute_features(probe[perm] @ M, layout)
             sign = np.where(np.sign(Xn) == np.sign(X[index]), 1.0, -1.0)
@@ -95,7 +96,7 @@ def grid_symmetries(n, layout: FeatureLayout) -> GridSymmetries:
             if not np.allclose(Xn, X[index] * sign, atol=1e-9):
                 raise ValueError("grid symmetry does not map features to features")  # pragma: no cover
             perms.append(perm), Ms.append(M), idx.append(index), sgn.append(sign)
-    return GridSymmetries(grid_size(n), np.stack(perms), np.stack(Ms), np.stack(idx), np.stack(sgn))
+    return GridSymmetries(n, np.stack(perms), np.stack(Ms), np.stack(idx), np.stack(sgn))
 
 
 class SymmetryAugment:

@@ -30,7 +30,7 @@ import torch.nn.functional as F
 
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import relative_rms
-from shapemesh.mesh.grid import size_label
+from shapemesh.mesh.grid import GridSize
 from shapemesh.nn.augment import SymmetryAugment
 from shapemesh.nn.checkpoint import load_model, load_plain, model_from_dict, save_model
 from shapemesh.nn.device import resolve_device
@@ -194,11 +194,11 @@ def train_autoencoder(data_path, integrator_path, out_path, *, recipe: str | Aut
         return (torch.as_tensor(A, dtype=torch.float32, device=dev),)
 
     run = {"kind": "autoencoder", "config": asdict(config), "recipe": asdict(recipe), "count": data.count,
-           "size": data.size, "integrator": str(integrator_path), "data": data.fingerprint()}
+           "size": GridSize.file_form(data.size), "integrator": str(integrator_path), "data": data.fingerprint()}
     train = tensors(X[train_idx])
     batch = SymmetryAugment(sym, *train) if sym is not None else None
     history = fit(model, reconstruction_loss, train, tensors(X[val_idx]), cfg, out=out_path, device=dev,
-                  run=run, resume=resume, progress=progress, title=f"autoencoder {size_label(data.size)} {name}",
+                  run=run, resume=resume, progress=progress, title=f"autoencoder {GridSize.label_of(data.size)} {name}",
                   batch=batch, on_epoch=on_epoch, plot=plot)
     model.eval()
     summary = {"val_feature_mse": (history.best_val if cfg.keep_best else history.val_loss[-1])

@@ -6,7 +6,7 @@ A model file (``INT.pt``, ``AE.pt``) holds
   'autoencoder');
 * ``config``: the network's config dataclass as a dict;
 * ``state_dict``: the weights and the normalisation buffers (CPU tensors);
-* ``layout`` {'pairs', 'hinges'}, ``faces`` (F, 4), ``size`` (grid size: n, [M, N], or 0; :func:`shapemesh.mesh.grid.read_size`)
+* ``layout`` {'pairs', 'hinges'}, ``faces`` (F, 4), ``size`` (grid size: n, [M, N], or 0; :meth:`shapemesh.mesh.grid.GridSize.from_file`)
   and ``align`` (the canonical frame): what the model's inputs and outputs
   mean, so data of another layout can be refused;
 * ``training``: plain values describing the run (recipe, epochs, losses, time);
@@ -34,7 +34,7 @@ from torch import nn
 from shapemesh.errors import ShapemeshError
 from shapemesh.fileio import atomic_path, existing_file
 from shapemesh.geometry.features import FeatureLayout
-from shapemesh.mesh.grid import grid_face_count, grid_vertex_count, plain_size, read_size, size_label
+from shapemesh.mesh.grid import GridSize
 from shapemesh.nn.models import AutoencoderConfig, FeatureAutoencoder, IntegrationNet, IntegratorConfig
 
 MODEL_FORMAT = "shapemesh-model"
@@ -66,8 +66,8 @@ class LoadedModel:
         The layout of the features the model was trained on.
     faces : (F, 4) int64 array
         Mesh connectivity of the training data.
-    size : int or (int, int)
-        Grid size of the training data, normal form (``n`` or ``(M, N)``).
+    size : GridSize or None
+        Grid size of the training data (None: meshes that are no grid).
     align : str
         Canonical frame of the training data ('grid' or 'pca').
     training : dict
@@ -82,7 +82,7 @@ class LoadedModel:
     config: object
     layout: FeatureLayout
     faces: np.ndarray
-    size: int | tuple[int, int]
+    size: GridSize | None
     align: str
     training: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)
@@ -100,7 +100,7 @@ class LoadedModel:
 
     def describe(self) -> str:
         """e.g. '8x8 grids (974 features)'."""
-        return f"{size_label(self.size)} grids ({self.layout.dim} features)"
+        return f"{GridSize.label_of(self.size)} grids ({self.layout.dim} features)"
 
 
 def plain(obj):
@@ -189,7 +189,7 @@ def save_model(path, kind: str, model: nn.Module, config, extra: dict) -> Path:
     config : IntegratorConfig or AutoencoderConfig
     extra : dict
         Must hold ``layout`` (FeatureLayout), ``faces`` ((F, 4) array), ``size``
-        (int), ``align`` (str) and ``mean_length`` (float, the training data's
+        (GridSize, or an int or a pair; None or 0: no grid), ``align`` (str) and ``mean_length`` (float, the training data's
         mean edge length), an autoencoder's also ``integrator`` (its
         integration network's model-file dict); ``training`` (dict) and any
         further entries are stored as given (tensors, arrays and plain values).
@@ -204,7 +204,7 @@ def save_model(path, kind: str, model: nn.Module, config, extra: dict) -> Path:
     body.update(format=MODEL_FORMAT, version=MODEL_VERSION, kind=kind, config=dataclasses.asdict(config),
                 state_dict={k: v.detach().cpu() for k, v in model.state_dict().items()})
     body["faces"] = np.asarray(body["faces"], dtype=np.int64)
-    body["size"] = plain_size(body["size"])
+    body["size"] = GridSize.file_form(GridSize.optional(body["size"]))  # plain values: weights_only loads it
     return save_plain(path, body)
 
 
@@ -285,7 +285,7 @@ def model_from_dict(d: dict, path, device="cpu") -> LoadedModel:
     module.to(device).eval()
     known = set(_REQUIRED) | {"training"}
     return LoadedModel(kind=d["kind"], module=module, config=config, layout=layout,
-                       faces=np.asarray(d["faces"], dtype=np.int64), size=read_size(d["size"]), align=str(d["align"]),
+                       faces=np.asarray(d["faces"], dtype=np.int64), size=GridSize.from_file(d["size"]), align=str(d["align"]),
                        training=dict(d.get("training", {})), extra={k: v for k, v in d.items() if k not in known},
                        path=path)
 
@@ -341,13 +341,13 @@ def _check_whole(d: dict, config, layout: FeatureLayout, path: Path) -> None:
     try:
         if isinstance(d["size"], bool) or not isinstance(d["size"], (int, list, tuple)):
             raise ValueError(d["size"])
-        size = read_size(d["size"])
+        size = GridSize.from_file(d["size"])
     except ValueError:
         raise damaged(f"its grid size {d['size']!r} is not n, [M, N] or 0") from None
     nv = int(faces.max()) + 1 if faces.size else 0
     if faces.ndim != 2 or faces.shape[1] != 4 or faces.size == 0 or faces.min() < 0 or \
-            (size and (len(faces) != grid_face_count(size) or nv != grid_vertex_count(size))):
-        raise damaged(f"its faces {faces.shape} do not fit its grid size {size_label(size) if size else 0}")
+            (size and (len(faces) != size.n_faces or nv != size.n_vertices)):
+        raise damaged(f"its faces {faces.shape} do not fit its grid size {size.label if size else 0}")
     for name, A in (("pairs", layout.pairs), ("hinges", layout.hinges)):
         if A.size and (A.min() < 0 or A.max() >= nv):
             raise damaged(f"its layout's {name} refer to vertices outside 0..{nv - 1}")
@@ -369,10 +369,10 @@ def _check_whole(d: dict, config, layout: FeatureLayout, path: Path) -> None:
             raise damaged(f"it embeds an {net.kind} where its integration network belongs")
         if not net.layout.equals(layout) or net.size != size:
             raise damaged(f"it embeds an integration network for {net.describe()}, but the autoencoder is for "
-                          f"{size_label(size)} grids ({layout.dim} features)")
+                          f"{GridSize.label_of(size)} grids ({layout.dim} features)")
 
 
-def check_layout(model: LoadedModel, layout: FeatureLayout, size: int | None = None, source: str = "this data"):
+def check_layout(model: LoadedModel, layout: FeatureLayout, size: GridSize | None = None, source: str = "this data"):
     """Refuse features of a layout other than the model's.
 
     Parameters
@@ -380,8 +380,8 @@ def check_layout(model: LoadedModel, layout: FeatureLayout, size: int | None = N
     model : LoadedModel
     layout : FeatureLayout
         The data's layout.
-    size : int or (int, int), optional
-        The data's grid size, for the message.
+    size : GridSize, optional
+        The data's grid size, for the message (None: unknown, or no grid; an int or a pair too).
     source : str
         What the data is, for the message (e.g. a file name).
 
@@ -393,7 +393,8 @@ def check_layout(model: LoadedModel, layout: FeatureLayout, size: int | None = N
     """
     if model.layout.equals(layout):
         return
-    have = f"{size_label(size)} grids ({layout.dim} features)" if size else f"{layout.dim} features"
+    size = GridSize.optional(size)
+    have = f"{size.label} grids ({layout.dim} features)" if size else f"{layout.dim} features"
     if layout.dim == model.layout.dim and (size is None or size == model.size):
         have += ", but a different feature layout (another vertex numbering or winding)"
     raise ShapemeshError(f"model was trained on {model.describe()}; {source} has {have}")
@@ -403,7 +404,7 @@ def describe_model(path) -> dict[str, str]:
     """What a model file holds, as label -> text rows (for ``shapemesh info``)."""
     m = load_model(path, "cpu")
     c, t = m.config, m.training
-    rows = {"kind": m.kind, "grid": f"{size_label(m.size)} quads (rows x columns), {len(m.faces)} faces",
+    rows = {"kind": m.kind, "grid": f"{GridSize.label_of(m.size)} quads (rows x columns), {len(m.faces)} faces",
             "features": f"{m.layout.dim} ({m.layout.n_lengths} lengths, {m.layout.n_angles} angles)",
             "canonical frame": m.align}
     if m.kind == "integrator":
@@ -524,7 +525,7 @@ def describe_checkpoint(path) -> dict[str, str]:
         val = hist.get("val_loss", [None])[-1]
         rows["last losses"] = f"train {hist['train_loss'][-1]:.4g}" + ("" if val is None else f", validation {val:.4g}")
     if "size" in run:
-        rows["grid"] = f"{size_label(read_size(run['size']))} quads"
+        rows["grid"] = f"{GridSize.label_of(GridSize.from_file(run['size']))} quads"
     if "n_train" in run:
         rows["data"] = f"{run.get('count')} meshes ({run['n_train']} train, {run.get('n_val')} val)"
     rows["settings"] = (f"batch {fit.get('batch_size')}, lr {fit.get('lr')} ({fit.get('schedule')}), "

@@ -19,7 +19,7 @@ from shapemesh.data.featurize import check_stored_features
 from shapemesh.data.store import open_dataset
 from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.geometry.features import FeatureLayout
-from shapemesh.mesh.grid import grid_vertex_count
+from shapemesh.mesh.grid import GridSize
 from shapemesh.nn.augment import GridSymmetries, grid_symmetries
 from shapemesh.nn.checkpoint import LoadedModel, check_layout
 
@@ -38,8 +38,8 @@ class TrainingData:
         The split (``train_idx`` is not empty).
     layout : FeatureLayout
     faces : (F, 4) int64 array
-    size : int or (int, int)
-        Grid size, 0 for meshes that are not a grid.
+    size : GridSize or None
+        Grid size, None for meshes that are not a grid.
     align : str
         The dataset's canonical-frame rule ('grid' or 'pca').
     count : int
@@ -54,7 +54,7 @@ class TrainingData:
     val_idx: np.ndarray
     layout: FeatureLayout
     faces: np.ndarray
-    size: object
+    size: GridSize | None
     align: str
     count: int
     sym: GridSymmetries | None = None
@@ -106,7 +106,7 @@ def load_training_data(data_path, *, augment: bool, integrator: LoadedModel | No
         raise ShapemeshError(f"{data_path} has no training meshes")
     sym = None
     if augment:
-        if not size or V.shape[1] != grid_vertex_count(size):
+        if not size or V.shape[1] != size.n_vertices:
             raise ShapemeshError(f"{data_path}: the improved recipe's symmetry augmentation needs a grid dataset "
                                  "(its meshes are not a grid)")
         sym = grid_symmetries(size, layout)

@@ -21,6 +21,7 @@ from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, Field
 
 from shapemesh.errors import ShapemeshError
+from shapemesh.mesh.grid import GridSize
 from shapemesh.mesh.obj import obj_text
 from shapemesh.constrain.document import KINDS
 from shapemesh.serve.sessions import Limits, NotFound, Session, Sessions, TooLarge, TooMany, jsonable, \
@@ -341,5 +342,5 @@ def _attachment(name: str) -> dict:
 def _model_json(model) -> dict | None:
     if model is None:
         return None
-    return jsonable({"kind": model.kind, "size": model.size, "path": str(getattr(model, "path", "")),
+    return jsonable({"kind": model.kind, "size": GridSize.file_form(model.size), "path": str(getattr(model, "path", "")),
                      "latent": getattr(model.config, "latent", None)})
