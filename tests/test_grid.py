@@ -145,3 +145,12 @@ def test_the_command_line_refuses_a_bad_size_as_today(tmp_path, monkeypatch, arg
     monkeypatch.chdir(tmp_path)
     r = CliRunner().invoke(app, args, env={"COLUMNS": "200"})
     assert r.exit_code == 2 and message in r.output and "Traceback" not in r.output
+
+
+def test_the_run_record_form_is_todays():
+    """A training checkpoint's run record compares ``size`` on resume: an int or a plain tuple, as before GridSize."""
+    assert GridSize.plain(GridSize(4, 4)) == 4 and type(GridSize.plain(GridSize(4, 4))) is int
+    rect = GridSize.plain(GridSize(2, 4))
+    assert rect == (2, 4) and type(rect) is tuple and GridSize.plain(None) == 0
+    for s in SIZES:
+        assert GridSize.from_file(GridSize.plain(s)) == s

@@ -21,7 +21,9 @@ It is the one home of the size's forms:
   grid (in Python: ``None``): :meth:`GridSize.to_file`,
   :meth:`GridSize.file_form`, :meth:`GridSize.from_file`. The HDF5 ``size``
   attribute, a model file's ``size``, the store's info.json and the JSON
-  reports all hold this form, so square grids keep their files unchanged.
+  reports all hold this form, so square grids keep their files unchanged;
+  a training checkpoint's run record holds :meth:`GridSize.plain` (a tuple
+  for a rectangle, as it always has).
 
 Library functions take a GridSize; the public functions of this module (and
 the library's entry points that say so) also take an int ``n`` or a pair,
@@ -107,6 +109,15 @@ class GridSize(NamedTuple):
     def to_file(self) -> int | list[int]:
         """What files store: an int when square, else ``[M, N]`` (plain ints, for JSON, HDF5 and torch.save)."""
         return int(self.rows) if self.rows == self.cols else [int(self.rows), int(self.cols)]
+
+    @staticmethod
+    def plain(size: "GridSize | None") -> int | tuple[int, int]:
+        """The run record's form (a training checkpoint's ``run["size"]``, compared on resume): an int when
+        square, else the plain tuple ``(M, N)``, 0 for None. torch.save keeps a tuple a tuple, so checkpoints of
+        earlier runs resume; files and JSON take :meth:`file_form`."""
+        if size is None:
+            return 0
+        return int(size.rows) if size.square else (int(size.rows), int(size.cols))
 
     @property
     def label(self) -> str:

@@ -194,7 +194,7 @@ def train_autoencoder(data_path, integrator_path, out_path, *, recipe: str | Aut
         return (torch.as_tensor(A, dtype=torch.float32, device=dev),)
 
     run = {"kind": "autoencoder", "config": asdict(config), "recipe": asdict(recipe), "count": data.count,
-           "size": GridSize.file_form(data.size), "integrator": str(integrator_path), "data": data.fingerprint()}
+           "size": GridSize.plain(data.size), "integrator": str(integrator_path), "data": data.fingerprint()}
     train = tensors(X[train_idx])
     batch = SymmetryAugment(sym, *train) if sym is not None else None
     history = fit(model, reconstruction_loss, train, tensors(X[val_idx]), cfg, out=out_path, device=dev,

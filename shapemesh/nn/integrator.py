@@ -222,7 +222,7 @@ def train_integrator(data_path, out_path, *, epochs: int | None = None, batch_si
                 torch.as_tensor(V, dtype=torch.float32, device=dev))
 
     run = {"kind": "integrator", "config": asdict(config), "recipe": recipe.settings(), "count": data.count,
-           "n_train": len(train_idx), "n_val": len(val_idx), "size": GridSize.file_form(data.size), "data": data.fingerprint()}
+           "n_train": len(train_idx), "n_val": len(val_idx), "size": GridSize.plain(data.size), "data": data.fingerprint()}
     train = tensors(Xt, Vt)
     batch = SymmetryAugment(sym, *train) if sym is not None else None
     history = fit(model, vertex_loss, train, tensors(X[val_idx], V[val_idx]), cfg, out=out_path, device=dev,
@@ -233,7 +233,7 @@ def train_integrator(data_path, out_path, *, epochs: int | None = None, batch_si
     model.eval()
     summary = validation_scores(model, X[val_idx], V[val_idx], V[train_idx].mean(0), dev) | {
         "train_mse": history.train_loss[-1], "seconds": history.seconds[-1], "epochs": history.epoch[-1],
-        "recipe": name, "size": GridSize.file_form(data.size), "out": str(out_path)}
+        "recipe": name, "size": GridSize.plain(data.size), "out": str(out_path)}
     training = {"recipe": name, "recipe_settings": recipe.settings(), "fit": asdict(cfg), "data": str(data_path),
                 "n_train": len(train_idx), "n_val": len(val_idx), "device": str(dev), "torch": torch.__version__,
                 "history": asdict(history)} | {k: summary[k] for k in ("val_mse", "mean_shape_mse", "seconds")}
