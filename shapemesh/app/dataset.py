@@ -47,7 +47,7 @@ def _refuse_replacing_another_dataset(dst: Path) -> None:
                              "you did not name (give -o OUT.h5, or remove it)")
 
 
-def generate_file(out=None, *, size, count: int, progress: Progress = no_progress, **settings) -> Generated:
+def generate_file(out=None, *, size: GridSize, count: int, progress: Progress = no_progress, **settings) -> Generated:
     """Generate a dataset of grids deformed by smooth Laplacian eigenmodes (or shell surfaces) at ``out`` (.h5).
 
     Parameters

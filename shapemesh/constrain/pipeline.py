@@ -43,7 +43,7 @@ from shapemesh.constrain.rigid import MOTION, MOTIONS, UP, Motion, fit_motion, t
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import proper_rotation
 from shapemesh.geometry.features import compute_features
-from shapemesh.mesh.grid import grid_faces, line_triples
+from shapemesh.mesh.grid import GridSize, grid_faces, line_triples
 from shapemesh.mesh.topology import GridMap, recognise_grid
 from shapemesh.shape_space import best_numbering
 
@@ -198,7 +198,7 @@ def rigid_part(V_in: np.ndarray, V_out: np.ndarray) -> Motion:
     return Motion(R, m - c, 1.0, c)
 
 
-def roughness(V: np.ndarray, size) -> float:
+def roughness(V: np.ndarray, size: GridSize) -> float:
     """RMS second difference along grid rows and columns over the mean edge length.
 
     A straight, evenly spaced grid line scores 0; a kink adds its turning.
