@@ -154,3 +154,13 @@ def test_the_run_record_form_is_todays():
     assert rect == (2, 4) and type(rect) is tuple and GridSize.plain(None) == 0
     for s in SIZES:
         assert GridSize.from_file(GridSize.plain(s)) == s
+
+
+@pytest.mark.parametrize("size, got", [(1, "1x1"), ((1, 65), "1x65"), ((70, 3), "3x70")])
+def test_the_store_refuses_a_size_outside_its_recipe_naming_the_parameter(tmp_path, size, got):
+    from shapemesh.store import build
+
+    with pytest.raises(ParameterError) as e:
+        build(size, root=tmp_path)
+    assert str(e.value) == f"size must be between 2 and 64 for the store's recipe (got {got})"
+    assert not (tmp_path / "models").exists()  # refused before any work
