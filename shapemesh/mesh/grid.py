@@ -15,7 +15,10 @@ It is the one home of the size's forms:
   spell it): :attr:`GridSize.label`;
 * the short form ``'8'`` / ``'7x12'`` (what a user gives ``--size``, and
   dataset file names): :attr:`GridSize.short`; :meth:`GridSize.parse` reads
-  ``'8'``, ``'12x7'``, ``'12X7'`` with the counts in the order written;
+  ``'8'``, ``'12x7'``, ``'12X7'`` with the counts in the order written
+  (``GridSize(12, 7)``); ``gen`` and the model store make a rectangle with its
+  longer side along x (:meth:`GridSize.landscape`), so ``--size 12x7`` is 7
+  rows of 12 quads, ``GridSize(7, 12)``, labelled ``7x12``;
 * the file form: an int ``n`` for a square grid (as every file and model of
   the first round wrote it), ``[M, N]`` otherwise, and 0 for a mesh that is no
   grid (in Python: ``None``): :meth:`GridSize.to_file`,
@@ -42,7 +45,9 @@ class GridSize(NamedTuple):
     """The size of an M x N quad grid: ``rows`` (M, along y) and ``cols`` (N, along x) of quads.
 
     A square grid is ``GridSize(n, n)``. Compare with a pair (``size == (3, 5)``);
-    an int is no size (``GridSize(4, 4) != 4``): read ints with :meth:`of`.
+    an int is no size (``GridSize(4, 4) != 4``, as a tuple's equality says): read
+    ints with :meth:`of`. A mesh that is no grid has no GridSize: ``None``
+    where a size may be missing (files write 0 for it).
     """
 
     rows: int
