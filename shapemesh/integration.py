@@ -18,6 +18,7 @@ from shapemesh.errors import ShapemeshError, mention
 from shapemesh.geometry.features import FeatureLayout
 from shapemesh.integrate.api import SOLVERS, Integration
 from shapemesh.integrate.api import integrate as solve_exactly
+from shapemesh.mesh.grid import GridSize
 
 # The network is imported where a method needs it: the CLI imports this module
 # for METHODS on every start, and the network's torch took 1.1-1.4 s to import
@@ -25,7 +26,7 @@ from shapemesh.integrate.api import integrate as solve_exactly
 METHODS = (*SOLVERS, "net", "net+gn")
 
 
-def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", size: int = 0,
+def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", size: GridSize | None = None,
               align: str = "grid", model=None, workers: int = 1, progress=None,
               inconsistent: bool = False) -> Integration:
     """Integrate a batch of feature vectors.
@@ -39,8 +40,9 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
     nv : int
         Number of vertices.
     method : {'gn', 'lm-thesis', 'net', 'net+gn'}
-    size : int
-        Grid size n when the layout is the canonical n x n grid's, else 0.
+    size : GridSize, optional
+        Grid size when the layout is the canonical M x N grid's, else None (an
+        int ``n``, a pair or 0 are read by :meth:`GridSize.optional`).
     align : str
         Canonical frame of the output ('grid' needs ``size``; 'pca' works for
         any mesh).
@@ -72,7 +74,7 @@ def integrate(features, layout: FeatureLayout, nv: int, *, method: str = "gn", s
     X = np.asarray(features)
     X = X[None] if X.ndim == 1 else X  # the network takes float32 as it is; gn sees the features' own dtype
     t0 = time.perf_counter()
-    check_layout(model, layout, size or None)
+    check_layout(model, layout, GridSize.optional(size))
     V = predict_vertices(model, X)
     if method == "net":  # the network already answers in its training data's canonical frame
         if progress:
