@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from shapemesh.app.common import Progress, check_output, file_kind, no_progress, weld_for
+from shapemesh.app.types import Options, Result
 from shapemesh.data.featurize import MeshFeatures, featurize_dataset, featurize_obj
 from shapemesh.data.generate import GenSettings, write_dataset
 from shapemesh.data.store import open_dataset, write_features, write_meshes
@@ -18,13 +19,42 @@ from shapemesh.mesh.grid import grid_shape, size_label
 from shapemesh.mesh.obj import MAX_COORDINATE, read_obj
 
 
+@dataclass(frozen=True)
+class GenOptions(Options):
+    """gen's options: where to write, and the dataset's settings.
+
+    Attributes
+    ----------
+    settings : GenSettings
+        The size, count, split, seed and deformation (:class:`~shapemesh.data.generate.GenSettings`).
+    out : Path, optional
+        The dataset (.h5) [default: :func:`default_dataset_name`, in the working folder, which may replace
+        only a dataset gen made].
+    """
+
+    settings: GenSettings
+    out: Path | None = None
+
+    def check(self) -> "GenOptions":
+        self.settings.check()
+        return self
+
+
 @dataclass
-class Generated:
-    """What :func:`generate_file` wrote: ``count`` meshes of ``settings.size`` (``label``), ``settings.val`` of them val."""
+class Generated(Result):
+    """What :func:`generate` wrote: ``count`` meshes of ``settings.size`` (``label``), ``settings.val`` of them val."""
 
     out: Path
     settings: GenSettings
     label: str
+
+    def summary(self) -> str:
+        count, val = self.settings.count, self.settings.val
+        return (f"wrote {self.out}: {count} meshes of {self.label} quads (rows x columns), {count - val} train, "
+                f"{val} val")
+
+    def to_json(self) -> dict:
+        return {"out": str(self.out), "size": self.label, "count": self.settings.count, "val": self.settings.val}
 
 
 def default_dataset_name(size) -> Path:
@@ -49,7 +79,7 @@ def _refuse_replacing_another_dataset(dst: Path) -> None:
 
 
 def generate_file(out=None, *, size, count: int, progress: Progress = no_progress, **settings) -> Generated:
-    """Generate a dataset of grids deformed by smooth Laplacian eigenmodes (or shell surfaces) at ``out`` (.h5).
+    """:func:`generate`, its options as keywords.
 
     Parameters
     ----------
@@ -69,7 +99,23 @@ def generate_file(out=None, *, size, count: int, progress: Progress = no_progres
     -------
     Generated
     """
-    s = GenSettings(size=size, count=count, **settings).check()
+    return generate(GenOptions(settings=GenSettings(size=size, count=count, **settings), out=out), progress)
+
+
+def generate(options: GenOptions, progress: Progress = no_progress) -> Generated:
+    """Generate a dataset of grids deformed by smooth Laplacian eigenmodes (or shell surfaces) (gen).
+
+    Parameters
+    ----------
+    options : GenOptions
+    progress : Progress
+
+    Returns
+    -------
+    Generated
+    """
+    s, out = options.check().settings, options.out
+    count = s.count
     if out is None:
         out = default_dataset_name(s.size)
         _refuse_replacing_another_dataset(out)
@@ -81,9 +127,32 @@ def generate_file(out=None, *, size, count: int, progress: Progress = no_progres
     return Generated(out=out, settings=s, label=label)
 
 
+@dataclass(frozen=True)
+class FeaturizeOptions(Options):
+    """featurize's options.
+
+    Attributes
+    ----------
+    src : Path
+        A dataset (.h5) or a quad mesh (.obj).
+    out : Path, optional
+        The output .h5 [default: the dataset itself, in place; for an OBJ the same name with .h5, which may
+        replace only an earlier featurize of that OBJ].
+    weld : float, optional
+        Merge an OBJ's vertices closer than this first.
+    float64 : bool
+        Store float64 features (default float32).
+    """
+
+    src: Path
+    out: Path | None = None
+    weld: float | None = None
+    float64: bool = False
+
+
 @dataclass
-class Featurized:
-    """What :func:`featurize_file` wrote.
+class Featurized(Result):
+    """What :func:`featurize` wrote.
 
     Attributes
     ----------
@@ -93,35 +162,57 @@ class Featurized:
     layout : FeatureLayout
     mesh : MeshFeatures or None
         For an OBJ input: the mesh and its features.
+    src : Path or None
+        The input.
+    float64 : bool
+        Whether the features were stored as float64.
     """
 
     out: Path
     count: int
     layout: FeatureLayout
     mesh: MeshFeatures | None = None
+    src: Path | None = None
+    float64: bool = False
+
+    def summary(self) -> str:
+        L = self.layout
+        if self.mesh is None:
+            return (f"wrote {self.out}: {self.count} x {L.dim} {'float64' if self.float64 else 'float32'} features "
+                    f"({L.n_lengths} lengths, {L.n_angles} angles)")
+        m = self.mesh
+        grid = f"a {m.grid.label} grid (rows x columns)" if m.grid else "not a grid"
+        return (f"wrote {self.out}: {L.dim} features ({L.n_lengths} lengths, {L.n_angles} angles) "
+                f"of {self.src.name} ({len(m.V)} vertices, {len(m.F)} quads, {grid})")
+
+    def to_json(self) -> dict:
+        L = self.layout
+        return {"out": str(self.out), "count": self.count, "features": L.dim, "lengths": L.n_lengths,
+                "angles": L.n_angles, "dtype": "float64" if self.float64 else "float32",
+                "grid": None if self.mesh is None or self.mesh.grid is None else self.mesh.grid.label}
 
 
 def featurize_file(src, out=None, *, weld: float | None = None, float64: bool = False,
                    progress: Progress = no_progress) -> Featurized:
-    """Edge lengths and dihedral angles of every mesh of a dataset, or of an OBJ quad mesh, into an .h5.
+    """:func:`featurize`, its options (:class:`FeaturizeOptions`) as arguments."""
+    return featurize(FeaturizeOptions(src=Path(src), out=None if out is None else Path(out), weld=weld,
+                                      float64=float64), progress)
+
+
+def featurize(options: FeaturizeOptions, progress: Progress = no_progress) -> Featurized:
+    """Edge lengths and dihedral angles of every mesh of a dataset, or of an OBJ quad mesh, into an .h5 (featurize).
 
     Parameters
     ----------
-    src : path
-        A dataset (.h5) or a quad mesh (.obj).
-    out : path, optional
-        The output .h5 [default: the dataset itself, in place; for an OBJ the same name with .h5, which may
-        replace only an earlier featurize of that OBJ].
-    weld : float, optional
-        Merge an OBJ's vertices closer than this first.
-    float64 : bool
-        Store float64 features (default float32).
+    options : FeaturizeOptions
+    progress : Progress
 
     Returns
     -------
     Featurized
     """
-    src = Path(src)
+    options.check()
+    src, out, weld, float64 = Path(options.src), options.out, options.weld, options.float64
     out = None if out is None else Path(out)
     kind = file_kind(src)
     weld_for(src, weld)
@@ -133,7 +224,7 @@ def featurize_file(src, out=None, *, weld: float | None = None, float64: bool = 
         check_output(dst, force_suffix=(".h5", ".hdf5"), makes=None if in_place else "dataset")
         with progress(count, "featurize") as advance:
             layout = featurize_dataset(src, dst, progress=advance, float64=float64)
-        return Featurized(out=dst, count=count, layout=layout)
+        return Featurized(out=dst, count=count, layout=layout, src=src, float64=float64)
     if kind == "obj":
         dst = out or src.with_suffix(".h5")
         check_output(dst, src, force_suffix=(".h5", ".hdf5"), makes="dataset")
@@ -141,7 +232,7 @@ def featurize_file(src, out=None, *, weld: float | None = None, float64: bool = 
             _refuse_replacing_another_file(dst, src)
         m = featurize_obj(src, weld)
         write_obj_features(dst, m, src, float64)
-        return Featurized(out=dst, count=1, layout=m.layout, mesh=m)
+        return Featurized(out=dst, count=1, layout=m.layout, mesh=m, src=src, float64=float64)
     what = "a training checkpoint" if kind == "ckpt" else "a model file"
     raise ShapemeshError(f"{src}: featurize reads a dataset (.h5) or a quad mesh (.obj), not {what}")
 
@@ -179,12 +270,58 @@ def write_obj_features(dst, m: MeshFeatures, src, float64: bool = False) -> None
             tmp_h5.unlink(missing_ok=True)
 
 
+@dataclass(frozen=True)
+class RenderOptions(Options):
+    """render's options.
+
+    Attributes
+    ----------
+    file : Path
+        An OBJ mesh or a dataset (.h5).
+    out : Path
+        The PNG.
+    index : tuple of int, optional
+        A dataset's meshes to draw [default: the first ``count``].
+    count : int
+        How many of a dataset's meshes to draw without ``index`` (at least 1).
+    title : str, optional
+        The figure's title.
+    weld : float, optional
+        Merge an OBJ's vertices closer than this first.
+    """
+
+    file: Path
+    out: Path
+    index: tuple[int, ...] | None = None
+    count: int = 8
+    title: str | None = None
+    weld: float | None = None
+
+
+@dataclass
+class Rendered(Result):
+    """What :func:`render` drew: the PNG."""
+
+    out: Path
+
+    def summary(self) -> str:
+        return f"wrote {self.out}"
+
+
 def render_file(file, out, *, index=None, count: int = 8, title: str | None = None,
                 weld: float | None = None) -> Path:
-    """Draw an OBJ mesh, or meshes of a dataset (``index``, else the first ``count``), to a PNG at ``out``."""
+    """:func:`render`, its options as arguments; the PNG's path."""
+    return render(RenderOptions(file=Path(file), out=Path(out), index=None if index is None else tuple(index),
+                                count=count, title=title, weld=weld)).out
+
+
+def render(options: RenderOptions) -> Rendered:
+    """Draw an OBJ mesh, or meshes of a dataset (``index``, else the first ``count``), to a PNG (render)."""
     from shapemesh import render as R  # matplotlib: only to draw
 
-    file, out = Path(file), Path(out)
+    options.check()
+    file, out, index, count = Path(options.file), Path(options.out), options.index, options.count
+    title, weld = options.title, options.weld
     check_output(out, file, force_suffix=(".png",))
     kind = file_kind(file)
     weld_for(file, weld)
@@ -212,4 +349,4 @@ def render_file(file, out, *, index=None, count: int = 8, title: str | None = No
         R.render_grid(V, F, out, titles=titles, ncols=min(4, len(idx)), title=title)
     else:
         raise ShapemeshError(f"{file}: render draws .obj meshes and .h5 datasets")
-    return out
+    return Rendered(out=out)

@@ -2,16 +2,56 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from shapemesh.app.common import file_kind, weld_for
+from shapemesh.app.tables import table_text
+from shapemesh.app.types import Options, Result
 from shapemesh.data.store import SCHEMA_VERSION, open_dataset
 from shapemesh.errors import ShapemeshError
 from shapemesh.mesh.grid import size_label
 from shapemesh.mesh.obj import read_obj
 from shapemesh.mesh.topology import recognise_grid
+
+
+@dataclass(frozen=True)
+class InfoOptions(Options):
+    """info's options: ``file`` (a .h5 dataset, .pt model, .ckpt training checkpoint or .obj mesh) and, for an
+    OBJ, ``weld`` (merge its vertices closer than this first)."""
+
+    file: Path
+    weld: float | None = None
+
+
+@dataclass
+class FileInfo(Result):
+    """What :func:`describe` found: ``rows`` of (name, value) about ``file``, in order (a name indented by two
+    spaces is a dataset setting)."""
+
+    file: Path
+    rows: list[tuple[str, str]]
+
+    def table(self):
+        """The rows as a rich table, titled by the file."""
+        from rich.table import Table
+
+        t = Table(show_header=False, title=str(self.file), title_justify="left")
+        for name, value in self.rows:
+            t.add_row(name, value)
+        return t
+
+    def summary(self, console=None) -> str:
+        """The table as ``console`` prints it (the CLI's stdout; without one, 80 plain columns)."""
+        return table_text(self.table(), console)
+
+
+def describe(options: InfoOptions) -> FileInfo:
+    """What a file holds (info): :func:`info`'s rows, with the file."""
+    options.check()
+    return FileInfo(file=Path(options.file), rows=info(options.file, weld=options.weld))
 
 
 def info(file, *, weld: float | None = None) -> list[tuple[str, str]]:

@@ -39,13 +39,11 @@ def gen(
                                  "eigen's."),
 ):
     """Generate a dataset of grids deformed by smooth Laplacian eigenmodes (or shell surfaces, --family)."""
-    from shapemesh.app.dataset import generate_file
+    from shapemesh.app.dataset import GenOptions, GenSettings, generate
 
-    g = generate_file(out, size=size, count=count, val=val, seed=seed, modes=modes, amplitude=amplitude,
-                      inplane=inplane, decay=decay, lam=lam, align=align, family=family, detail=detail,
-                      progress=progress_bar)
-    result(f"wrote {g.out}: {count} meshes of {g.label} quads (rows x columns), {count - g.settings.val} train, "
-           f"{g.settings.val} val")
+    settings = GenSettings(size=size, count=count, val=val, seed=seed, modes=modes, amplitude=amplitude,
+                           inplane=inplane, decay=decay, lam=lam, align=align, family=family, detail=detail)
+    result(generate(GenOptions(settings=settings, out=out), progress=progress_bar).summary())
 
 
 @command(app)
@@ -59,33 +57,18 @@ def featurize(
                                  "per mesh)."),
 ):
     """Edge lengths and dihedral angles of every mesh (lengths first, then angles)."""
-    from shapemesh.app.dataset import featurize_file
+    from shapemesh.app.dataset import FeaturizeOptions, featurize as featurize_
 
-    f = featurize_file(src, out, weld=weld, float64=float64, progress=progress_bar)
-    L = f.layout
-    if f.mesh is None:
-        result(f"wrote {f.out}: {f.count} x {L.dim} {'float64' if float64 else 'float32'} features "
-            f"({L.n_lengths} lengths, {L.n_angles} angles)")
-    else:
-        m = f.mesh
-        grid = f"a {m.grid.label} grid (rows x columns)" if m.grid else "not a grid"
-        result(f"wrote {f.out}: {L.dim} features ({L.n_lengths} lengths, {L.n_angles} angles) "
-            f"of {src.name} ({len(m.V)} vertices, {len(m.F)} quads, {grid})")
+    result(featurize_(FeaturizeOptions(src=src, out=out, weld=weld, float64=float64), progress=progress_bar).summary())
 
 
 @command(app)
 def info(file: Path = typer.Argument(..., help="A .h5 dataset, .pt model, .ckpt training checkpoint or .obj mesh."),
          weld: float = typer.Option(None, "--weld", metavar="TOL", help=WELD_HELP)):
     """What a file holds; for an OBJ its grid size and which vertices form row 0 and column 0."""
-    from rich.table import Table
+    from shapemesh.app.info import InfoOptions, describe
 
-    from shapemesh.app.info import info as rows_of
-
-    rows = rows_of(file, weld=weld)
-    t = Table(show_header=False, title=str(file), title_justify="left")
-    for name, value in rows:
-        t.add_row(name, value)
-    out_console.print(t)
+    result(describe(InfoOptions(file=file, weld=weld)).summary(out_console))
 
 
 @command(app)
@@ -98,7 +81,7 @@ def render(
     weld: float = typer.Option(None, "--weld", metavar="TOL", help=WELD_HELP),
 ):
     """Draw a mesh, or samples of a dataset, to a PNG."""
-    from shapemesh.app.dataset import render_file
+    from shapemesh.app.dataset import RenderOptions, render as render_
 
-    render_file(file, out, index=index, count=count, title=title, weld=weld)
-    result(f"wrote {out}")
+    result(render_(RenderOptions(file=file, out=out, index=tuple(index) if index else None, count=count, title=title,
+                                 weld=weld)).summary())
