@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -9,6 +10,8 @@ from typing import Callable
 import numpy as np
 
 from shapemesh.app.common import Progress, cap_workers, check_output, no_progress, silent, weld_for, write_json
+from shapemesh.app.tables import table_text
+from shapemesh.app.types import Options, Result
 from shapemesh.user_mesh import UserMesh
 from shapemesh.data.featurize import mesh_features
 from shapemesh.data.store import DatasetWriter, open_dataset, write_meshes
@@ -64,9 +67,57 @@ def check_method(method: str) -> str:
     return method
 
 
+@dataclass(frozen=True)
+class IntegrateOptions(Options):
+    """integrate's options.
+
+    Attributes
+    ----------
+    src : Path
+        A featurized dataset (.h5) or a quad mesh (.obj). A grid OBJ is
+        integrated in the canonical numbering and written in the file's.
+    out : Path
+        .h5 (all meshes, with ``source_index`` and ``residual``) or .obj (one mesh).
+    method : str
+        One of :data:`~shapemesh.integrate.api.METHODS`.
+    model : Path, optional
+        Integration network for net and net+gn [default: the model store's for the grid size].
+    split, index, limit
+        A dataset's meshes: ``split`` ('all', 'train', 'val'), one of them
+        (``index``) or its first ``limit``.
+    workers : int
+        Processes for gn (0: auto).
+    device : str
+        'auto', 'cpu' or 'cuda' (the network).
+    weld : float, optional
+        Merge an OBJ's vertices closer than this first.
+    """
+
+    src: Path
+    out: Path
+    method: str = "gn"
+    model: Path | None = None
+    split: str = "all"
+    index: int | None = None
+    limit: int | None = None
+    workers: int = 0
+    device: str = "auto"
+    weld: float | None = None
+
+    def check(self) -> "IntegrateOptions":
+        check_method(self.method)
+        if self.workers < 0:
+            raise ParameterError("workers", f"must be 0 (auto) or more (got {self.workers})")
+        if self.limit is not None and self.limit < 1:
+            raise ParameterError("limit", f"must be at least 1 (got {self.limit})")
+        if self.limit is not None and self.index is not None:
+            raise ShapemeshError("--index picks one mesh and --limit the first meshes: give one of them")
+        return self
+
+
 @dataclass
-class Integrated:
-    """What :func:`integrate_file` wrote.
+class Integrated(Result):
+    """What :func:`integrate_meshes` wrote.
 
     Attributes
     ----------
@@ -77,38 +128,43 @@ class Integrated:
         Integration time, all meshes.
     residual : (count,) array or None
         Least-squares residual per mesh (None for the network alone).
+    method : str
+        The method that integrated them.
     """
 
     out: Path
     count: int
     seconds: float
     residual: np.ndarray | None
+    method: str = ""
+
+    def summary(self) -> str:
+        res = "" if self.residual is None else f", max residual {np.max(self.residual):.3g}"
+        return (f"wrote {self.out}: {self.count} mesh(es) by {self.method} in {self.seconds:.2f} s "
+                f"({1e3 * self.seconds / self.count:.2f} ms per mesh{res})")
+
+    def to_json(self) -> dict:
+        return {"out": str(self.out), "count": self.count, "method": self.method, "seconds": self.seconds,
+                "max_residual": None if self.residual is None else float(np.max(self.residual))}
 
 
 def integrate_file(src, out, *, method: str = "gn", model=None, split: str = "all", index: int | None = None,
                    limit: int | None = None, workers: int = 0, device: str = "auto", weld: float | None = None,
                    progress: Progress = no_progress, say: Callable[[str], None] = silent,
                    block: int | None = None) -> Integrated:
-    """Integrate an OBJ mesh's or a featurized dataset's features back to vertices; write .obj or .h5.
+    """:func:`integrate_meshes`, its options (:class:`IntegrateOptions`) as arguments."""
+    options = IntegrateOptions(src=Path(src), out=Path(out), method=method, model=model, split=split, index=index,
+                               limit=limit, workers=workers, device=device, weld=weld)
+    return integrate_meshes(options, progress=progress, say=say, block=block)
+
+
+def integrate_meshes(options: IntegrateOptions, *, progress: Progress = no_progress,
+                     say: Callable[[str], None] = silent, block: int | None = None) -> Integrated:
+    """Integrate an OBJ mesh's or a featurized dataset's features back to vertices; write .obj or .h5 (integrate).
 
     Parameters
     ----------
-    src : path
-        A featurized dataset (.h5) or a quad mesh (.obj). A grid OBJ is
-        integrated in the canonical numbering and written in the file's.
-    out : path
-        .h5 (all meshes, with ``source_index`` and ``residual``) or .obj (one mesh).
-    method : str
-        One of :data:`~shapemesh.integrate.api.METHODS`.
-    model : path, optional
-        Integration network for net and net+gn [default: the model store's for the grid size].
-    split, index, limit
-        A dataset's meshes: ``split`` ('all', 'train', 'val'), one of them
-        (``index``) or its first ``limit``.
-    workers : int
-        Processes for gn (0: auto).
-    weld : float, optional
-        Merge an OBJ's vertices closer than this first.
+    options : IntegrateOptions
     progress : Progress
         ``progress(total, description)`` context yielding ``advance(k)``.
     say : callable(str)
@@ -120,22 +176,16 @@ def integrate_file(src, out, *, method: str = "gn", model=None, split: str = "al
     -------
     Integrated
     """
-    src, out = Path(src), Path(out)
-    check_method(method)
-    if workers < 0:
-        raise ParameterError("workers", f"must be 0 (auto) or more (got {workers})")
-    if limit is not None and limit < 1:
-        raise ParameterError("limit", f"must be at least 1 (got {limit})")
-    if limit is not None and index is not None:
-        raise ShapemeshError("--index picks one mesh and --limit the first meshes: give one of them")
+    o = options.check()
+    src, out, method, model, device = Path(o.src), Path(o.out), o.method, o.model, o.device
     check_output(out, src, force_suffix=(".h5", ".hdf5", ".obj", ".3dm"),
                  makes=None if out.suffix.lower() in (".obj", ".3dm") else "integrated")
-    weld_for(src, weld)
+    weld_for(src, o.weld)
     net = load_integrator(model, device) if method in ("net", "net+gn") else unused_model(model)
-    kw = dict(method=method, net=net, workers=workers, device=device, progress=progress, say=say)
+    kw = dict(method=method, net=net, workers=o.workers, device=device, progress=progress, say=say)
     if src.suffix.lower() in (".obj", ".3dm"):
-        return _integrate_obj(src, out, weld=weld, **kw)
-    return _integrate_dataset(src, out, split=split, index=index, limit=limit, block=block or BLOCK, **kw)
+        return _integrate_obj(src, out, weld=o.weld, **kw)
+    return _integrate_dataset(src, out, split=o.split, index=o.index, limit=o.limit, block=block or BLOCK, **kw)
 
 
 def _integrate_obj(src: Path, out: Path, *, method, net, workers, device, weld, progress, say) -> Integrated:
@@ -169,7 +219,7 @@ def _integrate_obj(src: Path, out: Path, *, method, net, workers, device, weld, 
     else:
         write_meshes(out, V, F, size=size if perm is None else 0, settings={"integrated_from": str(src),
                      "method": method, "align": align}, source_index=np.arange(1), residual=r.residual)
-    return Integrated(out=out, count=1, seconds=r.seconds, residual=r.residual)
+    return Integrated(out=out, count=1, seconds=r.seconds, residual=r.residual, method=method)
 
 
 def _integrate_dataset(src: Path, out: Path, *, method, net, split, index, limit, workers, device, progress, say,
@@ -204,7 +254,7 @@ def _integrate_dataset(src: Path, out: Path, *, method, net, split, index, limit
             if want_obj:
                 (_, r), = blocks()
                 write_obj(out, r.V[0], F, header=f"shapemesh integrate --method {method} {src.name}")
-                return Integrated(out=out, count=1, seconds=r.seconds, residual=r.residual)
+                return Integrated(out=out, count=1, seconds=r.seconds, residual=r.residual, method=method)
             seconds, parts = 0.0, []
             with DatasetWriter(out, len(idx), F, size=size, settings={
                     "integrated_from": str(src), "method": method, "align": align}) as w:
@@ -215,59 +265,122 @@ def _integrate_dataset(src: Path, out: Path, *, method, net, split, index, limit
                 residual = None if parts[0] is None else np.concatenate(parts)
                 w.set_split(np.arange(len(idx)), np.arange(0))
                 w.set_per_mesh(source_index=idx, residual=residual)
-    return Integrated(out=out, count=len(idx), seconds=seconds, residual=residual)
+    return Integrated(out=out, count=len(idx), seconds=seconds, residual=residual, method=method)
+
+
+@dataclass(frozen=True)
+class EvalOptions(Options):
+    """eval's options.
+
+    Attributes
+    ----------
+    data : Path
+        A featurized dataset (.h5).
+    methods : tuple of str
+        From :data:`~shapemesh.integrate.api.METHODS`.
+    model : Path, optional
+        Integration network, for net and net+gn.
+    split, limit
+        The meshes: 'val', 'train' or 'all'; the first ``limit``.
+    workers : int
+        Processes for gn and net+gn (0: auto).
+    device : str
+        'auto', 'cpu' or 'cuda' (the network).
+    json_out : Path, optional
+        Also write the rows as JSON ('-': no file; the summary is the JSON).
+    """
+
+    data: Path
+    methods: tuple[str, ...] = ("gn", "lm-thesis")
+    model: Path | None = None
+    split: str = "val"
+    limit: int | None = None
+    workers: int = 0
+    device: str = "auto"
+    json_out: Path | None = None
+
+    def check(self) -> "EvalOptions":
+        for m in self.methods:
+            check_method(m)
+        if not self.methods:
+            raise ShapemeshError("--methods is empty")
+        if self.limit is not None and self.limit < 1:
+            raise ParameterError("limit", f"must be at least 1 (got {self.limit})")
+        return self
 
 
 @dataclass
-class Evaluation:
-    """What :func:`evaluate_file` measured: the scores per method, and the JSON rows written (if any)."""
+class Evaluation(Result):
+    """What :func:`evaluate_methods` measured: the scores per method, and the JSON rows written (if any)."""
 
     scores: list[MethodScore]
     rows: list[dict]
+    data: Path | None = None
+    split: str = "val"
+    json_out: Path | None = None
+
+    def table(self):
+        """The scores as a rich table, titled by the dataset, the split and the meshes."""
+        from rich.table import Table
+
+        t = Table(title=f"{self.data} ({self.split}, {self.scores[0].meshes} meshes)", title_justify="left")
+        for col in ("method", "MSE (canonical)", "MSE (aligned)", "max aligned", "outliers", "ms / mesh"):
+            t.add_column(col, justify="left" if col == "method" else "right")
+        for s in self.scores:
+            t.add_row(s.method, f"{s.mse:.3e}", f"{s.mse_aligned:.3e}", f"{s.max_mse_aligned:.3e}",
+                      f"{s.outliers}", f"{s.ms_per_mesh:.2f}")
+        return t
+
+    def summary(self, console=None) -> str:
+        """The JSON rows (for ``json_out`` '-'), else the table as ``console`` prints it, and the file written."""
+        if self.json_out is not None and str(self.json_out) == "-":
+            return json.dumps(self.rows, indent=2)
+        text = table_text(self.table(), console)
+        return text if self.json_out is None else f"{text}\nwrote {self.json_out}"
+
+    def to_json(self) -> dict:
+        return {"data": str(self.data), "split": self.split, "rows": self.rows}
 
 
 def evaluate_file(data, methods, *, model=None, split: str = "val", limit: int | None = None, workers: int = 0,
                   device: str = "auto", json_out=None, progress: Progress = no_progress,
                   say: Callable[[str], None] = silent) -> Evaluation:
-    """Integration error per method on a split of a featurized dataset (the thesis's Figure 6.2).
+    """:func:`evaluate_methods`, its options (:class:`EvalOptions`) as arguments."""
+    options = EvalOptions(data=Path(data), methods=tuple(methods), model=model, split=split, limit=limit,
+                          workers=workers, device=device, json_out=json_out)
+    return evaluate_methods(options, progress=progress, say=say)
+
+
+def evaluate_methods(options: EvalOptions, *, progress: Progress = no_progress,
+                     say: Callable[[str], None] = silent) -> Evaluation:
+    """Integration error per method on a split of a featurized dataset, like the thesis's Figure 6.2 (eval).
 
     Parameters
     ----------
-    data : path
-        A featurized dataset (.h5).
-    methods : list of str
-        From :data:`~shapemesh.integrate.api.METHODS`.
-    model : path, optional
-        Integration network, for net and net+gn.
-    split, limit
-        The meshes: 'val', 'train' or 'all'; the first ``limit``.
-    json_out : path, optional
-        Also write the rows as JSON ('-': no file; the caller prints ``rows``).
+    options : EvalOptions
+    progress : Progress
+    say : callable(str)
+        Notes (workers capped).
 
     Returns
     -------
     Evaluation
     """
-    names = list(methods)
-    for m in names:
-        check_method(m)
-    if not names:
-        raise ShapemeshError("--methods is empty")
-    if limit is not None and limit < 1:
-        raise ParameterError("limit", f"must be at least 1 (got {limit})")
+    o = options.check()
+    data, names, model, split, limit, json_out = o.data, list(o.methods), o.model, o.split, o.limit, o.json_out
     to_file = json_out is not None and str(json_out) != "-"
     if to_file:
         check_output(json_out, data, force_suffix=(".json",))
-    net = load_integrator(model, device) if {"net", "net+gn"} & set(names) else unused_model(model)
+    net = load_integrator(model, o.device) if {"net", "net+gn"} & set(names) else unused_model(model)
     if net is None and {"net", "net+gn"} & set(names):
         raise ShapemeshError("methods net and net+gn need --model INT.pt")
     with open_dataset(data) as ds:
         n = len(ds.split(split)) if limit is None else min(limit, len(ds.split(split)))
-    workers = cap_workers(workers, n, say) or auto_workers(n)
+    workers = cap_workers(o.workers, n, say) or auto_workers(n)
     with progress(n * len(names), "eval") as advance:
         scores = evaluate(data, names, model=net, split=split, limit=limit, workers=workers,
                           progress=lambda m, k: advance(k))
     rows = scores_json(scores)
     if to_file:
         write_json(json_out, rows)
-    return Evaluation(scores=scores, rows=rows)
+    return Evaluation(scores=scores, rows=rows, data=data, split=split, json_out=json_out)

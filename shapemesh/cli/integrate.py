@@ -5,15 +5,13 @@ The app module is imported inside each command: it loads h5py, which ``--help`` 
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
-import numpy as np
 import typer
 
+from shapemesh.app.choices import METHODS
 from shapemesh.cli import app
 from shapemesh.cli.common import WELD_HELP, command, out_console, progress_bar, result, say
-from shapemesh.integrate.api import METHODS
 
 
 @command(app)
@@ -34,13 +32,11 @@ def integrate(
     weld: float = typer.Option(None, "--weld", metavar="TOL", help=WELD_HELP),
 ):
     """Features back to vertex positions, in the canonical frame (centred, aligned as gen aligns)."""
-    from shapemesh.app.integrate import integrate_file
+    from shapemesh.app.integrate import IntegrateOptions, integrate_meshes
 
-    r = integrate_file(src, out, method=method, model=model, split=split, index=index, limit=limit, workers=workers,
-                       device=device, weld=weld, progress=progress_bar, say=say)
-    res = "" if r.residual is None else f", max residual {np.max(r.residual):.3g}"
-    result(f"wrote {out}: {r.count} mesh(es) by {method} in {r.seconds:.2f} s "
-        f"({1e3 * r.seconds / r.count:.2f} ms per mesh{res})")
+    options = IntegrateOptions(src=src, out=out, method=method, model=model, split=split, index=index, limit=limit,
+                               workers=workers, device=device, weld=weld)
+    result(integrate_meshes(options, progress=progress_bar, say=say).summary())
 
 
 @command(app, "eval")
@@ -56,22 +52,9 @@ def eval_(
     json_out: Path = typer.Option(None, "--json", help="Also write the table as JSON ('-': stdout only)."),
 ):
     """Integration error per method, like the thesis's Figure 6.2 (MSE, aligned MSE, outliers, time)."""
-    from rich.table import Table
+    from shapemesh.app.integrate import EvalOptions, evaluate_methods
 
-    from shapemesh.app.integrate import evaluate_file
-
-    names = [m.strip() for m in methods.split(",") if m.strip()]
-    e = evaluate_file(data, names, model=model, split=split, limit=limit, workers=workers, device=device,
-                      json_out=json_out, progress=progress_bar, say=say)
-    if json_out is not None and str(json_out) == "-":
-        print(json.dumps(e.rows, indent=2))
-        return
-    t = Table(title=f"{data} ({split}, {e.scores[0].meshes} meshes)", title_justify="left")
-    for col in ("method", "MSE (canonical)", "MSE (aligned)", "max aligned", "outliers", "ms / mesh"):
-        t.add_column(col, justify="left" if col == "method" else "right")
-    for s in e.scores:
-        t.add_row(s.method, f"{s.mse:.3e}", f"{s.mse_aligned:.3e}", f"{s.max_mse_aligned:.3e}",
-                  f"{s.outliers}", f"{s.ms_per_mesh:.2f}")
-    out_console.print(t)
-    if json_out is not None:
-        result(f"wrote {json_out}")
+    names = tuple(m.strip() for m in methods.split(",") if m.strip())
+    options = EvalOptions(data=data, methods=names, model=model, split=split, limit=limit, workers=workers,
+                          device=device, json_out=json_out)
+    result(evaluate_methods(options, progress=progress_bar, say=say).summary(out_console))
