@@ -222,7 +222,7 @@ def _lock(path: Path, on_wait=None):
 
 
 def build(size, *, family: str = FAMILY, recipe: BuildRecipe | None = None, seed: int = 0,
-          device: str = "auto", force: bool = False, progress: bool = True, root: Path | None = None,
+          device: str = "auto", force: bool = False, progress=None, root: Path | None = None,
           say=None) -> dict:
     """Build the store's model for grids of ``size`` (data, integrator, autoencoder).
 
@@ -237,6 +237,8 @@ def build(size, *, family: str = FAMILY, recipe: BuildRecipe | None = None, seed
         Seeds the data and both trainings: the same seed gives the same model.
     force : bool
         Rebuild an entry that exists.
+    progress : callable, optional
+        Told of each training's epochs (:func:`shapemesh.nn.train.fit`'s ``progress``).
     say : callable(str), optional
         Where the stage lines go.
 

@@ -11,14 +11,15 @@ from typing import Callable, ContextManager
 from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.fileio import atomic_path, check_writable, existing_file
 
-# A progress callback: ``progress(total, description)`` opens a context that yields ``advance(k=1)``.
-Progress = Callable[[int, str], ContextManager[Callable[..., None]]]
+# A progress callback: ``progress(total, description)`` opens a context that yields ``advance(k=1)``. Training
+# (shapemesh.nn.train.fit) also gives ``done=`` (steps already behind, on resume) and ``advance(description=)``.
+Progress = Callable[..., ContextManager[Callable[..., None]]]
 
 
 @contextlib.contextmanager
-def no_progress(total: int, description: str):
+def no_progress(total: int, description: str, done: int = 0):
     """The default :data:`Progress`: says nothing."""
-    yield lambda k=1: None
+    yield lambda k=1, description=None: None
 
 
 def silent(message: str) -> None:

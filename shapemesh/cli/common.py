@@ -216,24 +216,24 @@ def _hdf5_write_failed(info) -> bool:
 
 
 @contextlib.contextmanager
-def progress_bar(total: int, description: str):
-    """Progress on stderr; yields ``advance(k)``.
+def progress_bar(total: int, description: str, done: int = 0):
+    """Progress on stderr (the app's Progress); yields ``advance(k=1, description=None)``.
 
     On a terminal a rich bar; otherwise (a log file, a pipe, CI) a line when
     the stage starts, a line at every tenth of it and one when it ends, so a
     long run in a log says where it is and a finished one how long each stage
-    took.
+    took. ``done`` steps are behind already (a resumed training's epochs).
     """
     if not err_console.is_terminal:
-        with _progress_log(total, description) as advance:
+        with _progress_log(total, description, done) as advance:
             yield advance
         return
     columns = [TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                TimeElapsedColumn(), TextColumn("left"), TimeRemainingColumn()]
     with Progress(*columns, console=err_console, transient=False) as p:
-        task = p.add_task(description, total=total)
+        task = p.add_task(description, total=total, completed=done)
         try:
-            yield lambda k=1: p.advance(task, k)
+            yield lambda k=1, description=None: p.update(task, advance=k, description=description)
         except BaseException:
             # On an error the bar goes: the error is the one line the user sees.
             p.live.transient = True
@@ -241,24 +241,34 @@ def progress_bar(total: int, description: str):
 
 
 @contextlib.contextmanager
-def _progress_log(total: int, description: str, every: float = 5.0):
+def _progress_log(total: int, description: str, done: int = 0, every: float = 5.0):
     """:func:`progress_bar` for a stderr that is no terminal: a line at each tenth (at most one per ``every``
     seconds) and one when the stage ends. None before the first tenth, so an input refused at the start
-    still gives its one line alone."""
+    still gives its one line alone.
+
+    A stage that tells its state in its description (training: each epoch's losses) has that description
+    logged instead, at each tenth and at the last step, with the seconds so far.
+    """
     import time
 
-    start = time.perf_counter()
-    done, shown = [0], [0, start]
+    stage, start = description, time.perf_counter()
+    count, shown, told = [done], [0, start], [10 * done // max(total, 1), False]
 
-    def advance(k: int = 1):
-        done[0] += k
-        tenth, now = 10 * done[0] // max(total, 1), time.perf_counter()
-        if tenth > shown[0] and done[0] < total and now - shown[1] >= every:
+    def advance(k: int = 1, description: str | None = None):
+        count[0] += k
+        tenth, now = 10 * count[0] // max(total, 1), time.perf_counter()
+        if description is not None:
+            told[1] = True
+            if tenth > told[0] or count[0] == total:
+                told[0] = tenth
+                say(f"{description} ({now - start:.0f} s)")
+        elif tenth > shown[0] and count[0] < total and now - shown[1] >= every:
             shown[:] = [tenth, now]
-            say(f"{description}: {done[0]}/{total} after {now - start:.0f} s")
+            say(f"{stage}: {count[0]}/{total} after {now - start:.0f} s")
 
     yield advance
-    say(f"{description}: {done[0]}/{total} done in {time.perf_counter() - start:.1f} s")
+    if not told[1]:
+        say(f"{stage}: {count[0]}/{total} done in {time.perf_counter() - start:.1f} s")
 
 
 def _print(message: str, stream) -> None:

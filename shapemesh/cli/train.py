@@ -10,7 +10,7 @@ from typing import Literal
 
 import typer
 
-from shapemesh.cli.common import Group, command, exit_codes_help, result
+from shapemesh.cli.common import Group, command, exit_codes_help, progress_bar, result
 
 train_app = typer.Typer(help="Train the networks: the integration network (features -> vertices) and the "
                         "autoencoder (features -> latent -> features).\n\n" + exit_codes_help(),
@@ -40,17 +40,13 @@ def integrator(
                                  "replaced); without --resume or --restart such a run is refused."),
 ):
     """Train the integration network (features -> vertices in the canonical frame) on a featurized dataset."""
-    from shapemesh.app.train import train_integrator_file
-    from shapemesh.nn.distributed import is_main
-    from shapemesh.nn.train import side_files
+    from shapemesh.app.train import TrainIntegratorOptions, fit_integrator
 
-    s = train_integrator_file(data, out, epochs=epochs, batch_size=batch_size, lr=lr, recipe=recipe, seed=seed,
-                              device=device, resume=resume, restart=restart, progress=True)
-    files = side_files(out)
-    if is_main():  # under torchrun, rank 0 speaks for all
-        result(f"wrote {out}: validation MSE {s['val_mse']:.3g} in the canonical frame "
-            f"({100 * s['ratio']:.2f}% of the mean shape's {s['mean_shape_mse']:.3g}), "
-            f"{s['epochs']} epochs in {s['seconds']:.0f} s; losses in {files['csv']} and {files['png']}")
+    r = fit_integrator(TrainIntegratorOptions(data=data, out=out, epochs=epochs, batch_size=batch_size, lr=lr,
+                                              recipe=recipe, seed=seed, device=device, resume=resume,
+                                              restart=restart), progress=progress_bar)
+    if r.main:  # under torchrun, rank 0 speaks for all
+        result(r.summary())
 
 
 @command(train_app, "autoencoder")
@@ -77,16 +73,11 @@ def autoencoder(
     restart: bool = typer.Option(False, "--restart", help="Start over when OUT.ckpt holds an earlier run."),
 ):
     """Train the feature autoencoder (features -> latent -> features) over a frozen integration network."""
-    from shapemesh.app.train import train_autoencoder_file
-    from shapemesh.nn.distributed import is_main
-    from shapemesh.nn.train import side_files
+    from shapemesh.app.train import TrainAutoencoderOptions, fit_autoencoder
 
-    s = train_autoencoder_file(data, integrator_path, out, recipe=recipe, epochs=epochs, batch_size=batch_size,
-                               lr=lr, latent=latent, schedule=schedule, seed=seed, device=device, resume=resume,
-                               restart=restart)
-    files = side_files(out)
-    if is_main():
-        result(f"wrote {out}: validation feature MSE {s['val_feature_mse']:.3g} (standardised, epoch "
-            f"{s['best_epoch']}{' kept' if recipe == 'improved' else ''}), shape error of a reconstruction through "
-            f"the network {100 * s.get('val_shape_error', float('nan')):.2f}% of the diagonal, {s['epochs']} epochs "
-            f"in {s['seconds']:.0f} s; losses in {files['csv']} and {files['png']}")
+    r = fit_autoencoder(TrainAutoencoderOptions(data=data, integrator=integrator_path, out=out, recipe=recipe,
+                                                epochs=epochs, batch_size=batch_size, lr=lr, latent=latent,
+                                                schedule=schedule, seed=seed, device=device, resume=resume,
+                                                restart=restart), progress=progress_bar)
+    if r.main:
+        result(r.summary())

@@ -124,7 +124,7 @@ def train_autoencoder(data_path, integrator_path, out_path, *, recipe: str | Aut
                       epochs: int | None = None, batch_size: int | None = None, lr: float | None = None,
                       latent: int | None = None, hidden: int | None = None, layers: int | None = None,
                       schedule: str | None = None, seed: int = 0, device="auto", resume: bool = False,
-                      progress: bool = True, on_epoch=None, plot=None) -> dict:
+                      progress=None, on_epoch=None, plot=None) -> dict:
     """Train a feature autoencoder on a featurized dataset and write ``out_path``.
 
     Parameters
@@ -144,7 +144,8 @@ def train_autoencoder(data_path, integrator_path, out_path, *, recipe: str | Aut
     device : 'auto', 'cpu' or 'cuda'
     resume : bool
         Continue from ``OUT.ckpt``.
-    progress : bool
+    progress : callable, optional
+        Told of the epochs (:func:`shapemesh.nn.train.fit`'s ``progress``); without it nothing is shown.
     on_epoch : callable(epoch, history), optional
         Called after each epoch's checkpoint is written.
     plot : callable(curves, path, title=...), optional

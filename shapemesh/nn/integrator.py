@@ -160,7 +160,7 @@ def vertex_loss(model: IntegrationNet, features: torch.Tensor, vertices: torch.T
 
 def train_integrator(data_path, out_path, *, epochs: int | None = None, batch_size: int | None = None,
                      lr: float | None = None, recipe: str | Recipe = "improved", seed: int = 0, device="auto",
-                     resume: bool = False, progress: bool = True, on_epoch: Callable | None = None,
+                     resume: bool = False, progress=None, on_epoch: Callable | None = None,
                      plot: Callable | None = None) -> dict:
     """Train an integration network on a featurized dataset and write ``out_path``.
 
@@ -179,7 +179,8 @@ def train_integrator(data_path, out_path, *, epochs: int | None = None, batch_si
     device : 'auto', 'cpu', 'cuda' or torch.device
     resume : bool
         Continue from ``OUT.ckpt``.
-    progress : bool
+    progress : callable, optional
+        Told of the epochs (:func:`shapemesh.nn.train.fit`'s ``progress``); without it nothing is shown.
     on_epoch : callable(epoch, history), optional
         Called after each epoch's checkpoint is written.
     plot : callable(curves, path, title=...), optional

@@ -24,18 +24,16 @@ Files beside the model ``OUT.pt``:
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import math
-import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable
 
 import torch
-from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from torch import nn
 
 from shapemesh.errors import ParameterError, ShapemeshError
@@ -46,6 +44,15 @@ from shapemesh.nn.distributed import Group
 
 SCHEDULES = ("constant", "cosine", "onecycle")
 PLOT_EVERY_S = 60.0
+
+
+# fit's progress callback (the application's Progress, shapemesh.app.common): ``progress(total, description,
+# done=0)`` opens a context over ``total`` steps of which ``done`` are behind (a resumed run's epochs); it yields
+# ``advance(k=1, description=None)``, k steps more and, when given, the stage's new description. Training draws
+# nothing itself: whoever calls it decides how progress is shown (the CLI: a rich bar on stderr).
+@contextlib.contextmanager
+def _no_progress(total: int, description: str, done: int = 0):
+    yield lambda k=1, description=None: None
 
 
 @dataclass
@@ -223,7 +230,7 @@ def _restore(ckpt_path: Path, run: dict, cfg: FitConfig, model, optimiser,
 
 
 def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitConfig, *, out,
-        device: torch.device, run: dict | None = None, resume: bool = False, progress: bool = True,
+        device: torch.device, run: dict | None = None, resume: bool = False, progress: Callable | None = None,
         title: str = "", batch: Callable | None = None, on_epoch: Callable | None = None,
         plot: Callable | None = None) -> History:
     """Train ``model`` with Adam on ``loss_fn``: the one training loop.
@@ -247,10 +254,13 @@ def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitC
         Continue from ``OUT.ckpt`` if it exists (else start afresh). On the
         CPU the resumed run ends with exactly the weights of an uninterrupted
         one.
-    progress : bool
-        A rich progress bar on stderr.
+    progress : callable(total, description, done=0), optional
+        Told of the epochs (see ``_no_progress``): opened over ``cfg.epochs`` with the epochs a resumed run has
+        behind it, advanced once per epoch with a description that carries the losses (``integrator 8x8
+        improved epoch 3/200 train 1.2e-04 val 1.5e-04``); e.g. the application's Progress. Without it (or
+        False) nothing is shown.
     title : str
-        For the progress bar and the plot.
+        For the progress's description and the plot.
     batch : callable(idx) -> tuple of tensors, optional
         Builds the training batch of rows ``idx`` (a tensor of indices into
         ``train``) instead of indexing each tensor of ``train``, e.g.
@@ -279,7 +289,6 @@ def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitC
     cfg.check()
     ranks = distributed.start(device)  # None for a plain run, which never touches torch.distributed
     main = ranks is None or ranks.main
-    progress = progress and main
     files = side_files(out)
     run = run or {}
     n_train = len(train[0])
@@ -299,9 +308,10 @@ def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitC
     net = ranks.wrap(model) if ranks else model
     seconds0 = history.seconds[-1] if history.seconds else 0.0
     t0, last_plot = time.perf_counter(), time.perf_counter()
+    # A resumed run that had finished trains nothing: nothing to show either.
+    show = progress if (progress and main and start < cfg.epochs) else _no_progress
 
-    bar = _Bar(progress, cfg.epochs, start, title)
-    with bar:
+    with show(cfg.epochs, f"{title} epoch {start}/{cfg.epochs}".strip(), done=start) as advance:
         for epoch in range(start, cfg.epochs):
             model.train()
             perm = torch.randperm(n_train, generator=shuffle).to(device)
@@ -359,7 +369,7 @@ def fit(model: nn.Module, loss_fn: Callable, train: tuple, val: tuple, cfg: FitC
                 if time.perf_counter() - last_plot > PLOT_EVERY_S:
                     _plot(history, files["png"], title, plot)
                     last_plot = time.perf_counter()
-            bar.update(epoch + 1, history)
+            advance(1, description=_epoch_text(title, epoch + 1, cfg.epochs, history))
             if on_epoch:
                 on_epoch(epoch + 1, history)
     if not history.epoch:  # nothing ran and nothing was restored: cannot happen with epochs >= 1
@@ -387,51 +397,11 @@ def _shard_loss(group: Group, net, loss_fn, idx: torch.Tensor, train: tuple, bat
     return loss_fn(net, *rows), n
 
 
-class _Bar:
-    """Progress over epochs whose description carries the losses; silent when off.
-
-    On a terminal a rich bar; otherwise (a log file, a pipe, CI) a line at each
-    tenth of the epochs and at the last, so a long training in a log says where
-    it is.
-    """
-
-    def __init__(self, enabled: bool, epochs: int, start: int, title: str):
-        self.enabled, self.epochs, self.start, self.title = enabled, epochs, start, title
-        self.progress = None
-        self.console = Console(stderr=True) if enabled else None
-        self.tenth = 10 * start // max(epochs, 1)
-        self.t0 = time.perf_counter()
-
-    def __enter__(self):
-        if self.enabled and self.console.is_terminal:
-            self.progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                                     TimeElapsedColumn(), TextColumn("left"), TimeRemainingColumn(),
-                                     console=self.console)
-            self.progress.__enter__()
-            self.task = self.progress.add_task(f"{self.title} epoch {self.start}/{self.epochs}".strip(),
-                                               total=self.epochs, completed=self.start)
-        return self
-
-    def _text(self, epoch: int, history: History) -> str:
-        val = history.val_loss[-1]
-        return (f"{self.title} epoch {epoch}/{self.epochs} train {history.train_loss[-1]:.3e}"
-                + (f" val {val:.3e}" if val is not None else "")).strip()
-
-    def update(self, epoch: int, history: History):
-        if self.progress:
-            self.progress.update(self.task, completed=epoch, description=self._text(epoch, history))
-        elif self.enabled:
-            tenth = 10 * epoch // max(self.epochs, 1)
-            if tenth > self.tenth or epoch == self.epochs:
-                self.tenth = tenth
-                print(f"{self._text(epoch, history)} ({time.perf_counter() - self.t0:.0f} s)", file=sys.stderr,
-                      flush=True)
-
-    def __exit__(self, *exc):
-        if self.progress:
-            if exc[0] is not None:  # the error message is the one line the user should see
-                self.progress.live.transient = True
-            self.progress.__exit__(*exc)
+def _epoch_text(title: str, epoch: int, epochs: int, history: History) -> str:
+    """The progress's description after ``epoch``: where the run is and its last losses."""
+    val = history.val_loss[-1]
+    return (f"{title} epoch {epoch}/{epochs} train {history.train_loss[-1]:.3e}"
+            + (f" val {val:.3e}" if val is not None else "")).strip()
 
 
 __all__ = ["FitConfig", "History", "LOSSES_HEADER", "fit", "learning_rate", "side_files"]
