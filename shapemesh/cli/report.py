@@ -8,7 +8,6 @@ import typer
 
 from shapemesh.cli import app
 from shapemesh.cli.common import command, result, say
-from shapemesh.errors import ShapemeshError
 
 
 @command(app)
@@ -22,24 +21,7 @@ def report(
                              "reproduce's RECT names them, e.g. 12x7), space- or comma-separated."),
 ):
     """Write the thesis-versus-shapemesh results page from a make reproduce run."""
-    from shapemesh.cli.common import check_output
-    from shapemesh.report import write_report
+    from shapemesh.app.report import ReportOptions, make_report, parse_rects, parse_sizes
 
-    try:
-        ns = [int(t) for t in sizes.replace(",", " ").split()]
-    except ValueError:
-        raise ShapemeshError(f"--sizes {sizes!r}: expected grid sizes such as '4 8 16'") from None
-    if any(n < 2 for n in ns):
-        raise ShapemeshError(f"--sizes {sizes!r}: grid sizes are at least 2")
-    from shapemesh.mesh.grid import parse_size
-
-    rects = rect.replace(",", " ").split()
-    for r in rects:
-        try:
-            parse_size(r)
-        except ValueError:
-            raise ShapemeshError(f"--rect {r!r}: expected MxN, e.g. 12x7") from None
-    check_output(out, run, force_suffix=(".md",))
-    figures = figures or out.with_suffix("")
-    write_report(run, ns, out, figures, progress=lambda s: say(f"report: {s}"), rects=rects)
-    result(f"wrote {out} (figures in {figures}/)")
+    options = ReportOptions(run=run, out=out, figures=figures, sizes=parse_sizes(sizes), rects=parse_rects(rect))
+    result(make_report(options, say=say).summary())
