@@ -12,8 +12,6 @@ import typer
 from shapemesh.cli import app
 from shapemesh.cli.common import command, result, say
 
-LOCAL = ("127.0.0.1", "localhost", "::1")
-
 
 @command(app)
 def serve(
@@ -30,11 +28,8 @@ def serve(
 
     Sessions are independent (a browser tab or a script each); Ctrl-C stops the service.
     """
-    from shapemesh.serve.run import open_service
+    from shapemesh.serve.run import ServeOptions, start
 
-    service = open_service(mesh, model=model, host=host, port=port, device=device)
-    if host not in LOCAL:
-        say(f"warning: listening on {host}: anyone who can reach this machine can use the solver and read the "
-            "sessions (there is no login); use --host 127.0.0.1 for this machine only")
-    result(f"shapemesh serve: {service.url}  (API docs {service.url}docs; Ctrl-C to stop)")  # stdout: a script reads it
-    service.run()
+    s = start(ServeOptions(mesh=mesh, model=model, port=port, host=host, device=device), say=say)
+    result(s.summary())  # stdout: a script reads it
+    s.service.run()

@@ -5,8 +5,12 @@ from __future__ import annotations
 import socket
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
+from shapemesh.app.types import Options, Result
 from shapemesh.errors import ParameterError, ShapemeshError
+
+LOCAL = ("127.0.0.1", "localhost", "::1")  # the addresses of this machine only
 
 
 @dataclass
@@ -84,3 +88,58 @@ def open_service(mesh=None, *, model=None, host: str = "127.0.0.1", port: int = 
     shown = f"[{host}]" if ":" in host else host
     app = create_app(default, model=net, limits=limits or Limits())
     return Service(app=app, sock=sock, url=f"http://{shown}:{bound}/")
+
+
+@dataclass(frozen=True)
+class ServeOptions(Options):
+    """serve's options.
+
+    Attributes
+    ----------
+    mesh : Path, optional
+        The mesh a new session opens with (.obj or .3dm, a quad grid).
+    model : Path, optional
+        An autoencoder (.pt): the learned space's reconstruct, explore and interpolate, and 'auto'.
+    port : int
+        TCP port, 0..65535 (0: any free one).
+    host : str
+        Address to listen on; any but this machine's own opens the solver to the network.
+    device : str
+        'auto', 'cpu' or 'cuda' (the model).
+    """
+
+    mesh: Path | None = None
+    model: Path | None = None
+    port: int = 8765
+    host: str = "127.0.0.1"
+    device: str = "auto"
+
+    def check(self) -> "ServeOptions":
+        if not 0 <= self.port <= 65535:
+            raise ParameterError("port", f"must lie in 0..65535 (got {self.port})")
+        return self
+
+
+@dataclass
+class Serving(Result):
+    """A bound service (:func:`start`): its ``url``; ``service.run()`` serves until Ctrl-C."""
+
+    service: Service
+    url: str
+
+    def summary(self) -> str:
+        return f"shapemesh serve: {self.url}  (API docs {self.url}docs; Ctrl-C to stop)"
+
+    def to_json(self) -> dict:
+        return {"url": self.url}
+
+
+def start(options: ServeOptions, say: Callable[[str], None] = lambda s: None) -> Serving:
+    """Bind the service of ``options`` (nothing served yet); ``say`` hears the warning for a host other than this
+    machine."""
+    o = options.check()
+    service = open_service(o.mesh, model=o.model, host=o.host, port=o.port, device=o.device)
+    if o.host not in LOCAL:
+        say(f"warning: listening on {o.host}: anyone who can reach this machine can use the solver and read the "
+            "sessions (there is no login); use --host 127.0.0.1 for this machine only")
+    return Serving(service=service, url=service.url)
