@@ -70,6 +70,17 @@ def test_imports_go_down_the_layers():
     assert not upward, f"imports against the layers: {upward}"
 
 
+# The CLI parses and prints: it reaches the library only through the application layer (and starts serve, which
+# sits between the two). errors and fileio lie beneath every layer (every layer raises the errors; the CLI's
+# command wrapper watches the outputs being written), and the package root gives the version.
+CLI_MAY_IMPORT = {"cli", "serve", "app", "errors", "fileio", "shapemesh"}
+
+
+def test_cli_imports_only_the_app():
+    below = sorted({(a, b) for a, b, _ in _imports() if _package(a) == "cli" and _package(b) not in CLI_MAY_IMPORT})
+    assert not below, f"the CLI imports the library past the app: {below}"
+
+
 def test_no_private_names_across_modules():
     private = [(a, b, n) for a, b, names in _imports() for n in names
                if n.startswith("_") and not n.startswith("__") and a != b]

@@ -4,5 +4,6 @@
 from __future__ import annotations
 
 from shapemesh.integrate.api import METHODS  # integrate's and eval's --method(s): gn, lm-thesis, net, net+gn
+from shapemesh.mesh.grid import parse_size  # --size N|MxN: n or (M, N); ValueError for anything else
 
-__all__ = ["METHODS"]
+__all__ = ["METHODS", "parse_size"]

@@ -301,7 +301,7 @@ WELD_HELP = ("Merge the OBJ's vertices closer than TOL (its units) first: for ex
 
 def grid_size_option(value: str | None):
     """typer callback for ``--size N|MxN``: the size (``n`` or ``(M, N)``), or typer's usage error."""
-    from shapemesh.mesh.grid import parse_size
+    from shapemesh.app.choices import parse_size
 
     if value is None:
         return None
