@@ -11,12 +11,18 @@ the flag.
 ======================  ==========================================
 module                  functions
 ======================  ==========================================
-:mod:`.dataset`         generate_file, featurize_file, render_file
-:mod:`.info`            info
-:mod:`.integrate`       integrate_file, evaluate_file
+:mod:`.dataset`         generate, featurize, render (GenOptions, FeaturizeOptions, RenderOptions)
+:mod:`.info`            describe (InfoOptions)
+:mod:`.integrate`       integrate_meshes, evaluate_methods (IntegrateOptions, EvalOptions)
 :mod:`.shape`           interpolate_files, constrain_file, reconstruct_file, explore_file
-:mod:`.train`           train_integrator_file, train_autoencoder_file
+:mod:`.train`           fit_integrator, fit_autoencoder (TrainIntegratorOptions, TrainAutoencoderOptions)
+:mod:`.models`          list_models, build_model, model_path (ListOptions, BuildOptions)
+:mod:`.report`          make_report (ReportOptions)
 ======================  ==========================================
+
+A command's function takes its options dataclass (:mod:`.types`) and returns a result whose
+``summary()`` is what the CLI prints. The keyword forms of before (generate_file, featurize_file,
+render_file, integrate_file, evaluate_file, train_*_file) build the options and call them.
 
 The boundary type every command reads a user's mesh into, :class:`~shapemesh.user_mesh.UserMesh`
 (numbering, frame, scale), lives one layer down, in :mod:`shapemesh.user_mesh`, because the
