@@ -115,3 +115,64 @@ def test_bad_settings_name_their_parameter(bad, param):
         FitConfig(**bad).check()
     assert e.value.param == param and str(e.value).startswith(f"{param} must be")
     assert e.value.as_flag().startswith(f"--{param.replace('_', '-')} must be")
+
+
+class Told:
+    """fit's progress callback, recording what it is told: opened over (total, description, done), each advance."""
+
+    def __init__(self):
+        self.opened, self.advances = [], []
+
+    def __call__(self, total, description, done=0):
+        import contextlib
+
+        self.opened.append((total, description, done))
+
+        @contextlib.contextmanager
+        def stage():
+            yield lambda k=1, description=None: self.advances.append((k, description))
+
+        return stage()
+
+
+def test_fit_tells_its_progress_callback_and_draws_nothing(tmp_path, capfd):
+    model, train, val = toy()
+    told = Told()
+    h = fit(model, mse, train, val, FitConfig(epochs=4, batch_size=50, lr=0.05), out=tmp_path / "m.pt", device=CPU,
+            progress=told, title="toy")
+    assert told.opened == [(4, "toy epoch 0/4", 0)]
+    assert [k for k, _ in told.advances] == [1, 1, 1, 1]
+    assert told.advances[-1][1] == f"toy epoch 4/4 train {h.train_loss[-1]:.3e} val {h.val_loss[-1]:.3e}"
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""  # the caller shows progress; the training loop prints nothing
+
+
+def test_a_resumed_fit_opens_its_progress_at_the_epochs_behind_it(tmp_path):
+    model, train, val = toy()
+    cfg = FitConfig(epochs=5, batch_size=50, lr=0.05)
+
+    def stop_at_2(epoch, history):
+        if epoch == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        fit(model, mse, train, val, cfg, out=tmp_path / "m.pt", device=CPU, on_epoch=stop_at_2)
+    told = Told()
+    fit(model, mse, train, val, cfg, out=tmp_path / "m.pt", device=CPU, resume=True, progress=told)
+    assert told.opened == [(5, "epoch 2/5", 2)] and len(told.advances) == 3
+    finished = Told()  # a finished run resumed trains nothing, and shows nothing
+    fit(model, mse, train, val, cfg, out=tmp_path / "m.pt", device=CPU, resume=True, progress=finished)
+    assert finished.opened == []
+
+
+def test_the_training_loop_imports_no_progress_drawing():
+    import ast
+    import inspect
+
+    import shapemesh.nn.train as T
+
+    imported = {n.module.split(".")[0] for n in ast.walk(ast.parse(inspect.getsource(T)))
+                if isinstance(n, ast.ImportFrom) and n.module} | {
+        a.name.split(".")[0] for n in ast.walk(ast.parse(inspect.getsource(T))) if isinstance(n, ast.Import)
+        for a in n.names}
+    assert "rich" not in imported
