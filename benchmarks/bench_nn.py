@@ -34,6 +34,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
+from shapemesh.cli.common import progress_bar  # noqa: E402  (--progress: the CLI's bar; training draws none)
+
 THESIS = {4: 0.018586, 8: 0.084803, 16: 0.050732}
 
 
@@ -135,7 +137,7 @@ def main(argv=None):
                      "train_mse": t["history"]["train_loss"][-1]}
             else:
                 s = train_integrator(data, model, epochs=a.epochs, batch_size=a.batch_size, recipe=r, seed=0,
-                                     device="cpu", progress=a.progress)
+                                     device="cpu", progress=progress_bar if a.progress else None)
             share = s["val_mse"] / s["mean_shape_mse"]
             row = {"size": n, "recipe": r, "model": str(model), "thesis_mse": THESIS.get(n)} | s | {"share": share}
             results["runs"].append(row)
