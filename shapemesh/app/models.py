@@ -12,7 +12,8 @@ from shapemesh.app.tables import table_text
 from shapemesh.app.types import Options, Result
 from shapemesh.errors import ShapemeshError
 from shapemesh.mesh.grid import parse_size as parse_grid_size, read_size, size_label
-from shapemesh.store import BuildRecipe, build, default_autoencoder, entries, home
+from shapemesh import store  # store.build through the module: a test stands in for it (monkeypatch)
+from shapemesh.store import BuildRecipe, default_autoencoder, entries, home
 
 
 def parse_size(text: str):
@@ -168,7 +169,7 @@ def build_model(options: BuildOptions, progress: Progress | None = None,
     """
     o = options.check()
     try:
-        e = build(o.size, family=o.family, recipe=o.recipe(), seed=o.seed, device=o.device, force=o.force,
+        e = store.build(o.size, family=o.family, recipe=o.recipe(), seed=o.seed, device=o.device, force=o.force,
                   progress=progress, say=say)
     except KeyboardInterrupt as stop:
         terminated = type(stop) is not KeyboardInterrupt  # the CLI's Terminated (SIGTERM, SIGHUP)
