@@ -83,7 +83,7 @@ def test_options_are_frozen_and_checked_once_naming_the_field(tmp_path):
 
 
 def test_models_and_report_read_the_command_lines_spellings(tmp_path, monkeypatch):
-    assert parse_size("8") == 8 and parse_size("12x7") == (12, 7)
+    assert parse_size("8") == (8, 8) and parse_size("12x7") == (12, 7)
     with pytest.raises(ShapemeshError, match=r"--size 'abc': expected N or MxN"):
         parse_size("abc")
     assert parse_sizes("4, 8 16") == (4, 8, 16) and parse_rects("12x7,20x6") == ("12x7", "20x6")
