@@ -8,6 +8,7 @@ module's private names; the exact solver (integrate/) imports no network; traini
 from __future__ import annotations
 
 import ast
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -108,3 +109,41 @@ def test_training_imports_no_matplotlib(tiny_dataset, tmp_path):
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "[]"
     assert not (tmp_path / "m.losses.png").exists()  # the library draws no picture; the command does
+
+
+def _test_imports(test: Path) -> set[str]:
+    """Every shapemesh module a test file imports: ``from a.b import c`` gives a.b and a.b.c (c may be a module)."""
+    found = set()
+    for node in ast.walk(ast.parse(test.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] == "shapemesh":
+            found |= {node.module} | {f"{node.module}.{a.name}" for a in node.names}
+        elif isinstance(node, ast.Import):
+            found |= {a.name for a in node.names if a.name.split(".")[0] == "shapemesh"}
+    return found
+
+
+def test_every_module_has_tests_as_architecture_md_says():
+    """docs/architecture.md's "Tests" table names, for every module, test modules that reach it (checked here)."""
+    doc = (ROOT.parent / "docs" / "architecture.md").read_text()
+    rows = {}
+    for line in doc.split("## Tests", 1)[1].splitlines():
+        m = re.match(r"\| `(shapemesh/[\w/]+\.py)` \| (.+) \|$", line)
+        if m:
+            rows[m.group(1)] = m.group(2)
+    modules = {str(p.relative_to(ROOT.parent)) for p in ROOT.rglob("*.py")
+               if p.name != "__init__.py" or p.parent == ROOT}
+    assert modules <= set(rows), f"modules without a row in architecture.md's Tests table: {sorted(modules - set(rows))}"
+    assert set(rows) <= modules, f"rows for modules that no longer exist: {sorted(set(rows) - modules)}"
+    tests = ROOT.parent / "tests"
+    unreached = []
+    for path, text in rows.items():
+        names = re.findall(r"\btest_\w+", text)
+        missing = [t for t in names if not (tests / f"{t}.py").is_file()]
+        assert names and not missing, f"{path}: no such test module {missing or text!r}"
+        parts = Path(path).with_suffix("").parts
+        module = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        through = text.split("through", 1)[1] if "through" in text else ""
+        via = {module} | set(re.findall(r"shapemesh(?:\.\w+)+", through))
+        if not any(via & _test_imports(tests / f"{t}.py") for t in names):
+            unreached.append((path, sorted(via)))
+    assert not unreached, f"rows whose test modules import neither the module nor what it goes through: {unreached}"
