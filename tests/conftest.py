@@ -39,6 +39,17 @@ def smooth_grid(n, seed: int = 0, amp: float = 0.3) -> np.ndarray:
     return V
 
 
+def grid_frame_meshes(n: int = 4, count: int = 3):
+    """``count`` smooth n x n meshes in the grid frame, their float64 features and the layout: (V, X, layout)."""
+    from shapemesh.geometry.align import canonical_frame
+    from shapemesh.geometry.features import compute_features, feature_layout
+    from shapemesh.mesh.grid import flat_grid, grid_faces
+
+    layout = feature_layout(grid_faces(n))
+    V = canonical_frame(np.stack([smooth_grid(n, seed=s) for s in range(count)]), "grid", reference=flat_grid(n))
+    return V, compute_features(V, layout), layout
+
+
 def picture(path) -> np.ndarray:
     """A written PNG decoded, (height, width, channels), after checking it is a picture: it decodes, it
     is at least 16 pixels each way, and it is not blank (it holds more than one colour)."""

@@ -16,10 +16,9 @@ import pytest
 
 from shapemesh.errors import ShapemeshError
 from shapemesh.geometry.align import canonical_frame, kabsch, pca_align
-from shapemesh.geometry.features import compute_features, feature_layout
 from shapemesh.integrate.api import SOLVERS, Integration, integrate
-from shapemesh.mesh.grid import flat_grid, grid_faces
-from tests.conftest import smooth_grid
+from shapemesh.mesh.grid import flat_grid
+from tests.conftest import grid_frame_meshes
 
 N = 4
 
@@ -27,9 +26,7 @@ N = 4
 @pytest.fixture(scope="module")
 def meshes():
     """Three smooth 4x4 meshes in the grid frame, their float64 features and layout."""
-    layout = feature_layout(grid_faces(N))
-    V = canonical_frame(np.stack([smooth_grid(N, seed=s) for s in range(3)]), "grid", reference=flat_grid(N))
-    return V, compute_features(V, layout), layout
+    return grid_frame_meshes(N)
 
 
 def test_the_solvers_are_the_exact_two():

@@ -14,14 +14,13 @@ import numpy as np
 import pytest
 
 from shapemesh.errors import ShapemeshError
-from shapemesh.geometry.align import canonical_frame
 from shapemesh.geometry.features import compute_features, feature_layout
 from shapemesh.integrate import api
 from shapemesh.integration import METHODS, integrate
-from shapemesh.mesh.grid import flat_grid, grid_faces
+from shapemesh.mesh.grid import grid_faces
 from shapemesh.nn.checkpoint import load_model
 from shapemesh.nn.integrator import predict_vertices
-from tests.conftest import smooth_grid
+from tests.conftest import grid_frame_meshes, smooth_grid
 
 N = 4
 
@@ -29,9 +28,7 @@ N = 4
 @pytest.fixture(scope="module")
 def meshes():
     """Three smooth 4x4 meshes in the grid frame, their float64 features and layout."""
-    layout = feature_layout(grid_faces(N))
-    V = canonical_frame(np.stack([smooth_grid(N, seed=s) for s in range(3)]), "grid", reference=flat_grid(N))
-    return V, compute_features(V, layout), layout
+    return grid_frame_meshes(N)
 
 
 def test_methods_are_the_four():
