@@ -62,8 +62,8 @@ def picture(path) -> np.ndarray:
     return img
 
 
-# A fresh Python runs the real entry point (shapemesh.cli.main, as the console script does, or
-# `python -m shapemesh`'s module) and, at its exit, writes what the process held to a JSON file.
+# A fresh Python runs the real entry point (the console script's shapemesh.__main__.main, `python -m
+# shapemesh`'s module, or shapemesh.cli.main under it) and, at its exit, writes what the process held to a JSON file.
 _CLI_REPORT = """
 import atexit, ctypes, glob, json, os, sys
 
@@ -82,8 +82,11 @@ sys.argv = ['shapemesh', *ARGS]
 if ENTRY == 'module':
     import runpy
     runpy.run_module('shapemesh', run_name='__main__', alter_sys=True)
-else:
+elif ENTRY == 'cli':
     from shapemesh.cli import main
+    main()
+else:
+    from shapemesh.__main__ import main
     main()
 """
 
@@ -98,8 +101,9 @@ def cli_process(args: list[str], tmp_path: Path, *, entry: str = "main", before:
         The command line after ``shapemesh``.
     tmp_path : Path
         Where the report file goes.
-    entry : {'main', 'module'}
-        The console script's ``shapemesh.cli.main``, or ``python -m shapemesh``'s ``__main__``.
+    entry : {'main', 'module', 'cli'}
+        The console script's ``shapemesh.__main__.main``, ``python -m shapemesh``'s module, or
+        ``shapemesh.cli.main`` (which the first two call, after setting the BLAS threads' variable).
     before : str
         Python run first, in the same process (``"import numpy"``: numpy loaded before shapemesh).
     env : dict, optional

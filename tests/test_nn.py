@@ -378,8 +378,8 @@ def test_cli_trains_and_writes_files(cli, data4, tmp_path):
     (["--epochs", "0"], "error: --epochs must be at least 1 (got 0)"),
     (["--batch-size", "-3"], "error: --batch-size must be at least 1 (got -3)"),
     (["--lr", "0"], "error: --lr must be a positive number (got 0.0)"),
-    (["--recipe", "fancy"], "Invalid value for '--recipe': Value error, 'fancy' is not one of 'thesis', 'improved'"),
-    (["--device", "gpu"], "Invalid value for '--device': Value error, 'gpu' is not one of 'auto', 'cpu', 'cuda'"),
+    (["--recipe", "fancy"], "Invalid value for '--recipe': 'fancy' is not one of 'thesis', 'improved'"),
+    (["--device", "gpu"], "Invalid value for '--device': 'gpu' is not one of 'auto', 'cpu', 'cuda'"),
 ])
 def test_cli_bad_options_exit_2(cli, data4, tmp_path, args, message):
     """The option's own check answers (typer's "No such option" would name the flag too)."""

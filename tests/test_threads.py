@@ -76,10 +76,12 @@ def test_importing_shapemesh_changes_nothing_in_the_process():
     assert _openblas_threads_after(code, env) == [2, 2, False, False]
 
 
-@pytest.mark.parametrize("entry, before", [("main", ""), ("main", "import numpy"), ("module", "")])
+@pytest.mark.parametrize("entry, before", [("main", ""), ("main", "import numpy"), ("module", ""), ("cli", ""),
+                                           ("cli", "import numpy")])
 def test_the_command_runs_blas_on_one_thread(tmp_path, entry, before):
-    """The console script and ``python -m shapemesh`` set one BLAS thread before the command's work, also
-    when numpy came first (the variable alone would not count then), and pass the variable to workers."""
+    """The console script and ``python -m shapemesh`` set one BLAS thread before the command's work (the
+    variable, before numpy loads), also when numpy came first (the variable alone would not count then: the
+    CLI asks OpenBLAS itself), and pass the variable to workers."""
     r, state = cli_process(["info", "tests/data/hypar.obj"], tmp_path, entry=entry, before=before)
     assert r.returncode == 0 and "8x8 quads" in r.stdout, r.stderr
     if state["openblas_threads"] is None:
