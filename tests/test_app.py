@@ -7,13 +7,14 @@ import re
 import numpy as np
 import pytest
 
-from shapemesh.app.dataset import featurize_file, generate_file, render_file
+from shapemesh.app.dataset import FeaturizeOptions, GenOptions, RenderOptions, featurize, generate, render
 from shapemesh.app.info import info
-from shapemesh.app.integrate import evaluate_file, integrate_file
+from shapemesh.app.integrate import EvalOptions, IntegrateOptions, evaluate_methods, integrate_meshes
 from shapemesh.app.shape import (ConstrainOptions, ConstraintFlags, ExploreOptions, InterpOptions, ReconstructOptions,
                                  SolveOptions, constrain_file, explore_file, interpolate_files, reconstruct_file)
 from shapemesh.app.train import Interrupted, check_checkpoint, train_integrator_file
 from shapemesh.user_mesh import UserMesh
+from shapemesh.data.generate import GenSettings
 from shapemesh.data.store import open_dataset
 from shapemesh.errors import ParameterError, ShapemeshError
 from shapemesh.mesh.grid import grid_faces
@@ -50,20 +51,20 @@ class Counting:
 
 def test_generate_and_featurize_a_dataset(tmp_path):
     p = Counting()
-    g = generate_file(tmp_path / "d.h5", size=3, count=12, val=2, seed=1, progress=p)
+    g = generate(GenOptions(GenSettings(size=3, count=12, val=2, seed=1), tmp_path / "d.h5"), progress=p)
     assert g.label == "3x3" and g.settings.val == 2 and p.opened == [(12, "gen 3x3")] and p.advanced == 12
-    f = featurize_file(tmp_path / "d.h5", progress=p)
+    f = featurize(FeaturizeOptions(tmp_path / "d.h5"), progress=p)
     assert f.out == tmp_path / "d.h5" and f.count == 12 and f.mesh is None
     with open_dataset(f.out) as ds:
         assert ds.has_features and ds.features().shape == (12, f.layout.dim)
     with pytest.raises(ParameterError) as e:  # GenSettings' own checks, before any work
-        generate_file(tmp_path / "e.h5", size=3, count=5, val=9)
+        generate(GenOptions(GenSettings(size=3, count=5, val=9), tmp_path / "e.h5"))
     assert "val" in str(e.value) and not (tmp_path / "e.h5").exists()
 
 
 def test_featurize_an_obj_keeps_its_numbering(tmp_path):
     src = user_obj(tmp_path / "m.obj")
-    f = featurize_file(src)
+    f = featurize(FeaturizeOptions(src))
     assert f.out == tmp_path / "m.h5" and f.count == 1 and f.mesh.grid.size == (4, 4)
     with open_dataset(f.out) as ds:
         assert np.array_equal(ds.h5["grid/perm"][()], f.mesh.grid.perm)
@@ -79,11 +80,11 @@ def test_info_rows(tiny_dataset, tmp_path):
         info(tiny_dataset, weld=1e-6)
 
 
-def test_integrate_file_streams_blocks_like_one_block(tiny_dataset, tmp_path):
+def test_integrate_meshes_streams_blocks_like_one_block(tiny_dataset, tmp_path):
     """A dataset integrated 5 meshes at a time gives the one-block result, written in order."""
-    whole = integrate_file(tiny_dataset, tmp_path / "whole.h5", limit=13)
+    whole = integrate_meshes(IntegrateOptions(tiny_dataset, tmp_path / "whole.h5", limit=13))
     p = Counting()
-    parts = integrate_file(tiny_dataset, tmp_path / "blocks.h5", limit=13, block=5, progress=p)
+    parts = integrate_meshes(IntegrateOptions(tiny_dataset, tmp_path / "blocks.h5", limit=13), block=5, progress=p)
     assert whole.count == parts.count == 13 and p.opened == [(13, "integrate (gn)")] and p.advanced == 13
     with open_dataset(whole.out) as a, open_dataset(parts.out) as b:
         assert np.abs(a.vertices() - b.vertices()).max() < 1e-12
@@ -91,36 +92,36 @@ def test_integrate_file_streams_blocks_like_one_block(tiny_dataset, tmp_path):
         assert np.allclose(b.h5["residual"][()], parts.residual)
 
 
-def test_integrate_file_of_a_users_obj_comes_back_in_its_numbering(tmp_path):
+def test_integrate_meshes_of_a_users_obj_comes_back_in_its_numbering(tmp_path):
     src = user_obj(tmp_path / "m.obj")
-    r = integrate_file(src, tmp_path / "back.obj")
+    r = integrate_meshes(IntegrateOptions(src, tmp_path / "back.obj"))
     U, W = read_obj(src).V, read_obj(tmp_path / "back.obj").V
     d = lambda X: np.linalg.norm(X[:, None] - X[None], axis=2)  # noqa: E731 - rigid motions aside
     assert r.count == 1 and np.abs(d(U) - d(W)).max() < 1e-5 * np.abs(d(U)).max()
 
 
-def test_integrate_file_speaks_parameter_names(tiny_dataset, tmp_path):
+def test_integrate_meshes_speaks_parameter_names(tiny_dataset, tmp_path):
     with pytest.raises(ParameterError, match="^limit must be at least 1"):
-        integrate_file(tiny_dataset, tmp_path / "x.h5", limit=0)
+        integrate_meshes(IntegrateOptions(tiny_dataset, tmp_path / "x.h5", limit=0))
     with pytest.raises(ParameterError, match="^workers must be 0"):
-        integrate_file(tiny_dataset, tmp_path / "x.h5", workers=-1)
+        integrate_meshes(IntegrateOptions(tiny_dataset, tmp_path / "x.h5", workers=-1))
     said = []
-    integrate_file(tiny_dataset, tmp_path / "x.h5", limit=1, workers=64, say=said.append)
+    integrate_meshes(IntegrateOptions(tiny_dataset, tmp_path / "x.h5", limit=1, workers=64), say=said.append)
     assert said == ["--workers 64: using 1 (there is 1 mesh)"]
 
 
-def test_evaluate_file(tiny_dataset, tmp_path):
-    e = evaluate_file(tiny_dataset, ["gn"], limit=3, json_out=tmp_path / "e.json")
+def test_evaluate_methods(tiny_dataset, tmp_path):
+    e = evaluate_methods(EvalOptions(tiny_dataset, ("gn",), limit=3, json_out=tmp_path / "e.json"))
     assert [s.method for s in e.scores] == ["gn"] and e.scores[0].meshes == 3
     assert json.loads((tmp_path / "e.json").read_text()) == e.rows
     with pytest.raises(ShapemeshError, match="need --model"):
-        evaluate_file(tiny_dataset, ["net"])
+        evaluate_methods(EvalOptions(tiny_dataset, ("net",)))
 
 
-def test_render_file(tiny_dataset, tmp_path):
-    assert render_file(tiny_dataset, tmp_path / "r.png", count=2).stat().st_size > 0
+def test_render(tiny_dataset, tmp_path):
+    assert render(RenderOptions(tiny_dataset, tmp_path / "r.png", count=2)).out.stat().st_size > 0
     with pytest.raises(ParameterError, match="^count must be at least 1"):
-        render_file(tiny_dataset, tmp_path / "s.png", count=0)
+        render(RenderOptions(tiny_dataset, tmp_path / "s.png", count=0))
 
 
 def test_user_mesh_recognises_once_and_fits_a_frame(tmp_path):

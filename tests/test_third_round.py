@@ -134,7 +134,8 @@ def test_within_a_command_the_output_is_watched_from_its_first_check(tmp_path):
 def test_featurize_in_place_does_not_undo_a_gen_that_finished_meanwhile(tmp_path, tiny_dataset):
     import contextlib
 
-    from shapemesh.app.dataset import featurize_file, generate_file
+    from shapemesh.app.dataset import FeaturizeOptions, GenOptions, featurize, generate
+    from shapemesh.data.generate import GenSettings
     from shapemesh.data.store import open_dataset
 
     x = tmp_path / "x.h5"
@@ -145,11 +146,11 @@ def test_featurize_in_place_does_not_undo_a_gen_that_finished_meanwhile(tmp_path
         def advance(k=1):
             if not (tmp_path / "done").exists():
                 (tmp_path / "done").touch()
-                generate_file(x, size=3, count=7, val=2)  # the other command's whole run
+                generate(GenOptions(GenSettings(size=3, count=7, val=2), x))  # the other command's whole run
         yield advance
 
     with pytest.raises(OutputChanged):
-        featurize_file(x, progress=gen_meanwhile)
+        featurize(FeaturizeOptions(x), progress=gen_meanwhile)
     with open_dataset(x, check_features=False) as ds:
         assert ds.count == 7  # gen's dataset, as gen said
 
@@ -340,11 +341,12 @@ def test_gen_without_o_writes_a_default_named_dataset(tmp_path, monkeypatch):
 
 @pytest.mark.slow
 def test_resume_on_another_dataset_of_the_same_shape_is_refused(tmp_path, tiny_dataset):
-    from shapemesh.app.dataset import generate_file
+    from shapemesh.app.dataset import GenOptions, generate
+    from shapemesh.data.generate import GenSettings
     from shapemesh.data.featurize import featurize_dataset
 
     other = tmp_path / "other.h5"
-    generate_file(other, size=4, count=60, val=10, seed=9)
+    generate(GenOptions(GenSettings(size=4, count=60, val=10, seed=9), other))
     featurize_dataset(other)
     out = tmp_path / "m.pt"
     fit = ["--epochs", "2", "--batch-size", "20", "--recipe", "thesis", "--device", "cpu"]

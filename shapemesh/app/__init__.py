@@ -21,8 +21,9 @@ module                  functions
 ======================  ==========================================
 
 A command's function takes its options dataclass (:mod:`.types`) and returns a result whose
-``summary()`` is what the CLI prints. The keyword forms of before (generate_file, featurize_file,
-render_file, integrate_file, evaluate_file, train_*_file) build the options and call them.
+``summary()`` is what the CLI prints: each option is a field of one dataclass, and no function repeats the
+fields as keywords (train_integrator_file and train_autoencoder_file, which the two train functions call,
+pass the training's own settings on to :class:`~shapemesh.nn.train.FitConfig`).
 
 The boundary type every command reads a user's mesh into, :class:`~shapemesh.user_mesh.UserMesh`
 (numbering, frame, scale), lives one layer down, in :mod:`shapemesh.user_mesh`, because the

@@ -77,30 +77,6 @@ def _refuse_replacing_another_dataset(dst: Path) -> None:
                              "you did not name (give -o OUT.h5, or remove it)")
 
 
-def generate_file(out=None, *, size: GridSize, count: int, progress: Progress = no_progress, **settings) -> Generated:
-    """:func:`generate`, its options as keywords.
-
-    Parameters
-    ----------
-    out : path, optional
-        The dataset (.h5) [default: :func:`default_dataset_name`, in the working folder, which may replace
-        only a dataset gen made].
-    size : GridSize
-        Grid size (or ``n``, ``(M, N)``, :meth:`GridSize.of`; generated with the longer side along x).
-    count : int
-        Number of meshes.
-    progress : Progress
-    **settings
-        The other fields of :class:`~shapemesh.data.generate.GenSettings`
-        (val, seed, modes, amplitude, inplane, decay, lam, align, family, detail).
-
-    Returns
-    -------
-    Generated
-    """
-    return generate(GenOptions(settings=GenSettings(size=size, count=count, **settings), out=out), progress)
-
-
 def generate(options: GenOptions, progress: Progress = no_progress) -> Generated:
     """Generate a dataset of grids deformed by smooth Laplacian eigenmodes (or shell surfaces) (gen).
 
@@ -189,13 +165,6 @@ class Featurized(Result):
         return {"out": str(self.out), "count": self.count, "features": L.dim, "lengths": L.n_lengths,
                 "angles": L.n_angles, "dtype": "float64" if self.float64 else "float32",
                 "grid": None if self.mesh is None or self.mesh.grid is None else self.mesh.grid.label}
-
-
-def featurize_file(src, out=None, *, weld: float | None = None, float64: bool = False,
-                   progress: Progress = no_progress) -> Featurized:
-    """:func:`featurize`, its options (:class:`FeaturizeOptions`) as arguments."""
-    return featurize(FeaturizeOptions(src=Path(src), out=None if out is None else Path(out), weld=weld,
-                                      float64=float64), progress)
 
 
 def featurize(options: FeaturizeOptions, progress: Progress = no_progress) -> Featurized:
@@ -305,13 +274,6 @@ class Rendered(Result):
 
     def summary(self) -> str:
         return f"wrote {self.out}"
-
-
-def render_file(file, out, *, index=None, count: int = 8, title: str | None = None,
-                weld: float | None = None) -> Path:
-    """:func:`render`, its options as arguments; the PNG's path."""
-    return render(RenderOptions(file=Path(file), out=Path(out), index=None if index is None else tuple(index),
-                                count=count, title=title, weld=weld)).out
 
 
 def render(options: RenderOptions) -> Rendered:

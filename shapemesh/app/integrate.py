@@ -146,16 +146,6 @@ class Integrated(Result):
                 "max_residual": None if self.residual is None else float(np.max(self.residual))}
 
 
-def integrate_file(src, out, *, method: str = "gn", model=None, split: str = "all", index: int | None = None,
-                   limit: int | None = None, workers: int = 0, device: str = "auto", weld: float | None = None,
-                   progress: Progress = no_progress, say: Callable[[str], None] = silent,
-                   block: int | None = None) -> Integrated:
-    """:func:`integrate_meshes`, its options (:class:`IntegrateOptions`) as arguments."""
-    options = IntegrateOptions(src=Path(src), out=Path(out), method=method, model=model, split=split, index=index,
-                               limit=limit, workers=workers, device=device, weld=weld)
-    return integrate_meshes(options, progress=progress, say=say, block=block)
-
-
 def integrate_meshes(options: IntegrateOptions, *, progress: Progress = no_progress,
                      say: Callable[[str], None] = silent, block: int | None = None) -> Integrated:
     """Integrate an OBJ mesh's or a featurized dataset's features back to vertices; write .obj or .h5 (integrate).
@@ -342,15 +332,6 @@ class Evaluation(Result):
 
     def to_json(self) -> dict:
         return {"data": str(self.data), "split": self.split, "rows": self.rows}
-
-
-def evaluate_file(data, methods, *, model=None, split: str = "val", limit: int | None = None, workers: int = 0,
-                  device: str = "auto", json_out=None, progress: Progress = no_progress,
-                  say: Callable[[str], None] = silent) -> Evaluation:
-    """:func:`evaluate_methods`, its options (:class:`EvalOptions`) as arguments."""
-    options = EvalOptions(data=Path(data), methods=tuple(methods), model=model, split=split, limit=limit,
-                          workers=workers, device=device, json_out=json_out)
-    return evaluate_methods(options, progress=progress, say=say)
 
 
 def evaluate_methods(options: EvalOptions, *, progress: Progress = no_progress,
