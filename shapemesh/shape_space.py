@@ -33,7 +33,7 @@ from shapemesh.integration import integrate
 from shapemesh.mesh.grid import symmetry_perms
 from shapemesh.mesh.topology import GridMap, recognise_grid
 from shapemesh.user_mesh import UserGrid, fit_user_grid
-from shapemesh.nn.autoencoder import decode_features, encode_features, integrator_of
+from shapemesh.nn.autoencoder import decode_features, decoder_to_vertices, encode_features, integrator_of
 from shapemesh.nn.checkpoint import LoadedModel
 
 
@@ -275,8 +275,6 @@ def latent_directions(model: LoadedModel, X0: np.ndarray, k: int, basis: str = "
         return np.ascontiguousarray(U[:, ::-1][:, :k].T), np.sqrt(np.maximum(w[::-1][:k], 0.0))
     if basis != "jacobian":
         raise ShapemeshError(f"basis must be one of {', '.join(BASES)} (got {basis!r})")
-    from shapemesh.nn.autoencoder import decoder_to_vertices
-
     decode = decoder_to_vertices(model, integrator_of(model))
     z = torch.as_tensor(z0, dtype=torch.float32, device=model.device)
     J = torch.autograd.functional.jacobian(lambda t: decode(t)[1].reshape(-1), z).double().cpu().numpy()

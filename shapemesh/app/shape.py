@@ -20,7 +20,7 @@ import numpy as np
 
 from shapemesh.app.common import (Progress, cap_workers, check_count, check_output, check_panels, no_progress,
                                   weld_for, write_json)
-from shapemesh.app.constraint_flags import flags_to_constraints
+from shapemesh.app.constraint_flags import flags_to_constraints, flags_to_set
 from shapemesh.app.types import Options, Result, jsonable
 from shapemesh.user_mesh import UserMesh
 from shapemesh.constrain import (MAX_FOLD, MAX_STRETCH, MOTION, MOTIONS, PIPELINES, SMOOTH, WEIGHT, Constraints,
@@ -550,8 +550,6 @@ def constraint_set(*, constraints=None, fix_point=None, move_point=None, fix_pla
                    vertices=None, up: str | None = None, **flags) -> ConstraintSet:
     """The constraints file (``constraints``, a path) joined with the flags' entries (file first); ``up``, when
     given, is the set's vertical (else the file's, else z)."""
-    from shapemesh.app.constraint_flags import flags_to_set
-
     cs = flags_to_set(fix_point=fix_point, move_point=move_point, fix_plane=fix_plane, row=row, column=column,
                       vertices=vertices, **flags)
     if constraints is not None:
