@@ -10,6 +10,7 @@ the command line (typer) and once as a typed field here, and checked in one plac
 from __future__ import annotations
 
 import dataclasses
+from abc import ABC, abstractmethod
 from pathlib import Path
 
 import numpy as np
@@ -48,15 +49,16 @@ def jsonable(value):
     return value
 
 
-class Result:
+class Result(ABC):
     """Base of a command's result dataclass: what it computed and wrote.
 
-    ``summary()`` is the one line the CLI prints on stdout; ``to_json()`` the fields a program reads (by
-    default every field that JSON can hold, a subclass narrows it).
+    ``summary()`` is what the CLI prints on stdout; ``to_json()`` the fields a program reads (by default
+    every field that JSON can hold, a subclass narrows it).
     """
 
+    @abstractmethod
     def summary(self) -> str:
-        raise NotImplementedError(f"{type(self).__name__} has no summary")
+        """The command's text on stdout (a table's result takes the console to render for)."""
 
     def to_json(self) -> dict:
         return jsonable(self)
