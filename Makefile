@@ -12,8 +12,8 @@ DEMO    := demo-out
 
 help:
 	@echo "make demo    set up .venv and run the whole pipeline on a small 4x4 case (outputs in $(DEMO)/)"
-	@echo "make test    set up .venv and run the whole test suite (1048 tests: 11:50 from a fresh clone, install included, on 2 quiet cores)"
-	@echo "make test-fast  the same without the tests marked slow (end-to-end runs, long trainings): 996 tests, 2:12 on 2 quiet cores"
+	@echo "make test    set up .venv and run the whole test suite (1145 tests: 12:39 from a fresh clone, install included, on 2 quiet cores)"
+	@echo "make test-fast  the same without the tests marked slow (end-to-end runs, long trainings): 1093 tests, 1:47 on 2 quiet cores"
 	@echo "make install set up .venv only (puts the shapemesh command at .venv/bin/shapemesh)"
 	@echo "make bench   run the benchmarks in benchmarks/ (prints figures for docs/benchmarks.md)"
 	@echo "make reproduce        the thesis's experiments at 4x4, 8x8, 16x16 -> docs/results.md (316 min measured with make -j2 on 2 cores)"
@@ -39,7 +39,7 @@ test: $(STAMP)
 test-fast: $(STAMP)
 	$(PY) -m pytest -m "not slow"
 
-# The whole pipeline on a small 4x4 case (about a minute on 2 cores: 55 s measured).
+# The whole pipeline on a small 4x4 case (about a minute on 2 cores: 51 s measured).
 demo: $(STAMP)
 	@mkdir -p $(DEMO)
 	$(SM) gen --size 4 -n 1000 --seed 0 -o $(DEMO)/grids4.h5
