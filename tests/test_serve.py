@@ -130,9 +130,14 @@ def test_drag_steps_pin_vertices_and_undo_redo_give_back_the_states(client, sess
     for k in range(len(states) - 2, -1, -1):
         back = client.post(f"/api/sessions/{sid}/undo").json()
         assert back["vertices"] == states[k]["vertices"] and back["constraints"] == states[k]["constraints"]
-    assert client.post(f"/api/sessions/{sid}/undo").status_code == 409
+    r = client.post(f"/api/sessions/{sid}/undo")
+    assert r.status_code == 409 and r.json() == {"error": "nothing to undo"}
     forward = client.post(f"/api/sessions/{sid}/redo").json()
     assert forward["vertices"] == states[1]["vertices"]
+    for _ in range(len(states) - 2):
+        client.post(f"/api/sessions/{sid}/redo")
+    r = client.post(f"/api/sessions/{sid}/redo")
+    assert r.status_code == 409 and r.json() == {"error": "nothing to redo"}
 
 
 def test_history_is_bounded(client, session):

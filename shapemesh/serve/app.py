@@ -24,7 +24,7 @@ from shapemesh.errors import ShapemeshError
 from shapemesh.mesh.grid import GridSize
 from shapemesh.mesh.obj import obj_text
 from shapemesh.constrain.document import KINDS
-from shapemesh.serve.sessions import Limits, NotFound, Session, Sessions, TooLarge, TooMany, jsonable, \
+from shapemesh.serve.sessions import Conflict, Limits, NotFound, Session, Sessions, TooLarge, TooMany, jsonable, \
     mesh_from_request
 
 STATIC = Path(__file__).resolve().parent / "static"
@@ -184,30 +184,24 @@ def create_app(mesh: tuple[np.ndarray, np.ndarray, str] | None = None, model=Non
             s.move(idx, to=body.to, by=body.by, drag=body.drag)
             return Answer(s.result_json())
 
-    @app.post("/api/sessions/{sid}/settle", summary="End a drag: solve the current document fully")
-    def settle(sid: str):
+    def edited(sid: str, edit) -> Answer:
+        """``edit(session)`` under the session's lock, then its result."""
         s = sessions.get(sid)
         with s.lock:
-            s.settle()
+            edit(s)
             return Answer(s.result_json())
+
+    @app.post("/api/sessions/{sid}/settle", summary="End a drag: solve the current document fully")
+    def settle(sid: str):
+        return edited(sid, Session.settle)
 
     @app.post("/api/sessions/{sid}/undo", summary="Back one edit")
     def undo(sid: str):
-        s = sessions.get(sid)
-        with s.lock:
-            if not s.undo:
-                raise Conflict("nothing to undo")
-            s.step_back()
-            return Answer(s.result_json())
+        return edited(sid, Session.step_back)  # 409 where there is nothing to undo (sessions.Conflict)
 
     @app.post("/api/sessions/{sid}/redo", summary="Forward one undone edit")
     def redo(sid: str):
-        s = sessions.get(sid)
-        with s.lock:
-            if not s.redo:
-                raise Conflict("nothing to redo")
-            s.step_forward()
-            return Answer(s.result_json())
+        return edited(sid, Session.step_forward)
 
     @app.get("/api/sessions/{sid}/mesh.obj", summary="Save: the current mesh as OBJ", response_class=PlainTextResponse)
     def save_obj(sid: str):
@@ -324,10 +318,6 @@ class Answer(JSONResponse):
 
     def render(self, content) -> bytes:
         return json.dumps(content, separators=(",", ":"), allow_nan=False).encode()
-
-
-class Conflict(ShapemeshError):
-    """The request is fine but the session cannot do it now (HTTP 409)."""
 
 
 def _error(status: int, message: str) -> JSONResponse:

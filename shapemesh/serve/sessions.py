@@ -70,6 +70,10 @@ class TooLarge(ShapemeshError):
     """A mesh or a request beyond :class:`Limits` (HTTP 413)."""
 
 
+class Conflict(ShapemeshError):
+    """The request is fine but the session cannot do it now: nothing to undo, no model (HTTP 409)."""
+
+
 @dataclass(frozen=True)
 class Limits:
     """What one service holds at most.
@@ -216,17 +220,18 @@ class Session:
         return self.current
 
     def step_back(self) -> State:
-        if not self.undo:
-            raise ShapemeshError("nothing to undo")
-        self.redo.append(self.current)
-        self.current = self.undo.pop()
-        return self.current
+        """Undo: the state before the current one (the current goes onto redo)."""
+        return self._step(self.undo, self.redo, "undo")
 
     def step_forward(self) -> State:
-        if not self.redo:
-            raise ShapemeshError("nothing to redo")
-        self.undo.append(self.current)
-        self.current = self.redo.pop()
+        """Redo: the state undone last (the current goes onto undo)."""
+        return self._step(self.redo, self.undo, "redo")
+
+    def _step(self, source: list, target: list, what: str) -> State:
+        if not source:
+            raise Conflict(f"nothing to {what}")
+        target.append(self.current)
+        self.current = source.pop()
         return self.current
 
     # -- what the client sees ----------------------------------------------------
