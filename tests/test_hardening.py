@@ -313,6 +313,18 @@ def test_backslash_continues_a_line(tmp_path):
         read_obj(p)
 
 
+def _info_with_peak_memory(path):
+    """``shapemesh info PATH`` in this process, and the most memory Python held meanwhile (bytes)."""
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        r = runner.invoke(app, ["info", str(path)])
+        return r, tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
 @pytest.mark.slow  # writes 25 MB
 def test_big_obj_without_faces_fails_fast(tmp_path, record_property):
     """200 MB of vertices took 17 s and 1.5 GB before 'no faces'; one scan of the bytes finds none at once.
@@ -320,16 +332,9 @@ def test_big_obj_without_faces_fails_fast(tmp_path, record_property):
     Measured by the memory it takes, not the time (which is the machine's load): parsing the lines would
     hold 1.5 million lists of floats, several times the file's 25 MB.
     """
-    import tracemalloc
-
     p = tmp_path / "points.obj"
     p.write_bytes(b"v 0.125 0.25 0.5\n" * 1_500_000)  # 25 MB
-    tracemalloc.start()
-    try:
-        r = runner.invoke(app, ["info", str(p)])
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
+    r, peak = _info_with_peak_memory(p)
     text = _record(record_property, "info", "25 MB OBJ without faces", r, r.exit_code)
     assert r.exit_code == 2 and text == f"error: {p}: no faces (an OBJ mesh needs 'f' lines)"
     assert peak < 3 * p.stat().st_size, peak  # the bytes and their text, no parsed lines
@@ -337,20 +342,13 @@ def test_big_obj_without_faces_fails_fast(tmp_path, record_property):
 
 def test_obj_with_a_huge_line_is_refused_in_bounded_memory(tmp_path):
     """A 256 MB line cost 1.1 GB (read whole, decoded, split); it is refused reading 1 MB pieces."""
-    import tracemalloc
-
     p = tmp_path / "long.obj"
     with open(p, "wb") as f:
         f.write(b"v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\n# ")
         for _ in range(8):
             f.write(b"x" * (1 << 20))
         f.write(b"\nf 1 2 3 4\n")
-    tracemalloc.start()
-    try:
-        r = runner.invoke(app, ["info", str(p)])
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
+    r, peak = _info_with_peak_memory(p)
     assert r.exit_code == 2
     assert r.output.strip() == (f"error: {p}:5: a line longer than 1 MB: not an OBJ mesh's (a vertex or face line "
                                 "is a few dozen bytes)")
